@@ -1,0 +1,143 @@
+//! The cost f(d) of covering a point at distance d, and its derivative.
+//!
+//! # How it works
+//! Backends evaluate f in *cell units* (`d_c = d / h`) in `f32`, through
+//! [`cost_kernel`] (twin of `cost_kernel` in `shaders/common.wgsl`). It returns
+//! `(k_f, k_g)` with
+//!
+//! - `f(d) = F · k_f(d_c)` and
+//! - `f'(d) · (p − q) / d = G · k_g(d_c) · (p − q)_c`,
+//!
+//! where the scales `F` and `G` ([`Cost::scales`]) absorb the powers of `h` for the
+//! homogeneous costs (x², x, x^p). Summing the unscaled kernels and applying `F`, `G` once
+//! in `f64` keeps per-cell values small integers when the geometry allows, which is what
+//! lets the closed-form tests of REFERENCE.md hold to 1e-9 on an `f32` GPU.
+
+use serde::{Deserialize, Serialize};
+
+/// The cost f.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum Cost {
+    /// f(x) = x² (Lloyd's cost; the gradient is 2M(p − C)).
+    Squared,
+    /// f(x) = x.
+    Distance,
+    /// f(x) = 1 − exp(−x / scale).
+    Exponential { scale: f64 },
+    /// f(x) = x^exponent.
+    Power { exponent: f64 },
+}
+
+/// Kind codes, shared with `shaders/common.wgsl` (keep in sync).
+pub mod kind {
+    pub const SQUARED: u32 = 0;
+    pub const DISTANCE: u32 = 1;
+    pub const EXPONENTIAL: u32 = 2;
+    pub const POWER: u32 = 3;
+}
+
+impl Cost {
+    /// The kind code and the kernel's parameter `a` for cell size `h`.
+    pub fn code(&self, h: f64) -> (u32, f32) {
+        match *self {
+            Cost::Squared => (kind::SQUARED, 0.0),
+            Cost::Distance => (kind::DISTANCE, 0.0),
+            Cost::Exponential { scale } => (kind::EXPONENTIAL, (h / scale) as f32),
+            Cost::Power { exponent } => (kind::POWER, exponent as f32),
+        }
+    }
+
+    /// The scales `(F, G)` that turn kernel sums into world units, for cell size `h`.
+    pub fn scales(&self, h: f64) -> (f64, f64) {
+        match *self {
+            Cost::Squared => (h * h, h),
+            Cost::Distance => (h, 1.0),
+            Cost::Exponential { .. } => (1.0, 1.0 / h),
+            Cost::Power { exponent } => (h.powf(exponent), h.powf(exponent - 1.0)),
+        }
+    }
+
+    /// f(d), exactly, in `f64`.
+    pub fn value(&self, d: f64) -> f64 {
+        match *self {
+            Cost::Squared => d * d,
+            Cost::Distance => d,
+            Cost::Exponential { scale } => -(-d / scale).exp_m1(),
+            Cost::Power { exponent } => d.powf(exponent),
+        }
+    }
+}
+
+/// `1 − exp(−x)` without cancellation for small x. Twin of `one_minus_exp_neg` in
+/// `shaders/common.wgsl`.
+pub fn one_minus_exp_neg(x: f32) -> f32 {
+    if x < 0.5 {
+        // Taylor series to x^9 (truncation below 1e-9 relative), nested for accuracy.
+        let mut t = 1.0f32;
+        for k in (2..=9).rev() {
+            t = 1.0 - x / k as f32 * t;
+        }
+        x * t
+    } else {
+        1.0 - (-x).exp()
+    }
+}
+
+/// `(k_f, k_g)` for squared distance `d2` in cell units². Twin of `cost_kernel` in
+/// `shaders/common.wgsl`. At `d2 = 0`, `k_g = 0` (REFERENCE.md: ∂d/∂p = 0 at d = 0).
+pub fn cost_kernel(kind: u32, a: f32, d2: f32) -> (f32, f32) {
+    if d2 <= 0.0 {
+        return (0.0, 0.0);
+    }
+    match kind {
+        kind::DISTANCE => {
+            let d = d2.sqrt();
+            (d, 1.0 / d)
+        }
+        kind::EXPONENTIAL => {
+            let d = d2.sqrt();
+            (one_minus_exp_neg(a * d), a * (-a * d).exp() / d)
+        }
+        kind::POWER => (d2.powf(0.5 * a), a * d2.powf(0.5 * a - 1.0)),
+        _ => (d2, 2.0),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn kernels_times_scales_give_f_and_its_derivative() {
+        let h = 0.01;
+        let costs = [
+            Cost::Squared,
+            Cost::Distance,
+            Cost::Exponential { scale: 0.3 },
+            Cost::Power { exponent: 1.5 },
+            Cost::Power { exponent: 0.5 },
+        ];
+        for c in costs {
+            let (k, a) = c.code(h);
+            let (fs, gs) = c.scales(h);
+            for dc in [0.25f64, 3.0, 40.0] {
+                let (kf, kg) = cost_kernel(k, a, (dc * dc) as f32);
+                let d = dc * h;
+                let eps = 1e-6 * d;
+                let fprime = (c.value(d + eps) - c.value(d - eps)) / (2.0 * eps);
+                assert!((fs * f64::from(kf) - c.value(d)).abs() <= 1e-6 * c.value(d), "{c:?} f");
+                // f'(d)·(p−q)/d = G·k_g·(p−q)/h, so f'(d) = G·k_g·d_c.
+                let g = gs * f64::from(kg) * dc;
+                assert!((g - fprime).abs() <= 1e-5 * fprime.abs(), "{c:?} g: {g} vs {fprime}");
+            }
+            assert_eq!(cost_kernel(k, a, 0.0), (0.0, 0.0));
+        }
+    }
+
+    #[test]
+    fn small_argument_exponential_keeps_relative_precision() {
+        let x = 1e-6f32;
+        assert!((one_minus_exp_neg(x) / x - 1.0).abs() < 1e-6);
+    }
+}

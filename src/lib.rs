@@ -1,0 +1,32 @@
+//! covgrid: coverage control for mobile sensing networks (Cortés, Martínez, Karataş,
+//! Bullo) simulated on a density grid, on the GPU (WGSL compute through wgpu) or the CPU.
+//!
+//! # How it works
+//! n vehicles descend the locational cost `H = Σ_i ∫_{V_i} f(|q − p_i|) φ(q) dq`. The
+//! domain (a polygon with obstacles) is rasterized once into square cells; every iteration
+//! each inside cell is assigned to its nearest vehicle (an exact discrete Voronoi diagram,
+//! found through a bucket grid, not by brute force), per-vehicle mass, moments, cost and
+//! gradient are reduced exactly in fixed point, and the CPU moves each vehicle by Lloyd's
+//! law or gradient descent. See `docs/ARCHITECTURE.md` for the stages and the files that
+//! own them, and `REFERENCE.md` (in `shared/`) for the discrete problem.
+
+pub mod backend;
+pub mod buckets;
+pub mod control;
+pub mod cost;
+pub mod cpu;
+pub mod density;
+pub mod error;
+pub mod fixed;
+pub mod geometry;
+pub mod gpu;
+pub mod grid;
+pub mod neighbors;
+pub mod output;
+pub mod problem;
+pub mod rng;
+pub mod scenario;
+pub mod shader_data;
+pub mod simulation;
+
+pub use error::{Error, Result};

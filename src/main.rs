@@ -1,0 +1,178 @@
+//! The `covgrid` command line.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+
+use covgrid::backend::{self, Backend, BackendChoice};
+use covgrid::output::RunWriter;
+use covgrid::scenario::{self, Scenario};
+use covgrid::simulation::{simulate, IterationState, Observer};
+
+/// Coverage control for mobile sensing networks on a density grid (GPU or CPU).
+#[derive(Parser)]
+#[command(version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scenario (the built-in seed Fig. 2 scenario when none is given).
+    Run {
+        /// Scenario file (TOML).
+        scenario: Option<PathBuf>,
+        /// Output folder (default: covgrid-out/<name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Which backend computes the iterations.
+        #[arg(long, value_enum, default_value = "auto")]
+        backend: BackendChoice,
+        /// CPU threads (default: all cores); results do not depend on it.
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Print nothing but errors.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Validate a scenario and print it with defaults filled in.
+    Check {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+    },
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            let code = e.downcast_ref::<covgrid::Error>().map_or(1, |e| e.exit_code());
+            ExitCode::from(code as u8)
+        }
+    }
+}
+
+fn load(path: Option<&PathBuf>) -> covgrid::Result<Scenario> {
+    match path {
+        Some(p) => scenario::load(p),
+        None => Ok(scenario::default_scenario()),
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Check { scenario } => {
+            let s = scenario::load(&scenario)?;
+            print!("{}", scenario::to_toml(&s.file));
+            let g = &s.problem.grid;
+            println!(
+                "# resolved: grid {}x{}, cell size {}, {} cells inside, {} vehicles",
+                g.width,
+                g.height,
+                g.cell_size,
+                s.problem.cells_inside(),
+                s.positions.len()
+            );
+            Ok(())
+        }
+        Command::Run { scenario, out, backend, threads, quiet } => {
+            if let Some(t) = threads {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(t)
+                    .build_global()
+                    .context("setting the thread count")?;
+            }
+            let s = load(scenario.as_ref())?;
+            let dir = out.unwrap_or_else(|| PathBuf::from("covgrid-out").join(&s.file.name));
+            let (mut backend, notice) = backend::create(backend, &s.problem, s.positions.len())?;
+            if let (Some(n), false) = (notice, quiet) {
+                eprintln!("{n}");
+            }
+            let start = Instant::now();
+            let mut writer = RunWriter::create(&dir)?;
+            let mut progress = Progress::new(s.file.control.iterations, quiet);
+            let result = {
+                let mut both = Both(&mut writer, &mut progress);
+                simulate(&s, backend.as_mut(), &mut both)?
+            };
+            progress.done();
+            let summary = writer.finish(&s, backend.as_mut(), &result, start.elapsed().as_secs_f64())?;
+            if !quiet {
+                eprintln!(
+                    "{}: {} iterations ({}), final cost {:.6e}, {:.2} s on {}; outputs in {}",
+                    summary.scenario,
+                    summary.iterations,
+                    if summary.converged { "converged" } else { "not converged" },
+                    summary.final_cost,
+                    summary.seconds,
+                    summary.backend,
+                    dir.display()
+                );
+            }
+            Ok(())
+        }
+    }
+}
+
+/// Two observers in turn.
+struct Both<'a, A: Observer, B: Observer>(&'a mut A, &'a mut B);
+
+impl<A: Observer, B: Observer> Observer for Both<'_, A, B> {
+    fn iteration(&mut self, s: &IterationState, b: &mut dyn Backend) -> covgrid::Result<()> {
+        self.0.iteration(s, b)?;
+        self.1.iteration(s, b)
+    }
+}
+
+/// A progress bar on a terminal, plain lines otherwise.
+struct Progress {
+    bar: Option<indicatif::ProgressBar>,
+    total: u32,
+    quiet: bool,
+}
+
+impl Progress {
+    fn new(total: u32, quiet: bool) -> Self {
+        let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
+            let bar = indicatif::ProgressBar::new(u64::from(total));
+            bar.set_style(
+                indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} iterations  {msg}  [{elapsed}]")
+                    .expect("valid template"),
+            );
+            bar
+        });
+        Progress { bar, total, quiet }
+    }
+
+    fn done(&self) {
+        if let Some(bar) = &self.bar {
+            bar.finish_and_clear();
+        }
+    }
+}
+
+impl Observer for Progress {
+    fn iteration(&mut self, s: &IterationState, _: &mut dyn Backend) -> covgrid::Result<()> {
+        let msg = format!("cost {:.6e}  largest step {:.3e}", s.cost, s.max_step);
+        match &self.bar {
+            Some(bar) => {
+                bar.set_position(u64::from(s.iteration));
+                bar.set_message(msg);
+            }
+            None if !self.quiet => {
+                let every = (self.total / 10).max(1);
+                if s.iteration % every == 0 {
+                    eprintln!("iteration {}/{}: {msg}", s.iteration, self.total);
+                }
+            }
+            None => {}
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,579 @@
+//! Scenario files: the TOML schema, its defaults, and validation.
+//!
+//! # How it works
+//! [`load`] reads the file, rejects non-finite numbers anywhere (walking the spanned TOML
+//! tree, so the error has a line and column), deserializes into [`ScenarioFile`] (unknown
+//! keys are errors), then validates every field that can be wrong after parsing:
+//! polygons, grid size and memory, density and cost parameters, control settings, and
+//! each vehicle's start. Validation errors name the field (`vehicles.positions[3]`) and,
+//! where the TOML tree has the field, its line and column. The result is a [`Scenario`]:
+//! the file with defaults filled in, the [`Problem`] both backends compute, and the
+//! initial positions on the lattice.
+
+use std::path::{Path, PathBuf};
+
+use glam::DVec2;
+use serde::{Deserialize, Serialize};
+use toml::de::{DeTable, DeValue};
+
+use crate::cost::Cost;
+use crate::density::Density;
+use crate::error::{Error, Location, Result};
+use crate::geometry;
+use crate::grid::{Grid, MAX_RESOLUTION};
+use crate::problem::Problem;
+use crate::rng::SplitMix64;
+
+/// The built-in default scenario (seed Fig. 2), also `examples/paper-fig2.toml`.
+pub const DEFAULT_SCENARIO: &str = include_str!("../examples/paper-fig2.toml");
+/// The name the default scenario is loaded under in messages.
+pub const DEFAULT_SCENARIO_PATH: &str = "<built-in paper-fig2>";
+
+/// Bytes of grid state per cell on either backend (the owner grid, one `u32`).
+pub const BYTES_PER_CELL: u64 = 4;
+
+/// A scenario file as written, with defaults filled in.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFile {
+    /// Name of the run (default: the file's stem); also the default output folder name.
+    #[serde(default)]
+    pub name: String,
+    pub domain: DomainSpec,
+    #[serde(default)]
+    pub grid: GridSpec,
+    #[serde(default)]
+    pub density: Density,
+    #[serde(default)]
+    pub cost: Cost,
+    pub vehicles: VehicleSpec,
+    #[serde(default)]
+    pub control: ControlSpec,
+    #[serde(default)]
+    pub output: OutputSpec,
+}
+
+/// `[domain]`: the environment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DomainSpec {
+    /// Outer boundary: a simple polygon, either orientation, non-convex allowed.
+    pub boundary: Vec<[f64; 2]>,
+    /// Holes: simple polygons inside the boundary.
+    #[serde(default)]
+    pub obstacles: Vec<Vec<[f64; 2]>>,
+}
+
+/// `[grid]`: the discretization.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridSpec {
+    /// Cells along the longer side of the domain's bounding box (1 to 16384).
+    #[serde(default = "default_resolution")]
+    pub resolution: u32,
+    /// Largest grid memory allowed, MiB (the owner grid takes 4 bytes per cell).
+    #[serde(default = "default_max_memory_mb")]
+    pub max_memory_mb: u64,
+}
+
+fn default_resolution() -> u32 {
+    512
+}
+fn default_max_memory_mb() -> u64 {
+    4096
+}
+
+impl Default for GridSpec {
+    fn default() -> Self {
+        GridSpec {
+            resolution: default_resolution(),
+            max_memory_mb: default_max_memory_mb(),
+        }
+    }
+}
+
+impl Default for Density {
+    fn default() -> Self {
+        Density::Uniform
+    }
+}
+
+impl Default for Cost {
+    fn default() -> Self {
+        Cost::Squared
+    }
+}
+
+/// How `count` vehicles are placed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Init {
+    /// Uniformly at random over the domain.
+    Random,
+    /// Uniformly at random in the disc `center`, `radius` (clipped to the domain).
+    Cluster,
+}
+
+/// `[vehicles]`: either explicit `positions`, or `count` with an `init` rule.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleSpec {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub positions: Option<Vec<[f64; 2]>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub count: Option<u32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init: Option<Init>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub center: Option<[f64; 2]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub radius: Option<f64>,
+    /// Seed of the placement's random stream.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+}
+
+fn default_seed() -> u64 {
+    1
+}
+
+/// The control law.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Law {
+    /// `p ← p + gain · (C − p)`.
+    Lloyd,
+    /// `p ← p − dt · ∇H` (explicit Euler of the gradient flow).
+    Gradient,
+}
+
+/// `[control]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControlSpec {
+    #[serde(default = "default_law")]
+    pub law: Law,
+    /// Lloyd gain, in (0, 2); 1 jumps to the centroid.
+    #[serde(default = "default_gain")]
+    pub gain: f64,
+    /// Gradient step, > 0.
+    #[serde(default = "default_dt")]
+    pub dt: f64,
+    /// Most iterations to run.
+    #[serde(default = "default_iterations")]
+    pub iterations: u32,
+    /// Stop when the largest step is below this (world units); 0 never stops early.
+    #[serde(default = "default_tolerance")]
+    pub tolerance: f64,
+}
+
+fn default_law() -> Law {
+    Law::Lloyd
+}
+fn default_gain() -> f64 {
+    1.0
+}
+fn default_dt() -> f64 {
+    0.1
+}
+fn default_iterations() -> u32 {
+    200
+}
+fn default_tolerance() -> f64 {
+    1e-6
+}
+
+impl Default for ControlSpec {
+    fn default() -> Self {
+        ControlSpec {
+            law: default_law(),
+            gain: default_gain(),
+            dt: default_dt(),
+            iterations: default_iterations(),
+            tolerance: default_tolerance(),
+        }
+    }
+}
+
+/// `[output]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSpec {
+    /// Write a PNG frame every this many iterations; 0 writes none.
+    #[serde(default)]
+    pub frames_every: u32,
+}
+
+impl Default for OutputSpec {
+    fn default() -> Self {
+        OutputSpec { frames_every: 0 }
+    }
+}
+
+/// A validated scenario, ready to run.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    /// The file, defaults filled in.
+    pub file: ScenarioFile,
+    /// Where it came from (for messages).
+    pub path: PathBuf,
+    /// The discrete problem.
+    pub problem: Problem,
+    /// Start positions, on the lattice.
+    pub positions: Vec<DVec2>,
+}
+
+/// Reads and validates a scenario file.
+pub fn load(path: &Path) -> Result<Scenario> {
+    let text = std::fs::read_to_string(path).map_err(|source| Error::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse(&text, path)
+}
+
+/// Validates scenario `text`, naming `path` in errors.
+pub fn parse(text: &str, path: &Path) -> Result<Scenario> {
+    let table = DeTable::parse(text).map_err(|e| toml_error(text, path, &e))?;
+    let tree = DeValue::Table(table.into_inner());
+    check_finite(text, path, &tree, &mut String::new(), 0)?;
+    let mut file: ScenarioFile = toml::from_str(text).map_err(|e| toml_error(text, path, &e))?;
+    if file.name.is_empty() {
+        file.name = path
+            .file_stem()
+            .map_or("scenario".into(), |s| s.to_string_lossy().into_owned());
+    }
+    let v = Validator { text, path, tree: &tree };
+    let problem = v.problem(&file)?;
+    v.control(&file.control)?;
+    let positions = v.vehicles(&file.vehicles, &problem)?;
+    Ok(Scenario {
+        file,
+        path: path.to_path_buf(),
+        problem,
+        positions,
+    })
+}
+
+/// The built-in default scenario.
+pub fn default_scenario() -> Scenario {
+    parse(DEFAULT_SCENARIO, Path::new(DEFAULT_SCENARIO_PATH))
+        .expect("the built-in scenario is valid (tested)")
+}
+
+fn toml_error(text: &str, path: &Path, e: &toml::de::Error) -> Error {
+    Error::Parse {
+        path: path.to_path_buf(),
+        location: e.span().map(|s| Location::from_offset(text, s.start)),
+        message: e.message().trim().to_string(),
+    }
+}
+
+fn check_finite(text: &str, path: &Path, value: &DeValue, field: &mut String, at: usize) -> Result<()> {
+    match value {
+        DeValue::Float(f) => {
+            let parsed: f64 = f.as_str().replace('_', "").parse().unwrap_or(f64::NAN);
+            if !parsed.is_finite() {
+                return Err(Error::Invalid {
+                    path: path.to_path_buf(),
+                    field: field.clone(),
+                    location: Some(Location::from_offset(text, at)),
+                    message: format!("'{}' is not a finite number", f.as_str()),
+                });
+            }
+        }
+        DeValue::Array(items) => {
+            for (k, item) in items.iter().enumerate() {
+                let len = field.len();
+                field.push_str(&format!("[{k}]"));
+                check_finite(text, path, item.get_ref(), field, item.span().start)?;
+                field.truncate(len);
+            }
+        }
+        DeValue::Table(table) => {
+            for (key, item) in table.iter() {
+                let len = field.len();
+                if !field.is_empty() {
+                    field.push('.');
+                }
+                field.push_str(key.get_ref());
+                check_finite(text, path, item.get_ref(), field, item.span().start)?;
+                field.truncate(len);
+            }
+        }
+        _ => {}
+    }
+    Ok(())
+}
+
+/// One step of a field path: a table key or an array index.
+#[derive(Clone, Copy)]
+enum Step<'a> {
+    Key(&'a str),
+    Index(usize),
+}
+
+struct Validator<'a> {
+    text: &'a str,
+    path: &'a Path,
+    tree: &'a DeValue<'a>,
+}
+
+impl Validator<'_> {
+    /// An `Invalid` error for the field at `steps`, located at the deepest part of it that
+    /// the file spells out.
+    fn invalid(&self, steps: &[Step], message: impl Into<String>) -> Error {
+        let mut field = String::new();
+        let mut node = Some(self.tree);
+        let mut location = None;
+        for step in steps {
+            let next = match *step {
+                Step::Key(k) => {
+                    if !field.is_empty() {
+                        field.push('.');
+                    }
+                    field.push_str(k);
+                    node.and_then(|n| n.get(k))
+                }
+                Step::Index(i) => {
+                    field.push_str(&format!("[{i}]"));
+                    node.and_then(|n| n.get(i))
+                }
+            };
+            if let Some(n) = next {
+                location = Some(Location::from_offset(self.text, n.span().start));
+            }
+            node = next.map(|n| n.get_ref());
+        }
+        Error::Invalid {
+            path: self.path.to_path_buf(),
+            field,
+            location,
+            message: message.into(),
+        }
+    }
+
+    fn polygon(&self, points: &[[f64; 2]], steps: &[Step]) -> Result<Vec<DVec2>> {
+        if points.len() < 3 {
+            return Err(self.invalid(steps, format!("a polygon needs at least 3 points, got {}", points.len())));
+        }
+        let poly: Vec<DVec2> = points.iter().map(|&p| DVec2::from(p)).collect();
+        if geometry::signed_area(&poly).abs() <= 1e-12 * bbox_area(&poly).max(f64::MIN_POSITIVE) {
+            return Err(self.invalid(steps, "the polygon has zero area"));
+        }
+        if let Some((k, m)) = geometry::self_intersection(&poly) {
+            let message = if k == m {
+                format!("point {k} repeats the next one")
+            } else {
+                format!("the polygon intersects itself: edges {k} and {m} meet")
+            };
+            return Err(self.invalid(steps, message));
+        }
+        Ok(poly)
+    }
+
+    fn problem(&self, file: &ScenarioFile) -> Result<Problem> {
+        let d = &file.domain;
+        let boundary = self.polygon(&d.boundary, &[Step::Key("domain"), Step::Key("boundary")])?;
+        let mut obstacles = Vec::new();
+        for (k, o) in d.obstacles.iter().enumerate() {
+            let steps = [Step::Key("domain"), Step::Key("obstacles"), Step::Index(k)];
+            let poly = self.polygon(o, &steps)?;
+            if !geometry::polygon_inside(&poly, &boundary) {
+                return Err(self.invalid(&steps, "the obstacle is not inside the boundary"));
+            }
+            obstacles.push(poly);
+        }
+        let g = &file.grid;
+        let res = [Step::Key("grid"), Step::Key("resolution")];
+        if g.resolution == 0 || g.resolution > MAX_RESOLUTION {
+            return Err(self.invalid(&res, format!("must be between 1 and {MAX_RESOLUTION}, got {}", g.resolution)));
+        }
+        let (lo, hi) = geometry::bounding_box(&boundary);
+        let grid = Grid::covering(lo, hi, g.resolution);
+        let bytes = grid.cells() as u64 * BYTES_PER_CELL;
+        if bytes > g.max_memory_mb << 20 {
+            return Err(self.invalid(
+                &res,
+                format!(
+                    "a {}×{} grid needs {} MiB, over the limit grid.max_memory_mb = {} MiB",
+                    grid.width,
+                    grid.height,
+                    bytes.div_ceil(1 << 20),
+                    g.max_memory_mb
+                ),
+            ));
+        }
+        self.density(&file.density)?;
+        self.cost(&file.cost)?;
+        let problem = Problem::new(grid, boundary, obstacles, file.density.clone(), file.cost);
+        if problem.cells_inside() == 0 {
+            return Err(self.invalid(&res, "no cell centre lies inside the domain; raise the resolution"));
+        }
+        Ok(problem)
+    }
+
+    fn density(&self, density: &Density) -> Result<()> {
+        let at = |field: &'static str| [Step::Key("density"), Step::Key(field)];
+        match density {
+            Density::Uniform => {}
+            Density::Gaussian { components } => {
+                if components.is_empty() {
+                    return Err(self.invalid(&at("components"), "needs at least one component"));
+                }
+                for (k, c) in components.iter().enumerate() {
+                    let steps = [Step::Key("density"), Step::Key("components"), Step::Index(k)];
+                    if c.sigma <= 0.0 {
+                        return Err(self.invalid(&steps, format!("sigma must be positive, got {}", c.sigma)));
+                    }
+                    if c.weight < 0.0 {
+                        return Err(self.invalid(&steps, format!("weight must not be negative, got {}", c.weight)));
+                    }
+                }
+                if components.iter().all(|c| c.weight == 0.0) {
+                    return Err(self.invalid(&at("components"), "all weights are zero: the density vanishes"));
+                }
+            }
+            Density::Exponential { rate, .. } => {
+                if *rate < 0.0 {
+                    return Err(self.invalid(&at("rate"), format!("must not be negative, got {rate}")));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn cost(&self, cost: &Cost) -> Result<()> {
+        match *cost {
+            Cost::Exponential { scale } if scale <= 0.0 => {
+                Err(self.invalid(&[Step::Key("cost"), Step::Key("scale")], format!("must be positive, got {scale}")))
+            }
+            Cost::Power { exponent } if exponent <= 0.0 => Err(self.invalid(
+                &[Step::Key("cost"), Step::Key("exponent")],
+                format!("must be positive, got {exponent}"),
+            )),
+            _ => Ok(()),
+        }
+    }
+
+    fn control(&self, c: &ControlSpec) -> Result<()> {
+        let at = |field: &'static str| [Step::Key("control"), Step::Key(field)];
+        if !(c.gain > 0.0 && c.gain < 2.0) {
+            return Err(self.invalid(&at("gain"), format!("must be in (0, 2), got {}", c.gain)));
+        }
+        if c.dt <= 0.0 {
+            return Err(self.invalid(&at("dt"), format!("must be positive, got {}", c.dt)));
+        }
+        if c.tolerance < 0.0 {
+            return Err(self.invalid(&at("tolerance"), format!("must not be negative, got {}", c.tolerance)));
+        }
+        Ok(())
+    }
+
+    fn vehicles(&self, spec: &VehicleSpec, problem: &Problem) -> Result<Vec<DVec2>> {
+        let at = |field: &'static str| [Step::Key("vehicles"), Step::Key(field)];
+        let grid = &problem.grid;
+        match (&spec.positions, spec.count) {
+            (Some(_), Some(_)) => Err(self.invalid(&at("count"), "give either positions or count, not both")),
+            (None, None) => Err(self.invalid(&[Step::Key("vehicles")], "missing key: give positions or count")),
+            (Some(list), None) => {
+                if list.is_empty() {
+                    return Err(self.invalid(&at("positions"), "needs at least one vehicle"));
+                }
+                if spec.init.is_some() || spec.center.is_some() || spec.radius.is_some() {
+                    return Err(self.invalid(&at("positions"), "init, center and radius go with count, not positions"));
+                }
+                list.iter()
+                    .enumerate()
+                    .map(|(k, &p)| {
+                        let steps = [Step::Key("vehicles"), Step::Key("positions"), Step::Index(k)];
+                        let p = DVec2::from(p);
+                        match problem.locate(p) {
+                            Placement::Inside => Ok(grid.snapped(p)),
+                            Placement::Outside => Err(self.invalid(
+                                &steps,
+                                format!("vehicle {k} at ({}, {}) is outside the domain", p.x, p.y),
+                            )),
+                            Placement::InObstacle(o) => Err(self.invalid(
+                                &steps,
+                                format!("vehicle {k} at ({}, {}) is inside obstacle {o}", p.x, p.y),
+                            )),
+                        }
+                    })
+                    .collect()
+            }
+            (None, Some(count)) => {
+                if count == 0 {
+                    return Err(self.invalid(&at("count"), "must be at least 1"));
+                }
+                let mut rng = SplitMix64::new(spec.seed);
+                let (lo, hi) = geometry::bounding_box(&problem.boundary);
+                let (centre, radius) = match spec.init.unwrap_or(Init::Random) {
+                    Init::Random => {
+                        if spec.center.is_some() || spec.radius.is_some() {
+                            return Err(self.invalid(&at("init"), "center and radius need init = \"cluster\""));
+                        }
+                        (None, 0.0)
+                    }
+                    Init::Cluster => {
+                        let centre = DVec2::from(spec.center.ok_or_else(|| {
+                            self.invalid(&at("center"), "missing key: init = \"cluster\" needs center")
+                        })?);
+                        let radius = spec.radius.ok_or_else(|| {
+                            self.invalid(&at("radius"), "missing key: init = \"cluster\" needs radius")
+                        })?;
+                        if radius <= 0.0 {
+                            return Err(self.invalid(&at("radius"), format!("must be positive, got {radius}")));
+                        }
+                        if problem.locate(centre) != Placement::Inside {
+                            return Err(self.invalid(&at("center"), "the cluster's center is not in the domain"));
+                        }
+                        (Some(centre), radius)
+                    }
+                };
+                let tries = 10_000u64.max(u64::from(count) * 1000);
+                let mut positions = Vec::with_capacity(count as usize);
+                for _ in 0..tries {
+                    if positions.len() == count as usize {
+                        break;
+                    }
+                    let p = match centre {
+                        None => lo + (hi - lo) * DVec2::new(rng.next_f64(), rng.next_f64()),
+                        Some(c) => {
+                            let angle = std::f64::consts::TAU * rng.next_f64();
+                            let r = radius * rng.next_f64().sqrt();
+                            c + r * DVec2::new(angle.cos(), angle.sin())
+                        }
+                    };
+                    if problem.locate(p) == Placement::Inside {
+                        positions.push(grid.snapped(p));
+                    }
+                }
+                if positions.len() < count as usize {
+                    return Err(self.invalid(&at("count"), "could not place the vehicles inside the domain"));
+                }
+                Ok(positions)
+            }
+        }
+    }
+}
+
+fn bbox_area(poly: &[DVec2]) -> f64 {
+    let (lo, hi) = geometry::bounding_box(poly);
+    let e = hi - lo;
+    e.x * e.y
+}
+
+/// Where a point falls relative to the domain (decided on the lattice, as the grid is).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Placement {
+    Inside,
+    Outside,
+    /// Inside obstacle `k` (0-based).
+    InObstacle(usize),
+}
+
+/// Scenario as TOML, defaults filled in (for `covgrid check`).
+pub fn to_toml(file: &ScenarioFile) -> String {
+    toml::to_string_pretty(file).unwrap_or_else(|e| format!("# cannot print: {e}\n"))
+}

@@ -1,0 +1,131 @@
+//! Plain-old-data structs shared by the CPU twins and the WGSL shaders.
+//!
+//! Every struct here is `#[repr(C)]`, explicitly padded, and mirrored field for field in
+//! `shaders/common.wgsl`. Keep the two in sync: the layout test in `gpu::pipelines` checks
+//! the sizes against naga's layout of the WGSL declarations.
+
+use bytemuck::{Pod, Zeroable};
+
+/// Cell value of a cell whose centre lies outside the domain (in the owner buffer).
+pub const OUTSIDE: u32 = u32::MAX;
+/// Owner of an inside cell before assignment.
+pub const UNASSIGNED: u32 = u32::MAX - 1;
+
+/// Number of fixed-point sums kept per vehicle (see [`Accumulator`]).
+pub const SUM_COUNT: usize = 6;
+/// Index of each sum in [`Accumulator::sums`].
+pub mod sum {
+    /// Σ w (packed density).
+    pub const MASS: usize = 0;
+    /// Σ w · (q − p)_x, cell units.
+    pub const MOMENT_X: usize = 1;
+    /// Σ w · (q − p)_y.
+    pub const MOMENT_Y: usize = 2;
+    /// Σ w · k_f.
+    pub const COST: usize = 3;
+    /// Σ w · k_g · (q − p)_x (the gradient is minus this, scaled).
+    pub const GRAD_X: usize = 4;
+    /// Σ w · k_g · (q − p)_y.
+    pub const GRAD_Y: usize = 5;
+}
+
+/// Constants of one iteration. Keep in sync with `struct Params` in shaders/common.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable)]
+pub struct Params {
+    /// Grid cells along x.
+    pub width: u32,
+    /// Grid cells along y.
+    pub height: u32,
+    /// Number of vehicles.
+    pub vehicle_count: u32,
+    /// Assignment tiles along x (`ceil(width / TILE)`).
+    pub tiles_x: u32,
+    /// `density::kind` code.
+    pub density_kind: u32,
+    /// Number of packed density terms.
+    pub term_count: u32,
+    /// `cost::kind` code.
+    pub cost_kind: u32,
+    /// The cost kernel's parameter.
+    pub cost_a: f32,
+    /// Cell side in world units (f32 for density evaluation).
+    pub cell_size: f32,
+    /// Side of a vehicle bucket, lattice units.
+    pub bucket_size: i32,
+    /// Buckets along x.
+    pub bucket_cols: u32,
+    /// Buckets along y.
+    pub bucket_rows: u32,
+    /// Lattice coordinates of the bucket grid's lower-left corner.
+    pub bucket_origin: [i32; 2],
+    /// Number of polygons (the boundary first, then the obstacles).
+    pub polygon_count: u32,
+    /// Padding to a multiple of 16 bytes.
+    pub _pad: u32,
+}
+
+/// One packed density term. Keep in sync with `struct DensityTerm` in shaders/common.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable)]
+pub struct DensityTerm {
+    /// Grid origin minus the term's centre, world units.
+    pub offset: [f32; 2],
+    /// `1 / (2σ²)` for a Gaussian, the rate for an exponential.
+    pub shape: f32,
+    /// Weight, already divided by the density's bound.
+    pub weight: f32,
+}
+
+/// One polygon edge on the lattice. Keep in sync with `struct Edge` in shaders/common.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct Edge {
+    pub a: [i32; 2],
+    pub b: [i32; 2],
+}
+
+/// Fixed-point sums of one vehicle: each sum is a 128-bit two's-complement integer with 64
+/// fraction bits, as four little-endian `u32` words, so that adding in any order gives the
+/// same bits. Keep in sync with the accumulator layout in shaders/reduce.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct Accumulator {
+    pub sums: [[u32; 4]; SUM_COUNT],
+    /// Number of cells owned.
+    pub cells: u32,
+}
+
+/// `u32` words per vehicle in the accumulator buffer.
+pub const ACCUMULATOR_WORDS: usize = std::mem::size_of::<Accumulator>() / 4;
+
+impl Accumulator {
+    /// Sum `k` as a 128-bit integer.
+    pub fn sum(&self, k: usize) -> u128 {
+        let w = self.sums[k];
+        u128::from(w[0])
+            | u128::from(w[1]) << 32
+            | u128::from(w[2]) << 64
+            | u128::from(w[3]) << 96
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_are_multiples_of_sixteen_where_wgsl_needs_it() {
+        assert_eq!(std::mem::size_of::<Params>(), 64);
+        assert_eq!(std::mem::size_of::<DensityTerm>(), 16);
+        assert_eq!(std::mem::size_of::<Edge>(), 16);
+        assert_eq!(ACCUMULATOR_WORDS, 25);
+    }
+
+    #[test]
+    fn words_assemble_little_endian() {
+        let mut a = Accumulator::default();
+        a.sums[2] = [1, 2, 3, 4];
+        assert_eq!(a.sum(2), 1 | 2 << 32 | 3 << 64 | 4 << 96);
+    }
+}
