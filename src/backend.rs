@@ -62,8 +62,8 @@ pub enum BackendChoice {
 pub fn create(choice: BackendChoice, problem: &Problem, vehicles: usize) -> Result<(Box<dyn Backend>, Option<String>)> {
     match choice {
         BackendChoice::Cpu => Ok((Box::new(CpuBackend::new(problem)), None)),
-        BackendChoice::Gpu => Ok((Box::new(crate::gpu::GpuBackend::new(problem, vehicles)?), None)),
-        BackendChoice::Auto => match crate::gpu::GpuBackend::new(problem, vehicles) {
+        BackendChoice::Gpu => Ok((Box::new(crate::gpu::GpuBackend::new(problem, vehicles, false)?), None)),
+        BackendChoice::Auto => match crate::gpu::GpuBackend::new(problem, vehicles, true) {
             Ok(gpu) => {
                 let notice = format!("backend auto: using {}", gpu.name());
                 Ok((Box::new(gpu), Some(notice)))

@@ -8,6 +8,7 @@
 //! the few vehicles that can own a cell in it (`cpu::assign`, `shaders/assign.wgsl`).
 
 use crate::grid::LatticePoint;
+use crate::shader_data::Params;
 
 /// Vehicles sorted into a grid of square buckets.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -92,6 +93,14 @@ impl Buckets {
         let bx = self.coordinate(i64::from(p[0]), 0);
         let by = self.coordinate(i64::from(p[1]), 1);
         (by * self.cols + bx) as usize
+    }
+
+    /// Writes the bucket grid's shape into the iteration constants.
+    pub fn apply(&self, params: &mut Params) {
+        params.bucket_origin = self.origin;
+        params.bucket_size = self.size;
+        params.bucket_cols = self.cols;
+        params.bucket_rows = self.rows;
     }
 
     /// The vehicles of bucket `(bx, by)`.

@@ -46,10 +46,7 @@ impl Backend for CpuBackend {
     fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedSums>> {
         let buckets = Buckets::build(positions);
         let mut params = self.problem.params(positions.len() as u32);
-        params.bucket_origin = buckets.origin;
-        params.bucket_size = buckets.size;
-        params.bucket_cols = buckets.cols;
-        params.bucket_rows = buckets.rows;
+        buckets.apply(&mut params);
         assign::assign(&params, &mut self.owners, positions, &buckets);
         Ok(reduce::reduce(&params, &self.problem.density_terms, &self.owners, positions))
     }

@@ -1,29 +1,290 @@
-//! The GPU backend (WGSL compute through wgpu).
+//! The GPU backend: the three WGSL stages run through wgpu.
+//!
+//! # How it works
+//! At creation (once per run) the backend checks the problem against the adapter's limits,
+//! allocates every buffer, builds the three pipelines and their bind groups, and runs
+//! `rasterize` to mark inside cells in the owner buffer. Each iteration then:
+//!
+//! 1. uploads the per-iteration constants, the lattice positions and the bucket grid
+//!    (O(n) words, built on the CPU by `buckets.rs`);
+//! 2. clears the accumulators, dispatches `assign` (one workgroup per 8×8 tile) and
+//!    `reduce` (one invocation per 16-cell strip), and copies the accumulators (100 bytes
+//!    per vehicle) to a mapped read-back buffer: the only data that comes back;
+//! 3. waits for the submission (with a timeout, so a hung device is an error, not a hang),
+//!    and checks the device's error sink.
+//!
+//! The owner grid is copied back only when [`Backend::owners`] asks (frames, neighbours).
+
+pub mod device;
+pub mod pipelines;
+
+use std::time::Duration;
+
+use wgpu::util::DeviceExt;
 
 use crate::backend::{Backend, FixedSums};
+use crate::buckets::Buckets;
 use crate::grid::LatticePoint;
 use crate::problem::Problem;
+use crate::shader_data::{Accumulator, Params, ACCUMULATOR_WORDS, OUTSIDE};
 use crate::{Error, Result};
 
-pub struct GpuBackend {}
+pub use device::{adapter_report, choose_adapter, Gpu};
+use pipelines::{Pipeline, ASSIGN, RASTERIZE, REDUCE, REDUCE_STRIP};
+
+/// How long one submission may take before the device counts as hung.
+const SUBMISSION_TIMEOUT: Duration = Duration::from_secs(300);
+
+/// The GPU backend for one run.
+pub struct GpuBackend {
+    gpu: Gpu,
+    params: Params,
+    n: usize,
+    cells: usize,
+    cells_inside: u64,
+    buffers: Buffers,
+    assign: (Pipeline, wgpu::BindGroup),
+    reduce: (Pipeline, wgpu::BindGroup),
+}
+
+/// Every buffer of a run, made once.
+struct Buffers {
+    params: wgpu::Buffer,
+    positions: wgpu::Buffer,
+    bucket_starts: wgpu::Buffer,
+    bucket_vehicles: wgpu::Buffer,
+    owners: wgpu::Buffer,
+    accumulators: wgpu::Buffer,
+    accumulators_readback: wgpu::Buffer,
+    owners_readback: Option<wgpu::Buffer>,
+}
+
+fn storage(device: &wgpu::Device, label: &str, size: u64, extra: wgpu::BufferUsages) -> wgpu::Buffer {
+    device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        size: size.max(16),
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | extra,
+        mapped_at_creation: false,
+    })
+}
+
+fn readback(device: &wgpu::Device, label: &str, size: u64) -> wgpu::Buffer {
+    device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        size,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    })
+}
 
 impl GpuBackend {
-    pub fn new(_problem: &Problem, _vehicles: usize) -> Result<Self> {
-        Err(Error::NoAdapter("the GPU backend is not built yet".into()))
+    /// A backend on the adapter `device::choose_adapter` picks (any adapter, software
+    /// included, when `--backend gpu` asks; only real GPUs for `auto`).
+    pub fn new(problem: &Problem, vehicles: usize, hardware_only: bool) -> Result<Self> {
+        let adapter = choose_adapter(hardware_only)?;
+        Self::with_gpu(Gpu::open(adapter)?, problem, vehicles)
+    }
+
+    /// A backend on an already opened device (tests and benchmarks inject one).
+    pub fn with_gpu(gpu: Gpu, problem: &Problem, vehicles: usize) -> Result<Self> {
+        let cells = problem.grid.cells();
+        let n = vehicles.max(1);
+        let limits = gpu.device.limits();
+        let owner_bytes = cells as u64 * 4;
+        let accumulator_bytes = (n * std::mem::size_of::<Accumulator>()) as u64;
+        let bucket_bytes = (Buckets::capacity(n) as u64 + 1) * 4;
+        let largest = owner_bytes.max(accumulator_bytes).max(bucket_bytes);
+        let binding_limit = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
+        if largest > binding_limit {
+            return Err(Error::TooLarge(format!(
+                "the {}×{} grid needs a {} MiB owner buffer and {} vehicles a {} MiB accumulator buffer; {} binds at most {} MiB per buffer (use a lower resolution or the CPU backend)",
+                problem.grid.width,
+                problem.grid.height,
+                owner_bytes >> 20,
+                n,
+                accumulator_bytes >> 20,
+                gpu.describe(),
+                binding_limit >> 20
+            )));
+        }
+        let tiles_y = problem.grid.height.div_ceil(crate::cpu::assign::TILE);
+        let max_groups = limits.max_compute_workgroups_per_dimension;
+        if problem.grid.width.div_ceil(crate::cpu::assign::TILE) > max_groups || tiles_y > max_groups || problem.grid.height > max_groups {
+            return Err(Error::TooLarge(format!(
+                "the {}×{} grid needs more than {max_groups} workgroups along one dimension on {}",
+                problem.grid.width,
+                problem.grid.height,
+                gpu.describe()
+            )));
+        }
+
+        let device = &gpu.device;
+        let params = problem.params(n as u32);
+        let buffers = Buffers {
+            params: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("params"),
+                contents: bytemuck::bytes_of(&params),
+                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            }),
+            positions: storage(device, "positions", (n * 8) as u64, wgpu::BufferUsages::empty()),
+            bucket_starts: storage(device, "bucket_starts", bucket_bytes, wgpu::BufferUsages::empty()),
+            bucket_vehicles: storage(device, "bucket_vehicles", (n * 4) as u64, wgpu::BufferUsages::empty()),
+            owners: storage(device, "owners", owner_bytes, wgpu::BufferUsages::COPY_SRC),
+            accumulators: storage(device, "accumulators", accumulator_bytes, wgpu::BufferUsages::COPY_SRC),
+            accumulators_readback: readback(device, "accumulators_readback", accumulator_bytes),
+            owners_readback: None,
+        };
+        let edges = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("edges"),
+            contents: bytemuck::cast_slice(&problem.edges),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        let polygon_starts = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("polygon_starts"),
+            contents: bytemuck::cast_slice(&problem.polygon_starts),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        let density_terms = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("density_terms"),
+            contents: bytemuck::cast_slice(&problem.density_terms),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let rasterize = Pipeline::new(device, &RASTERIZE);
+        let rasterize_group = rasterize.bind(device, &RASTERIZE, &[&buffers.params, &edges, &polygon_starts, &buffers.owners]);
+        let assign = Pipeline::new(device, &ASSIGN);
+        let assign_group = assign.bind(
+            device,
+            &ASSIGN,
+            &[&buffers.params, &buffers.positions, &buffers.bucket_starts, &buffers.bucket_vehicles, &buffers.owners],
+        );
+        let reduce = Pipeline::new(device, &REDUCE);
+        let reduce_group = reduce.bind(
+            device,
+            &REDUCE,
+            &[&buffers.params, &buffers.positions, &density_terms, &buffers.owners, &buffers.accumulators],
+        );
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Gpu(format!("building the pipelines: {e}")));
+        }
+
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("rasterize::encoder") });
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("rasterize::pass"), timestamp_writes: None });
+            pass.set_pipeline(&rasterize.pipeline);
+            pass.set_bind_group(0, &rasterize_group, &[]);
+            pass.dispatch_workgroups(problem.grid.width.div_ceil(8), problem.grid.height.div_ceil(8), 1);
+        }
+        let mut backend = GpuBackend {
+            params,
+            n,
+            cells,
+            cells_inside: 0,
+            buffers,
+            assign: (assign, assign_group),
+            reduce: (reduce, reduce_group),
+            gpu,
+        };
+        backend.submit(encoder)?;
+        backend.cells_inside = backend.owners()?.iter().filter(|&&o| o != OUTSIDE).count() as u64;
+        Ok(backend)
+    }
+
+    /// Submits `encoder` and waits for it, turning device errors and hangs into errors.
+    fn submit(&self, encoder: wgpu::CommandEncoder) -> Result<()> {
+        let index = self.gpu.queue.submit(Some(encoder.finish()));
+        self.gpu
+            .device
+            .poll(wgpu::PollType::Wait { submission_index: Some(index), timeout: Some(SUBMISSION_TIMEOUT) })
+            .map_err(|e| Error::Gpu(format!("waiting for the device: {e}")))?;
+        self.gpu.errors.check()
+    }
+
+    /// Maps `buffer`, copies its bytes out, unmaps it.
+    fn read(&self, buffer: &wgpu::Buffer) -> Result<Vec<u8>> {
+        let slice = buffer.slice(..);
+        let (sender, receiver) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = sender.send(r);
+        });
+        self.gpu
+            .device
+            .poll(wgpu::PollType::Wait { submission_index: None, timeout: Some(SUBMISSION_TIMEOUT) })
+            .map_err(|e| Error::Gpu(format!("waiting for a read-back: {e}")))?;
+        match receiver.try_recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(Error::Gpu(format!("mapping {}: {e}", "a read-back buffer"))),
+            Err(_) => return Err(Error::Gpu("a read-back never completed".into())),
+        }
+        let bytes = slice
+            .get_mapped_range()
+            .map_err(|e| Error::Gpu(format!("reading a mapped buffer: {e}")))?
+            .to_vec();
+        buffer.unmap();
+        self.gpu.errors.check()?;
+        Ok(bytes)
     }
 }
 
 impl Backend for GpuBackend {
     fn name(&self) -> String {
-        "gpu".into()
+        format!("gpu: {}", self.gpu.describe())
     }
+
     fn cells_inside(&self) -> u64 {
-        0
+        self.cells_inside
     }
-    fn evaluate(&mut self, _positions: &[LatticePoint]) -> Result<Vec<FixedSums>> {
-        unreachable!()
+
+    fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedSums>> {
+        assert_eq!(positions.len(), self.n, "the vehicle count is fixed per run");
+        let buckets = Buckets::build(positions);
+        let mut params = self.params;
+        buckets.apply(&mut params);
+        let queue = &self.gpu.queue;
+        let b = &self.buffers;
+        queue.write_buffer(&b.params, 0, bytemuck::bytes_of(&params));
+        queue.write_buffer(&b.positions, 0, bytemuck::cast_slice(positions));
+        queue.write_buffer(&b.bucket_starts, 0, bytemuck::cast_slice(&buckets.starts));
+        queue.write_buffer(&b.bucket_vehicles, 0, bytemuck::cast_slice(&buckets.vehicles));
+
+        let device = &self.gpu.device;
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("iteration::encoder") });
+        encoder.clear_buffer(&b.accumulators, 0, None);
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("iteration::pass"), timestamp_writes: None });
+            pass.set_pipeline(&self.assign.0.pipeline);
+            pass.set_bind_group(0, &self.assign.1, &[]);
+            pass.dispatch_workgroups(params.tiles_x, params.height.div_ceil(crate::cpu::assign::TILE), 1);
+            pass.set_pipeline(&self.reduce.0.pipeline);
+            pass.set_bind_group(0, &self.reduce.1, &[]);
+            let strips = params.width.div_ceil(REDUCE_STRIP);
+            pass.dispatch_workgroups(strips.div_ceil(pipelines::REDUCE.workgroup[0]), params.height, 1);
+        }
+        encoder.copy_buffer_to_buffer(&b.accumulators, 0, &b.accumulators_readback, 0, None);
+        self.submit(encoder)?;
+        let bytes = self.read(&self.buffers.accumulators_readback)?;
+        let words: &[u32] = bytemuck::cast_slice(&bytes);
+        Ok(words
+            .chunks_exact(ACCUMULATOR_WORDS)
+            .map(|w| {
+                let a: Accumulator = bytemuck::pod_read_unaligned(bytemuck::cast_slice(w));
+                FixedSums { sums: std::array::from_fn(|k| a.sum(k)), cells: a.cells }
+            })
+            .collect())
     }
+
     fn owners(&mut self) -> Result<Vec<u32>> {
-        unreachable!()
+        let size = (self.cells * 4) as u64;
+        if self.buffers.owners_readback.is_none() {
+            self.buffers.owners_readback = Some(readback(&self.gpu.device, "owners_readback", size.max(16)));
+        }
+        let target = self.buffers.owners_readback.as_ref().expect("just made");
+        let mut encoder = self.gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("owners::encoder") });
+        encoder.copy_buffer_to_buffer(&self.buffers.owners, 0, target, 0, Some(size));
+        self.submit(encoder)?;
+        let target = self.buffers.owners_readback.as_ref().expect("just made");
+        let bytes = self.read(target)?;
+        Ok(bytemuck::cast_slice::<u8, u32>(&bytes)[..self.cells].to_vec())
     }
 }

@@ -1,0 +1,206 @@
+// common.wgsl: declarations every stage shares. Prepended to each stage's source
+// (see src/gpu/pipelines.rs). Structs: keep in sync with src/shader_data.rs.
+//
+// WGSL has no 64-bit integers and no float atomics, so this file carries:
+// - exact 64-bit products and sums on vec2<u32> (lo, hi), for squared lattice distances
+//   and cross products (twins: Rust's native i64/u64 in src/grid.rs, src/cpu/*.rs);
+// - the 128-bit fixed-point format of src/fixed.rs on vec4<u32> (little-endian words);
+// - the density and cost kernels (twins in src/density.rs and src/cost.rs).
+
+struct Params {
+    width: u32,
+    height: u32,
+    vehicle_count: u32,
+    tiles_x: u32,
+    density_kind: u32,
+    term_count: u32,
+    cost_kind: u32,
+    cost_a: f32,
+    cell_size: f32,
+    bucket_size: i32,
+    bucket_cols: u32,
+    bucket_rows: u32,
+    bucket_origin: vec2<i32>,
+    polygon_count: u32,
+    _pad: u32,
+}
+
+struct DensityTerm {
+    offset: vec2<f32>,
+    shape: f32,
+    weight: f32,
+}
+
+struct Edge {
+    a: vec2<i32>,
+    b: vec2<i32>,
+}
+
+const OUTSIDE: u32 = 0xffffffffu;
+const UNASSIGNED: u32 = 0xfffffffeu;
+const SUBCELL: i32 = 65536;
+
+// Lattice coordinate of the centre of cell column (or row) i. Twin: Grid::centre_lattice.
+fn centre_lattice(i: u32) -> i32 {
+    return i32(i) * SUBCELL + SUBCELL / 2;
+}
+
+// ---- exact 64-bit arithmetic on vec2<u32>(lo, hi) ----
+
+// a * b as a 64-bit unsigned product.
+fn mul_wide(a: u32, b: u32) -> vec2<u32> {
+    let a0 = a & 0xffffu;
+    let a1 = a >> 16u;
+    let b0 = b & 0xffffu;
+    let b1 = b >> 16u;
+    let p00 = a0 * b0;
+    let p01 = a0 * b1;
+    let p10 = a1 * b0;
+    let p11 = a1 * b1;
+    let mid = (p00 >> 16u) + (p01 & 0xffffu) + (p10 & 0xffffu);
+    let lo = (p00 & 0xffffu) | (mid << 16u);
+    let hi = p11 + (p01 >> 16u) + (p10 >> 16u) + (mid >> 16u);
+    return vec2<u32>(lo, hi);
+}
+
+fn add64(a: vec2<u32>, b: vec2<u32>) -> vec2<u32> {
+    let lo = a.x + b.x;
+    let carry = select(0u, 1u, lo < a.x);
+    return vec2<u32>(lo, a.y + b.y + carry);
+}
+
+fn neg64(a: vec2<u32>) -> vec2<u32> {
+    return add64(~a, vec2<u32>(1u, 0u));
+}
+
+// Unsigned a < b.
+fn less64(a: vec2<u32>, b: vec2<u32>) -> bool {
+    return a.y < b.y || (a.y == b.y && a.x < b.x);
+}
+
+// Signed (two's complement) a < b.
+fn less_signed64(a: vec2<u32>, b: vec2<u32>) -> bool {
+    let ha = bitcast<i32>(a.y);
+    let hb = bitcast<i32>(b.y);
+    return ha < hb || (ha == hb && a.x < b.x);
+}
+
+// a * b for |a|, |b| < 2^31, as 64-bit two's complement.
+fn mul_signed(a: i32, b: i32) -> vec2<u32> {
+    let m = mul_wide(u32(abs(a)), u32(abs(b)));
+    if ((a < 0) != (b < 0)) {
+        return neg64(m);
+    }
+    return m;
+}
+
+// Squared distance between lattice points, exact. Twin: grid::dist2.
+fn dist2(a: vec2<i32>, b: vec2<i32>) -> vec2<u32> {
+    let dx = u32(abs(a.x - b.x));
+    let dy = u32(abs(a.y - b.y));
+    return add64(mul_wide(dx, dx), mul_wide(dy, dy));
+}
+
+// (d, v) < (best_d, best_v) lexicographically: nearer, or as near with a lower index.
+fn nearer(d: vec2<u32>, v: u32, best_d: vec2<u32>, best_v: u32) -> bool {
+    return less64(d, best_d) || (all(d == best_d) && v < best_v);
+}
+
+// ---- 128-bit fixed point (64 fraction bits) on vec4<u32>. Twin: src/fixed.rs ----
+
+fn add128(a: vec4<u32>, b: vec4<u32>) -> vec4<u32> {
+    var r = vec4<u32>(0u);
+    var carry = 0u;
+    for (var k = 0u; k < 4u; k++) {
+        let s = a[k] + b[k];
+        let c1 = select(0u, 1u, s < a[k]);
+        let s2 = s + carry;
+        let c2 = select(0u, 1u, s2 < s);
+        r[k] = s2;
+        carry = c1 + c2;
+    }
+    return r;
+}
+
+fn neg128(a: vec4<u32>) -> vec4<u32> {
+    return add128(~a, vec4<u32>(1u, 0u, 0u, 0u));
+}
+
+// v * 2^64 truncated toward zero. Twin: fixed::to_fixed (bit for bit).
+fn to_fixed(v: f32) -> vec4<u32> {
+    let bits = bitcast<u32>(v);
+    let exponent = i32((bits >> 23u) & 0xffu);
+    if (exponent == 0) {
+        return vec4<u32>(0u);
+    }
+    let shift = exponent - 86;
+    var m = vec4<u32>(0u);
+    if (exponent == 255 || shift > 103) {
+        m = vec4<u32>(0xffffffffu, 0xffffffffu, 0xffffffffu, 0x7fffffffu);
+    } else {
+        let mantissa = (bits & 0x7fffffu) | 0x800000u;
+        if (shift < 0) {
+            let r = u32(-shift);
+            if (r < 32u) {
+                m.x = mantissa >> r;
+            }
+        } else {
+            let word = u32(shift) / 32u;
+            let bit = u32(shift) % 32u;
+            m[word] = mantissa << bit;
+            if (bit > 0u && word < 3u) {
+                m[word + 1u] = mantissa >> (32u - bit);
+            }
+        }
+    }
+    if ((bits >> 31u) != 0u) {
+        return neg128(m);
+    }
+    return m;
+}
+
+// ---- density (twin: density::density_at) ----
+
+const DENSITY_GAUSSIAN: u32 = 1u;
+const DENSITY_EXPONENTIAL: u32 = 2u;
+
+// ---- cost (twin: cost::cost_kernel) ----
+
+const COST_DISTANCE: u32 = 1u;
+const COST_EXPONENTIAL: u32 = 2u;
+const COST_POWER: u32 = 3u;
+
+// 1 - exp(-x) without cancellation. Twin: cost::one_minus_exp_neg.
+fn one_minus_exp_neg(x: f32) -> f32 {
+    if (x < 0.5) {
+        var t = 1.0;
+        for (var k = 9; k >= 2; k--) {
+            t = 1.0 - x / f32(k) * t;
+        }
+        return x * t;
+    }
+    return 1.0 - exp(-x);
+}
+
+// (k_f, k_g) for squared distance d2 in cell units². Twin: cost::cost_kernel.
+fn cost_kernel(kind: u32, a: f32, d2: f32) -> vec2<f32> {
+    if (d2 <= 0.0) {
+        return vec2<f32>(0.0, 0.0);
+    }
+    switch kind {
+        case COST_DISTANCE: {
+            let d = sqrt(d2);
+            return vec2<f32>(d, 1.0 / d);
+        }
+        case COST_EXPONENTIAL: {
+            let d = sqrt(d2);
+            return vec2<f32>(one_minus_exp_neg(a * d), a * exp(-a * d) / d);
+        }
+        case COST_POWER: {
+            return vec2<f32>(pow(d2, 0.5 * a), a * pow(d2, 0.5 * a - 1.0));
+        }
+        default: {
+            return vec2<f32>(d2, 2.0);
+        }
+    }
+}
