@@ -69,6 +69,18 @@ impl Cost {
     }
 }
 
+impl Cost {
+    /// f'(d), exactly, in `f64` (0 at d = 0 for the costs with a kink there).
+    pub fn derivative(&self, d: f64) -> f64 {
+        match *self {
+            Cost::Squared => 2.0 * d,
+            Cost::Distance => 1.0,
+            Cost::Exponential { scale } => (-d / scale).exp() / scale,
+            Cost::Power { exponent } => exponent * d.powf(exponent - 1.0),
+        }
+    }
+}
+
 /// `1 − exp(−x)` without cancellation for small x. Twin of `one_minus_exp_neg` in
 /// `shaders/common.wgsl`.
 pub fn one_minus_exp_neg(x: f32) -> f32 {

@@ -80,3 +80,111 @@ pub fn unit_square(resolution: u32, positions: &[[f64; 2]], extra: &str) -> Scen
         list.join(", ")
     ))
 }
+
+/// The reference definitions of REFERENCE.md, in `f64` and by brute force: the owner of
+/// every cell (nearest vehicle, ties to the lowest index) and each vehicle's mass,
+/// centroid, cost and gradient from the exact φ and f. Slow; for small test grids.
+pub fn reference(problem: &Problem, positions: &[glam::DVec2]) -> (Vec<u32>, Vec<covgrid::backend::VehicleSums>) {
+    use covgrid::cpu::{assign, rasterize};
+    use glam::DVec2;
+    let grid = &problem.grid;
+    let lattice: Vec<_> = positions.iter().map(|&p| grid.snap(p)).collect();
+    let params = problem.params(positions.len() as u32);
+    let mut owners = rasterize::rasterize(&params, &problem.edges, &problem.polygon_starts);
+    assign::assign_brute_force(&params, &mut owners, &lattice);
+    let h2 = grid.cell_size * grid.cell_size;
+    let mut mass = vec![0.0; positions.len()];
+    let mut moment = vec![DVec2::ZERO; positions.len()];
+    let mut cost = vec![0.0; positions.len()];
+    let mut gradient = vec![DVec2::ZERO; positions.len()];
+    let mut cells = vec![0u32; positions.len()];
+    for (k, &o) in owners.iter().enumerate() {
+        if o as usize >= positions.len() {
+            continue;
+        }
+        let (i, j) = ((k % grid.width as usize) as u32, (k / grid.width as usize) as u32);
+        let q = grid.cell_centre(i, j);
+        let p = grid.to_world(lattice[o as usize]);
+        let w = problem.density.value(q) * h2;
+        let d = (q - p).length();
+        let o = o as usize;
+        mass[o] += w;
+        moment[o] += q * w;
+        cost[o] += problem.cost.value(d) * w;
+        if d > 0.0 {
+            gradient[o] += problem.cost.derivative(d) * (p - q) / d * w;
+        }
+        cells[o] += 1;
+    }
+    let sums = (0..positions.len())
+        .map(|v| covgrid::backend::VehicleSums {
+            mass: mass[v],
+            centroid: if mass[v] > 0.0 { moment[v] / mass[v] } else { grid.to_world(lattice[v]) },
+            cost: cost[v],
+            gradient: gradient[v],
+            cells: cells[v],
+        })
+        .collect();
+    (owners, sums)
+}
+
+/// Compares two backends' (or a backend's and the reference's) per-vehicle results.
+///
+/// Cell counts must be equal; masses and costs agree to `tol` relative (elementwise, with a
+/// floor of `tol` times the largest value, for near-empty cells); centroids to `tol` times
+/// the domain's size; gradients to `tol` times the largest gradient norm (normwise
+/// relative: gradients cancel to near zero at a fixed point, where elementwise relative
+/// error means nothing).
+pub fn compare_sums(
+    a: &[covgrid::backend::VehicleSums],
+    b: &[covgrid::backend::VehicleSums],
+    domain_size: f64,
+    tol: f64,
+) -> Result<(), String> {
+    if a.len() != b.len() {
+        return Err(format!("{} vehicles against {}", a.len(), b.len()));
+    }
+    let largest = |f: &dyn Fn(&covgrid::backend::VehicleSums) -> f64| {
+        a.iter().chain(b).map(f).fold(0.0f64, f64::max)
+    };
+    let max_mass = largest(&|v| v.mass.abs());
+    let max_cost = largest(&|v| v.cost.abs());
+    let max_grad = largest(&|v| v.gradient.length());
+    for (k, (x, y)) in a.iter().zip(b).enumerate() {
+        let close = |p: f64, q: f64, floor: f64| (p - q).abs() <= tol * p.abs().max(q.abs()).max(floor);
+        if x.cells != y.cells {
+            return Err(format!("vehicle {k}: {} cells against {}", x.cells, y.cells));
+        }
+        if !close(x.mass, y.mass, max_mass) {
+            return Err(format!("vehicle {k}: mass {} against {}", x.mass, y.mass));
+        }
+        if !close(x.cost, y.cost, max_cost) {
+            return Err(format!("vehicle {k}: cost {} against {}", x.cost, y.cost));
+        }
+        if (x.centroid - y.centroid).length() > tol * domain_size {
+            return Err(format!("vehicle {k}: centroid {} against {}", x.centroid, y.centroid));
+        }
+        if (x.gradient - y.gradient).length() > tol * max_grad {
+            return Err(format!("vehicle {k}: gradient {} against {}", x.gradient, y.gradient));
+        }
+    }
+    Ok(())
+}
+
+/// Compares two owner grids cell by cell.
+pub fn compare_owners(a: &[u32], b: &[u32], width: usize) -> Result<(), String> {
+    if a.len() != b.len() {
+        return Err(format!("{} cells against {}", a.len(), b.len()));
+    }
+    match a.iter().zip(b).position(|(x, y)| x != y) {
+        None => Ok(()),
+        Some(k) => Err(format!(
+            "cell ({}, {}): owner {} against {} ({} cells differ)",
+            k % width,
+            k / width,
+            a[k],
+            b[k],
+            a.iter().zip(b).filter(|(x, y)| x != y).count()
+        )),
+    }
+}

@@ -1,0 +1,187 @@
+//! Backends against the reference definitions and against each other, on random inputs:
+//! non-convex domains with obstacles, every density and cost kind, coincident vehicles and
+//! vehicles on cell centres and cell edges. The comparators are proven to fail on pairs
+//! that differ.
+
+mod common;
+
+use covgrid::backend::{Backend, VehicleSums};
+use covgrid::cpu::CpuBackend;
+use covgrid::grid::{Grid, LatticePoint, SUBCELL};
+use covgrid::rng::SplitMix64;
+use covgrid::scenario::Scenario;
+use glam::DVec2;
+
+use common::{compare_owners, compare_sums, gpu_backend, reference, scenario};
+
+const DOMAINS: [&str; 3] = [
+    "boundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]",
+    "boundary = [[0.0, 0.0], [2.0, 0.0], [2.0, 0.5], [0.8, 0.6], [1.1, 1.2], [0.0, 1.3]]\nobstacles = [[[0.2, 0.2], [0.5, 0.2], [0.4, 0.5]], [[1.4, 0.1], [1.7, 0.1], [1.7, 0.35], [1.4, 0.35]]]",
+    "boundary = [[-3.0, 5.0], [-1.0, 5.0], [-1.0, 6.0], [-2.0, 6.0], [-2.0, 7.0], [-3.0, 7.0]]\nobstacles = [[[-2.8, 6.2], [-2.2, 6.2], [-2.5, 6.8]]]",
+];
+/// Densities, with centres relative to the domain's lower-left corner (see `case`).
+const DENSITIES: [&str; 3] = [
+    "kind = \"uniform\"",
+    "kind = \"gaussian\"\ncomponents = [{ center = [X0.3, Y0.4], sigma = 0.25, weight = 2.0 }, { center = [X1.5, Y0.3], sigma = 0.1, weight = 0.5 }]",
+    "kind = \"exponential\"\ncenter = [X0.1, Y0.1]\nrate = 3.0",
+];
+/// Lower-left corner of each domain's bounding box.
+const ORIGINS: [[f64; 2]; 3] = [[0.0, 0.0], [0.0, 0.0], [-3.0, 5.0]];
+const COSTS: [&str; 4] = [
+    "kind = \"squared\"",
+    "kind = \"distance\"",
+    "kind = \"exponential\"\nscale = 0.2",
+    "kind = \"power\"\nexponent = 0.7",
+];
+
+/// A random case: scenario `k` of a fixed sequence, with `n` random vehicles.
+fn case(k: usize, n: u32, resolution: u32) -> Scenario {
+    let [x0, y0] = ORIGINS[k % 3];
+    let mut density = DENSITIES[(k / 3) % 3].to_string();
+    for (tag, origin) in [("X", x0), ("Y", y0)] {
+        while let Some(at) = density.find(tag) {
+            let end = at + 1 + density[at + 1..].find(|c: char| c != '.' && !c.is_ascii_digit()).unwrap();
+            let value: f64 = density[at + 1..end].parse().unwrap();
+            density.replace_range(at..end, &format!("{:?}", origin + value));
+        }
+    }
+    scenario(&format!(
+        "[domain]\n{}\n[grid]\nresolution = {resolution}\n[density]\n{}\n[cost]\n{}\n[vehicles]\ncount = {n}\nseed = {}\n",
+        DOMAINS[k % 3],
+        density,
+        COSTS[(k / 9) % 4],
+        k + 1
+    ))
+}
+
+fn sums(s: &Scenario, b: &mut dyn Backend, lattice: &[LatticePoint]) -> Vec<VehicleSums> {
+    let fixed = b.evaluate(lattice).expect("evaluate");
+    fixed.iter().zip(lattice).map(|(f, &p)| s.problem.vehicle_sums(f, p)).collect()
+}
+
+fn size(s: &Scenario) -> f64 {
+    let g = &s.problem.grid;
+    f64::from(g.width.max(g.height)) * g.cell_size
+}
+
+/// Lattice positions with the awkward cases mixed in: duplicates of other vehicles, and
+/// vehicles exactly on cell centres and on cell edges and corners.
+fn awkward(s: &Scenario, rng: &mut SplitMix64) -> Vec<LatticePoint> {
+    let grid = &s.problem.grid;
+    let mut lattice: Vec<LatticePoint> = s.positions.iter().map(|&p| grid.snap(p)).collect();
+    let n = lattice.len();
+    for k in 0..n {
+        let pick = (rng.next_u64() % 4) as u8;
+        let p = lattice[k];
+        let cell = |x: i32| x - x % SUBCELL as i32;
+        lattice[k] = match pick {
+            0 if k > 0 => lattice[(rng.next_u64() % k as u64) as usize],
+            1 => [cell(p[0]) + SUBCELL as i32 / 2, cell(p[1]) + SUBCELL as i32 / 2],
+            2 => [cell(p[0]), p[1]],
+            _ => [cell(p[0]), cell(p[1])],
+        };
+    }
+    lattice
+}
+
+#[test]
+fn every_backend_matches_the_reference_definitions() {
+    let mut rng = SplitMix64::new(7);
+    for k in 0..36 {
+        let n = [1, 3, 17, 60][k % 4];
+        let s = case(k, n, 48 + (k as u32 % 3) * 8);
+        let lattice = awkward(&s, &mut rng);
+        let world: Vec<DVec2> = lattice.iter().map(|&p| s.problem.grid.to_world(p)).collect();
+        let (owners, expected) = reference(&s.problem, &world);
+        common::on_every_backend("every_backend_matches_the_reference", &s.problem, lattice.len(), |kind, b| {
+            let got = sums(&s, b, &lattice);
+            compare_owners(&b.owners().unwrap(), &owners, s.problem.grid.width as usize)
+                .unwrap_or_else(|e| panic!("{kind:?} case {k}: owners: {e}"));
+            // f32 cell values (16 ulps) against exact f64 ones.
+            compare_sums(&got, &expected, size(&s), 1e-5).unwrap_or_else(|e| panic!("{kind:?} case {k}: {e}"));
+        });
+    }
+}
+
+#[test]
+fn gpu_equals_cpu_on_random_inputs() {
+    let mut rng = SplitMix64::new(11);
+    for k in 0..36 {
+        let n = [2, 9, 150, 1000][k % 4];
+        let s = case(k, n, 96 + (k as u32 % 4) * 40);
+        let lattice = awkward(&s, &mut rng);
+        let Some(mut gpu) = gpu_backend("gpu_equals_cpu_on_random_inputs", &s.problem, lattice.len()) else {
+            return;
+        };
+        let mut cpu = CpuBackend::new(&s.problem);
+        assert_eq!(gpu.cells_inside(), cpu.cells_inside(), "case {k}: rasterized masks differ");
+        let (g, c) = (sums(&s, &mut gpu, &lattice), sums(&s, &mut cpu, &lattice));
+        compare_owners(&gpu.owners().unwrap(), &cpu.owners().unwrap(), s.problem.grid.width as usize)
+            .unwrap_or_else(|e| panic!("case {k}: {e}"));
+        compare_sums(&g, &c, size(&s), 1e-6).unwrap_or_else(|e| panic!("case {k}: {e}"));
+        // Bit-identical from run to run.
+        let again = gpu.evaluate(&lattice).unwrap();
+        assert_eq!(again, gpu.evaluate(&lattice).unwrap(), "case {k}: GPU not deterministic");
+    }
+}
+
+#[test]
+fn large_vehicle_counts_and_crowds_assign_exactly() {
+    // Enough vehicles in one spot to overflow the GPU's per-tile candidate list, and a
+    // thousand spread ones: both paths of assign.wgsl against the brute-force reference.
+    let s = case(0, 2000, 160);
+    let mut lattice: Vec<LatticePoint> = s.positions.iter().map(|&p| s.problem.grid.snap(p)).collect();
+    let crowd = lattice[0];
+    for p in lattice.iter_mut().take(700) {
+        *p = crowd;
+    }
+    let world: Vec<DVec2> = lattice.iter().map(|&p| s.problem.grid.to_world(p)).collect();
+    let (owners, _) = reference(&s.problem, &world);
+    common::on_every_backend("large_vehicle_counts_and_crowds", &s.problem, lattice.len(), |kind, b| {
+        b.evaluate(&lattice).unwrap();
+        compare_owners(&b.owners().unwrap(), &owners, s.problem.grid.width as usize)
+            .unwrap_or_else(|e| panic!("{kind:?}: {e}"));
+    });
+}
+
+#[test]
+fn comparators_fail_on_results_that_differ() {
+    let s = case(4, 20, 64);
+    let lattice: Vec<LatticePoint> = s.positions.iter().map(|&p| s.problem.grid.snap(p)).collect();
+    let mut cpu = CpuBackend::new(&s.problem);
+    let base = sums(&s, &mut cpu, &lattice);
+    let d = size(&s);
+    assert!(compare_sums(&base, &base, d, 1e-6).is_ok());
+    let perturbed: [fn(&mut VehicleSums); 5] = [
+        |v| v.mass *= 1.0 + 1e-5,
+        |v| v.cost *= 1.0 - 1e-5,
+        |v| v.centroid.x += 1e-4,
+        |v| v.gradient.y += 1e-3 * v.gradient.length().max(1.0),
+        |v| v.cells += 1,
+    ];
+    for (k, change) in perturbed.iter().enumerate() {
+        let mut other = base.clone();
+        change(&mut other[7]);
+        assert!(compare_sums(&base, &other, d, 1e-6).is_err(), "sums comparator missed change {k}");
+    }
+    let owners = cpu.owners().unwrap();
+    let mut other = owners.clone();
+    let inside = other.iter().position(|&o| o < 20).unwrap();
+    other[inside] = (other[inside] + 1) % 20;
+    assert!(compare_owners(&owners, &owners, s.problem.grid.width as usize).is_ok());
+    assert!(compare_owners(&owners, &other, s.problem.grid.width as usize).is_err());
+    // And the assignment itself, given a wrong pair of vehicles, is caught by the reference.
+    let mut swapped = lattice.clone();
+    swapped.swap(0, 1);
+    let world: Vec<DVec2> = swapped.iter().map(|&p| s.problem.grid.to_world(p)).collect();
+    let (ref_owners, _) = reference(&s.problem, &world);
+    assert!(compare_owners(&owners, &ref_owners, s.problem.grid.width as usize).is_err());
+}
+
+#[test]
+fn cell_centre_lattice_matches_grid_geometry() {
+    let s = case(1, 5, 50);
+    let g = &s.problem.grid;
+    let c = g.cell_centre(7, 9);
+    assert_eq!(g.snap(c), [Grid::centre_lattice(7), Grid::centre_lattice(9)]);
+}
