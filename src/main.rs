@@ -45,6 +45,8 @@ enum Command {
         /// Scenario file (TOML).
         scenario: PathBuf,
     },
+    /// List the GPU adapters wgpu can see (honours WGPU_BACKEND) and their limits.
+    Info,
 }
 
 fn main() -> ExitCode {
@@ -67,6 +69,18 @@ fn load(path: Option<&PathBuf>) -> covgrid::Result<Scenario> {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Info => {
+            print!("{}", covgrid::gpu::adapter_report());
+            match covgrid::gpu::choose_adapter(false) {
+                Ok(a) => println!("--backend gpu would use: {}", covgrid::gpu::device::describe(&a.get_info())),
+                Err(e) => println!("--backend gpu: {e}"),
+            }
+            match covgrid::gpu::choose_adapter(true) {
+                Ok(a) => println!("--backend auto would use: {}", covgrid::gpu::device::describe(&a.get_info())),
+                Err(e) => println!("--backend auto: the CPU ({e})"),
+            }
+            Ok(())
+        }
         Command::Check { scenario } => {
             let s = scenario::load(&scenario)?;
             print!("{}", scenario::to_toml(&s.file));
