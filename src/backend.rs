@@ -44,7 +44,16 @@ pub trait Backend {
     fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedSums>>;
     /// The owner grid of the last `evaluate` (row-major, `OUTSIDE` outside the domain).
     fn owners(&mut self) -> Result<Vec<u32>>;
+    /// Milliseconds each stage took in the last `evaluate`, where the backend can tell
+    /// (the GPU needs timestamp queries).
+    fn stage_times(&self) -> Vec<(&'static str, f64)> {
+        Vec::new()
+    }
 }
+
+/// Bytes either backend holds per vehicle across iterations: the lattice position (8), the
+/// bucket list entry and start (8), and the accumulator (100).
+pub const BYTES_PER_VEHICLE: usize = 8 + 8 + std::mem::size_of::<crate::shader_data::Accumulator>();
 
 /// Which backend to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -59,10 +68,17 @@ pub enum BackendChoice {
 
 /// A backend for `problem` with `vehicles` vehicles, and a notice for the user when
 /// `auto` had to choose.
-pub fn create(choice: BackendChoice, problem: &Problem, vehicles: usize) -> Result<(Box<dyn Backend>, Option<String>)> {
+pub fn create(
+    choice: BackendChoice,
+    problem: &Problem,
+    vehicles: usize,
+) -> Result<(Box<dyn Backend>, Option<String>)> {
     match choice {
         BackendChoice::Cpu => Ok((Box::new(CpuBackend::new(problem)), None)),
-        BackendChoice::Gpu => Ok((Box::new(crate::gpu::GpuBackend::new(problem, vehicles, false)?), None)),
+        BackendChoice::Gpu => Ok((
+            Box::new(crate::gpu::GpuBackend::new(problem, vehicles, false)?),
+            None,
+        )),
         BackendChoice::Auto => match crate::gpu::GpuBackend::new(problem, vehicles, true) {
             Ok(gpu) => {
                 let notice = format!("backend auto: using {}", gpu.name());

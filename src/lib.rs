@@ -11,6 +11,7 @@
 //! own them, and `REFERENCE.md` (in `shared/`) for the discrete problem.
 
 pub mod backend;
+pub mod bench;
 pub mod buckets;
 pub mod control;
 pub mod cost;

@@ -45,6 +45,29 @@ enum Command {
         /// Scenario file (TOML).
         scenario: PathBuf,
     },
+    /// Time iterations on a synthetic problem (unit square, Gaussian mixture, random vehicles).
+    Bench {
+        /// Cells along each side.
+        #[arg(long, default_value_t = 1024)]
+        resolution: u32,
+        /// Number of vehicles.
+        #[arg(long, default_value_t = 1000)]
+        vehicles: usize,
+        /// Timed iterations (after the warm-up).
+        #[arg(long, default_value_t = 20)]
+        iterations: u32,
+        /// Untimed iterations first.
+        #[arg(long, default_value_t = 3)]
+        warmup: u32,
+        #[arg(long, value_enum, default_value = "auto")]
+        backend: BackendChoice,
+        /// CPU threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+    },
     /// List the GPU adapters wgpu can see (honours WGPU_BACKEND) and their limits.
     Info,
 }
@@ -54,7 +77,9 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            let code = e.downcast_ref::<covgrid::Error>().map_or(1, |e| e.exit_code());
+            let code = e
+                .downcast_ref::<covgrid::Error>()
+                .map_or(1, |e| e.exit_code());
             ExitCode::from(code as u8)
         }
     }
@@ -69,14 +94,47 @@ fn load(path: Option<&PathBuf>) -> covgrid::Result<Scenario> {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Bench {
+            resolution,
+            vehicles,
+            iterations,
+            warmup,
+            backend,
+            threads,
+            json,
+        } => {
+            set_threads(threads)?;
+            let r = covgrid::bench::run(resolution, vehicles, iterations, warmup, backend)?;
+            if json {
+                println!("{}", serde_json::to_string(&r).expect("report serializes"));
+            } else {
+                println!(
+                    "{}x{} cells, {} vehicles, {}: median {:.3} ms per iteration (min {:.3}), {:.2} ns per cell",
+                    r.resolution, r.resolution, r.vehicles, r.adapter, r.ms_per_iteration_median, r.ms_per_iteration_min, r.ns_per_cell
+                );
+                for (stage, ms) in &r.stages_ms_median {
+                    println!("  {stage:>8}: {ms:.3} ms");
+                }
+                if let Some(m) = r.peak_rss_mib {
+                    println!("  peak memory: {m:.1} MiB resident");
+                }
+            }
+            Ok(())
+        }
         Command::Info => {
             print!("{}", covgrid::gpu::adapter_report());
             match covgrid::gpu::choose_adapter(false) {
-                Ok(a) => println!("--backend gpu would use: {}", covgrid::gpu::device::describe(&a.get_info())),
+                Ok(a) => println!(
+                    "--backend gpu would use: {}",
+                    covgrid::gpu::device::describe(&a.get_info())
+                ),
                 Err(e) => println!("--backend gpu: {e}"),
             }
             match covgrid::gpu::choose_adapter(true) {
-                Ok(a) => println!("--backend auto would use: {}", covgrid::gpu::device::describe(&a.get_info())),
+                Ok(a) => println!(
+                    "--backend auto would use: {}",
+                    covgrid::gpu::device::describe(&a.get_info())
+                ),
                 Err(e) => println!("--backend auto: the CPU ({e})"),
             }
             Ok(())
@@ -95,13 +153,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             );
             Ok(())
         }
-        Command::Run { scenario, out, backend, threads, quiet } => {
-            if let Some(t) = threads {
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(t)
-                    .build_global()
-                    .context("setting the thread count")?;
-            }
+        Command::Run {
+            scenario,
+            out,
+            backend,
+            threads,
+            quiet,
+        } => {
+            set_threads(threads)?;
             let s = load(scenario.as_ref())?;
             let dir = out.unwrap_or_else(|| PathBuf::from("covgrid-out").join(&s.file.name));
             let (mut backend, notice) = backend::create(backend, &s.problem, s.positions.len())?;
@@ -116,13 +175,18 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 simulate(&s, backend.as_mut(), &mut both)?
             };
             progress.done();
-            let summary = writer.finish(&s, backend.as_mut(), &result, start.elapsed().as_secs_f64())?;
+            let summary =
+                writer.finish(&s, backend.as_mut(), &result, start.elapsed().as_secs_f64())?;
             if !quiet {
                 eprintln!(
                     "{}: {} iterations ({}), final cost {:.6e}, {:.2} s on {}; outputs in {}",
                     summary.scenario,
                     summary.iterations,
-                    if summary.converged { "converged" } else { "not converged" },
+                    if summary.converged {
+                        "converged"
+                    } else {
+                        "not converged"
+                    },
                     summary.final_cost,
                     summary.seconds,
                     summary.backend,
@@ -132,6 +196,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
     }
+}
+
+fn set_threads(threads: Option<usize>) -> anyhow::Result<()> {
+    if let Some(t) = threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build_global()
+            .context("setting the thread count")?;
+    }
+    Ok(())
 }
 
 /// Two observers in turn.
@@ -156,8 +230,10 @@ impl Progress {
         let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
             let bar = indicatif::ProgressBar::new(u64::from(total));
             bar.set_style(
-                indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} iterations  {msg}  [{elapsed}]")
-                    .expect("valid template"),
+                indicatif::ProgressStyle::with_template(
+                    "{bar:30} {pos}/{len} iterations  {msg}  [{elapsed}]",
+                )
+                .expect("valid template"),
             );
             bar
         });

@@ -92,18 +92,6 @@ impl Default for GridSpec {
     }
 }
 
-impl Default for Density {
-    fn default() -> Self {
-        Density::Uniform
-    }
-}
-
-impl Default for Cost {
-    fn default() -> Self {
-        Cost::Squared
-    }
-}
-
 /// How `count` vehicles are placed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -196,18 +184,12 @@ impl Default for ControlSpec {
 }
 
 /// `[output]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OutputSpec {
     /// Write a PNG frame every this many iterations; 0 writes none.
     #[serde(default)]
     pub frames_every: u32,
-}
-
-impl Default for OutputSpec {
-    fn default() -> Self {
-        OutputSpec { frames_every: 0 }
-    }
 }
 
 /// A validated scenario, ready to run.
@@ -237,13 +219,19 @@ pub fn parse(text: &str, path: &Path) -> Result<Scenario> {
     let table = DeTable::parse(text).map_err(|e| toml_error(text, path, &e))?;
     let tree = DeValue::Table(table.into_inner());
     check_finite(text, path, &tree, &mut String::new(), 0)?;
-    let mut file: ScenarioFile = toml::from_str(text).map_err(|e| toml_error(text, path, &e))?;
+    let mut file: ScenarioFile =
+        toml::from_str(text).map_err(|e| field_error(text, path, &tree, &e))?;
     if file.name.is_empty() {
         file.name = path
             .file_stem()
             .map_or("scenario".into(), |s| s.to_string_lossy().into_owned());
     }
-    let v = Validator { text, path, tree: &tree };
+    let v = Validator {
+        text,
+        path,
+        tree: &tree,
+    };
+    v.points()?;
     let problem = v.problem(&file)?;
     v.control(&file.control)?;
     let positions = v.vehicles(&file.vehicles, &problem)?;
@@ -269,7 +257,120 @@ fn toml_error(text: &str, path: &Path, e: &toml::de::Error) -> Error {
     }
 }
 
-fn check_finite(text: &str, path: &Path, value: &DeValue, field: &mut String, at: usize) -> Result<()> {
+/// A deserialization error (unknown, missing or mistyped key) with the field it is about,
+/// found from the error's span in the spanned tree: `grid.resolution: invalid type: ...`.
+fn field_error(text: &str, path: &Path, tree: &DeValue, e: &toml::de::Error) -> Error {
+    let message = e.message().trim();
+    let named = |prefix: &str| {
+        message
+            .strip_prefix(prefix)
+            .and_then(|rest| rest.split('`').next())
+            .map(str::to_string)
+    };
+    let span = e.span().filter(|s| !(s.start == 0 && s.end == 0));
+    let (mut field, node, mut at) = match &span {
+        Some(span) => {
+            let mut best = None;
+            field_at(tree, span, &mut String::new(), 0, &mut best);
+            match best {
+                Some((_, field, node)) => (field, Some(node), Some(span.start)),
+                None => (String::new(), None, Some(span.start)),
+            }
+        }
+        // An empty span at the start: the document itself (e.g. a missing top-level table).
+        None => (String::new(), Some(tree), None),
+    };
+    let join = |field: &str, key: &str| {
+        if field.is_empty() {
+            key.to_string()
+        } else {
+            format!("{field}.{key}")
+        }
+    };
+    let mut message = message.to_string();
+    if let Some(key) = named("missing field `") {
+        field = join(&field, &key);
+        message = "missing key".into();
+    } else if let Some(key) = named("unknown field `") {
+        // Errors inside internally tagged tables (`[density]`, `[cost]`) point at the table;
+        // point at the unknown key itself.
+        if let Some((k, _)) = node
+            .and_then(table_of)
+            .and_then(|t| t.get_key_value(key.as_str()))
+        {
+            field = join(&field, &key);
+            at = Some(k.span().start);
+        }
+    }
+    Error::Parse {
+        path: path.to_path_buf(),
+        location: at.map(|offset| Location::from_offset(text, offset)),
+        message: if field.is_empty() {
+            message
+        } else {
+            format!("{field}: {message}")
+        },
+    }
+}
+
+fn table_of<'a>(value: &'a DeValue<'a>) -> Option<&'a DeTable<'a>> {
+    match value {
+        DeValue::Table(t) => Some(t),
+        _ => None,
+    }
+}
+
+/// The deepest key or array element whose key or value span holds `span`: its depth, field
+/// path and value. Descends everywhere, since a `[table]`'s span is only its header.
+fn field_at<'a>(
+    value: &'a DeValue<'a>,
+    span: &std::ops::Range<usize>,
+    field: &mut String,
+    depth: usize,
+    best: &mut Option<(usize, String, &'a DeValue<'a>)>,
+) {
+    let holds = |s: std::ops::Range<usize>| s.start <= span.start && span.end <= s.end;
+    let mut visit = |field: &mut String,
+                     key_span: Option<std::ops::Range<usize>>,
+                     item: &'a toml::Spanned<DeValue<'a>>| {
+        if (key_span.is_some_and(holds) || holds(item.span()))
+            && best.as_ref().is_none_or(|b| b.0 < depth + 1)
+        {
+            *best = Some((depth + 1, field.clone(), item.get_ref()));
+        }
+        field_at(item.get_ref(), span, field, depth + 1, best);
+    };
+    match value {
+        DeValue::Table(table) => {
+            for (key, item) in table.iter() {
+                let len = field.len();
+                if !field.is_empty() {
+                    field.push('.');
+                }
+                field.push_str(key.get_ref());
+                visit(field, Some(key.span()), item);
+                field.truncate(len);
+            }
+        }
+        DeValue::Array(items) => {
+            for (k, item) in items.iter().enumerate() {
+                let len = field.len();
+                field.push_str(&format!("[{k}]"));
+                visit(field, None, item);
+                field.truncate(len);
+            }
+        }
+        _ => {}
+    }
+}
+
+fn check_finite(
+    text: &str,
+    path: &Path,
+    value: &DeValue,
+    field: &mut String,
+    at: usize,
+) -> Result<()> {
     match value {
         DeValue::Float(f) => {
             let parsed: f64 = f.as_str().replace('_', "").parse().unwrap_or(f64::NAN);
@@ -313,6 +414,17 @@ enum Step<'a> {
     Index(usize),
 }
 
+/// Fields that hold points (`*`: every element). serde fills a `[f64; 2]` from the first
+/// two items of a longer array without complaint, so their lengths are checked on the tree.
+const POINT_FIELDS: &[&[&str]] = &[
+    &["domain", "boundary", "*"],
+    &["domain", "obstacles", "*", "*"],
+    &["vehicles", "positions", "*"],
+    &["vehicles", "center"],
+    &["density", "center"],
+    &["density", "components", "*", "center"],
+];
+
 struct Validator<'a> {
     text: &'a str,
     path: &'a Path,
@@ -353,13 +465,79 @@ impl Validator<'_> {
         }
     }
 
+    /// Every point has exactly two coordinates.
+    fn points(&self) -> Result<()> {
+        for pattern in POINT_FIELDS {
+            self.points_at(self.tree, pattern, &mut Vec::new())?;
+        }
+        Ok(())
+    }
+
+    fn points_at<'s>(
+        &self,
+        node: &DeValue,
+        pattern: &[&'s str],
+        steps: &mut Vec<Step<'s>>,
+    ) -> Result<()> {
+        match pattern.split_first() {
+            None => match node {
+                DeValue::Array(items) if items.len() != 2 => Err(self.invalid(
+                    steps,
+                    format!("a point has 2 coordinates, got {}", items.len()),
+                )),
+                _ => Ok(()),
+            },
+            Some((&"*", rest)) => {
+                if let DeValue::Array(items) = node {
+                    for (k, item) in items.iter().enumerate() {
+                        steps.push(Step::Index(k));
+                        self.points_at(item.get_ref(), rest, steps)?;
+                        steps.pop();
+                    }
+                }
+                Ok(())
+            }
+            Some((key, rest)) => {
+                if let Some(child) = node.get(*key) {
+                    steps.push(Step::Key(key));
+                    self.points_at(child.get_ref(), rest, steps)?;
+                    steps.pop();
+                }
+                Ok(())
+            }
+        }
+    }
+
     fn polygon(&self, points: &[[f64; 2]], steps: &[Step]) -> Result<Vec<DVec2>> {
         if points.len() < 3 {
-            return Err(self.invalid(steps, format!("a polygon needs at least 3 points, got {}", points.len())));
+            return Err(self.invalid(
+                steps,
+                format!("a polygon needs at least 3 points, got {}", points.len()),
+            ));
         }
         let poly: Vec<DVec2> = points.iter().map(|&p| DVec2::from(p)).collect();
-        if geometry::signed_area(&poly).abs() <= 1e-12 * bbox_area(&poly).max(f64::MIN_POSITIVE) {
+        let (area, bbox) = (geometry::signed_area(&poly).abs(), bbox_area(&poly));
+        if !area.is_finite() || !bbox.is_finite() {
+            return Err(self.invalid(
+                steps,
+                "the coordinates are too large: the polygon's area overflows",
+            ));
+        }
+        // Collinear points first: they also fold back onto themselves, but "zero area" is
+        // what is wrong. A self-intersecting polygon (a symmetric bow tie) can have zero
+        // signed area too, so the area test comes after the simplicity test.
+        if collinear(&poly) {
             return Err(self.invalid(steps, "the polygon has zero area"));
+        }
+        // Before the general test, which would report the edges next to the repeat.
+        let n = poly.len();
+        if let Some(k) = (0..n).find(|&k| poly[k] == poly[(k + 1) % n]) {
+            let message = if k == n - 1 {
+                format!("the last point repeats the first (point {k}): polygons close by themselves, leave it out")
+            } else {
+                format!("point {k} repeats the next one")
+            };
+            return Err(self.invalid(steps, message));
         }
         if let Some((k, m)) = geometry::self_intersection(&poly) {
             let message = if k == m {
@@ -368,6 +546,9 @@ impl Validator<'_> {
                 format!("the polygon intersects itself: edges {k} and {m} meet")
             };
             return Err(self.invalid(steps, message));
+        }
+        if area <= 1e-12 * bbox.max(f64::MIN_POSITIVE) {
+            return Err(self.invalid(steps, "the polygon has zero area"));
         }
         Ok(poly)
     }
@@ -387,12 +568,18 @@ impl Validator<'_> {
         let g = &file.grid;
         let res = [Step::Key("grid"), Step::Key("resolution")];
         if g.resolution == 0 || g.resolution > MAX_RESOLUTION {
-            return Err(self.invalid(&res, format!("must be between 1 and {MAX_RESOLUTION}, got {}", g.resolution)));
+            return Err(self.invalid(
+                &res,
+                format!(
+                    "must be between 1 and {MAX_RESOLUTION}, got {}",
+                    g.resolution
+                ),
+            ));
         }
         let (lo, hi) = geometry::bounding_box(&boundary);
         let grid = Grid::covering(lo, hi, g.resolution);
         let bytes = grid.cells() as u64 * BYTES_PER_CELL;
-        if bytes > g.max_memory_mb << 20 {
+        if bytes > g.max_memory_mb.saturating_mul(1 << 20) {
             return Err(self.invalid(
                 &res,
                 format!(
@@ -408,7 +595,10 @@ impl Validator<'_> {
         self.cost(&file.cost)?;
         let problem = Problem::new(grid, boundary, obstacles, file.density.clone(), file.cost);
         if problem.cells_inside() == 0 {
-            return Err(self.invalid(&res, "no cell centre lies inside the domain; raise the resolution"));
+            return Err(self.invalid(
+                &res,
+                "no cell centre lies inside the domain; raise the resolution",
+            ));
         }
         Ok(problem)
     }
@@ -422,21 +612,37 @@ impl Validator<'_> {
                     return Err(self.invalid(&at("components"), "needs at least one component"));
                 }
                 for (k, c) in components.iter().enumerate() {
-                    let steps = [Step::Key("density"), Step::Key("components"), Step::Index(k)];
+                    let at = |field| {
+                        [
+                            Step::Key("density"),
+                            Step::Key("components"),
+                            Step::Index(k),
+                            Step::Key(field),
+                        ]
+                    };
                     if c.sigma <= 0.0 {
-                        return Err(self.invalid(&steps, format!("sigma must be positive, got {}", c.sigma)));
+                        return Err(self
+                            .invalid(&at("sigma"), format!("must be positive, got {}", c.sigma)));
                     }
                     if c.weight < 0.0 {
-                        return Err(self.invalid(&steps, format!("weight must not be negative, got {}", c.weight)));
+                        return Err(self.invalid(
+                            &at("weight"),
+                            format!("must not be negative, got {}", c.weight),
+                        ));
                     }
                 }
                 if components.iter().all(|c| c.weight == 0.0) {
-                    return Err(self.invalid(&at("components"), "all weights are zero: the density vanishes"));
+                    return Err(self.invalid(
+                        &at("components"),
+                        "all weights are zero: the density vanishes",
+                    ));
                 }
             }
             Density::Exponential { rate, .. } => {
                 if *rate < 0.0 {
-                    return Err(self.invalid(&at("rate"), format!("must not be negative, got {rate}")));
+                    return Err(
+                        self.invalid(&at("rate"), format!("must not be negative, got {rate}"))
+                    );
                 }
             }
         }
@@ -445,9 +651,10 @@ impl Validator<'_> {
 
     fn cost(&self, cost: &Cost) -> Result<()> {
         match *cost {
-            Cost::Exponential { scale } if scale <= 0.0 => {
-                Err(self.invalid(&[Step::Key("cost"), Step::Key("scale")], format!("must be positive, got {scale}")))
-            }
+            Cost::Exponential { scale } if scale <= 0.0 => Err(self.invalid(
+                &[Step::Key("cost"), Step::Key("scale")],
+                format!("must be positive, got {scale}"),
+            )),
             Cost::Power { exponent } if exponent <= 0.0 => Err(self.invalid(
                 &[Step::Key("cost"), Step::Key("exponent")],
                 format!("must be positive, got {exponent}"),
@@ -465,7 +672,10 @@ impl Validator<'_> {
             return Err(self.invalid(&at("dt"), format!("must be positive, got {}", c.dt)));
         }
         if c.tolerance < 0.0 {
-            return Err(self.invalid(&at("tolerance"), format!("must not be negative, got {}", c.tolerance)));
+            return Err(self.invalid(
+                &at("tolerance"),
+                format!("must not be negative, got {}", c.tolerance),
+            ));
         }
         Ok(())
     }
@@ -474,19 +684,31 @@ impl Validator<'_> {
         let at = |field: &'static str| [Step::Key("vehicles"), Step::Key(field)];
         let grid = &problem.grid;
         match (&spec.positions, spec.count) {
-            (Some(_), Some(_)) => Err(self.invalid(&at("count"), "give either positions or count, not both")),
-            (None, None) => Err(self.invalid(&[Step::Key("vehicles")], "missing key: give positions or count")),
+            (Some(_), Some(_)) => {
+                Err(self.invalid(&at("count"), "give either positions or count, not both"))
+            }
+            (None, None) => Err(self.invalid(
+                &[Step::Key("vehicles")],
+                "missing key: give positions or count",
+            )),
             (Some(list), None) => {
                 if list.is_empty() {
                     return Err(self.invalid(&at("positions"), "needs at least one vehicle"));
                 }
                 if spec.init.is_some() || spec.center.is_some() || spec.radius.is_some() {
-                    return Err(self.invalid(&at("positions"), "init, center and radius go with count, not positions"));
+                    return Err(self.invalid(
+                        &at("positions"),
+                        "init, center and radius go with count, not positions",
+                    ));
                 }
                 list.iter()
                     .enumerate()
                     .map(|(k, &p)| {
-                        let steps = [Step::Key("vehicles"), Step::Key("positions"), Step::Index(k)];
+                        let steps = [
+                            Step::Key("vehicles"),
+                            Step::Key("positions"),
+                            Step::Index(k),
+                        ];
                         let p = DVec2::from(p);
                         match problem.locate(p) {
                             Placement::Inside => Ok(grid.snapped(p)),
@@ -506,27 +728,53 @@ impl Validator<'_> {
                 if count == 0 {
                     return Err(self.invalid(&at("count"), "must be at least 1"));
                 }
+                // More vehicles than cells leaves some owning nothing, and an unbounded count
+                // would try to allocate (and place) billions of vehicles.
+                if u64::from(count) > problem.cells_inside() {
+                    return Err(self.invalid(
+                        &at("count"),
+                        format!(
+                            "{count} vehicles but only {} cells inside the domain; lower it or raise grid.resolution",
+                            problem.cells_inside()
+                        ),
+                    ));
+                }
                 let mut rng = SplitMix64::new(spec.seed);
                 let (lo, hi) = geometry::bounding_box(&problem.boundary);
                 let (centre, radius) = match spec.init.unwrap_or(Init::Random) {
                     Init::Random => {
                         if spec.center.is_some() || spec.radius.is_some() {
-                            return Err(self.invalid(&at("init"), "center and radius need init = \"cluster\""));
+                            return Err(self.invalid(
+                                &at("init"),
+                                "center and radius need init = \"cluster\"",
+                            ));
                         }
                         (None, 0.0)
                     }
                     Init::Cluster => {
                         let centre = DVec2::from(spec.center.ok_or_else(|| {
-                            self.invalid(&at("center"), "missing key: init = \"cluster\" needs center")
+                            self.invalid(
+                                &at("center"),
+                                "missing key: init = \"cluster\" needs center",
+                            )
                         })?);
                         let radius = spec.radius.ok_or_else(|| {
-                            self.invalid(&at("radius"), "missing key: init = \"cluster\" needs radius")
+                            self.invalid(
+                                &at("radius"),
+                                "missing key: init = \"cluster\" needs radius",
+                            )
                         })?;
                         if radius <= 0.0 {
-                            return Err(self.invalid(&at("radius"), format!("must be positive, got {radius}")));
+                            return Err(self.invalid(
+                                &at("radius"),
+                                format!("must be positive, got {radius}"),
+                            ));
                         }
                         if problem.locate(centre) != Placement::Inside {
-                            return Err(self.invalid(&at("center"), "the cluster's center is not in the domain"));
+                            return Err(self.invalid(
+                                &at("center"),
+                                "the cluster's center is not in the domain",
+                            ));
                         }
                         (Some(centre), radius)
                     }
@@ -550,12 +798,32 @@ impl Validator<'_> {
                     }
                 }
                 if positions.len() < count as usize {
-                    return Err(self.invalid(&at("count"), "could not place the vehicles inside the domain"));
+                    return Err(self.invalid(
+                        &at("count"),
+                        "could not place the vehicles inside the domain",
+                    ));
                 }
                 Ok(positions)
             }
         }
     }
+}
+
+/// Whether all of `poly`'s points lie on one line (to a relative 1e-12).
+fn collinear(poly: &[DVec2]) -> bool {
+    let a = poly[0];
+    let far = poly
+        .iter()
+        .copied()
+        .max_by(|p, q| {
+            (*p - a)
+                .length_squared()
+                .total_cmp(&(*q - a).length_squared())
+        })
+        .unwrap_or(a);
+    let d = far - a;
+    poly.iter()
+        .all(|&p| (p - a).perp_dot(d).abs() <= 1e-12 * d.length_squared())
 }
 
 fn bbox_area(poly: &[DVec2]) -> f64 {

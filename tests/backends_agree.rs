@@ -40,7 +40,11 @@ fn case(k: usize, n: u32, resolution: u32) -> Scenario {
     let mut density = DENSITIES[(k / 3) % 3].to_string();
     for (tag, origin) in [("X", x0), ("Y", y0)] {
         while let Some(at) = density.find(tag) {
-            let end = at + 1 + density[at + 1..].find(|c: char| c != '.' && !c.is_ascii_digit()).unwrap();
+            let end = at
+                + 1
+                + density[at + 1..]
+                    .find(|c: char| c != '.' && !c.is_ascii_digit())
+                    .unwrap();
             let value: f64 = density[at + 1..end].parse().unwrap();
             density.replace_range(at..end, &format!("{:?}", origin + value));
         }
@@ -56,7 +60,11 @@ fn case(k: usize, n: u32, resolution: u32) -> Scenario {
 
 fn sums(s: &Scenario, b: &mut dyn Backend, lattice: &[LatticePoint]) -> Vec<VehicleSums> {
     let fixed = b.evaluate(lattice).expect("evaluate");
-    fixed.iter().zip(lattice).map(|(f, &p)| s.problem.vehicle_sums(f, p)).collect()
+    fixed
+        .iter()
+        .zip(lattice)
+        .map(|(f, &p)| s.problem.vehicle_sums(f, p))
+        .collect()
 }
 
 fn size(s: &Scenario) -> f64 {
@@ -76,7 +84,10 @@ fn awkward(s: &Scenario, rng: &mut SplitMix64) -> Vec<LatticePoint> {
         let cell = |x: i32| x - x % SUBCELL as i32;
         lattice[k] = match pick {
             0 if k > 0 => lattice[(rng.next_u64() % k as u64) as usize],
-            1 => [cell(p[0]) + SUBCELL as i32 / 2, cell(p[1]) + SUBCELL as i32 / 2],
+            1 => [
+                cell(p[0]) + SUBCELL as i32 / 2,
+                cell(p[1]) + SUBCELL as i32 / 2,
+            ],
             2 => [cell(p[0]), p[1]],
             _ => [cell(p[0]), cell(p[1])],
         };
@@ -91,15 +102,24 @@ fn every_backend_matches_the_reference_definitions() {
         let n = [1, 3, 17, 60][k % 4];
         let s = case(k, n, 48 + (k as u32 % 3) * 8);
         let lattice = awkward(&s, &mut rng);
-        let world: Vec<DVec2> = lattice.iter().map(|&p| s.problem.grid.to_world(p)).collect();
+        let world: Vec<DVec2> = lattice
+            .iter()
+            .map(|&p| s.problem.grid.to_world(p))
+            .collect();
         let (owners, expected) = reference(&s.problem, &world);
-        common::on_every_backend("every_backend_matches_the_reference", &s.problem, lattice.len(), |kind, b| {
-            let got = sums(&s, b, &lattice);
-            compare_owners(&b.owners().unwrap(), &owners, s.problem.grid.width as usize)
-                .unwrap_or_else(|e| panic!("{kind:?} case {k}: owners: {e}"));
-            // f32 cell values (16 ulps) against exact f64 ones.
-            compare_sums(&got, &expected, size(&s), 1e-5).unwrap_or_else(|e| panic!("{kind:?} case {k}: {e}"));
-        });
+        common::on_every_backend(
+            "every_backend_matches_the_reference",
+            &s.problem,
+            lattice.len(),
+            |kind, b| {
+                let got = sums(&s, b, &lattice);
+                compare_owners(&b.owners().unwrap(), &owners, s.problem.grid.width as usize)
+                    .unwrap_or_else(|e| panic!("{kind:?} case {k}: owners: {e}"));
+                // f32 cell values (16 ulps) against exact f64 ones.
+                compare_sums(&got, &expected, size(&s), 1e-5)
+                    .unwrap_or_else(|e| panic!("{kind:?} case {k}: {e}"));
+            },
+        );
     }
 }
 
@@ -110,18 +130,32 @@ fn gpu_equals_cpu_on_random_inputs() {
         let n = [2, 9, 150, 1000][k % 4];
         let s = case(k, n, 96 + (k as u32 % 4) * 40);
         let lattice = awkward(&s, &mut rng);
-        let Some(mut gpu) = gpu_backend("gpu_equals_cpu_on_random_inputs", &s.problem, lattice.len()) else {
+        let Some(mut gpu) =
+            gpu_backend("gpu_equals_cpu_on_random_inputs", &s.problem, lattice.len())
+        else {
             return;
         };
         let mut cpu = CpuBackend::new(&s.problem);
-        assert_eq!(gpu.cells_inside(), cpu.cells_inside(), "case {k}: rasterized masks differ");
+        assert_eq!(
+            gpu.cells_inside(),
+            cpu.cells_inside(),
+            "case {k}: rasterized masks differ"
+        );
         let (g, c) = (sums(&s, &mut gpu, &lattice), sums(&s, &mut cpu, &lattice));
-        compare_owners(&gpu.owners().unwrap(), &cpu.owners().unwrap(), s.problem.grid.width as usize)
-            .unwrap_or_else(|e| panic!("case {k}: {e}"));
+        compare_owners(
+            &gpu.owners().unwrap(),
+            &cpu.owners().unwrap(),
+            s.problem.grid.width as usize,
+        )
+        .unwrap_or_else(|e| panic!("case {k}: {e}"));
         compare_sums(&g, &c, size(&s), 1e-6).unwrap_or_else(|e| panic!("case {k}: {e}"));
         // Bit-identical from run to run.
         let again = gpu.evaluate(&lattice).unwrap();
-        assert_eq!(again, gpu.evaluate(&lattice).unwrap(), "case {k}: GPU not deterministic");
+        assert_eq!(
+            again,
+            gpu.evaluate(&lattice).unwrap(),
+            "case {k}: GPU not deterministic"
+        );
     }
 }
 
@@ -130,24 +164,40 @@ fn large_vehicle_counts_and_crowds_assign_exactly() {
     // Enough vehicles in one spot to overflow the GPU's per-tile candidate list, and a
     // thousand spread ones: both paths of assign.wgsl against the brute-force reference.
     let s = case(0, 2000, 160);
-    let mut lattice: Vec<LatticePoint> = s.positions.iter().map(|&p| s.problem.grid.snap(p)).collect();
+    let mut lattice: Vec<LatticePoint> = s
+        .positions
+        .iter()
+        .map(|&p| s.problem.grid.snap(p))
+        .collect();
     let crowd = lattice[0];
     for p in lattice.iter_mut().take(700) {
         *p = crowd;
     }
-    let world: Vec<DVec2> = lattice.iter().map(|&p| s.problem.grid.to_world(p)).collect();
+    let world: Vec<DVec2> = lattice
+        .iter()
+        .map(|&p| s.problem.grid.to_world(p))
+        .collect();
     let (owners, _) = reference(&s.problem, &world);
-    common::on_every_backend("large_vehicle_counts_and_crowds", &s.problem, lattice.len(), |kind, b| {
-        b.evaluate(&lattice).unwrap();
-        compare_owners(&b.owners().unwrap(), &owners, s.problem.grid.width as usize)
-            .unwrap_or_else(|e| panic!("{kind:?}: {e}"));
-    });
+    common::on_every_backend(
+        "large_vehicle_counts_and_crowds",
+        &s.problem,
+        lattice.len(),
+        |kind, b| {
+            b.evaluate(&lattice).unwrap();
+            compare_owners(&b.owners().unwrap(), &owners, s.problem.grid.width as usize)
+                .unwrap_or_else(|e| panic!("{kind:?}: {e}"));
+        },
+    );
 }
 
 #[test]
 fn comparators_fail_on_results_that_differ() {
     let s = case(4, 20, 64);
-    let lattice: Vec<LatticePoint> = s.positions.iter().map(|&p| s.problem.grid.snap(p)).collect();
+    let lattice: Vec<LatticePoint> = s
+        .positions
+        .iter()
+        .map(|&p| s.problem.grid.snap(p))
+        .collect();
     let mut cpu = CpuBackend::new(&s.problem);
     let base = sums(&s, &mut cpu, &lattice);
     let d = size(&s);
@@ -162,7 +212,10 @@ fn comparators_fail_on_results_that_differ() {
     for (k, change) in perturbed.iter().enumerate() {
         let mut other = base.clone();
         change(&mut other[7]);
-        assert!(compare_sums(&base, &other, d, 1e-6).is_err(), "sums comparator missed change {k}");
+        assert!(
+            compare_sums(&base, &other, d, 1e-6).is_err(),
+            "sums comparator missed change {k}"
+        );
     }
     let owners = cpu.owners().unwrap();
     let mut other = owners.clone();
@@ -173,7 +226,10 @@ fn comparators_fail_on_results_that_differ() {
     // And the assignment itself, given a wrong pair of vehicles, is caught by the reference.
     let mut swapped = lattice.clone();
     swapped.swap(0, 1);
-    let world: Vec<DVec2> = swapped.iter().map(|&p| s.problem.grid.to_world(p)).collect();
+    let world: Vec<DVec2> = swapped
+        .iter()
+        .map(|&p| s.problem.grid.to_world(p))
+        .collect();
     let (ref_owners, _) = reference(&s.problem, &world);
     assert!(compare_owners(&owners, &ref_owners, s.problem.grid.width as usize).is_err());
 }
@@ -183,5 +239,8 @@ fn cell_centre_lattice_matches_grid_geometry() {
     let s = case(1, 5, 50);
     let g = &s.problem.grid;
     let c = g.cell_centre(7, 9);
-    assert_eq!(g.snap(c), [Grid::centre_lattice(7), Grid::centre_lattice(9)]);
+    assert_eq!(
+        g.snap(c),
+        [Grid::centre_lattice(7), Grid::centre_lattice(9)]
+    );
 }

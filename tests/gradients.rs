@@ -9,16 +9,24 @@ use glam::DVec2;
 
 use common::{on_every_backend, scenario};
 
-const NONCONVEX: &str = "[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.55, 1.0], [0.5, 0.45], [0.45, 1.0], [0.0, 1.0]]";
+const NONCONVEX: &str =
+    "[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.55, 1.0], [0.5, 0.45], [0.45, 1.0], [0.0, 1.0]]";
 
 fn evaluate(s: &Scenario, b: &mut dyn Backend, positions: &[DVec2]) -> Vec<VehicleSums> {
     let lattice: Vec<_> = positions.iter().map(|&p| s.problem.grid.snap(p)).collect();
     let fixed = b.evaluate(&lattice).expect("evaluate");
-    fixed.iter().zip(&lattice).map(|(f, &p)| s.problem.vehicle_sums(f, p)).collect()
+    fixed
+        .iter()
+        .zip(&lattice)
+        .map(|(f, &p)| s.problem.vehicle_sums(f, p))
+        .collect()
 }
 
 fn make(boundary: &str, resolution: u32, positions: &[[f64; 2]], extra: &str) -> Scenario {
-    let list: Vec<String> = positions.iter().map(|p| format!("[{:?}, {:?}]", p[0], p[1])).collect();
+    let list: Vec<String> = positions
+        .iter()
+        .map(|p| format!("[{:?}, {:?}]", p[0], p[1]))
+        .collect();
     scenario(&format!(
         "[domain]\nboundary = {boundary}\nobstacles = [[[0.1, 0.1], [0.3, 0.1], [0.2, 0.3]]]\n[grid]\nresolution = {resolution}\n[vehicles]\npositions = [{}]\n{extra}\n",
         list.join(", ")
@@ -28,13 +36,22 @@ fn make(boundary: &str, resolution: u32, positions: &[[f64; 2]], extra: &str) ->
 #[test]
 fn squared_cost_gradient_is_twice_mass_times_offset_from_centroid() {
     let s = make(NONCONVEX, 96, &[[0.2, 0.7], [0.8, 0.2], [0.7, 0.8], [0.35, 0.45], [0.52, 0.3]], "[density]\nkind = \"gaussian\"\ncomponents = [{ center = [0.6, 0.4], sigma = 0.2, weight = 3.0 }]\n");
-    on_every_backend("squared_cost_gradient", &s.problem, s.positions.len(), |kind, b| {
-        for (v, p) in evaluate(&s, b, &s.positions).iter().zip(&s.positions) {
-            let expected = 2.0 * v.mass * (*p - v.centroid);
-            // The two are the same fixed-point sums scaled two ways: equal to rounding.
-            assert!((v.gradient - expected).length() <= 1e-12 * expected.length().max(1e-12), "{kind:?}: {} vs {expected}", v.gradient);
-        }
-    });
+    on_every_backend(
+        "squared_cost_gradient",
+        &s.problem,
+        s.positions.len(),
+        |kind, b| {
+            for (v, p) in evaluate(&s, b, &s.positions).iter().zip(&s.positions) {
+                let expected = 2.0 * v.mass * (*p - v.centroid);
+                // The two are the same fixed-point sums scaled two ways: equal to rounding.
+                assert!(
+                    (v.gradient - expected).length() <= 1e-12 * expected.length().max(1e-12),
+                    "{kind:?}: {} vs {expected}",
+                    v.gradient
+                );
+            }
+        },
+    );
 }
 
 /// Central finite difference of the reference H (f64, exact φ and f) in x and y around
@@ -67,7 +84,14 @@ fn gradients_of_other_costs_match_finite_differences() {
         "[cost]\nkind = \"squared\"",
     ];
     for cost in costs {
-        let s = make(NONCONVEX, r, &[p], &format!("{cost}\n[density]\nkind = \"exponential\"\ncenter = [0.2, 0.2]\nrate = 2.0\n"));
+        let s = make(
+            NONCONVEX,
+            r,
+            &[p],
+            &format!(
+                "{cost}\n[density]\nkind = \"exponential\"\ncenter = [0.2, 0.2]\nrate = 2.0\n"
+            ),
+        );
         // The finite difference of the f64 reference: truncation (eps²/6)|∂³H| with
         // |∂³H| ≲ Σ w f'(0)/d² over the cells nearest p (d ≥ h/3), about 1e-7 here;
         // rounding 1e-16·H/eps, negligible.
@@ -78,7 +102,11 @@ fn gradients_of_other_costs_match_finite_differences() {
             // relative), so the gradient is within 2^-20 of Σ|terms| ≤ a few |∇H| here:
             // 1e-5 relative is a safe bound for both errors together.
             let err = (g - fd).length();
-            assert!(err <= 1e-5 * g.length(), "{kind:?} {cost}: gradient {g}, finite difference {fd}, relative error {:e}", err / g.length());
+            assert!(
+                err <= 1e-5 * g.length(),
+                "{kind:?} {cost}: gradient {g}, finite difference {fd}, relative error {:e}",
+                err / g.length()
+            );
         });
     }
 }

@@ -12,10 +12,24 @@ use common::{on_every_backend, scenario};
 struct Costs(Vec<f64>);
 
 impl Observer for Costs {
-    fn iteration(&mut self, s: &IterationState, _: &mut dyn covgrid::backend::Backend) -> covgrid::Result<()> {
-        assert!(s.cost.is_finite(), "iteration {}: cost {}", s.iteration, s.cost);
+    fn iteration(
+        &mut self,
+        s: &IterationState,
+        _: &mut dyn covgrid::backend::Backend,
+    ) -> covgrid::Result<()> {
+        assert!(
+            s.cost.is_finite(),
+            "iteration {}: cost {}",
+            s.iteration,
+            s.cost
+        );
         for (p, v) in s.positions.iter().zip(s.sums) {
-            assert!(p.is_finite() && v.centroid.is_finite() && v.gradient.is_finite() && v.mass.is_finite());
+            assert!(
+                p.is_finite()
+                    && v.centroid.is_finite()
+                    && v.gradient.is_finite()
+                    && v.mass.is_finite()
+            );
         }
         self.0.push(s.cost);
         Ok(())
@@ -40,16 +54,30 @@ fn lloyd_never_increases_the_cost() {
     ];
     for text in cases {
         let s = scenario(&text);
-        on_every_backend("lloyd_never_increases_the_cost", &s.problem, s.positions.len(), |kind, b| {
-            let mut costs = Costs::default();
-            let result = simulate(&s, b, &mut costs).unwrap();
-            let mass: f64 = result.sums.iter().map(|v| v.mass).sum();
-            for (k, w) in costs.0.windows(2).enumerate() {
-                let slack = allowed_increase(&s, w[0], mass);
-                assert!(w[1] <= w[0] + slack, "{kind:?}: iteration {}: {} after {}", k + 1, w[1], w[0]);
-            }
-            assert!(costs.0.last().unwrap() < &(0.5 * costs.0[0]), "{kind:?}: the cost barely fell");
-        });
+        on_every_backend(
+            "lloyd_never_increases_the_cost",
+            &s.problem,
+            s.positions.len(),
+            |kind, b| {
+                let mut costs = Costs::default();
+                let result = simulate(&s, b, &mut costs).unwrap();
+                let mass: f64 = result.sums.iter().map(|v| v.mass).sum();
+                for (k, w) in costs.0.windows(2).enumerate() {
+                    let slack = allowed_increase(&s, w[0], mass);
+                    assert!(
+                        w[1] <= w[0] + slack,
+                        "{kind:?}: iteration {}: {} after {}",
+                        k + 1,
+                        w[1],
+                        w[0]
+                    );
+                }
+                assert!(
+                    costs.0.last().unwrap() < &(0.5 * costs.0[0]),
+                    "{kind:?}: the cost barely fell"
+                );
+            },
+        );
     }
 }
 
@@ -58,11 +86,20 @@ fn gradient_descent_lowers_the_cost() {
     let s = scenario(
         "[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\n[grid]\nresolution = 96\n[cost]\nkind = \"distance\"\n[vehicles]\ncount = 6\nseed = 5\n[control]\nlaw = \"gradient\"\ndt = 0.5\niterations = 80\n",
     );
-    on_every_backend("gradient_descent_lowers_the_cost", &s.problem, 6, |kind, b| {
-        let mut costs = Costs::default();
-        simulate(&s, b, &mut costs).unwrap();
-        assert!(costs.0.last().unwrap() < &(0.8 * costs.0[0]), "{kind:?}: {:?}", costs.0);
-    });
+    on_every_backend(
+        "gradient_descent_lowers_the_cost",
+        &s.problem,
+        6,
+        |kind, b| {
+            let mut costs = Costs::default();
+            simulate(&s, b, &mut costs).unwrap();
+            assert!(
+                costs.0.last().unwrap() < &(0.8 * costs.0[0]),
+                "{kind:?}: {:?}",
+                costs.0
+            );
+        },
+    );
 }
 
 #[test]
@@ -73,15 +110,29 @@ fn coincident_vehicles_and_empty_cells_stay_finite_and_still() {
     let s = scenario(
         "[domain]\nboundary = [[0.0, 0.0], [10.0, 0.0], [10.0, 1.0], [0.0, 1.0]]\n[grid]\nresolution = 400\n[density]\nkind = \"gaussian\"\ncomponents = [{ center = [0.5, 0.5], sigma = 0.05, weight = 1.0 }]\n[vehicles]\npositions = [[0.3, 0.3], [0.3, 0.3], [0.3, 0.3], [0.3, 0.3], [0.3, 0.3], [9.5, 0.5]]\n[control]\niterations = 1\n",
     );
-    on_every_backend("coincident_vehicles_and_empty_cells", &s.problem, 6, |kind, b| {
-        let mut costs = Costs::default();
-        let result = simulate(&s, b, &mut costs).unwrap();
-        for k in 1..5 {
-            assert_eq!(result.positions[k], s.positions[k], "{kind:?}: vehicle {k} moved without cells");
-        }
-        assert_eq!(result.sums[5].mass, 0.0, "{kind:?}: mass far in the tail");
-        assert_eq!(result.positions[5], s.positions[5], "{kind:?}: the massless vehicle moved");
-        assert_eq!(result.sums[5].gradient, glam::DVec2::ZERO);
-        assert!(result.positions[0] != s.positions[0], "{kind:?}: the owner did not move");
-    });
+    on_every_backend(
+        "coincident_vehicles_and_empty_cells",
+        &s.problem,
+        6,
+        |kind, b| {
+            let mut costs = Costs::default();
+            let result = simulate(&s, b, &mut costs).unwrap();
+            for k in 1..5 {
+                assert_eq!(
+                    result.positions[k], s.positions[k],
+                    "{kind:?}: vehicle {k} moved without cells"
+                );
+            }
+            assert_eq!(result.sums[5].mass, 0.0, "{kind:?}: mass far in the tail");
+            assert_eq!(
+                result.positions[5], s.positions[5],
+                "{kind:?}: the massless vehicle moved"
+            );
+            assert_eq!(result.sums[5].gradient, glam::DVec2::ZERO);
+            assert!(
+                result.positions[0] != s.positions[0],
+                "{kind:?}: the owner did not move"
+            );
+        },
+    );
 }

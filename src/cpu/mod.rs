@@ -8,6 +8,8 @@ pub mod assign;
 pub mod rasterize;
 pub mod reduce;
 
+use std::time::Instant;
+
 use crate::backend::{Backend, FixedSums};
 use crate::buckets::Buckets;
 use crate::grid::LatticePoint;
@@ -19,17 +21,23 @@ pub struct CpuBackend {
     problem: Problem,
     owners: Vec<u32>,
     cells_inside: u64,
+    stage_times: [(&'static str, f64); 3],
 }
 
 impl CpuBackend {
     /// Rasterizes the domain once; buffers live for the whole run.
     pub fn new(problem: &Problem) -> Self {
-        let owners = rasterize::rasterize(&problem.params(0), &problem.edges, &problem.polygon_starts);
-        let cells_inside = owners.iter().filter(|&&o| o != crate::shader_data::OUTSIDE).count() as u64;
+        let owners =
+            rasterize::rasterize(&problem.params(0), &problem.edges, &problem.polygon_starts);
+        let cells_inside = owners
+            .iter()
+            .filter(|&&o| o != crate::shader_data::OUTSIDE)
+            .count() as u64;
         CpuBackend {
             problem: problem.clone(),
             owners,
             cells_inside,
+            stage_times: [("buckets", 0.0), ("assign", 0.0), ("reduce", 0.0)],
         }
     }
 }
@@ -44,11 +52,30 @@ impl Backend for CpuBackend {
     }
 
     fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedSums>> {
+        let start = Instant::now();
         let buckets = Buckets::build(positions);
         let mut params = self.problem.params(positions.len() as u32);
         buckets.apply(&mut params);
+        let built = Instant::now();
         assign::assign(&params, &mut self.owners, positions, &buckets);
-        Ok(reduce::reduce(&params, &self.problem.density_terms, &self.owners, positions))
+        let assigned = Instant::now();
+        let sums = reduce::reduce(
+            &params,
+            &self.problem.density_terms,
+            &self.owners,
+            positions,
+        );
+        let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
+        self.stage_times = [
+            ("buckets", ms(start, built)),
+            ("assign", ms(built, assigned)),
+            ("reduce", ms(assigned, Instant::now())),
+        ];
+        Ok(sums)
+    }
+
+    fn stage_times(&self) -> Vec<(&'static str, f64)> {
+        self.stage_times.to_vec()
     }
 
     fn owners(&mut self) -> Result<Vec<u32>> {

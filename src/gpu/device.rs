@@ -14,7 +14,8 @@ use crate::{Error, Result};
 
 /// The adapters this process can see, honouring `WGPU_BACKEND`.
 pub fn adapters() -> Vec<wgpu::Adapter> {
-    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle().with_env());
+    let instance =
+        wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle().with_env());
     pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all().with_env()))
 }
 
@@ -43,9 +44,16 @@ pub fn is_hardware(info: &wgpu::AdapterInfo) -> bool {
 pub fn choose_adapter(hardware_only: bool) -> Result<wgpu::Adapter> {
     let all = adapters();
     if all.is_empty() {
-        return Err(Error::NoAdapter("wgpu found no adapter (is a Vulkan driver installed?)".into()));
+        return Err(Error::NoAdapter(
+            "wgpu found no adapter (is a Vulkan driver installed?)".into(),
+        ));
     }
-    let names = || all.iter().map(|a| a.get_info().name).collect::<Vec<_>>().join(", ");
+    let names = || {
+        all.iter()
+            .map(|a| a.get_info().name)
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
     if let Ok(wanted) = std::env::var("WGPU_ADAPTER_NAME") {
         let lower = wanted.to_lowercase();
         let found = all
@@ -54,7 +62,10 @@ pub fn choose_adapter(hardware_only: bool) -> Result<wgpu::Adapter> {
             .min_by_key(|a| rank(&a.get_info()))
             .cloned();
         return found.ok_or_else(|| {
-            Error::NoAdapter(format!("WGPU_ADAPTER_NAME={wanted:?} matches none of: {}", names()))
+            Error::NoAdapter(format!(
+                "WGPU_ADAPTER_NAME={wanted:?} matches none of: {}",
+                names()
+            ))
         });
     }
     all.iter()
@@ -113,7 +124,12 @@ impl Gpu {
         device.set_device_lost_callback(move |reason, message| {
             sink.push(format!("device lost ({reason:?}): {message}"));
         });
-        Ok(Gpu { adapter, device, queue, errors })
+        Ok(Gpu {
+            adapter,
+            device,
+            queue,
+            errors,
+        })
     }
 
     /// `name (backend, device type)`.

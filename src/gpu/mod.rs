@@ -59,7 +59,12 @@ struct Buffers {
     owners_readback: Option<wgpu::Buffer>,
 }
 
-fn storage(device: &wgpu::Device, label: &str, size: u64, extra: wgpu::BufferUsages) -> wgpu::Buffer {
+fn storage(
+    device: &wgpu::Device,
+    label: &str,
+    size: u64,
+    extra: wgpu::BufferUsages,
+) -> wgpu::Buffer {
     device.create_buffer(&wgpu::BufferDescriptor {
         label: Some(label),
         size: size.max(16),
@@ -94,7 +99,9 @@ impl GpuBackend {
         let accumulator_bytes = (n * std::mem::size_of::<Accumulator>()) as u64;
         let bucket_bytes = (Buckets::capacity(n) as u64 + 1) * 4;
         let largest = owner_bytes.max(accumulator_bytes).max(bucket_bytes);
-        let binding_limit = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
+        let binding_limit = limits
+            .max_storage_buffer_binding_size
+            .min(limits.max_buffer_size);
         if largest > binding_limit {
             return Err(Error::TooLarge(format!(
                 "the {}×{} grid needs a {} MiB owner buffer and {} vehicles a {} MiB accumulator buffer; {} binds at most {} MiB per buffer (use a lower resolution or the CPU backend)",
@@ -109,7 +116,10 @@ impl GpuBackend {
         }
         let tiles_y = problem.grid.height.div_ceil(crate::cpu::assign::TILE);
         let max_groups = limits.max_compute_workgroups_per_dimension;
-        if problem.grid.width.div_ceil(crate::cpu::assign::TILE) > max_groups || tiles_y > max_groups || problem.grid.height > max_groups {
+        if problem.grid.width.div_ceil(crate::cpu::assign::TILE) > max_groups
+            || tiles_y > max_groups
+            || problem.grid.height > max_groups
+        {
             return Err(Error::TooLarge(format!(
                 "the {}×{} grid needs more than {max_groups} workgroups along one dimension on {}",
                 problem.grid.width,
@@ -126,11 +136,31 @@ impl GpuBackend {
                 contents: bytemuck::bytes_of(&params),
                 usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             }),
-            positions: storage(device, "positions", (n * 8) as u64, wgpu::BufferUsages::empty()),
-            bucket_starts: storage(device, "bucket_starts", bucket_bytes, wgpu::BufferUsages::empty()),
-            bucket_vehicles: storage(device, "bucket_vehicles", (n * 4) as u64, wgpu::BufferUsages::empty()),
+            positions: storage(
+                device,
+                "positions",
+                (n * 8) as u64,
+                wgpu::BufferUsages::empty(),
+            ),
+            bucket_starts: storage(
+                device,
+                "bucket_starts",
+                bucket_bytes,
+                wgpu::BufferUsages::empty(),
+            ),
+            bucket_vehicles: storage(
+                device,
+                "bucket_vehicles",
+                (n * 4) as u64,
+                wgpu::BufferUsages::empty(),
+            ),
             owners: storage(device, "owners", owner_bytes, wgpu::BufferUsages::COPY_SRC),
-            accumulators: storage(device, "accumulators", accumulator_bytes, wgpu::BufferUsages::COPY_SRC),
+            accumulators: storage(
+                device,
+                "accumulators",
+                accumulator_bytes,
+                wgpu::BufferUsages::COPY_SRC,
+            ),
             accumulators_readback: readback(device, "accumulators_readback", accumulator_bytes),
             owners_readback: None,
         };
@@ -152,29 +182,54 @@ impl GpuBackend {
 
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let rasterize = Pipeline::new(device, &RASTERIZE);
-        let rasterize_group = rasterize.bind(device, &RASTERIZE, &[&buffers.params, &edges, &polygon_starts, &buffers.owners]);
+        let rasterize_group = rasterize.bind(
+            device,
+            &RASTERIZE,
+            &[&buffers.params, &edges, &polygon_starts, &buffers.owners],
+        );
         let assign = Pipeline::new(device, &ASSIGN);
         let assign_group = assign.bind(
             device,
             &ASSIGN,
-            &[&buffers.params, &buffers.positions, &buffers.bucket_starts, &buffers.bucket_vehicles, &buffers.owners],
+            &[
+                &buffers.params,
+                &buffers.positions,
+                &buffers.bucket_starts,
+                &buffers.bucket_vehicles,
+                &buffers.owners,
+            ],
         );
         let reduce = Pipeline::new(device, &REDUCE);
         let reduce_group = reduce.bind(
             device,
             &REDUCE,
-            &[&buffers.params, &buffers.positions, &density_terms, &buffers.owners, &buffers.accumulators],
+            &[
+                &buffers.params,
+                &buffers.positions,
+                &density_terms,
+                &buffers.owners,
+                &buffers.accumulators,
+            ],
         );
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("building the pipelines: {e}")));
         }
 
-        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("rasterize::encoder") });
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("rasterize::encoder"),
+        });
         {
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("rasterize::pass"), timestamp_writes: None });
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("rasterize::pass"),
+                timestamp_writes: None,
+            });
             pass.set_pipeline(&rasterize.pipeline);
             pass.set_bind_group(0, &rasterize_group, &[]);
-            pass.dispatch_workgroups(problem.grid.width.div_ceil(8), problem.grid.height.div_ceil(8), 1);
+            pass.dispatch_workgroups(
+                problem.grid.width.div_ceil(8),
+                problem.grid.height.div_ceil(8),
+                1,
+            );
         }
         let mut backend = GpuBackend {
             params,
@@ -196,7 +251,10 @@ impl GpuBackend {
         let index = self.gpu.queue.submit(Some(encoder.finish()));
         self.gpu
             .device
-            .poll(wgpu::PollType::Wait { submission_index: Some(index), timeout: Some(SUBMISSION_TIMEOUT) })
+            .poll(wgpu::PollType::Wait {
+                submission_index: Some(index),
+                timeout: Some(SUBMISSION_TIMEOUT),
+            })
             .map_err(|e| Error::Gpu(format!("waiting for the device: {e}")))?;
         self.gpu.errors.check()
     }
@@ -210,7 +268,10 @@ impl GpuBackend {
         });
         self.gpu
             .device
-            .poll(wgpu::PollType::Wait { submission_index: None, timeout: Some(SUBMISSION_TIMEOUT) })
+            .poll(wgpu::PollType::Wait {
+                submission_index: None,
+                timeout: Some(SUBMISSION_TIMEOUT),
+            })
             .map_err(|e| Error::Gpu(format!("waiting for a read-back: {e}")))?;
         match receiver.try_recv() {
             Ok(Ok(())) => {}
@@ -237,7 +298,11 @@ impl Backend for GpuBackend {
     }
 
     fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedSums>> {
-        assert_eq!(positions.len(), self.n, "the vehicle count is fixed per run");
+        assert_eq!(
+            positions.len(),
+            self.n,
+            "the vehicle count is fixed per run"
+        );
         let buckets = Buckets::build(positions);
         let mut params = self.params;
         buckets.apply(&mut params);
@@ -246,20 +311,37 @@ impl Backend for GpuBackend {
         queue.write_buffer(&b.params, 0, bytemuck::bytes_of(&params));
         queue.write_buffer(&b.positions, 0, bytemuck::cast_slice(positions));
         queue.write_buffer(&b.bucket_starts, 0, bytemuck::cast_slice(&buckets.starts));
-        queue.write_buffer(&b.bucket_vehicles, 0, bytemuck::cast_slice(&buckets.vehicles));
+        queue.write_buffer(
+            &b.bucket_vehicles,
+            0,
+            bytemuck::cast_slice(&buckets.vehicles),
+        );
 
         let device = &self.gpu.device;
-        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("iteration::encoder") });
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("iteration::encoder"),
+        });
         encoder.clear_buffer(&b.accumulators, 0, None);
         {
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("iteration::pass"), timestamp_writes: None });
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("iteration::pass"),
+                timestamp_writes: None,
+            });
             pass.set_pipeline(&self.assign.0.pipeline);
             pass.set_bind_group(0, &self.assign.1, &[]);
-            pass.dispatch_workgroups(params.tiles_x, params.height.div_ceil(crate::cpu::assign::TILE), 1);
+            pass.dispatch_workgroups(
+                params.tiles_x,
+                params.height.div_ceil(crate::cpu::assign::TILE),
+                1,
+            );
             pass.set_pipeline(&self.reduce.0.pipeline);
             pass.set_bind_group(0, &self.reduce.1, &[]);
             let strips = params.width.div_ceil(REDUCE_STRIP);
-            pass.dispatch_workgroups(strips.div_ceil(pipelines::REDUCE.workgroup[0]), params.height, 1);
+            pass.dispatch_workgroups(
+                strips.div_ceil(pipelines::REDUCE.workgroup[0]),
+                params.height,
+                1,
+            );
         }
         encoder.copy_buffer_to_buffer(&b.accumulators, 0, &b.accumulators_readback, 0, None);
         self.submit(encoder)?;
@@ -269,7 +351,10 @@ impl Backend for GpuBackend {
             .chunks_exact(ACCUMULATOR_WORDS)
             .map(|w| {
                 let a: Accumulator = bytemuck::pod_read_unaligned(bytemuck::cast_slice(w));
-                FixedSums { sums: std::array::from_fn(|k| a.sum(k)), cells: a.cells }
+                FixedSums {
+                    sums: std::array::from_fn(|k| a.sum(k)),
+                    cells: a.cells,
+                }
             })
             .collect())
     }
@@ -277,10 +362,16 @@ impl Backend for GpuBackend {
     fn owners(&mut self) -> Result<Vec<u32>> {
         let size = (self.cells * 4) as u64;
         if self.buffers.owners_readback.is_none() {
-            self.buffers.owners_readback = Some(readback(&self.gpu.device, "owners_readback", size.max(16)));
+            self.buffers.owners_readback =
+                Some(readback(&self.gpu.device, "owners_readback", size.max(16)));
         }
         let target = self.buffers.owners_readback.as_ref().expect("just made");
-        let mut encoder = self.gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("owners::encoder") });
+        let mut encoder = self
+            .gpu
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("owners::encoder"),
+            });
         encoder.copy_buffer_to_buffer(&self.buffers.owners, 0, target, 0, Some(size));
         self.submit(encoder)?;
         let target = self.buffers.owners_readback.as_ref().expect("just made");

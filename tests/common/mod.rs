@@ -53,7 +53,8 @@ pub fn gpu_backend(test: &str, problem: &Problem, vehicles: usize) -> Option<Gpu
 
 /// The backends to run `test` on: the CPU, and the GPU when available.
 pub fn backends(test: &str, problem: &Problem, vehicles: usize) -> Vec<(Kind, Box<dyn Backend>)> {
-    let mut list: Vec<(Kind, Box<dyn Backend>)> = vec![(Kind::Cpu, Box::new(CpuBackend::new(problem)))];
+    let mut list: Vec<(Kind, Box<dyn Backend>)> =
+        vec![(Kind::Cpu, Box::new(CpuBackend::new(problem)))];
     if let Some(gpu) = gpu_backend(test, problem, vehicles) {
         list.push((Kind::Gpu, Box::new(gpu)));
     }
@@ -61,7 +62,12 @@ pub fn backends(test: &str, problem: &Problem, vehicles: usize) -> Vec<(Kind, Bo
 }
 
 /// Runs `case` on every backend.
-pub fn on_every_backend(test: &str, problem: &Problem, vehicles: usize, mut case: impl FnMut(Kind, &mut dyn Backend)) {
+pub fn on_every_backend(
+    test: &str,
+    problem: &Problem,
+    vehicles: usize,
+    mut case: impl FnMut(Kind, &mut dyn Backend),
+) {
     for (kind, mut backend) in backends(test, problem, vehicles) {
         case(kind, backend.as_mut());
     }
@@ -74,7 +80,10 @@ pub fn scenario(text: &str) -> Scenario {
 
 /// The unit square at `resolution` with these vehicle positions and extra TOML sections.
 pub fn unit_square(resolution: u32, positions: &[[f64; 2]], extra: &str) -> Scenario {
-    let list: Vec<String> = positions.iter().map(|p| format!("[{:?}, {:?}]", p[0], p[1])).collect();
+    let list: Vec<String> = positions
+        .iter()
+        .map(|p| format!("[{:?}, {:?}]", p[0], p[1]))
+        .collect();
     scenario(&format!(
         "[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\n[grid]\nresolution = {resolution}\n[vehicles]\npositions = [{}]\n{extra}\n",
         list.join(", ")
@@ -84,7 +93,10 @@ pub fn unit_square(resolution: u32, positions: &[[f64; 2]], extra: &str) -> Scen
 /// The reference definitions of REFERENCE.md, in `f64` and by brute force: the owner of
 /// every cell (nearest vehicle, ties to the lowest index) and each vehicle's mass,
 /// centroid, cost and gradient from the exact φ and f. Slow; for small test grids.
-pub fn reference(problem: &Problem, positions: &[glam::DVec2]) -> (Vec<u32>, Vec<covgrid::backend::VehicleSums>) {
+pub fn reference(
+    problem: &Problem,
+    positions: &[glam::DVec2],
+) -> (Vec<u32>, Vec<covgrid::backend::VehicleSums>) {
     use covgrid::cpu::{assign, rasterize};
     use glam::DVec2;
     let grid = &problem.grid;
@@ -102,7 +114,10 @@ pub fn reference(problem: &Problem, positions: &[glam::DVec2]) -> (Vec<u32>, Vec
         if o as usize >= positions.len() {
             continue;
         }
-        let (i, j) = ((k % grid.width as usize) as u32, (k / grid.width as usize) as u32);
+        let (i, j) = (
+            (k % grid.width as usize) as u32,
+            (k / grid.width as usize) as u32,
+        );
         let q = grid.cell_centre(i, j);
         let p = grid.to_world(lattice[o as usize]);
         let w = problem.density.value(q) * h2;
@@ -119,7 +134,11 @@ pub fn reference(problem: &Problem, positions: &[glam::DVec2]) -> (Vec<u32>, Vec
     let sums = (0..positions.len())
         .map(|v| covgrid::backend::VehicleSums {
             mass: mass[v],
-            centroid: if mass[v] > 0.0 { moment[v] / mass[v] } else { grid.to_world(lattice[v]) },
+            centroid: if mass[v] > 0.0 {
+                moment[v] / mass[v]
+            } else {
+                grid.to_world(lattice[v])
+            },
             cost: cost[v],
             gradient: gradient[v],
             cells: cells[v],
@@ -151,9 +170,13 @@ pub fn compare_sums(
     let max_cost = largest(&|v| v.cost.abs());
     let max_grad = largest(&|v| v.gradient.length());
     for (k, (x, y)) in a.iter().zip(b).enumerate() {
-        let close = |p: f64, q: f64, floor: f64| (p - q).abs() <= tol * p.abs().max(q.abs()).max(floor);
+        let close =
+            |p: f64, q: f64, floor: f64| (p - q).abs() <= tol * p.abs().max(q.abs()).max(floor);
         if x.cells != y.cells {
-            return Err(format!("vehicle {k}: {} cells against {}", x.cells, y.cells));
+            return Err(format!(
+                "vehicle {k}: {} cells against {}",
+                x.cells, y.cells
+            ));
         }
         if !close(x.mass, y.mass, max_mass) {
             return Err(format!("vehicle {k}: mass {} against {}", x.mass, y.mass));
@@ -162,10 +185,16 @@ pub fn compare_sums(
             return Err(format!("vehicle {k}: cost {} against {}", x.cost, y.cost));
         }
         if (x.centroid - y.centroid).length() > tol * domain_size {
-            return Err(format!("vehicle {k}: centroid {} against {}", x.centroid, y.centroid));
+            return Err(format!(
+                "vehicle {k}: centroid {} against {}",
+                x.centroid, y.centroid
+            ));
         }
         if (x.gradient - y.gradient).length() > tol * max_grad {
-            return Err(format!("vehicle {k}: gradient {} against {}", x.gradient, y.gradient));
+            return Err(format!(
+                "vehicle {k}: gradient {} against {}",
+                x.gradient, y.gradient
+            ));
         }
     }
     Ok(())

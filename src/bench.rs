@@ -1,0 +1,147 @@
+//! `covgrid bench`: time full iterations on a synthetic problem.
+//!
+//! The problem is the unit square at `resolution`, a four-component Gaussian mixture, and
+//! `vehicles` placed uniformly at random (seed 1). After `warmup` iterations, `iterations`
+//! Lloyd iterations are timed one by one (each ends with the per-vehicle sums on the CPU,
+//! so GPU times include the read-back); the report gives the median and per-stage medians.
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::backend::{self, BackendChoice};
+use crate::scenario::{self, Scenario};
+use crate::Result;
+
+/// What `covgrid bench --json` prints.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchReport {
+    pub resolution: u32,
+    pub vehicles: usize,
+    pub iterations: u32,
+    pub backend: String,
+    pub adapter: String,
+    pub cells: usize,
+    pub ms_per_iteration_median: f64,
+    pub ms_per_iteration_min: f64,
+    pub ns_per_cell: f64,
+    /// Median milliseconds per stage, where the backend reports stages.
+    pub stages_ms_median: Vec<(String, f64)>,
+    /// Peak resident memory of this process, MiB (Linux), and the grid and per-vehicle
+    /// buffers the backend holds, bytes.
+    pub peak_rss_mib: Option<f64>,
+    pub bytes_per_cell: f64,
+    pub bytes_per_vehicle: f64,
+}
+
+/// The benchmark scenario.
+pub fn bench_scenario(resolution: u32, vehicles: usize) -> Result<Scenario> {
+    let text = format!(
+        r#"name = "bench"
+[domain]
+boundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
+[grid]
+resolution = {resolution}
+max_memory_mb = 65536
+[density]
+kind = "gaussian"
+components = [
+  {{ center = [0.25, 0.3], sigma = 0.12, weight = 1.0 }},
+  {{ center = [0.7, 0.25], sigma = 0.2, weight = 0.6 }},
+  {{ center = [0.6, 0.75], sigma = 0.15, weight = 0.8 }},
+  {{ center = [0.2, 0.8], sigma = 0.3, weight = 0.4 }},
+]
+[vehicles]
+count = {vehicles}
+seed = 1
+[control]
+tolerance = 0.0
+"#
+    );
+    scenario::parse(&text, std::path::Path::new("<bench>"))
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v[v.len() / 2]
+}
+
+/// Peak resident set size of this process in MiB (Linux `VmHWM`).
+pub fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
+}
+
+/// Runs the benchmark.
+pub fn run(
+    resolution: u32,
+    vehicles: usize,
+    iterations: u32,
+    warmup: u32,
+    choice: BackendChoice,
+) -> Result<BenchReport> {
+    let s = bench_scenario(resolution, vehicles)?;
+    let grid = s.problem.grid;
+    let (mut backend, _) = backend::create(choice, &s.problem, vehicles)?;
+    let mut positions = s.positions.clone();
+    let mut times = Vec::new();
+    let mut stages: Vec<Vec<(&'static str, f64)>> = Vec::new();
+    for k in 0..warmup + iterations {
+        let lattice: Vec<_> = positions.iter().map(|&p| grid.snap(p)).collect();
+        let start = Instant::now();
+        let fixed = backend.evaluate(&lattice)?;
+        let sums: Vec<_> = fixed
+            .iter()
+            .zip(&lattice)
+            .map(|(f, &p)| s.problem.vehicle_sums(f, p))
+            .collect();
+        for (p, v) in positions.iter_mut().zip(&sums) {
+            *p = grid.snapped(crate::control::next_position(&s.file.control, *p, v));
+        }
+        let ms = start.elapsed().as_secs_f64() * 1e3;
+        if k >= warmup {
+            times.push(ms);
+            stages.push(backend.stage_times());
+        }
+    }
+    let names: Vec<&'static str> = stages
+        .first()
+        .map(|s| s.iter().map(|(n, _)| *n).collect())
+        .unwrap_or_default();
+    let stages_ms_median = names
+        .iter()
+        .enumerate()
+        .map(|(k, n)| {
+            (
+                n.to_string(),
+                median(stages.iter().map(|s| s[k].1).collect()),
+            )
+        })
+        .collect();
+    let name = backend.name();
+    let med = median(times.clone());
+    Ok(BenchReport {
+        resolution,
+        vehicles,
+        iterations,
+        backend: if name.starts_with("gpu") {
+            "gpu".into()
+        } else {
+            "cpu".into()
+        },
+        adapter: name,
+        cells: grid.cells(),
+        ms_per_iteration_median: med,
+        ms_per_iteration_min: times.iter().copied().fold(f64::INFINITY, f64::min),
+        ns_per_cell: med * 1e6 / grid.cells() as f64,
+        stages_ms_median,
+        peak_rss_mib: peak_rss_mib(),
+        bytes_per_cell: scenario::BYTES_PER_CELL as f64,
+        bytes_per_vehicle: backend::BYTES_PER_VEHICLE as f64,
+    })
+}
