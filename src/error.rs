@@ -37,16 +37,18 @@ fn at(location: &Option<Location>) -> String {
 /// Everything that can go wrong in covgrid.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
-    /// An input file (scenario, density image) could not be read.
-    #[error("{}: cannot read: {source}", path.display())]
+    /// An input file (scenario, density image) could not be read. The I/O error is the
+    /// [`source`](std::error::Error::source), not part of the message, so that a printed
+    /// chain (`{:#}`) names it once.
+    #[error("{}: cannot read", path.display())]
     Read {
         path: PathBuf,
         #[source]
         source: std::io::Error,
     },
 
-    /// An output file could not be written.
-    #[error("{}: cannot write: {source}", path.display())]
+    /// An output file could not be written (the I/O error is the source, as for `Read`).
+    #[error("{}: cannot write", path.display())]
     Write {
         path: PathBuf,
         #[source]

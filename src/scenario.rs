@@ -293,8 +293,10 @@ fn field_error(text: &str, path: &Path, tree: &DeValue, e: &toml::de::Error) -> 
         message = "missing key".into();
     } else if let Some(key) = named("unknown field `") {
         // Errors inside internally tagged tables (`[density]`, `[cost]`) point at the table;
-        // point at the unknown key itself.
+        // point at the unknown key itself (other errors already point at the key).
+        let on_key = field.rsplit('.').next() == Some(key.as_str());
         if let Some((k, _)) = node
+            .filter(|_| !on_key)
             .and_then(table_of)
             .and_then(|t| t.get_key_value(key.as_str()))
         {
