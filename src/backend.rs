@@ -74,7 +74,7 @@ pub fn create(
     vehicles: usize,
 ) -> Result<(Box<dyn Backend>, Option<String>)> {
     match choice {
-        BackendChoice::Cpu => Ok((Box::new(CpuBackend::new(problem)), None)),
+        BackendChoice::Cpu => Ok((Box::new(CpuBackend::new(problem, vehicles)), None)),
         BackendChoice::Gpu => Ok((
             Box::new(crate::gpu::GpuBackend::new(problem, vehicles, false)?),
             None,
@@ -85,7 +85,7 @@ pub fn create(
                 Ok((Box::new(gpu), Some(notice)))
             }
             Err(crate::Error::NoAdapter(why)) => {
-                let cpu = CpuBackend::new(problem);
+                let cpu = CpuBackend::new(problem, vehicles);
                 let notice = format!("backend auto: no GPU adapter ({why}); using {}", cpu.name());
                 Ok((Box::new(cpu), Some(notice)))
             }

@@ -45,6 +45,22 @@ pub fn to_fixed(v: f32) -> u128 {
     }
 }
 
+/// `v · 2^64` truncated toward zero, saturated at ±(2^127 − 1): an `f64` value in the
+/// same format (exact for magnitudes in `[2^-64, 2^63)` whose bits fit in 128).
+pub fn to_fixed_f64(v: f64) -> u128 {
+    let scaled = v * 2f64.powi(FRACTION_BITS);
+    let magnitude = if scaled.is_nan() {
+        0
+    } else {
+        (scaled.abs() as u128).min(SATURATED)
+    };
+    if scaled < 0.0 {
+        magnitude.wrapping_neg()
+    } else {
+        magnitude
+    }
+}
+
 /// A fixed-point sum as `f64`.
 pub fn to_f64(sum: u128) -> f64 {
     (sum as i128) as f64 / 2f64.powi(FRACTION_BITS)

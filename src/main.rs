@@ -163,6 +163,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             set_threads(threads)?;
             let s = load(scenario.as_ref())?;
             let dir = out.unwrap_or_else(|| PathBuf::from("covgrid-out").join(&s.file.name));
+            // An older run's summary must not outlive a new run that fails, even before it starts.
+            covgrid::output::remove_stale_summary(&dir)?;
             let (mut backend, notice) = backend::create(backend, &s.problem, s.positions.len())?;
             if let (Some(n), false) = (notice, quiet) {
                 eprintln!("{n}");
@@ -179,7 +181,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 writer.finish(&s, backend.as_mut(), &result, start.elapsed().as_secs_f64())?;
             if !quiet {
                 eprintln!(
-                    "{}: {} iterations ({}), final cost {:.6e}, {:.2} s on {}; outputs in {}",
+                    "{}: {} iterations ({}), final cost {:.6e}, {:.2} s on {} ({} threads); outputs in {}",
                     summary.scenario,
                     summary.iterations,
                     if summary.converged {
@@ -190,6 +192,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     summary.final_cost,
                     summary.seconds,
                     summary.backend,
+                    rayon::current_num_threads(),
                     dir.display()
                 );
             }

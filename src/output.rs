@@ -46,6 +46,15 @@ pub struct VehicleSummary {
     pub neighbors: Vec<u32>,
 }
 
+/// Removes `dir/summary.json` if an earlier run left one (nothing else is touched).
+pub fn remove_stale_summary(dir: &Path) -> Result<()> {
+    let summary = dir.join("summary.json");
+    match std::fs::remove_file(&summary) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(write_error(&summary)(e)),
+        _ => Ok(()),
+    }
+}
+
 /// Writes a run's outputs into one folder.
 pub struct RunWriter {
     dir: PathBuf,
@@ -67,13 +76,10 @@ fn create(path: &Path) -> Result<BufWriter<File>> {
 }
 
 impl RunWriter {
-    /// Creates `dir` and the CSV files with their headers.
+    /// Creates `dir` and the CSV files with their headers (removing an older summary).
     pub fn create(dir: &Path) -> Result<Self> {
         std::fs::create_dir_all(dir).map_err(write_error(dir))?;
-        let summary = dir.join("summary.json");
-        if summary.exists() {
-            std::fs::remove_file(&summary).map_err(write_error(&summary))?;
-        }
+        remove_stale_summary(dir)?;
         let mut w = RunWriter {
             dir: dir.to_path_buf(),
             cost: create(&dir.join("cost.csv"))?,

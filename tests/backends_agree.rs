@@ -135,7 +135,7 @@ fn gpu_equals_cpu_on_random_inputs() {
         else {
             return;
         };
-        let mut cpu = CpuBackend::new(&s.problem);
+        let mut cpu = CpuBackend::twin(&s.problem);
         assert_eq!(
             gpu.cells_inside(),
             cpu.cells_inside(),
@@ -198,7 +198,7 @@ fn comparators_fail_on_results_that_differ() {
         .iter()
         .map(|&p| s.problem.grid.snap(p))
         .collect();
-    let mut cpu = CpuBackend::new(&s.problem);
+    let mut cpu = CpuBackend::new(&s.problem, lattice.len());
     let base = sums(&s, &mut cpu, &lattice);
     let d = size(&s);
     assert!(compare_sums(&base, &base, d, 1e-6).is_ok());
@@ -243,4 +243,31 @@ fn cell_centre_lattice_matches_grid_geometry() {
         g.snap(c),
         [Grid::centre_lattice(7), Grid::centre_lattice(9)]
     );
+}
+
+#[test]
+fn cpu_results_do_not_depend_on_the_thread_count() {
+    // The fast path (squared cost) and the twins (distance cost), each on 1 and 2 threads.
+    for (k, cost) in [(3usize, "squared"), (4, "distance")] {
+        let s = scenario(&format!(
+            "[domain]\n{}\n[grid]\nresolution = 200\n[cost]\nkind = \"{cost}\"\n[vehicles]\ncount = 300\nseed = {k}\n",
+            DOMAINS[1]
+        ));
+        let lattice: Vec<LatticePoint> = s
+            .positions
+            .iter()
+            .map(|&p| s.problem.grid.snap(p))
+            .collect();
+        let on = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut cpu = CpuBackend::new(&s.problem, lattice.len());
+                (cpu.evaluate(&lattice).unwrap(), cpu.owners().unwrap())
+            })
+        };
+        assert_eq!(on(1), on(2), "{cost}: 1 thread against 2");
+    }
 }

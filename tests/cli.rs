@@ -277,8 +277,7 @@ fn results_do_not_depend_on_the_thread_count() {
         1 + 26 * 12
     );
 
-    // summary.json: identical but for the time taken and the backend's name, which
-    // reports the thread count.
+    // summary.json: identical but for the time taken.
     let summaries: Vec<String> = [one, two]
         .iter()
         .map(|d| read(&d.join("summary.json")))
@@ -287,14 +286,11 @@ fn results_do_not_depend_on_the_thread_count() {
         let v: Value = serde_json::from_str(s).unwrap();
         v["backend"].as_str().unwrap().to_string()
     };
-    assert_eq!(backend(&summaries[0]), "cpu (1 threads)");
-    assert_eq!(backend(&summaries[1]), "cpu (2 threads)");
+    assert_eq!(backend(&summaries[0]), "cpu (twin)");
+    assert_eq!(backend(&summaries[1]), "cpu (twin)");
     let strip = |s: &str| -> String {
         s.lines()
-            .filter(|l| {
-                !l.trim_start().starts_with("\"seconds\"")
-                    && !l.trim_start().starts_with("\"backend\"")
-            })
+            .filter(|l| !l.trim_start().starts_with("\"seconds\""))
             .collect::<Vec<_>>()
             .join("\n")
     };
@@ -364,7 +360,6 @@ fn gpu_backend_with_an_unknown_adapter_name() {
 }
 
 #[test]
-#[ignore = "known gap: main.rs creates the backend before RunWriter::create removes the old summary, so a run that fails on the GPU adapter leaves a stale summary.json"]
 fn a_run_that_fails_before_starting_removes_a_stale_summary() {
     let tmp = TempDir::new("stale");
     let file = tmp.join("small.toml");

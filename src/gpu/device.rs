@@ -43,10 +43,14 @@ pub fn is_hardware(info: &wgpu::AdapterInfo) -> bool {
 /// `WGPU_ADAPTER_NAME` names one.
 pub fn choose_adapter(hardware_only: bool) -> Result<wgpu::Adapter> {
     let all = adapters();
+    let wanted = std::env::var("WGPU_ADAPTER_NAME").ok();
     if all.is_empty() {
-        return Err(Error::NoAdapter(
-            "wgpu found no adapter (is a Vulkan driver installed?)".into(),
-        ));
+        let named = wanted.map_or(String::new(), |w| {
+            format!("; WGPU_ADAPTER_NAME={w:?} matches nothing")
+        });
+        return Err(Error::NoAdapter(format!(
+            "wgpu found no adapter (is a Vulkan driver installed? lavapipe: apt-get install mesa-vulkan-drivers){named}"
+        )));
     }
     let names = || {
         all.iter()
@@ -54,7 +58,7 @@ pub fn choose_adapter(hardware_only: bool) -> Result<wgpu::Adapter> {
             .collect::<Vec<_>>()
             .join(", ")
     };
-    if let Ok(wanted) = std::env::var("WGPU_ADAPTER_NAME") {
+    if let Some(wanted) = wanted {
         let lower = wanted.to_lowercase();
         let found = all
             .iter()

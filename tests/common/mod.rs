@@ -1,5 +1,6 @@
 //! Test harness shared by the integration tests: every case is written once and run on
-//! each backend. The CPU backend always runs. The GPU backend runs when wgpu finds an
+//! each backend. The CPU backend always runs, and its shader twins too where the CPU's fast
+//! path is what it would use. The GPU backend runs when wgpu finds an
 //! adapter (lavapipe counts); without one the case prints `SKIPPED <test>: <reason>` on
 //! the real stderr (past the test harness's capture, so it shows in `cargo test` output),
 //! and with `COVGRID_REQUIRE_GPU=1` it fails instead.
@@ -18,7 +19,10 @@ use covgrid::scenario::{self, Scenario};
 /// Which backend a case runs on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kind {
+    /// The CPU backend as `covgrid run` uses it (the fast path where it applies).
     Cpu,
+    /// The CPU twins of the shaders, where the fast path is what `Cpu` runs.
+    CpuTwin,
     Gpu,
 }
 
@@ -53,8 +57,12 @@ pub fn gpu_backend(test: &str, problem: &Problem, vehicles: usize) -> Option<Gpu
 
 /// The backends to run `test` on: the CPU, and the GPU when available.
 pub fn backends(test: &str, problem: &Problem, vehicles: usize) -> Vec<(Kind, Box<dyn Backend>)> {
-    let mut list: Vec<(Kind, Box<dyn Backend>)> =
-        vec![(Kind::Cpu, Box::new(CpuBackend::new(problem)))];
+    let cpu = CpuBackend::new(problem, vehicles);
+    let fast = !matches!(cpu.strategy(), covgrid::cpu::Strategy::Twin);
+    let mut list: Vec<(Kind, Box<dyn Backend>)> = vec![(Kind::Cpu, Box::new(cpu))];
+    if fast {
+        list.push((Kind::CpuTwin, Box::new(CpuBackend::twin(problem))));
+    }
     if let Some(gpu) = gpu_backend(test, problem, vehicles) {
         list.push((Kind::Gpu, Box::new(gpu)));
     }
