@@ -87,7 +87,15 @@ pub fn run(
 ) -> Result<BenchReport> {
     let s = bench_scenario(resolution, vehicles)?;
     let grid = s.problem.grid;
-    let (mut backend, _) = backend::create(choice, &s.problem, vehicles)?;
+    let mut backend: Box<dyn crate::backend::Backend> = match choice {
+        // The GPU backend with its passes timed by timestamp queries where it can.
+        BackendChoice::Gpu => {
+            let mut gpu = crate::gpu::GpuBackend::new(&s.problem, vehicles, false)?;
+            gpu.enable_timestamps();
+            Box::new(gpu)
+        }
+        _ => backend::create(choice, &s.problem, vehicles)?.0,
+    };
     let mut positions = s.positions.clone();
     let mut times = Vec::new();
     let mut stages: Vec<Vec<(&'static str, f64)>> = Vec::new();

@@ -45,6 +45,18 @@ pub struct GpuBackend {
     buffers: Buffers,
     assign: (Pipeline, wgpu::BindGroup),
     reduce: (Pipeline, wgpu::BindGroup),
+    timestamps: Option<Timestamps>,
+    stage_times: Vec<(&'static str, f64)>,
+}
+
+/// GPU timestamps around the assign and reduce passes (when the adapter has them and
+/// [`GpuBackend::enable_timestamps`] asked for them).
+struct Timestamps {
+    set: wgpu::QuerySet,
+    resolve: wgpu::Buffer,
+    readback: wgpu::Buffer,
+    /// Nanoseconds per timestamp tick.
+    period: f64,
 }
 
 /// Every buffer of a run, made once.
@@ -232,6 +244,8 @@ impl GpuBackend {
             );
         }
         let mut backend = GpuBackend {
+            timestamps: None,
+            stage_times: Vec::new(),
             params,
             n,
             cells,
@@ -244,6 +258,40 @@ impl GpuBackend {
         backend.submit(encoder)?;
         backend.cells_inside = backend.owners()?.iter().filter(|&&o| o != OUTSIDE).count() as u64;
         Ok(backend)
+    }
+
+    /// Measures the assign and reduce passes with GPU timestamps from now on (reported by
+    /// `Backend::stage_times`). Returns false when the adapter has no timestamp queries.
+    pub fn enable_timestamps(&mut self) -> bool {
+        let device = &self.gpu.device;
+        if !device.features().contains(wgpu::Features::TIMESTAMP_QUERY) {
+            return false;
+        }
+        let buffer = |label: &str, usage: wgpu::BufferUsages| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: 4 * 8,
+                usage,
+                mapped_at_creation: false,
+            })
+        };
+        self.timestamps = Some(Timestamps {
+            set: device.create_query_set(&wgpu::QuerySetDescriptor {
+                label: Some("timestamps::query_set"),
+                ty: wgpu::QueryType::Timestamp,
+                count: 4,
+            }),
+            resolve: buffer(
+                "timestamps::resolve",
+                wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+            ),
+            readback: buffer(
+                "timestamps::readback",
+                wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            ),
+            period: f64::from(self.gpu.queue.get_timestamp_period()),
+        });
+        true
     }
 
     /// Submits `encoder` and waits for it, turning device errors and hangs into errors.
@@ -322,10 +370,19 @@ impl Backend for GpuBackend {
             label: Some("iteration::encoder"),
         });
         encoder.clear_buffer(&b.accumulators, 0, None);
+        let writes = |begin: u32| {
+            self.timestamps
+                .as_ref()
+                .map(|t| wgpu::ComputePassTimestampWrites {
+                    query_set: &t.set,
+                    beginning_of_pass_write_index: Some(begin),
+                    end_of_pass_write_index: Some(begin + 1),
+                })
+        };
         {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("iteration::pass"),
-                timestamp_writes: None,
+                label: Some("assign::pass"),
+                timestamp_writes: writes(0),
             });
             pass.set_pipeline(&self.assign.0.pipeline);
             pass.set_bind_group(0, &self.assign.1, &[]);
@@ -334,6 +391,12 @@ impl Backend for GpuBackend {
                 params.height.div_ceil(crate::cpu::assign::TILE),
                 1,
             );
+        }
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("reduce::pass"),
+                timestamp_writes: writes(2),
+            });
             pass.set_pipeline(&self.reduce.0.pipeline);
             pass.set_bind_group(0, &self.reduce.1, &[]);
             let strips = params.width.div_ceil(REDUCE_STRIP);
@@ -344,7 +407,19 @@ impl Backend for GpuBackend {
             );
         }
         encoder.copy_buffer_to_buffer(&b.accumulators, 0, &b.accumulators_readback, 0, None);
+        if let Some(t) = &self.timestamps {
+            encoder.resolve_query_set(&t.set, 0..4, &t.resolve, 0);
+            encoder.copy_buffer_to_buffer(&t.resolve, 0, &t.readback, 0, None);
+        }
         self.submit(encoder)?;
+        if let Some(t) = &self.timestamps {
+            let ticks: Vec<u64> = bytemuck::cast_slice(&self.read(&t.readback)?).to_vec();
+            let ms = |a: u64, b: u64| b.saturating_sub(a) as f64 * t.period * 1e-6;
+            self.stage_times = vec![
+                ("assign", ms(ticks[0], ticks[1])),
+                ("reduce", ms(ticks[2], ticks[3])),
+            ];
+        }
         let bytes = self.read(&self.buffers.accumulators_readback)?;
         let words: &[u32] = bytemuck::cast_slice(&bytes);
         Ok(words
@@ -357,6 +432,10 @@ impl Backend for GpuBackend {
                 }
             })
             .collect())
+    }
+
+    fn stage_times(&self) -> Vec<(&'static str, f64)> {
+        self.stage_times.clone()
     }
 
     fn owners(&mut self) -> Result<Vec<u32>> {
