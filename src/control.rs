@@ -11,7 +11,7 @@ use crate::scenario::{ControlSpec, Law};
 /// has `C = p` and zero gradient, so it stays.
 pub fn next_position(control: &ControlSpec, p: DVec2, s: &VehicleSums) -> DVec2 {
     let next = match control.law {
-        Law::Lloyd => p + control.gain * (s.centroid - p),
+        Law::Lloyd | Law::RelaxedLloyd => p + control.gain * (s.centroid - p),
         Law::Gradient => p - control.dt * s.gradient,
     };
     if next.is_finite() {

@@ -23,6 +23,8 @@ pub struct Summary {
     pub grid: GridSummary,
     pub law: crate::scenario::Law,
     pub iterations: u32,
+    /// Backend evaluations: iterations + 1, plus over-relaxed steps taken back.
+    pub evaluations: u32,
     pub converged: bool,
     pub final_cost: f64,
     pub vehicles: Vec<VehicleSummary>,
@@ -151,6 +153,7 @@ pub fn summarize(
         },
         law: scenario.file.control.law,
         iterations: result.iterations,
+        evaluations: result.evaluations,
         converged: result.converged,
         final_cost: result.final_cost,
         vehicles: result

@@ -133,6 +133,10 @@ pub enum Law {
     Lloyd,
     /// `p ← p − dt · ∇H` (explicit Euler of the gradient flow).
     Gradient,
+    /// Lloyd with adaptive over-relaxation: `p ← p + ω · gain · (C − p)`, ω in [1, 1.6]
+    /// (see `simulation::Relaxation`); fewer iterations to the same fixed points.
+    #[serde(rename = "relaxed-lloyd")]
+    RelaxedLloyd,
 }
 
 /// `[control]`.

@@ -17,7 +17,7 @@ use glam::DVec2;
 use crate::backend::{Backend, VehicleSums};
 use crate::control::next_position;
 use crate::grid::LatticePoint;
-use crate::scenario::Scenario;
+use crate::scenario::{Law, Scenario};
 use crate::Result;
 
 /// What the loop reports after each evaluation.
@@ -49,11 +49,53 @@ impl Observer for () {
 pub struct RunResult {
     /// Iterations performed (updates applied).
     pub iterations: u32,
+    /// Backend evaluations (iterations + 1, plus each over-relaxed step taken back).
+    pub evaluations: u32,
     /// Whether the largest step fell below the tolerance.
     pub converged: bool,
     pub final_cost: f64,
     pub positions: Vec<DVec2>,
     pub sums: Vec<VehicleSums>,
+}
+
+/// Adaptive over-relaxation of Lloyd's step (`law = "relaxed-lloyd"`).
+///
+/// Each step moves `p + ω·gain·(C − p)`. ω starts at 1 and grows by 0.05 per accepted step
+/// up to 1.6; a step that raises H is taken back and replaced by the plain Lloyd step
+/// (ω = 1, which never raises H beyond the discretization), and ω halves its excess over 1.
+/// Plain laws keep ω = 1 and never reject. The constants were chosen on the examples
+/// (docs/PERFORMANCE.md): larger ω makes the fast-decaying modes oscillate, and ω = 1.8
+/// fixed ended in a worse local minimum on paper-fig2.
+struct Relaxation {
+    omega: f64,
+    adaptive: bool,
+}
+
+impl Relaxation {
+    const START: f64 = 1.0;
+    const MAX: f64 = 1.6;
+
+    fn for_law(law: Law) -> Self {
+        let adaptive = law == Law::RelaxedLloyd;
+        Relaxation {
+            omega: if adaptive { Self::START } else { 1.0 },
+            adaptive,
+        }
+    }
+
+    /// Whether a step that led from cost `before` to `after` is taken back (and adapts ω).
+    fn rejects(&mut self, after: f64, before: f64) -> bool {
+        if !self.adaptive {
+            return false;
+        }
+        if after <= before {
+            self.omega = (self.omega + 0.05).min(Self::MAX);
+            false
+        } else {
+            self.omega = (1.0 + (self.omega - 1.0) * 0.5).max(1.0);
+            true
+        }
+    }
 }
 
 /// Runs `scenario` on `backend`, reporting each iteration to `observer`.
@@ -91,16 +133,36 @@ pub fn simulate(
     )?;
     let mut converged = false;
     let mut iterations = 0;
+    let mut evaluations = 1;
+    let mut relaxation = Relaxation::for_law(control.law);
     while iterations < control.iterations {
-        let mut max_step = 0.0f64;
-        for (k, p) in positions.iter_mut().enumerate() {
-            let next = grid.snapped(next_position(control, *p, &sums[k]));
-            max_step = max_step.max((next - *p).length());
-            *p = next;
-            lattice[k] = grid.snap(next);
+        // One update with the current over-relaxation factor ω (1 for plain laws).
+        let step = |omega: f64| -> (Vec<DVec2>, f64) {
+            let mut max_step = 0.0f64;
+            let next: Vec<DVec2> = positions
+                .iter()
+                .zip(&sums)
+                .map(|(&p, s)| {
+                    let q = grid.snapped(p + omega * (next_position(control, p, s) - p));
+                    max_step = max_step.max((q - p).length());
+                    q
+                })
+                .collect();
+            (next, max_step)
+        };
+        let (mut next, mut max_step) = step(relaxation.omega);
+        let mut next_lattice: Vec<LatticePoint> = next.iter().map(|&p| grid.snap(p)).collect();
+        let mut next_sums = evaluate(backend, &next_lattice)?;
+        evaluations += 1;
+        if relaxation.rejects(total(&next_sums), cost) {
+            // The over-relaxed step raised H: take the plain Lloyd step instead.
+            (next, max_step) = step(1.0);
+            next_lattice = next.iter().map(|&p| grid.snap(p)).collect();
+            next_sums = evaluate(backend, &next_lattice)?;
+            evaluations += 1;
         }
+        (positions, lattice, sums) = (next, next_lattice, next_sums);
         iterations += 1;
-        sums = evaluate(backend, &lattice)?;
         cost = total(&sums);
         observer.iteration(
             &IterationState {
@@ -119,6 +181,7 @@ pub fn simulate(
     }
     Ok(RunResult {
         iterations,
+        evaluations,
         converged,
         final_cost: cost,
         positions,

@@ -136,3 +136,44 @@ fn coincident_vehicles_and_empty_cells_stay_finite_and_still() {
         },
     );
 }
+
+#[test]
+fn relaxed_lloyd_needs_fewer_iterations_for_an_equal_or_lower_cost() {
+    let text = covgrid::scenario::DEFAULT_SCENARIO
+        .replace("resolution = 512", "resolution = 200")
+        .replace("iterations = 200", "iterations = 1000");
+    let plain = scenario(&text);
+    let relaxed = scenario(&text.replace("law = \"lloyd\"", "law = \"relaxed-lloyd\""));
+    on_every_backend(
+        "relaxed_lloyd_needs_fewer_iterations",
+        &plain.problem,
+        16,
+        |kind, b| {
+            let p = simulate(&plain, b, &mut ()).unwrap();
+            let mut costs = Costs::default();
+            let r = simulate(&relaxed, b, &mut costs).unwrap();
+            assert!(
+                p.converged && r.converged,
+                "{kind:?}: both must reach the tolerance"
+            );
+            assert!(
+                r.iterations < p.iterations,
+                "{kind:?}: {} relaxed against {} plain",
+                r.iterations,
+                p.iterations
+            );
+            // Equal up to the discretization's slack (see allowed_increase), or lower.
+            assert!(
+                r.final_cost <= p.final_cost * (1.0 + 1e-6),
+                "{kind:?}: {} against {}",
+                r.final_cost,
+                p.final_cost
+            );
+            // Accepted steps never raise H (rejected ones are taken back before they count).
+            assert!(
+                costs.0.windows(2).all(|w| w[1] <= w[0]),
+                "{kind:?}: the relaxed run raised H"
+            );
+        },
+    );
+}
