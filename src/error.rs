@@ -72,6 +72,15 @@ pub enum Error {
         message: String,
     },
 
+    /// A run's output file that `covgrid render` reads back (`summary.json`, `cost.csv`,
+    /// `trajectory.csv`) is malformed or disagrees with the others; `line` is counted from 1.
+    #[error("{}{}: {message}", path.display(), line.map_or(String::new(), |l| format!(":{l}")))]
+    Corrupt {
+        path: PathBuf,
+        line: Option<usize>,
+        message: String,
+    },
+
     /// `--backend gpu` was asked for and no adapter was found (or none matched
     /// `WGPU_ADAPTER_NAME`).
     #[error("no GPU adapter: {0}")]
@@ -92,7 +101,7 @@ impl Error {
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Parse { .. } | Error::Invalid { .. } | Error::TooLarge(_) => 2,
-            Error::Read { .. } => 2,
+            Error::Read { .. } | Error::Corrupt { .. } => 2,
             Error::NoAdapter(_) => 3,
             Error::Write { .. } | Error::Gpu(_) => 1,
         }

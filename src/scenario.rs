@@ -202,12 +202,59 @@ pub struct OutputSpec {
     /// Write a PNG frame every this many iterations; 0 writes none.
     #[serde(default)]
     pub frames_every: u32,
+    /// Pixels along the longer side of frames and figures (16 to 8192); the shorter side
+    /// follows the domain's aspect.
+    #[serde(default = "default_frame_size")]
+    pub frame_size: u32,
+    /// How the density maps to the heat map's colours.
+    #[serde(default)]
+    pub colormap_scale: ColormapScale,
+    /// An animation of the frames, written when the run ends.
+    #[serde(default)]
+    pub animation: Animation,
+}
+
+/// Smallest and largest `[output] frame_size`.
+pub const FRAME_SIZE_RANGE: std::ops::RangeInclusive<u32> = 16..=8192;
+
+fn default_frame_size() -> u32 {
+    800
 }
 
 impl Default for OutputSpec {
     fn default() -> Self {
-        OutputSpec { frames_every: 0 }
+        OutputSpec {
+            frames_every: 0,
+            frame_size: default_frame_size(),
+            colormap_scale: ColormapScale::default(),
+            animation: Animation::default(),
+        }
     }
+}
+
+/// `[output] colormap_scale`: how φ maps to a colour.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ColormapScale {
+    /// Colour position `φ / max φ`.
+    #[default]
+    Linear,
+    /// Colour position linear in `log φ` between the smallest and largest φ in the domain
+    /// (for peaked densities).
+    Log,
+}
+
+/// `[output] animation`: the animation written from the frames.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Animation {
+    /// None.
+    #[default]
+    None,
+    /// `animation.gif`.
+    Gif,
+    /// `animation.png` (animated PNG).
+    Apng,
 }
 
 /// A validated scenario, ready to run.
@@ -246,6 +293,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Scenario> {
     let v = Validator { text, path, tree: &tree };
     let problem = v.problem(&file)?;
     v.control(&file.control)?;
+    v.output(&file.output)?;
     let positions = v.vehicles(&file.vehicles, &problem)?;
     Ok(Scenario {
         file,
@@ -466,6 +514,21 @@ impl Validator<'_> {
         }
         if c.tolerance < 0.0 {
             return Err(self.invalid(&at("tolerance"), format!("must not be negative, got {}", c.tolerance)));
+        }
+        Ok(())
+    }
+
+    fn output(&self, o: &OutputSpec) -> Result<()> {
+        if !FRAME_SIZE_RANGE.contains(&o.frame_size) {
+            return Err(self.invalid(
+                &[Step::Key("output"), Step::Key("frame_size")],
+                format!(
+                    "must be between {} and {} pixels, got {}",
+                    FRAME_SIZE_RANGE.start(),
+                    FRAME_SIZE_RANGE.end(),
+                    o.frame_size
+                ),
+            ));
         }
         Ok(())
     }
