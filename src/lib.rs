@@ -24,6 +24,7 @@ pub mod grid;
 pub mod neighbors;
 pub mod output;
 pub mod problem;
+pub mod render;
 pub mod rng;
 pub mod scenario;
 pub mod shader_data;

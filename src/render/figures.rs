@@ -1,0 +1,184 @@
+//! The summary figures of a run: `paths.png`, `initial.png`, `final.png`, `cost.png` and
+//! `density.png`.
+//!
+//! # How it works
+//! Every figure but the cost plot starts from the run's [`Backdrop`]. `paths.png` is the
+//! seed's Fig. 2 top-left: the domain on white, each trajectory as a polyline, initial
+//! positions as small black discs and final ones as larger red discs. `initial.png` and
+//! `final.png` are frames of the first and last iteration without trajectories (Fig. 2's
+//! bottom row). `density.png` is the heat map inside the domain with the density's centres
+//! circled and a colour bar with its end values, and `cost.png` is [`cost_plot`]. The same [`History`] and [`Snapshot`]s give the
+//! same bytes, whether they come from a live run or from `covgrid render` reading one back.
+
+use std::path::Path;
+
+use glam::DVec2;
+use tiny_skia::Pixmap;
+
+use super::frame::{FrameRenderer, Snapshot};
+use super::plot::cost_plot;
+use super::{colormap, draw, font, palette, write_png};
+use crate::scenario::ColormapScale;
+use crate::Result;
+
+/// What a run did: each vehicle's trajectory and the cost per iteration.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct History {
+    /// Per vehicle, its position at every iteration so far.
+    pub trails: Vec<Vec<DVec2>>,
+    /// (iteration, H) for every iteration so far.
+    pub costs: Vec<(u32, f64)>,
+}
+
+impl History {
+    /// Appends one iteration.
+    pub fn push(&mut self, iteration: u32, cost: f64, positions: &[DVec2]) {
+        if self.trails.len() < positions.len() {
+            self.trails.resize(positions.len(), Vec::new());
+        }
+        for (trail, &p) in self.trails.iter_mut().zip(positions) {
+            trail.push(p);
+        }
+        self.costs.push((iteration, cost));
+    }
+}
+
+/// The figure names, in the order they are written.
+pub const FIGURES: [&str; 5] = [
+    "paths.png",
+    "initial.png",
+    "final.png",
+    "cost.png",
+    "density.png",
+];
+
+/// `paths.png`.
+pub fn paths(renderer: &FrameRenderer, history: &History) -> Pixmap {
+    let backdrop = renderer.backdrop();
+    let view = renderer.view();
+    let ui = view.ui();
+    let mut pixmap = backdrop.blank();
+    backdrop.paint_overlay(&mut pixmap);
+    draw::polylines(
+        &mut pixmap,
+        view,
+        &history.trails,
+        palette::INK,
+        0.8,
+        1.2 * ui,
+    );
+    let ends = |pick: fn(&Vec<DVec2>) -> Option<&DVec2>| -> Vec<DVec2> {
+        history.trails.iter().filter_map(pick).copied().collect()
+    };
+    draw::dots(
+        &mut pixmap,
+        view,
+        &ends(|t| t.first()),
+        2.5 * ui,
+        palette::INK,
+        0.0,
+        palette::INK,
+    );
+    draw::dots(
+        &mut pixmap,
+        view,
+        &ends(|t| t.last()),
+        5.5 * ui,
+        palette::FINAL,
+        1.0 * ui,
+        palette::INK,
+    );
+    pixmap
+}
+
+/// `density.png`.
+pub fn density(renderer: &FrameRenderer) -> Pixmap {
+    let backdrop = renderer.backdrop();
+    let view = renderer.view();
+    let mut pixmap = backdrop.blank();
+    backdrop.paint_heat(&mut pixmap);
+    backdrop.paint_overlay(&mut pixmap);
+    draw::circles(
+        &mut pixmap,
+        view,
+        backdrop.markers(),
+        11.0 * view.ui(),
+        palette::INK,
+        2.0 * view.ui(),
+    );
+    legend(&mut pixmap, renderer);
+    pixmap
+}
+
+/// The colour bar of the heat map with its end values, in a light box at the top left.
+fn legend(pixmap: &mut Pixmap, renderer: &FrameRenderer) {
+    let view = renderer.view();
+    let scale = renderer.backdrop().heat_scale();
+    let (lo, hi) = scale.range();
+    let title = match scale.kind() {
+        ColormapScale::Linear => "density",
+        ColormapScale::Log => "density (log scale)",
+    };
+    let (lo, hi) = (format!("{lo:.2e}"), format!("{hi:.2e}"));
+    let s = view.font_scale();
+    let (pad, th) = (3 * s, font::text_height(s));
+    let bar = 40 * s;
+    let row = font::text_width(&lo, s) + bar + font::text_width(&hi, s) + 2 * pad;
+    let (x, y) = (view.margin as u32 + pad, view.margin as u32 + pad);
+    let inner = row.max(font::text_width(title, s));
+    draw::rect_px(
+        pixmap,
+        (x - pad) as f32,
+        (y - pad) as f32,
+        (x + inner + pad) as f32,
+        (y + 2 * th + 3 * pad) as f32,
+        palette::BACKGROUND,
+        0.85,
+    );
+    font::draw_text(pixmap, x as i32, y as i32, s, title, palette::INK);
+    let y2 = y + th + 2 * pad;
+    font::draw_text(pixmap, x as i32, y2 as i32, s, &lo, palette::INK);
+    let bx = x + font::text_width(&lo, s) + pad;
+    let (w, h) = (pixmap.width(), pixmap.height());
+    let data = pixmap.data_mut();
+    for c in 0..bar {
+        let rgb = colormap::sample(f64::from(c) / f64::from(bar - 1));
+        for py in y2..(y2 + th).min(h) {
+            let px = bx + c;
+            if px < w {
+                let k = (py * w + px) as usize * 4;
+                data[k..k + 4].copy_from_slice(&[rgb[0], rgb[1], rgb[2], 255]);
+            }
+        }
+    }
+    font::draw_text(
+        pixmap,
+        (bx + bar + pad) as i32,
+        y2 as i32,
+        s,
+        &hi,
+        palette::INK,
+    );
+}
+
+/// Writes the five figures into `dir`.
+pub fn write_all(
+    dir: &Path,
+    renderer: &FrameRenderer,
+    history: &History,
+    initial: &Snapshot,
+    last: &Snapshot,
+) -> Result<()> {
+    let size = renderer.view().width.max(renderer.view().height);
+    let figures = [
+        paths(renderer, history),
+        renderer.render(initial, &[], &initial.caption("initial")),
+        renderer.render(last, &[], &last.caption("final")),
+        cost_plot(&history.costs, size),
+        density(renderer),
+    ];
+    for (name, pixmap) in FIGURES.iter().zip(&figures) {
+        write_png(&dir.join(name), pixmap)?;
+    }
+    Ok(())
+}

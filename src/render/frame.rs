@@ -1,0 +1,167 @@
+//! One picture of an iteration: the heat map under tinted Voronoi cells, the domain, the
+//! trajectories so far, vehicles, centroids and a caption.
+//!
+//! # How it works
+//! [`FrameRenderer::render`] makes two passes over the pixels. The first reads, through the
+//! [`Backdrop`]'s pixel→cell map, the owner of the cell under each pixel. The second
+//! colours each inside pixel as its heat map colour blended with its owner's tint, or as a
+//! dark boundary pixel when the pixel to its right or below belongs to another vehicle
+//! (lines `ui` pixels wide). Then come the precomputed static layer, and tiny-skia's
+//! anti-aliased vectors: trajectories, density centres, centroid crosses, vehicle dots;
+//! last the caption in the bitmap font on a light box in the top-left corner.
+
+use glam::DVec2;
+use tiny_skia::Pixmap;
+
+use super::backdrop::{Backdrop, NO_CELL};
+use super::view::View;
+use super::{draw, font, palette};
+
+/// One iteration's state, as frames and figures draw it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Snapshot {
+    pub iteration: u32,
+    /// Total cost H.
+    pub cost: f64,
+    /// The owner grid (row-major, `OUTSIDE` outside the domain).
+    pub owners: Vec<u32>,
+    pub positions: Vec<DVec2>,
+    /// Each vehicle's Voronoi-cell centroid.
+    pub centroids: Vec<DVec2>,
+}
+
+impl Snapshot {
+    /// The caption `ITERATION k  COST H`, after `prefix` when one is given.
+    pub fn caption(&self, prefix: &str) -> String {
+        let body = format!("iteration {}  cost {:.5e}", self.iteration, self.cost);
+        if prefix.is_empty() {
+            body
+        } else {
+            format!("{prefix}  {body}")
+        }
+    }
+}
+
+/// Draws frames (and the Voronoi figures) of one run.
+#[derive(Debug, Clone)]
+pub struct FrameRenderer {
+    backdrop: Backdrop,
+}
+
+impl FrameRenderer {
+    pub fn new(backdrop: Backdrop) -> Self {
+        FrameRenderer { backdrop }
+    }
+
+    pub fn backdrop(&self) -> &Backdrop {
+        &self.backdrop
+    }
+
+    pub fn view(&self) -> &View {
+        self.backdrop.view()
+    }
+
+    /// The picture of `state` with `trails` (each vehicle's positions so far; empty for
+    /// none) and `caption` (empty for none).
+    pub fn render(&self, state: &Snapshot, trails: &[Vec<DVec2>], caption: &str) -> Pixmap {
+        let mut pixmap = self.backdrop.blank();
+        self.paint_cells(&mut pixmap, &state.owners, state.positions.len());
+        self.backdrop.paint_overlay(&mut pixmap);
+        let view = self.view();
+        let ui = view.ui();
+        draw::polylines(&mut pixmap, view, trails, palette::INK, 0.6, 1.2 * ui);
+        draw::circles(
+            &mut pixmap,
+            view,
+            self.backdrop.markers(),
+            11.0 * ui,
+            palette::INK,
+            2.0 * ui,
+        );
+        draw::crosses(
+            &mut pixmap,
+            view,
+            &state.centroids,
+            4.5 * ui,
+            palette::INK,
+            1.5 * ui,
+        );
+        draw::dots(
+            &mut pixmap,
+            view,
+            &state.positions,
+            4.0 * ui,
+            palette::INK,
+            1.2 * ui,
+            palette::BACKGROUND,
+        );
+        if !caption.is_empty() {
+            caption_box(&mut pixmap, view, caption);
+        }
+        pixmap
+    }
+
+    /// The cells pass: heat ⊕ tint inside, boundaries dark, background outside.
+    fn paint_cells(&self, pixmap: &mut Pixmap, owners: &[u32], vehicles: usize) {
+        const NONE: u32 = u32::MAX;
+        let view = self.view();
+        let (w, h) = (view.width as usize, view.height as usize);
+        let n = vehicles as u32;
+        let owner: Vec<u32> = self
+            .backdrop
+            .cells()
+            .iter()
+            .map(|&c| match owners.get(c as usize) {
+                Some(&o) if c != NO_CELL && o < n => o,
+                _ => NONE,
+            })
+            .collect();
+        let tints: Vec<[u32; 3]> = (0..n)
+            .map(|k| palette::vehicle(k).map(|c| u32::from(c) * palette::TINT_WEIGHT))
+            .collect();
+        let keep = 256 - palette::TINT_WEIGHT;
+        let thick = view.ui().round().max(1.0) as usize;
+        let heat = self.backdrop.heat();
+        let data = pixmap.data_mut();
+        for y in 0..h {
+            for x in 0..w {
+                let p = y * w + x;
+                let o = owner[p];
+                if o == NONE {
+                    continue;
+                }
+                let differs = |q: usize| owner[q] != o && owner[q] != NONE;
+                let edge = (1..=thick)
+                    .any(|d| (x + d < w && differs(p + d)) || (y + d < h && differs(p + d * w)));
+                let rgb = if edge {
+                    palette::CELL_EDGE
+                } else {
+                    let (t, hc) = (&tints[o as usize], heat[p]);
+                    std::array::from_fn(|c| ((u32::from(hc[c]) * keep + t[c] + 128) >> 8) as u8)
+                };
+                data[p * 4..p * 4 + 3].copy_from_slice(&rgb);
+            }
+        }
+    }
+}
+
+/// `text` in the bitmap font on a light box in the top-left corner.
+pub fn caption_box(pixmap: &mut Pixmap, view: &View, text: &str) {
+    let s = view.font_scale();
+    let pad = 3 * s as i32;
+    let (x, y) = (view.margin as i32 + pad, view.margin as i32 + pad);
+    let (tw, th) = (
+        font::text_width(text, s) as i32,
+        font::text_height(s) as i32,
+    );
+    draw::rect_px(
+        pixmap,
+        (x - pad) as f32,
+        (y - pad) as f32,
+        (x + tw + pad) as f32,
+        (y + th + pad) as f32,
+        palette::BACKGROUND,
+        0.85,
+    );
+    font::draw_text(pixmap, x, y, s, text, palette::INK);
+}
