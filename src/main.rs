@@ -10,6 +10,7 @@ use clap::{Parser, Subcommand};
 
 use covgrid::backend::{self, Backend, BackendChoice};
 use covgrid::output::RunWriter;
+use covgrid::render::RenderObserver;
 use covgrid::scenario::{self, Scenario};
 use covgrid::simulation::{simulate, IterationState, Observer};
 
@@ -39,6 +40,13 @@ enum Command {
         /// Print nothing but errors.
         #[arg(long, short)]
         quiet: bool,
+    },
+    /// Redraw the summary figures (paths, initial, final, cost, density) of a finished run
+    /// from its output folder, without running it again.
+    Render {
+        /// The run's output folder (it holds scenario.toml, summary.json, cost.csv and
+        /// trajectory.csv).
+        dir: PathBuf,
     },
     /// Validate a scenario and print it with defaults filled in.
     Check {
@@ -81,6 +89,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             );
             Ok(())
         }
+        Command::Render { dir } => {
+            covgrid::render::redraw(&dir)?;
+            println!("figures redrawn in {}", dir.display());
+            Ok(())
+        }
         Command::Run { scenario, out, backend, threads, quiet } => {
             if let Some(t) = threads {
                 rayon::ThreadPoolBuilder::new()
@@ -96,13 +109,18 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             let start = Instant::now();
             let mut writer = RunWriter::create(&dir)?;
+            writer.write_scenario(&s.file)?;
+            let mut render = RenderObserver::start(&s, &dir)?;
             let mut progress = Progress::new(s.file.control.iterations, quiet);
             let result = {
-                let mut both = Both(&mut writer, &mut progress);
-                simulate(&s, backend.as_mut(), &mut both)?
+                let mut pictures = Both(&mut progress, &mut render);
+                let mut all = Both(&mut writer, &mut pictures);
+                simulate(&s, backend.as_mut(), &mut all)?
             };
             progress.done();
-            let summary = writer.finish(&s, backend.as_mut(), &result, start.elapsed().as_secs_f64())?;
+            let seconds = start.elapsed().as_secs_f64();
+            let pictures = render.finish(backend.as_mut())?;
+            let summary = writer.finish(&s, backend.as_mut(), &result, seconds)?;
             if !quiet {
                 eprintln!(
                     "{}: {} iterations ({}), final cost {:.6e}, {:.2} s on {}; outputs in {}",
@@ -114,6 +132,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     summary.backend,
                     dir.display()
                 );
+                if !pictures.frames.is_empty() {
+                    let frames = dir.join("frames");
+                    eprintln!("{} frames in {}", pictures.frames.len(), frames.display());
+                }
+                if let Some(animation) = &pictures.animation {
+                    eprintln!("animation: {}", animation.display());
+                }
             }
             Ok(())
         }

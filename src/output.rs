@@ -1,7 +1,8 @@
 //! Run outputs: `cost.csv` and `trajectory.csv` streamed as the run goes, `summary.json`
 //! written last and atomically (a temporary file renamed into place), so a failed or
 //! interrupted run never leaves a summary that looks complete. An old summary in the
-//! folder is removed before the run starts.
+//! folder is removed before the run starts. `scenario.toml`, the resolved scenario, is
+//! written at the start (for `covgrid render`).
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -12,7 +13,7 @@ use serde::Serialize;
 use crate::backend::Backend;
 use crate::error::{Error, Result};
 use crate::neighbors::neighbors;
-use crate::scenario::Scenario;
+use crate::scenario::{to_toml, Scenario, ScenarioFile};
 use crate::simulation::{IterationState, Observer, RunResult};
 
 /// `summary.json`.
@@ -78,6 +79,13 @@ impl RunWriter {
         writeln!(w.cost, "iteration,cost,max_step").map_err(write_error(&c))?;
         writeln!(w.trajectory, "iteration,vehicle,x,y").map_err(write_error(&t))?;
         Ok(w)
+    }
+
+    /// Writes `scenario.toml`: the resolved scenario, defaults filled in, so that
+    /// `covgrid render` can rebuild the domain and density of this run later.
+    pub fn write_scenario(&self, file: &ScenarioFile) -> Result<()> {
+        let path = self.dir.join("scenario.toml");
+        std::fs::write(&path, to_toml(file)).map_err(write_error(&path))
     }
 
     /// Flushes the CSVs and writes `summary.json`.
