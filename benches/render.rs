@@ -48,7 +48,7 @@ fn frame(c: &mut Criterion) {
     let output = &s.file.output;
     let backdrop = Backdrop::new(&s.problem, 800, output.colormap_scale, &last.owners);
     let renderer = FrameRenderer::new(backdrop);
-    let caption = last.caption("");
+    let caption = last.caption("", renderer.view());
 
     let mut group = c.benchmark_group("frame_800px");
     group.sample_size(30);

@@ -172,8 +172,8 @@ pub fn write_all(
     let size = renderer.view().width.max(renderer.view().height);
     let figures = [
         paths(renderer, history),
-        renderer.render(initial, &[], &initial.caption("initial")),
-        renderer.render(last, &[], &last.caption("final")),
+        renderer.render(initial, &[], &initial.caption("initial", renderer.view())),
+        renderer.render(last, &[], &last.caption("final", renderer.view())),
         cost_plot(&history.costs, size),
         density(renderer),
     ];

@@ -31,14 +31,22 @@ pub struct Snapshot {
 }
 
 impl Snapshot {
-    /// The caption `ITERATION k  COST H`, after `prefix` when one is given.
-    pub fn caption(&self, prefix: &str) -> String {
-        let body = format!("iteration {}  cost {:.5e}", self.iteration, self.cost);
-        if prefix.is_empty() {
-            body
-        } else {
-            format!("{prefix}  {body}")
-        }
+    /// The caption `[prefix] iteration k  cost H`, shortened until it fits `view`'s width.
+    pub fn caption(&self, prefix: &str, view: &View) -> String {
+        let (k, h) = (self.iteration, self.cost);
+        let join = |a: &str, b: String| if a.is_empty() { b } else { format!("{a}  {b}") };
+        let forms = [
+            join(prefix, format!("iteration {k}  cost {h:.5e}")),
+            join(prefix, format!("it {k}  H {h:.3e}")),
+            format!("{k}  H {h:.2e}"),
+        ];
+        let room = caption_room(view);
+        let s = view.font_scale();
+        forms
+            .iter()
+            .find(|f| font::text_width(f, s) <= room)
+            .unwrap_or(&forms[2])
+            .clone()
     }
 }
 
@@ -145,10 +153,20 @@ impl FrameRenderer {
     }
 }
 
+/// Padding around captions, pixels.
+fn caption_pad(view: &View) -> i32 {
+    3 * view.font_scale() as i32
+}
+
+/// The widest caption that fits inside the margins, pixels.
+fn caption_room(view: &View) -> u32 {
+    (view.width as i32 - 2 * (view.margin as i32 + caption_pad(view))).max(0) as u32
+}
+
 /// `text` in the bitmap font on a light box in the top-left corner.
 pub fn caption_box(pixmap: &mut Pixmap, view: &View, text: &str) {
     let s = view.font_scale();
-    let pad = 3 * s as i32;
+    let pad = caption_pad(view);
     let (x, y) = (view.margin as i32 + pad, view.margin as i32 + pad);
     let (tw, th) = (
         font::text_width(text, s) as i32,

@@ -284,7 +284,11 @@ impl Worker {
         let Some(renderer) = &self.renderer else {
             return Ok(());
         };
-        let pixmap = renderer.render(snapshot, &self.history.trails, &snapshot.caption(""));
+        let pixmap = renderer.render(
+            snapshot,
+            &self.history.trails,
+            &snapshot.caption("", renderer.view()),
+        );
         let path = frame_path(&self.dir, snapshot.iteration);
         write_png(&path, &pixmap)?;
         self.report.frames.push(path);
