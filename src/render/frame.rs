@@ -77,7 +77,7 @@ impl FrameRenderer {
         self.backdrop.paint_overlay(&mut pixmap);
         let view = self.view();
         let ui = view.ui();
-        draw::polylines(&mut pixmap, view, trails, palette::INK, 0.6, 1.2 * ui);
+        draw::polylines(&mut pixmap, view, trails, palette::INK, 0.7, ui);
         draw::circles(
             &mut pixmap,
             view,

@@ -76,9 +76,10 @@ impl View {
         self.width as usize * self.height as usize
     }
 
-    /// Size multiplier for line widths and marks: 1 at 800 pixels.
+    /// Size multiplier for line widths and marks: 1 at 800 pixels, growing as the square
+    /// root of the size (so marks stay visible in small pictures).
     pub fn ui(&self) -> f32 {
-        (self.width.max(self.height) as f32 / 800.0).max(0.25)
+        (self.width.max(self.height) as f32 / 800.0).sqrt()
     }
 
     /// Integer scale of the bitmap font: 2 at 800 pixels, at least 1.
