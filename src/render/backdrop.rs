@@ -151,11 +151,6 @@ impl Backdrop {
             }
         }
     }
-
-    /// Width of outlines, pixels.
-    pub fn outline_width(&self) -> f32 {
-        1.6 * self.view.ui()
-    }
 }
 
 /// The static layer's visible pixels.

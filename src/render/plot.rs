@@ -24,10 +24,21 @@ pub fn ticks(lo: f64, hi: f64, target: u32, min_step: f64) -> (Vec<f64>, f64) {
         .map(|m| m * mag)
         .find(|&s| s >= raw * (1.0 - 1e-9))
         .unwrap_or(10.0 * mag);
-    let first = (lo / step - 1e-9).ceil() as i64;
-    let last = (hi / step + 1e-9).floor() as i64;
-    ((first..=last).map(|k| k as f64 * step).collect(), step)
+    let (first, last) = ((lo / step - 1e-9).ceil(), (hi / step + 1e-9).floor());
+    if !(first.is_finite() && last.is_finite() && last - first <= MAX_TICKS) {
+        // Only a range beyond f64 (from corrupt input) gets here: draw no ticks.
+        return (Vec::new(), step);
+    }
+    (
+        (first as i64..=last as i64)
+            .map(|k| k as f64 * step)
+            .collect(),
+        step,
+    )
 }
+
+/// Most ticks an axis gets.
+const MAX_TICKS: f64 = 100.0;
 
 /// The label of tick `v` on an axis whose ticks are `step` apart.
 pub fn tick_label(v: f64, step: f64, largest: f64) -> String {
@@ -198,8 +209,14 @@ mod tests {
     }
 
     #[test]
-    fn a_plot_of_nothing_or_one_point_draws() {
+    fn a_plot_of_nothing_or_one_point_or_huge_values_draws() {
         assert_eq!(cost_plot(&[], 400).width(), 400);
+        assert_eq!(
+            cost_plot(&[(0, -1e308), (1, 1e308), (2, 0.0)], 100).width(),
+            100
+        );
+        assert_eq!(cost_plot(&[(0, 1e-300), (1, 1e-300)], 100).width(), 100);
+        assert!(ticks(f64::NEG_INFINITY, f64::INFINITY, 6, 0.0).0.is_empty());
         assert_eq!(cost_plot(&[(0, f64::NAN), (3, 1.0)], 100).height(), 62);
     }
 }
