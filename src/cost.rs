@@ -16,10 +16,11 @@
 use serde::{Deserialize, Serialize};
 
 /// The cost f.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
 pub enum Cost {
     /// f(x) = x² (Lloyd's cost; the gradient is 2M(p − C)).
+    #[default]
     Squared,
     /// f(x) = x.
     Distance,

@@ -27,10 +27,11 @@ pub struct GaussianComponent {
 }
 
 /// The density φ over the domain.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
 pub enum Density {
-    /// φ = 1.
+    /// φ = 1 (the default).
+    #[default]
     Uniform,
     /// φ = Σ weight · exp(−|q − center|² / (2 sigma²)).
     Gaussian { components: Vec<GaussianComponent> },

@@ -92,18 +92,6 @@ impl Default for GridSpec {
     }
 }
 
-impl Default for Density {
-    fn default() -> Self {
-        Density::Uniform
-    }
-}
-
-impl Default for Cost {
-    fn default() -> Self {
-        Cost::Squared
-    }
-}
-
 /// How `count` vehicles are placed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
