@@ -59,10 +59,17 @@ pub enum BackendChoice {
 
 /// A backend for `problem` with `vehicles` vehicles, and a notice for the user when
 /// `auto` had to choose.
-pub fn create(choice: BackendChoice, problem: &Problem, vehicles: usize) -> Result<(Box<dyn Backend>, Option<String>)> {
+pub fn create(
+    choice: BackendChoice,
+    problem: &Problem,
+    vehicles: usize,
+) -> Result<(Box<dyn Backend>, Option<String>)> {
     match choice {
         BackendChoice::Cpu => Ok((Box::new(CpuBackend::new(problem)), None)),
-        BackendChoice::Gpu => Ok((Box::new(crate::gpu::GpuBackend::new(problem, vehicles)?), None)),
+        BackendChoice::Gpu => Ok((
+            Box::new(crate::gpu::GpuBackend::new(problem, vehicles)?),
+            None,
+        )),
         BackendChoice::Auto => match crate::gpu::GpuBackend::new(problem, vehicles) {
             Ok(gpu) => {
                 let notice = format!("backend auto: using {}", gpu.name());

@@ -107,8 +107,9 @@ mod tests {
 
     #[test]
     fn every_vehicle_is_in_exactly_its_bucket() {
-        let positions: Vec<LatticePoint> =
-            (0..1000).map(|k| [(k * 7919 % 100_003) * 37, (k * 104_729 % 99_991) * 41]).collect();
+        let positions: Vec<LatticePoint> = (0..1000)
+            .map(|k| [(k * 7919 % 100_003) * 37, (k * 104_729 % 99_991) * 41])
+            .collect();
         let b = Buckets::build(&positions);
         assert!((b.cols * b.rows) as usize <= Buckets::capacity(positions.len()));
         let mut seen = vec![false; positions.len()];
@@ -118,7 +119,10 @@ mod tests {
                 assert!(list.windows(2).all(|w| w[0] < w[1]));
                 for &v in list {
                     let p = positions[v as usize];
-                    assert_eq!((b.coordinate(p[0].into(), 0), b.coordinate(p[1].into(), 1)), (bx, by));
+                    assert_eq!(
+                        (b.coordinate(p[0].into(), 0), b.coordinate(p[1].into(), 1)),
+                        (bx, by)
+                    );
                     seen[v as usize] = true;
                 }
             }

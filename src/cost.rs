@@ -127,10 +127,16 @@ mod tests {
                 let d = dc * h;
                 let eps = 1e-6 * d;
                 let fprime = (c.value(d + eps) - c.value(d - eps)) / (2.0 * eps);
-                assert!((fs * f64::from(kf) - c.value(d)).abs() <= 1e-6 * c.value(d), "{c:?} f");
+                assert!(
+                    (fs * f64::from(kf) - c.value(d)).abs() <= 1e-6 * c.value(d),
+                    "{c:?} f"
+                );
                 // f'(d)·(p−q)/d = G·k_g·(p−q)/h, so f'(d) = G·k_g·d_c.
                 let g = gs * f64::from(kg) * dc;
-                assert!((g - fprime).abs() <= 1e-5 * fprime.abs(), "{c:?} g: {g} vs {fprime}");
+                assert!(
+                    (g - fprime).abs() <= 1e-5 * fprime.abs(),
+                    "{c:?} g: {g} vs {fprime}"
+                );
             }
             assert_eq!(cost_kernel(k, a, 0.0), (0.0, 0.0));
         }

@@ -91,12 +91,7 @@ impl Density {
     /// The packed terms both backends evaluate (at least one, so buffers are never empty).
     pub fn pack(&self, grid: &Grid) -> Vec<DensityTerm> {
         let norm = 1.0 / self.bound();
-        let offset = |c: [f64; 2]| {
-            [
-                (grid.origin.x - c[0]) as f32,
-                (grid.origin.y - c[1]) as f32,
-            ]
-        };
+        let offset = |c: [f64; 2]| [(grid.origin.x - c[0]) as f32, (grid.origin.y - c[1]) as f32];
         match self {
             Density::Uniform => vec![DensityTerm {
                 offset: [0.0; 2],
@@ -155,18 +150,32 @@ mod tests {
             Density::Uniform,
             Density::Gaussian {
                 components: vec![
-                    GaussianComponent { center: [10.3, 20.4], sigma: 0.2, weight: 2.0 },
-                    GaussianComponent { center: [10.8, 20.7], sigma: 0.1, weight: 1.0 },
+                    GaussianComponent {
+                        center: [10.3, 20.4],
+                        sigma: 0.2,
+                        weight: 2.0,
+                    },
+                    GaussianComponent {
+                        center: [10.8, 20.7],
+                        sigma: 0.1,
+                        weight: 1.0,
+                    },
                 ],
             },
-            Density::Exponential { center: [10.1, 20.1], rate: 3.0 },
+            Density::Exponential {
+                center: [10.1, 20.1],
+                rate: 3.0,
+            },
         ];
         for d in &densities {
             let terms = d.pack(&grid);
             for (i, j) in [(0, 0), (13, 40), (63, 63)] {
                 let packed = density_at(d.code(), &terms, grid.cell_size as f32, i, j);
                 let exact = d.value(grid.cell_centre(i, j)) / d.bound();
-                assert!((f64::from(packed) - exact).abs() <= 1e-6, "{d:?} at {i},{j}");
+                assert!(
+                    (f64::from(packed) - exact).abs() <= 1e-6,
+                    "{d:?} at {i},{j}"
+                );
             }
         }
     }

@@ -95,7 +95,9 @@ mod tests {
 
     #[test]
     fn sums_do_not_depend_on_order() {
-        let values: Vec<f32> = (0..1000).map(|k| ((k * 7919) % 1013) as f32 * 1e-3 - 0.4).collect();
+        let values: Vec<f32> = (0..1000)
+            .map(|k| ((k * 7919) % 1013) as f32 * 1e-3 - 0.4)
+            .collect();
         let forward = AtomicFixed::default();
         values.iter().for_each(|&v| forward.add(to_fixed(v)));
         let backward = AtomicFixed::default();

@@ -139,7 +139,12 @@ mod tests {
         let mut bow = square();
         bow.swap(2, 3);
         assert!(self_intersection(&bow).is_some());
-        let spike = vec![DVec2::ZERO, DVec2::new(2.0, 0.0), DVec2::new(1.0, 0.0), DVec2::new(1.0, 1.0)];
+        let spike = vec![
+            DVec2::ZERO,
+            DVec2::new(2.0, 0.0),
+            DVec2::new(1.0, 0.0),
+            DVec2::new(1.0, 1.0),
+        ];
         assert!(self_intersection(&spike).is_some());
     }
 

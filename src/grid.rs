@@ -159,7 +159,10 @@ mod tests {
     fn cell_centres_are_on_the_lattice() {
         let g = Grid::covering(DVec2::new(-1.0, 2.0), DVec2::new(1.0, 3.0), 32);
         let c = g.cell_centre(3, 5);
-        assert_eq!(g.snap(c), [Grid::centre_lattice(3), Grid::centre_lattice(5)]);
+        assert_eq!(
+            g.snap(c),
+            [Grid::centre_lattice(3), Grid::centre_lattice(5)]
+        );
         assert_eq!(g.cell_of(c), Some((3, 5)));
     }
 }

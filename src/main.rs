@@ -60,7 +60,9 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            let code = e.downcast_ref::<covgrid::Error>().map_or(1, |e| e.exit_code());
+            let code = e
+                .downcast_ref::<covgrid::Error>()
+                .map_or(1, |e| e.exit_code());
             ExitCode::from(code as u8)
         }
     }
@@ -94,7 +96,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             println!("figures redrawn in {}", dir.display());
             Ok(())
         }
-        Command::Run { scenario, out, backend, threads, quiet } => {
+        Command::Run {
+            scenario,
+            out,
+            backend,
+            threads,
+            quiet,
+        } => {
             if let Some(t) = threads {
                 rayon::ThreadPoolBuilder::new()
                     .num_threads(t)
@@ -126,7 +134,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     "{}: {} iterations ({}), final cost {:.6e}, {:.2} s on {}; outputs in {}",
                     summary.scenario,
                     summary.iterations,
-                    if summary.converged { "converged" } else { "not converged" },
+                    if summary.converged {
+                        "converged"
+                    } else {
+                        "not converged"
+                    },
                     summary.final_cost,
                     summary.seconds,
                     summary.backend,
@@ -167,8 +179,10 @@ impl Progress {
         let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
             let bar = indicatif::ProgressBar::new(u64::from(total));
             bar.set_style(
-                indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} iterations  {msg}  [{elapsed}]")
-                    .expect("valid template"),
+                indicatif::ProgressStyle::with_template(
+                    "{bar:30} {pos}/{len} iterations  {msg}  [{elapsed}]",
+                )
+                .expect("valid template"),
             );
             bar
         });

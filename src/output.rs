@@ -55,11 +55,16 @@ pub struct RunWriter {
 }
 
 fn write_error(path: &Path) -> impl Fn(std::io::Error) -> Error + '_ {
-    move |source| Error::Write { path: path.to_path_buf(), source }
+    move |source| Error::Write {
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 fn create(path: &Path) -> Result<BufWriter<File>> {
-    Ok(BufWriter::new(File::create(path).map_err(write_error(path))?))
+    Ok(BufWriter::new(
+        File::create(path).map_err(write_error(path))?,
+    ))
 }
 
 impl RunWriter {
@@ -89,9 +94,19 @@ impl RunWriter {
     }
 
     /// Flushes the CSVs and writes `summary.json`.
-    pub fn finish(mut self, scenario: &Scenario, backend: &mut dyn Backend, result: &RunResult, seconds: f64) -> Result<Summary> {
-        self.cost.flush().map_err(write_error(&self.dir.join("cost.csv")))?;
-        self.trajectory.flush().map_err(write_error(&self.dir.join("trajectory.csv")))?;
+    pub fn finish(
+        mut self,
+        scenario: &Scenario,
+        backend: &mut dyn Backend,
+        result: &RunResult,
+        seconds: f64,
+    ) -> Result<Summary> {
+        self.cost
+            .flush()
+            .map_err(write_error(&self.dir.join("cost.csv")))?;
+        self.trajectory
+            .flush()
+            .map_err(write_error(&self.dir.join("trajectory.csv")))?;
         let summary = summarize(scenario, backend, result, seconds)?;
         let path = self.dir.join("summary.json");
         let tmp = self.dir.join(".summary.json.partial");
@@ -106,17 +121,24 @@ impl RunWriter {
 impl Observer for RunWriter {
     fn iteration(&mut self, s: &IterationState, _: &mut dyn Backend) -> Result<()> {
         let c = self.dir.join("cost.csv");
-        writeln!(self.cost, "{},{},{}", s.iteration, s.cost, s.max_step).map_err(write_error(&c))?;
+        writeln!(self.cost, "{},{},{}", s.iteration, s.cost, s.max_step)
+            .map_err(write_error(&c))?;
         let t = self.dir.join("trajectory.csv");
         for (k, p) in s.positions.iter().enumerate() {
-            writeln!(self.trajectory, "{},{},{},{}", s.iteration, k, p.x, p.y).map_err(write_error(&t))?;
+            writeln!(self.trajectory, "{},{},{},{}", s.iteration, k, p.x, p.y)
+                .map_err(write_error(&t))?;
         }
         Ok(())
     }
 }
 
 /// The summary of a finished run (reads the final owner grid for the neighbours).
-pub fn summarize(scenario: &Scenario, backend: &mut dyn Backend, result: &RunResult, seconds: f64) -> Result<Summary> {
+pub fn summarize(
+    scenario: &Scenario,
+    backend: &mut dyn Backend,
+    result: &RunResult,
+    seconds: f64,
+) -> Result<Summary> {
     let grid = &scenario.problem.grid;
     let owners = backend.owners()?;
     let lists = neighbors(&owners, grid.width as usize, result.positions.len());

@@ -30,7 +30,13 @@ pub struct Problem {
 }
 
 impl Problem {
-    pub fn new(grid: Grid, boundary: Vec<DVec2>, obstacles: Vec<Vec<DVec2>>, density: Density, cost: Cost) -> Problem {
+    pub fn new(
+        grid: Grid,
+        boundary: Vec<DVec2>,
+        obstacles: Vec<Vec<DVec2>>,
+        density: Density,
+        cost: Cost,
+    ) -> Problem {
         let mut edges = Vec::new();
         let mut polygon_starts = vec![0];
         for poly in std::iter::once(&boundary).chain(&obstacles) {
@@ -55,7 +61,8 @@ impl Problem {
             cost,
             cells_inside: 0,
         };
-        let mask = rasterize::rasterize(&problem.params(0), &problem.edges, &problem.polygon_starts);
+        let mask =
+            rasterize::rasterize(&problem.params(0), &problem.edges, &problem.polygon_starts);
         problem.cells_inside = mask.iter().filter(|&&o| o != OUTSIDE).count() as u64;
         problem
     }
@@ -85,12 +92,17 @@ impl Problem {
 
     /// Where `p` falls, decided for its lattice point with the rasterizer's exact test.
     pub fn locate(&self, p: DVec2) -> Placement {
-        let (lo, hi) = (self.grid.origin, self.grid.to_world(self.grid.lattice_extent()));
+        let (lo, hi) = (
+            self.grid.origin,
+            self.grid.to_world(self.grid.lattice_extent()),
+        );
         if !(p.x >= lo.x && p.y >= lo.y && p.x <= hi.x && p.y <= hi.y) {
             return Placement::Outside;
         }
         let [x, y] = self.grid.snap(p);
-        let polygon = |k: usize| &self.edges[self.polygon_starts[k] as usize..self.polygon_starts[k + 1] as usize];
+        let polygon = |k: usize| {
+            &self.edges[self.polygon_starts[k] as usize..self.polygon_starts[k + 1] as usize]
+        };
         if !rasterize::inside(polygon(0), x, y) {
             return Placement::Outside;
         }

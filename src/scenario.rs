@@ -278,7 +278,11 @@ pub fn parse(text: &str, path: &Path) -> Result<Scenario> {
             .file_stem()
             .map_or("scenario".into(), |s| s.to_string_lossy().into_owned());
     }
-    let v = Validator { text, path, tree: &tree };
+    let v = Validator {
+        text,
+        path,
+        tree: &tree,
+    };
     let problem = v.problem(&file)?;
     v.control(&file.control)?;
     v.output(&file.output)?;
@@ -305,7 +309,13 @@ fn toml_error(text: &str, path: &Path, e: &toml::de::Error) -> Error {
     }
 }
 
-fn check_finite(text: &str, path: &Path, value: &DeValue, field: &mut String, at: usize) -> Result<()> {
+fn check_finite(
+    text: &str,
+    path: &Path,
+    value: &DeValue,
+    field: &mut String,
+    at: usize,
+) -> Result<()> {
     match value {
         DeValue::Float(f) => {
             let parsed: f64 = f.as_str().replace('_', "").parse().unwrap_or(f64::NAN);
@@ -391,7 +401,10 @@ impl Validator<'_> {
 
     fn polygon(&self, points: &[[f64; 2]], steps: &[Step]) -> Result<Vec<DVec2>> {
         if points.len() < 3 {
-            return Err(self.invalid(steps, format!("a polygon needs at least 3 points, got {}", points.len())));
+            return Err(self.invalid(
+                steps,
+                format!("a polygon needs at least 3 points, got {}", points.len()),
+            ));
         }
         let poly: Vec<DVec2> = points.iter().map(|&p| DVec2::from(p)).collect();
         if geometry::signed_area(&poly).abs() <= 1e-12 * bbox_area(&poly).max(f64::MIN_POSITIVE) {
@@ -423,7 +436,13 @@ impl Validator<'_> {
         let g = &file.grid;
         let res = [Step::Key("grid"), Step::Key("resolution")];
         if g.resolution == 0 || g.resolution > MAX_RESOLUTION {
-            return Err(self.invalid(&res, format!("must be between 1 and {MAX_RESOLUTION}, got {}", g.resolution)));
+            return Err(self.invalid(
+                &res,
+                format!(
+                    "must be between 1 and {MAX_RESOLUTION}, got {}",
+                    g.resolution
+                ),
+            ));
         }
         let (lo, hi) = geometry::bounding_box(&boundary);
         let grid = Grid::covering(lo, hi, g.resolution);
@@ -444,7 +463,10 @@ impl Validator<'_> {
         self.cost(&file.cost)?;
         let problem = Problem::new(grid, boundary, obstacles, file.density.clone(), file.cost);
         if problem.cells_inside() == 0 {
-            return Err(self.invalid(&res, "no cell centre lies inside the domain; raise the resolution"));
+            return Err(self.invalid(
+                &res,
+                "no cell centre lies inside the domain; raise the resolution",
+            ));
         }
         Ok(problem)
     }
@@ -458,21 +480,34 @@ impl Validator<'_> {
                     return Err(self.invalid(&at("components"), "needs at least one component"));
                 }
                 for (k, c) in components.iter().enumerate() {
-                    let steps = [Step::Key("density"), Step::Key("components"), Step::Index(k)];
+                    let steps = [
+                        Step::Key("density"),
+                        Step::Key("components"),
+                        Step::Index(k),
+                    ];
                     if c.sigma <= 0.0 {
-                        return Err(self.invalid(&steps, format!("sigma must be positive, got {}", c.sigma)));
+                        return Err(self
+                            .invalid(&steps, format!("sigma must be positive, got {}", c.sigma)));
                     }
                     if c.weight < 0.0 {
-                        return Err(self.invalid(&steps, format!("weight must not be negative, got {}", c.weight)));
+                        return Err(self.invalid(
+                            &steps,
+                            format!("weight must not be negative, got {}", c.weight),
+                        ));
                     }
                 }
                 if components.iter().all(|c| c.weight == 0.0) {
-                    return Err(self.invalid(&at("components"), "all weights are zero: the density vanishes"));
+                    return Err(self.invalid(
+                        &at("components"),
+                        "all weights are zero: the density vanishes",
+                    ));
                 }
             }
             Density::Exponential { rate, .. } => {
                 if *rate < 0.0 {
-                    return Err(self.invalid(&at("rate"), format!("must not be negative, got {rate}")));
+                    return Err(
+                        self.invalid(&at("rate"), format!("must not be negative, got {rate}"))
+                    );
                 }
             }
         }
@@ -481,9 +516,10 @@ impl Validator<'_> {
 
     fn cost(&self, cost: &Cost) -> Result<()> {
         match *cost {
-            Cost::Exponential { scale } if scale <= 0.0 => {
-                Err(self.invalid(&[Step::Key("cost"), Step::Key("scale")], format!("must be positive, got {scale}")))
-            }
+            Cost::Exponential { scale } if scale <= 0.0 => Err(self.invalid(
+                &[Step::Key("cost"), Step::Key("scale")],
+                format!("must be positive, got {scale}"),
+            )),
             Cost::Power { exponent } if exponent <= 0.0 => Err(self.invalid(
                 &[Step::Key("cost"), Step::Key("exponent")],
                 format!("must be positive, got {exponent}"),
@@ -501,7 +537,10 @@ impl Validator<'_> {
             return Err(self.invalid(&at("dt"), format!("must be positive, got {}", c.dt)));
         }
         if c.tolerance < 0.0 {
-            return Err(self.invalid(&at("tolerance"), format!("must not be negative, got {}", c.tolerance)));
+            return Err(self.invalid(
+                &at("tolerance"),
+                format!("must not be negative, got {}", c.tolerance),
+            ));
         }
         Ok(())
     }
@@ -525,19 +564,31 @@ impl Validator<'_> {
         let at = |field: &'static str| [Step::Key("vehicles"), Step::Key(field)];
         let grid = &problem.grid;
         match (&spec.positions, spec.count) {
-            (Some(_), Some(_)) => Err(self.invalid(&at("count"), "give either positions or count, not both")),
-            (None, None) => Err(self.invalid(&[Step::Key("vehicles")], "missing key: give positions or count")),
+            (Some(_), Some(_)) => {
+                Err(self.invalid(&at("count"), "give either positions or count, not both"))
+            }
+            (None, None) => Err(self.invalid(
+                &[Step::Key("vehicles")],
+                "missing key: give positions or count",
+            )),
             (Some(list), None) => {
                 if list.is_empty() {
                     return Err(self.invalid(&at("positions"), "needs at least one vehicle"));
                 }
                 if spec.init.is_some() || spec.center.is_some() || spec.radius.is_some() {
-                    return Err(self.invalid(&at("positions"), "init, center and radius go with count, not positions"));
+                    return Err(self.invalid(
+                        &at("positions"),
+                        "init, center and radius go with count, not positions",
+                    ));
                 }
                 list.iter()
                     .enumerate()
                     .map(|(k, &p)| {
-                        let steps = [Step::Key("vehicles"), Step::Key("positions"), Step::Index(k)];
+                        let steps = [
+                            Step::Key("vehicles"),
+                            Step::Key("positions"),
+                            Step::Index(k),
+                        ];
                         let p = DVec2::from(p);
                         match problem.locate(p) {
                             Placement::Inside => Ok(grid.snapped(p)),
@@ -562,22 +613,37 @@ impl Validator<'_> {
                 let (centre, radius) = match spec.init.unwrap_or(Init::Random) {
                     Init::Random => {
                         if spec.center.is_some() || spec.radius.is_some() {
-                            return Err(self.invalid(&at("init"), "center and radius need init = \"cluster\""));
+                            return Err(self.invalid(
+                                &at("init"),
+                                "center and radius need init = \"cluster\"",
+                            ));
                         }
                         (None, 0.0)
                     }
                     Init::Cluster => {
                         let centre = DVec2::from(spec.center.ok_or_else(|| {
-                            self.invalid(&at("center"), "missing key: init = \"cluster\" needs center")
+                            self.invalid(
+                                &at("center"),
+                                "missing key: init = \"cluster\" needs center",
+                            )
                         })?);
                         let radius = spec.radius.ok_or_else(|| {
-                            self.invalid(&at("radius"), "missing key: init = \"cluster\" needs radius")
+                            self.invalid(
+                                &at("radius"),
+                                "missing key: init = \"cluster\" needs radius",
+                            )
                         })?;
                         if radius <= 0.0 {
-                            return Err(self.invalid(&at("radius"), format!("must be positive, got {radius}")));
+                            return Err(self.invalid(
+                                &at("radius"),
+                                format!("must be positive, got {radius}"),
+                            ));
                         }
                         if problem.locate(centre) != Placement::Inside {
-                            return Err(self.invalid(&at("center"), "the cluster's center is not in the domain"));
+                            return Err(self.invalid(
+                                &at("center"),
+                                "the cluster's center is not in the domain",
+                            ));
                         }
                         (Some(centre), radius)
                     }
@@ -601,7 +667,10 @@ impl Validator<'_> {
                     }
                 }
                 if positions.len() < count as usize {
-                    return Err(self.invalid(&at("count"), "could not place the vehicles inside the domain"));
+                    return Err(self.invalid(
+                        &at("count"),
+                        "could not place the vehicles inside the domain",
+                    ));
                 }
                 Ok(positions)
             }

@@ -103,10 +103,7 @@ impl Accumulator {
     /// Sum `k` as a 128-bit integer.
     pub fn sum(&self, k: usize) -> u128 {
         let w = self.sums[k];
-        u128::from(w[0])
-            | u128::from(w[1]) << 32
-            | u128::from(w[2]) << 64
-            | u128::from(w[3]) << 96
+        u128::from(w[0]) | u128::from(w[1]) << 32 | u128::from(w[2]) << 64 | u128::from(w[3]) << 96
     }
 }
 

@@ -57,21 +57,36 @@ pub struct RunResult {
 }
 
 /// Runs `scenario` on `backend`, reporting each iteration to `observer`.
-pub fn simulate(scenario: &Scenario, backend: &mut dyn Backend, observer: &mut dyn Observer) -> Result<RunResult> {
+pub fn simulate(
+    scenario: &Scenario,
+    backend: &mut dyn Backend,
+    observer: &mut dyn Observer,
+) -> Result<RunResult> {
     let problem = &scenario.problem;
     let grid = &problem.grid;
     let control = &scenario.file.control;
     let mut positions = scenario.positions.clone();
     let mut lattice: Vec<LatticePoint> = positions.iter().map(|&p| grid.snap(p)).collect();
-    let evaluate = |backend: &mut dyn Backend, lattice: &[LatticePoint]| -> Result<Vec<VehicleSums>> {
-        let fixed = backend.evaluate(lattice)?;
-        Ok(fixed.iter().zip(lattice).map(|(f, &p)| problem.vehicle_sums(f, p)).collect())
-    };
+    let evaluate =
+        |backend: &mut dyn Backend, lattice: &[LatticePoint]| -> Result<Vec<VehicleSums>> {
+            let fixed = backend.evaluate(lattice)?;
+            Ok(fixed
+                .iter()
+                .zip(lattice)
+                .map(|(f, &p)| problem.vehicle_sums(f, p))
+                .collect())
+        };
     let total = |sums: &[VehicleSums]| sums.iter().map(|s| s.cost).sum::<f64>();
     let mut sums = evaluate(backend, &lattice)?;
     let mut cost = total(&sums);
     observer.iteration(
-        &IterationState { iteration: 0, positions: &positions, sums: &sums, cost, max_step: 0.0 },
+        &IterationState {
+            iteration: 0,
+            positions: &positions,
+            sums: &sums,
+            cost,
+            max_step: 0.0,
+        },
         backend,
     )?;
     let mut converged = false;
@@ -88,7 +103,13 @@ pub fn simulate(scenario: &Scenario, backend: &mut dyn Backend, observer: &mut d
         sums = evaluate(backend, &lattice)?;
         cost = total(&sums);
         observer.iteration(
-            &IterationState { iteration: iterations, positions: &positions, sums: &sums, cost, max_step },
+            &IterationState {
+                iteration: iterations,
+                positions: &positions,
+                sums: &sums,
+                cost,
+                max_step,
+            },
             backend,
         )?;
         if max_step < control.tolerance {
@@ -96,5 +117,11 @@ pub fn simulate(scenario: &Scenario, backend: &mut dyn Backend, observer: &mut d
             break;
         }
     }
-    Ok(RunResult { iterations, converged, final_cost: cost, positions, sums })
+    Ok(RunResult {
+        iterations,
+        converged,
+        final_cost: cost,
+        positions,
+        sums,
+    })
 }

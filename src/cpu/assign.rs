@@ -130,34 +130,37 @@ pub fn nearest(candidates: &[u32], positions: &[LatticePoint], c: LatticePoint) 
 pub fn assign(params: &Params, owners: &mut [u32], positions: &[LatticePoint], buckets: &Buckets) {
     let (width, height) = (params.width, params.height);
     let band = (TILE * width) as usize;
-    owners.par_chunks_mut(band).enumerate().for_each(|(ty, rows)| {
-        let mut list = Vec::new();
-        let j0 = ty as u32 * TILE;
-        let j1 = (j0 + TILE).min(height);
-        for i0 in (0..width).step_by(TILE as usize) {
-            let i1 = (i0 + TILE).min(width);
-            let lo = [Grid::centre_lattice(i0), Grid::centre_lattice(j0)];
-            let hi = [Grid::centre_lattice(i1 - 1), Grid::centre_lattice(j1 - 1)];
-            let any_inside = (j0..j1).any(|j| {
-                let row = &rows[((j - j0) * width) as usize..][..width as usize];
-                row[i0 as usize..i1 as usize].iter().any(|&o| o != OUTSIDE)
-            });
-            if !any_inside {
-                continue;
-            }
-            candidates(buckets, positions, lo, hi, &mut list);
-            for j in j0..j1 {
-                let row = &mut rows[((j - j0) * width) as usize..][..width as usize];
-                for i in i0..i1 {
-                    let cell = &mut row[i as usize];
-                    if *cell != OUTSIDE {
-                        let c = [Grid::centre_lattice(i), Grid::centre_lattice(j)];
-                        *cell = nearest(&list, positions, c);
+    owners
+        .par_chunks_mut(band)
+        .enumerate()
+        .for_each(|(ty, rows)| {
+            let mut list = Vec::new();
+            let j0 = ty as u32 * TILE;
+            let j1 = (j0 + TILE).min(height);
+            for i0 in (0..width).step_by(TILE as usize) {
+                let i1 = (i0 + TILE).min(width);
+                let lo = [Grid::centre_lattice(i0), Grid::centre_lattice(j0)];
+                let hi = [Grid::centre_lattice(i1 - 1), Grid::centre_lattice(j1 - 1)];
+                let any_inside = (j0..j1).any(|j| {
+                    let row = &rows[((j - j0) * width) as usize..][..width as usize];
+                    row[i0 as usize..i1 as usize].iter().any(|&o| o != OUTSIDE)
+                });
+                if !any_inside {
+                    continue;
+                }
+                candidates(buckets, positions, lo, hi, &mut list);
+                for j in j0..j1 {
+                    let row = &mut rows[((j - j0) * width) as usize..][..width as usize];
+                    for i in i0..i1 {
+                        let cell = &mut row[i as usize];
+                        if *cell != OUTSIDE {
+                            let c = [Grid::centre_lattice(i), Grid::centre_lattice(j)];
+                            *cell = nearest(&list, positions, c);
+                        }
                     }
                 }
             }
-        }
-    });
+        });
 }
 
 /// The reference definition: every inside cell scanned against every vehicle. For tests.
@@ -165,8 +168,15 @@ pub fn assign_brute_force(params: &Params, owners: &mut [u32], positions: &[Latt
     let all: Vec<u32> = (0..positions.len() as u32).collect();
     for (k, cell) in owners.iter_mut().enumerate() {
         if *cell != OUTSIDE {
-            let (i, j) = ((k % params.width as usize) as u32, (k / params.width as usize) as u32);
-            *cell = nearest(&all, positions, [Grid::centre_lattice(i), Grid::centre_lattice(j)]);
+            let (i, j) = (
+                (k % params.width as usize) as u32,
+                (k / params.width as usize) as u32,
+            );
+            *cell = nearest(
+                &all,
+                positions,
+                [Grid::centre_lattice(i), Grid::centre_lattice(j)],
+            );
         }
     }
 }

@@ -24,8 +24,12 @@ pub struct CpuBackend {
 impl CpuBackend {
     /// Rasterizes the domain once; buffers live for the whole run.
     pub fn new(problem: &Problem) -> Self {
-        let owners = rasterize::rasterize(&problem.params(0), &problem.edges, &problem.polygon_starts);
-        let cells_inside = owners.iter().filter(|&&o| o != crate::shader_data::OUTSIDE).count() as u64;
+        let owners =
+            rasterize::rasterize(&problem.params(0), &problem.edges, &problem.polygon_starts);
+        let cells_inside = owners
+            .iter()
+            .filter(|&&o| o != crate::shader_data::OUTSIDE)
+            .count() as u64;
         CpuBackend {
             problem: problem.clone(),
             owners,
@@ -51,7 +55,12 @@ impl Backend for CpuBackend {
         params.bucket_cols = buckets.cols;
         params.bucket_rows = buckets.rows;
         assign::assign(&params, &mut self.owners, positions, &buckets);
-        Ok(reduce::reduce(&params, &self.problem.density_terms, &self.owners, positions))
+        Ok(reduce::reduce(
+            &params,
+            &self.problem.density_terms,
+            &self.owners,
+            positions,
+        ))
     }
 
     fn owners(&mut self) -> Result<Vec<u32>> {

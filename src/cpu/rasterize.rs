@@ -45,22 +45,25 @@ pub fn in_domain(edges: &[Edge], polygon_starts: &[u32], x: i32, y: i32) -> bool
 pub fn rasterize(params: &Params, edges: &[Edge], polygon_starts: &[u32]) -> Vec<u32> {
     let width = params.width as usize;
     let mut owners = vec![OUTSIDE; width * params.height as usize];
-    owners.par_chunks_mut(width).enumerate().for_each(|(j, row)| {
-        let y = Grid::centre_lattice(j as u32);
-        // Only edges that straddle this row can cross; dropping the rest changes nothing.
-        let mut starts = Vec::with_capacity(polygon_starts.len());
-        let mut active = Vec::new();
-        for k in 0..polygon_starts.len() - 1 {
-            starts.push(active.len() as u32);
-            let polygon = &edges[polygon_starts[k] as usize..polygon_starts[k + 1] as usize];
-            active.extend(polygon.iter().filter(|e| (e.a[1] > y) != (e.b[1] > y)));
-        }
-        starts.push(active.len() as u32);
-        for (i, cell) in row.iter_mut().enumerate() {
-            if in_domain(&active, &starts, Grid::centre_lattice(i as u32), y) {
-                *cell = UNASSIGNED;
+    owners
+        .par_chunks_mut(width)
+        .enumerate()
+        .for_each(|(j, row)| {
+            let y = Grid::centre_lattice(j as u32);
+            // Only edges that straddle this row can cross; dropping the rest changes nothing.
+            let mut starts = Vec::with_capacity(polygon_starts.len());
+            let mut active = Vec::new();
+            for k in 0..polygon_starts.len() - 1 {
+                starts.push(active.len() as u32);
+                let polygon = &edges[polygon_starts[k] as usize..polygon_starts[k + 1] as usize];
+                active.extend(polygon.iter().filter(|e| (e.a[1] > y) != (e.b[1] > y)));
             }
-        }
-    });
+            starts.push(active.len() as u32);
+            for (i, cell) in row.iter_mut().enumerate() {
+                if in_domain(&active, &starts, Grid::centre_lattice(i as u32), y) {
+                    *cell = UNASSIGNED;
+                }
+            }
+        });
     owners
 }

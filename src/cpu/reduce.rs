@@ -72,7 +72,11 @@ pub fn reduce(
     let cells: Vec<AtomicU32> = (0..n).map(|_| AtomicU32::new(0)).collect();
     let width = params.width as usize;
     owners.par_chunks(width).enumerate().for_each(|(j, row)| {
-        let mut run = Run { owner: OUTSIDE, sums: [0; SUM_COUNT], cells: 0 };
+        let mut run = Run {
+            owner: OUTSIDE,
+            sums: [0; SUM_COUNT],
+            cells: 0,
+        };
         for (i, &owner) in row.iter().enumerate() {
             if owner as usize >= n {
                 continue;
