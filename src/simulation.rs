@@ -108,7 +108,7 @@ pub fn simulate(
     let grid = &problem.grid;
     let control = &scenario.file.control;
     let mut positions = scenario.positions.clone();
-    let mut lattice: Vec<LatticePoint> = positions.iter().map(|&p| grid.snap(p)).collect();
+    let lattice: Vec<LatticePoint> = positions.iter().map(|&p| grid.snap(p)).collect();
     let evaluate =
         |backend: &mut dyn Backend, lattice: &[LatticePoint]| -> Result<Vec<VehicleSums>> {
             let fixed = backend.evaluate(lattice)?;
@@ -161,7 +161,7 @@ pub fn simulate(
             next_sums = evaluate(backend, &next_lattice)?;
             evaluations += 1;
         }
-        (positions, lattice, sums) = (next, next_lattice, next_sums);
+        (positions, sums) = (next, next_sums);
         iterations += 1;
         cost = total(&sums);
         observer.iteration(
