@@ -72,6 +72,21 @@ pub enum Error {
         message: String,
     },
 
+    /// An expression (`density.expr`, `cost.expr`) does not parse, names something unknown,
+    /// or has a constant part that is not finite. `offset` is a byte offset into the
+    /// expression and `column` the character column (from 1) it names.
+    #[error("{message} at column {column}")]
+    Expression {
+        message: String,
+        offset: usize,
+        column: usize,
+    },
+
+    /// The density is negative or not finite on a counted cell, found while running (a
+    /// time-varying density can turn bad after the scenario was checked at t = 0).
+    #[error("{0}")]
+    Density(String),
+
     /// `--backend gpu` was asked for and no adapter was found (or none matched
     /// `WGPU_ADAPTER_NAME`).
     #[error("no GPU adapter: {0}")]
@@ -92,7 +107,7 @@ impl Error {
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Parse { .. } | Error::Invalid { .. } | Error::TooLarge(_) => 2,
-            Error::Read { .. } => 2,
+            Error::Read { .. } | Error::Expression { .. } | Error::Density(_) => 2,
             Error::NoAdapter(_) => 3,
             Error::Write { .. } | Error::Gpu(_) => 1,
         }

@@ -18,6 +18,7 @@ pub mod cost;
 pub mod cpu;
 pub mod density;
 pub mod error;
+pub mod expr;
 pub mod fixed;
 pub mod geometry;
 pub mod gpu;

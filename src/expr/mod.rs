@@ -1,0 +1,104 @@
+//! The expression language of `[density] kind = "expression"` (φ(x, y, t)) and
+//! `[cost] kind = "expression"` (f(x)).
+//!
+//! # How it works
+//! 1. `parse.rs` tokenizes and parses the text into an AST whose nodes carry byte spans,
+//!    so every error names its column (`unknown function 'expp' at column 5`).
+//! 2. `program.rs` lowers the AST to a *tape*: straight-line primitive operations with
+//!    constants folded in `f64` and shared subexpressions computed once. For a cost, the
+//!    derivative f' is appended by forward-mode differentiation, as more primitives; the
+//!    user never writes it.
+//! 3. `eval.rs` runs the tape on the CPU in `f32` (the backends' twin) or `f64` (reference
+//!    values), and `wgsl.rs` writes the same tape as a WGSL function, one `let` per
+//!    primitive in the same order, which `gpu::pipelines` splices into the shaders. CPU and
+//!    GPU therefore evaluate the same operations on the same `f32` constants; they differ
+//!    only by the accuracy of the built-in functions (`exp`, `sin`, ...) on each.
+//!
+//! # The language
+//! Numbers (`2`, `0.5`, `1e-3`), the constants `pi` and `e`, the variables of the context
+//! (`x`, `y`, `t` for a density; `x`, the distance, for a cost), `+ - * / ^` with the
+//! usual precedence (`^` right-associative, above unary minus: `-x^2 = -(x^2)`),
+//! parentheses, and `exp ln log10 sqrt abs sin cos tan atan2 min max pow clamp`
+//! (`atan2(y, x)`, `clamp(v, lo, hi) = min(max(v, lo), hi)`). `a^n` for an integer
+//! constant |n| ≤ 16 is repeated multiplication (defined for a < 0); any other power is
+//! `exp(b ln a)` for a > 0, 0 or 1 or ∞ at a = 0, and NaN for a < 0. A constant
+//! subexpression that is not finite (`ln(0)`) is an error.
+
+mod eval;
+pub mod parse;
+mod program;
+mod wgsl;
+
+pub use eval::{pow, powi, sign, Real};
+pub use parse::{parse, Func};
+pub use program::{Op, Program, Slot, LOG10_E, MAX_INTEGER_POWER, MAX_OPS};
+pub use wgsl::literal;
+
+use crate::Result;
+
+/// The variables of a density expression, in the order the evaluators take them.
+pub const DENSITY_VARS: [&str; 3] = ["x", "y", "t"];
+/// The variable of a cost expression: the distance.
+pub const COST_VARS: [&str; 1] = ["x"];
+/// Index of `t` in [`DENSITY_VARS`].
+pub const TIME: usize = 2;
+
+/// A density φ(x, y, t): one output, φ times `scale`.
+pub fn density(source: &str, scale: f64) -> Result<Program> {
+    let node = parse(source, &DENSITY_VARS)?;
+    Program::compile(source, &node, DENSITY_VARS.len(), scale, None)
+}
+
+/// A cost f(x): two outputs, f and f'.
+pub fn cost(source: &str) -> Result<Program> {
+    let node = parse(source, &COST_VARS)?;
+    Program::compile(source, &node, COST_VARS.len(), 1.0, Some(0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn column(source: &str) -> (usize, String) {
+        match cost(source) {
+            Err(crate::Error::Expression {
+                column, message, ..
+            }) => (column, message),
+            other => panic!("{source}: expected an expression error, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn precedence_and_associativity() {
+        let f = |s: &str, x: f64| density(s, 1.0).unwrap().eval_f64(&[x, 0.0, 0.0])[0];
+        assert_eq!(f("-x^2", 3.0), -9.0);
+        assert_eq!(f("2^3^2", 0.0), 512.0);
+        assert_eq!(f("2^-1", 0.0), 0.5);
+        assert_eq!(f("1 - 2 - 3", 0.0), -4.0);
+        assert_eq!(f("8 / 4 / 2", 0.0), 1.0);
+        assert_eq!(f("2 * (x + 1)", 2.0), 6.0);
+        assert_eq!(f("clamp(x, 0, 1)", 2.5), 1.0);
+        assert!((f("log10(1000)", 0.0) - 3.0).abs() < 1e-15);
+        assert_eq!(f("(-2)^3", 0.0), -8.0);
+        assert_eq!(f("x^0", 0.0), 1.0);
+        assert!(f("x^0.5", -1.0).is_nan());
+        assert_eq!(f("x^0.5", 0.0), 0.0);
+    }
+
+    #[test]
+    fn constants_fold_and_shared_subexpressions_are_computed_once() {
+        let p = density("2 * pi * x + sin(x) * sin(x)", 1.0).unwrap();
+        // x, 2π, 2π·x, sin x, sin² x, sum.
+        assert_eq!(p.ops.len(), 6, "{:?}", p.ops);
+        assert!(!p.depends_on(TIME));
+        assert!(density("x * t", 1.0).unwrap().depends_on(TIME));
+    }
+
+    #[test]
+    fn errors_name_their_column() {
+        assert_eq!(column("1 + expp(x)").0, 5);
+        assert_eq!(column("1 + expp(x)").1, "unknown function 'expp'");
+        assert_eq!(column("x + y").0, 5);
+        assert_eq!(column("ln(0) + x").0, 1);
+    }
+}
