@@ -73,7 +73,7 @@ fn seed(target_point: vec2<i32>) -> u32 {
                     let b = u32(by) * params.bucket_cols + u32(bx);
                     for (var k = bucket_starts[b]; k < bucket_starts[b + 1u]; k++) {
                         let v = bucket_vehicles[k];
-                        let d = dist2(positions[v], target_point);
+                        let d = dist_key(params.metric, positions[v], target_point);
                         if (nearer(d, v, best_d, best_v)) {
                             best_d = d;
                             best_v = v;
@@ -89,18 +89,25 @@ fn seed(target_point: vec2<i32>) -> u32 {
     return best_v;
 }
 
-// Squared distance from p to the rectangle [lo, hi]. Twin: assign::dist2_to_rect.
-fn dist2_to_rect(p: vec2<i32>, lo: vec2<i32>, hi: vec2<i32>) -> vec2<u32> {
+// The key of the distance from p to the rectangle [lo, hi]. Twin: assign::key_to_rect.
+fn key_to_rect(p: vec2<i32>, lo: vec2<i32>, hi: vec2<i32>) -> vec2<u32> {
     let gap = max(max(lo - p, p - hi), vec2<i32>(0));
-    let gx = u32(gap.x);
-    let gy = u32(gap.y);
-    return add64(mul_wide(gx, gx), mul_wide(gy, gy));
+    return norm_key(params.metric, u32(gap.x), u32(gap.y));
 }
 
 // A conservative (never smaller) integer square root of a 64-bit value.
 fn sqrt_upper(d2: vec2<u32>) -> u32 {
     let approx = sqrt(f32(d2.y) * 4294967296.0 + f32(d2.x));
     return u32(min(approx * (1.0 + 1e-5) + 2.0, 2147483648.0));
+}
+
+// The distance along one axis a key can stand for, never smaller: the key itself for L1
+// and L∞ (below 2^31), a square root for L2. Twin: LatticeNorm::radius.
+fn key_radius(key: vec2<u32>) -> u32 {
+    if (params.metric == METRIC_L1 || params.metric == METRIC_LINF) {
+        return key.x;
+    }
+    return sqrt_upper(key);
 }
 
 @compute @workgroup_size(8, 8, 1)
@@ -132,16 +139,16 @@ fn assign(
     if (lane == 0u && tile_has_cells) {
         let centre = (lo + hi) / 2;
         let v0 = positions[seed(centre)];
-        var b2 = dist2(v0, lo);
+        var b2 = dist_key(params.metric, v0, lo);
         for (var c = 0u; c < 3u; c++) {
             let corner = select(select(hi, vec2<i32>(lo.x, hi.y), c == 1u), vec2<i32>(hi.x, lo.y), c == 2u);
-            let d = dist2(v0, corner);
+            let d = dist_key(params.metric, v0, corner);
             if (less64(b2, d)) {
                 b2 = d;
             }
         }
         bound2 = b2;
-        let r = sqrt_upper(b2);
+        let r = key_radius(b2);
         range_lo = vec2<u32>(bucket_below(lo.x, r, 0u), bucket_below(lo.y, r, 1u));
         range_hi = vec2<u32>(bucket_above(hi.x, r, 0u), bucket_above(hi.y, r, 1u));
     }
@@ -155,7 +162,7 @@ fn assign(
             let bucket = (range_lo.y + b / span.x) * params.bucket_cols + range_lo.x + b % span.x;
             for (var k = bucket_starts[bucket]; k < bucket_starts[bucket + 1u]; k++) {
                 let v = bucket_vehicles[k];
-                if (!less64(b2, dist2_to_rect(positions[v], lo, hi))) {
+                if (!less64(b2, key_to_rect(positions[v], lo, hi))) {
                     let slot = atomicAdd(&candidate_count, 1u);
                     if (slot < CAPACITY) {
                         candidates[slot] = v;
@@ -177,7 +184,7 @@ fn assign(
     if (count <= CAPACITY) {
         for (var k = 0u; k < count; k++) {
             let v = candidates[k];
-            let d = dist2(positions[v], c);
+            let d = dist_key(params.metric, positions[v], c);
             if (nearer(d, v, best_d, best_v)) {
                 best_d = d;
                 best_v = v;
@@ -190,7 +197,7 @@ fn assign(
             let bucket = (range_lo.y + b / span.x) * params.bucket_cols + range_lo.x + b % span.x;
             for (var k = bucket_starts[bucket]; k < bucket_starts[bucket + 1u]; k++) {
                 let v = bucket_vehicles[k];
-                let d = dist2(positions[v], c);
+                let d = dist_key(params.metric, positions[v], c);
                 if (nearer(d, v, best_d, best_v)) {
                     best_d = d;
                     best_v = v;

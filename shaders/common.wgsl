@@ -5,7 +5,9 @@
 // - exact 64-bit products and sums on vec2<u32> (lo, hi), for squared lattice distances
 //   and cross products (twins: Rust's native i64/u64 in src/grid.rs, src/cpu/*.rs);
 // - the 128-bit fixed-point format of src/fixed.rs on vec4<u32> (little-endian words);
-// - the density and cost kernels (twins in src/density.rs and src/cost.rs).
+// - the norms' comparison keys (twin in src/metric.rs);
+// - the density and cost kernels (twins in src/density.rs and src/cost.rs), with a
+//   `generated(...)` block that src/gpu/pipelines.rs replaces by an expression's WGSL.
 
 struct Params {
     width: u32,
@@ -22,13 +24,18 @@ struct Params {
     bucket_rows: u32,
     bucket_origin: vec2<i32>,
     polygon_count: u32,
+    time: f32,
+    metric: u32,
     _pad: u32,
+    origin: vec2<f32>,
 }
 
 struct DensityTerm {
     offset: vec2<f32>,
     shape: f32,
     weight: f32,
+    velocity: vec2<f32>,
+    _pad: vec2<f32>,
 }
 
 struct Edge {
@@ -101,6 +108,32 @@ fn dist2(a: vec2<i32>, b: vec2<i32>) -> vec2<u32> {
     return add64(mul_wide(dx, dx), mul_wide(dy, dy));
 }
 
+// ---- norms (twin: src/metric.rs) ----
+
+const METRIC_L1: u32 = 1u;
+const METRIC_LINF: u32 = 2u;
+
+// The norm's exact comparison key of absolute differences dx, dy (< 2^30): dx² + dy² for
+// L2, dx + dy for L1, max(dx, dy) for L∞. Twin: LatticeNorm::key.
+fn norm_key(metric: u32, dx: u32, dy: u32) -> vec2<u32> {
+    switch metric {
+        case METRIC_L1: {
+            return vec2<u32>(dx + dy, 0u);
+        }
+        case METRIC_LINF: {
+            return vec2<u32>(max(dx, dy), 0u);
+        }
+        default: {
+            return add64(mul_wide(dx, dx), mul_wide(dy, dy));
+        }
+    }
+}
+
+// The key between lattice points. Twin: metric::key.
+fn dist_key(metric: u32, a: vec2<i32>, b: vec2<i32>) -> vec2<u32> {
+    return norm_key(metric, u32(abs(a.x - b.x)), u32(abs(a.y - b.y)));
+}
+
 // (d, v) < (best_d, best_v) lexicographically: nearer, or as near with a lower index.
 fn nearer(d: vec2<u32>, v: u32, best_d: vec2<u32>, best_v: u32) -> bool {
     return less64(d, best_d) || (all(d == best_d) && v < best_v);
@@ -163,12 +196,42 @@ fn to_fixed(v: f32) -> vec4<u32> {
 
 const DENSITY_GAUSSIAN: u32 = 1u;
 const DENSITY_EXPONENTIAL: u32 = 2u;
+const DENSITY_EXPRESSION: u32 = 3u;
+const DENSITY_IMAGE: u32 = 4u;
+
+// ---- expressions (twin: src/expr/eval.rs) ----
+
+// a^b as the expression language defines it. Twin: expr::pow.
+fn expr_pow(a: f32, b: f32) -> f32 {
+    if (a > 0.0) {
+        return pow(a, b);
+    }
+    if (a == 0.0) {
+        if (b > 0.0) {
+            return 0.0;
+        }
+        if (b == 0.0) {
+            return 1.0;
+        }
+        return 1.0 / a;
+    }
+    return sqrt(a);
+}
 
 // ---- cost (twin: cost::cost_kernel) ----
 
 const COST_DISTANCE: u32 = 1u;
 const COST_EXPONENTIAL: u32 = 2u;
 const COST_POWER: u32 = 3u;
+const COST_EXPRESSION: u32 = 4u;
+
+// (f(x), f'(x)) of an expression cost at world distance x. Replaced at pipeline creation
+// by the cost's tape (src/expr/wgsl.rs, spliced by gpu::pipelines); this stand-in is x².
+// generated(cost_expr)
+fn cost_expr(x: f32) -> vec2<f32> {
+    return vec2<f32>(x * x, 2.0 * x);
+}
+// end generated(cost_expr)
 
 // 1 - exp(-x) without cancellation. Twin: cost::one_minus_exp_neg.
 fn one_minus_exp_neg(x: f32) -> f32 {
@@ -185,6 +248,9 @@ fn one_minus_exp_neg(x: f32) -> f32 {
 // (k_f, k_g) for squared distance d2 in cell units². Twin: cost::cost_kernel.
 fn cost_kernel(kind: u32, a: f32, d2: f32) -> vec2<f32> {
     if (d2 <= 0.0) {
+        if (kind == COST_EXPRESSION) {
+            return vec2<f32>(cost_expr(0.0).x, 0.0);
+        }
         return vec2<f32>(0.0, 0.0);
     }
     switch kind {
@@ -198,6 +264,11 @@ fn cost_kernel(kind: u32, a: f32, d2: f32) -> vec2<f32> {
         }
         case COST_POWER: {
             return vec2<f32>(pow(d2, 0.5 * a), a * pow(d2, 0.5 * a - 1.0));
+        }
+        case COST_EXPRESSION: {
+            let d = sqrt(d2);
+            let f = cost_expr(d * a);
+            return vec2<f32>(f.x, f.y / d);
         }
         default: {
             return vec2<f32>(d2, 2.0);

@@ -2,13 +2,16 @@
 // and gradient. Twin: src/cpu/reduce.rs. Each invocation walks a strip of STRIP cells of
 // one row, sums runs of one owner in registers (128-bit, exact) and flushes a run to the
 // owner's accumulator with 32-bit atomics and explicit carries, so the totals are the
-// same bits whatever the order of the flushes.
+// same bits whatever the order of the flushes. A cell whose density is negative or not
+// finite raises the status word after the accumulators to `cells - index`, so its
+// maximum names the lowest such cell.
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> positions: array<vec2<i32>>;
 @group(0) @binding(2) var<storage, read> density_terms: array<DensityTerm>;
 @group(0) @binding(3) var<storage, read> owners: array<u32>;
 @group(0) @binding(4) var<storage, read_write> accumulators: array<atomic<u32>>;
+@group(0) @binding(5) var<storage, read> density_samples: array<f32>;
 
 const STRIP: u32 = 16u;
 const SUM_COUNT: u32 = 6u;
@@ -16,7 +19,45 @@ const SUM_COUNT: u32 = 6u;
 // Keep in sync with shader_data::Accumulator.
 const ACCUMULATOR_WORDS: u32 = 25u;
 
-// Packed density at the centre of cell (i, j). Twin: density::density_at.
+// φ(x, y, t) of an expression density, already divided by its bound. Replaced at pipeline
+// creation by the density's tape (src/expr/wgsl.rs, spliced by gpu::pipelines).
+// generated(density_expr)
+fn density_expr(x: f32, y: f32, t: f32) -> f32 {
+    return 1.0;
+}
+// end generated(density_expr)
+
+// The image's shape: texels along x and y, and texels per cell. Replaced at pipeline
+// creation from density::DensityImage.
+// generated(density_image_shape)
+const IMAGE_COLS: u32 = 1u;
+const IMAGE_ROWS: u32 = 1u;
+const IMAGE_SCALE: vec2<f32> = vec2<f32>(1.0, 1.0);
+// end generated(density_image_shape)
+
+fn texel(c: u32, r: u32) -> f32 {
+    return density_samples[r * IMAGE_COLS + c];
+}
+
+// Bilinear image value at the centre of cell (i, j), clamped to the edge texels.
+// Twin: density::density_image and DensityImage::bilinear.
+fn density_image(i: u32, j: u32) -> f32 {
+    let s0 = (f32(i) + 0.5) * IMAGE_SCALE.x - 0.5;
+    let r0 = f32(IMAGE_ROWS) - (f32(j) + 0.5) * IMAGE_SCALE.y - 0.5;
+    let s = min(max(s0, 0.0), f32(IMAGE_COLS - 1u));
+    let r = min(max(r0, 0.0), f32(IMAGE_ROWS - 1u));
+    let c0 = u32(floor(s));
+    let q0 = u32(floor(r));
+    let c1 = min(c0 + 1u, IMAGE_COLS - 1u);
+    let q1 = min(q0 + 1u, IMAGE_ROWS - 1u);
+    let fs = s - f32(c0);
+    let fr = r - f32(q0);
+    let top = texel(c0, q0) + (texel(c1, q0) - texel(c0, q0)) * fs;
+    let bottom = texel(c0, q1) + (texel(c1, q1) - texel(c0, q1)) * fs;
+    return top + (bottom - top) * fr;
+}
+
+// Packed density at the centre of cell (i, j) at params.time. Twin: density::density_at.
 fn density_at(i: u32, j: u32) -> f32 {
     let cx = (f32(i) + 0.5) * params.cell_size;
     let cy = (f32(j) + 0.5) * params.cell_size;
@@ -25,8 +66,8 @@ fn density_at(i: u32, j: u32) -> f32 {
             var sum = 0.0;
             for (var k = 0u; k < params.term_count; k++) {
                 let t = density_terms[k];
-                let dx = cx + t.offset.x;
-                let dy = cy + t.offset.y;
+                let dx = cx + t.offset.x - t.velocity.x * params.time;
+                let dy = cy + t.offset.y - t.velocity.y * params.time;
                 sum += t.weight * exp(-(dx * dx + dy * dy) * t.shape);
             }
             return sum;
@@ -37,10 +78,65 @@ fn density_at(i: u32, j: u32) -> f32 {
             let dy = cy + t.offset.y;
             return t.weight * exp(-t.shape * sqrt(dx * dx + dy * dy));
         }
+        case DENSITY_EXPRESSION: {
+            return density_expr(cx + params.origin.x, cy + params.origin.y, params.time);
+        }
+        case DENSITY_IMAGE: {
+            return density_image(i, j);
+        }
         default: {
             return 1.0;
         }
     }
+}
+
+// Negative (below -0) or not finite, decided on the bits (shaders may assume floats are
+// finite). Twin: density::density_is_bad.
+fn density_is_bad(w: f32) -> bool {
+    let bits = bitcast<u32>(w);
+    return (bits & 0x7f800000u) == 0x7f800000u || bits > 0x80000000u;
+}
+
+// The gradient direction for L1 (sign per component) and L∞ (the larger component, half
+// each on a tie) from the exact lattice offset. Twin: reduce::direction.
+fn direction(dx: i32, dy: i32) -> vec2<f32> {
+    let s = vec2<f32>(f32(sign(dx)), f32(sign(dy)));
+    if (params.metric == METRIC_L1) {
+        return s;
+    }
+    let ax = abs(dx);
+    let ay = abs(dy);
+    if (ax > ay) {
+        return vec2<f32>(s.x, 0.0);
+    }
+    if (ay > ax) {
+        return vec2<f32>(0.0, s.y);
+    }
+    return 0.5 * s;
+}
+
+// The summed values of cell (i, j) owned by the vehicle at p, in the order of
+// shader_data::sum. Twin: reduce::cell_values.
+fn cell_values(p: vec2<i32>, i: u32, j: u32) -> array<f32, 6> {
+    let dx = centre_lattice(i) - p.x;
+    let dy = centre_lattice(j) - p.y;
+    let ox = f32(dx) / f32(SUBCELL);
+    let oy = f32(dy) / f32(SUBCELL);
+    let w = density_at(i, j);
+    if (params.metric != METRIC_L1 && params.metric != METRIC_LINF) {
+        let k = cost_kernel(params.cost_kind, params.cost_a, ox * ox + oy * oy);
+        let wg = w * k.y;
+        return array<f32, 6>(w, w * ox, w * oy, w * k.x, wg * ox, wg * oy);
+    }
+    // L1 and L∞: the exact lattice distance, in cell units; f'(d) = G * k_g * d_c.
+    let ax = u32(abs(dx));
+    let ay = u32(abs(dy));
+    let lattice = select(max(ax, ay), ax + ay, params.metric == METRIC_L1);
+    let d = f32(lattice) / f32(SUBCELL);
+    let k = cost_kernel(params.cost_kind, params.cost_a, d * d);
+    let wg = w * (k.y * d);
+    let u = direction(dx, dy);
+    return array<f32, 6>(w, w * ox, w * oy, w * k.x, wg * u.x, wg * u.y);
 }
 
 // Adds v to the 128-bit sum at word `base`, carrying between words. Twin: AtomicFixed::add.
@@ -99,14 +195,12 @@ fn reduce(@builtin(global_invocation_id) id: vec3<u32>) {
             flush(&run);
             run.owner = owner;
         }
-        // Twin: reduce::cell_values.
-        let p = positions[owner];
-        let ox = f32(centre_lattice(i) - p.x) / f32(SUBCELL);
-        let oy = f32(centre_lattice(j) - p.y) / f32(SUBCELL);
-        let w = density_at(i, j);
-        let k = cost_kernel(params.cost_kind, params.cost_a, ox * ox + oy * oy);
-        let wg = w * k.y;
-        var values = array<f32, 6>(w, w * ox, w * oy, w * k.x, wg * ox, wg * oy);
+        var values = cell_values(positions[owner], i, j);
+        if (density_is_bad(values[0])) {
+            let cells = params.width * params.height;
+            let status = params.vehicle_count * ACCUMULATOR_WORDS;
+            atomicMax(&accumulators[status], cells - (j * params.width + i));
+        }
         for (var s = 0u; s < SUM_COUNT; s++) {
             run.sums[s] = add128(run.sums[s], to_fixed(values[s]));
         }

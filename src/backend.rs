@@ -40,7 +40,11 @@ pub trait Backend {
     fn name(&self) -> String;
     /// Cells whose centre is in the domain.
     fn cells_inside(&self) -> u64;
+    /// Sets the time t of later evaluations (for a time-varying density; 0 until set).
+    fn set_time(&mut self, time: f64);
     /// Assign every inside cell to its nearest vehicle and reduce the per-vehicle sums.
+    /// Fails with [`crate::Error::Density`] when the density is negative or not finite on a
+    /// counted cell.
     fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedSums>>;
     /// The owner grid of the last `evaluate` (row-major, `OUTSIDE` outside the domain).
     fn owners(&mut self) -> Result<Vec<u32>>;

@@ -6,17 +6,26 @@
 //! `(k_f, k_g)` with
 //!
 //! - `f(d) = F · k_f(d_c)` and
-//! - `f'(d) · (p − q) / d = G · k_g(d_c) · (p − q)_c`,
+//! - `f'(d) / d = G · k_g(d_c) / h`, i.e. `f'(d) · (p − q) / d = G · k_g(d_c) · (p − q)_c`
+//!   for the Euclidean norm, and `f'(d) = G · k_g · d_c` for the others (`cpu/reduce.rs`),
 //!
-//! where the scales `F` and `G` ([`Cost::scales`]) absorb the powers of `h` for the
+//! where the scales `F` and `G` ([`PackedCost::scales`]) absorb the powers of `h` for the
 //! homogeneous costs (x², x, x^p). Summing the unscaled kernels and applying `F`, `G` once
 //! in `f64` keeps per-cell values small integers when the geometry allows, which is what
 //! lets the closed-form tests of REFERENCE.md hold to 1e-9 on an `f32` GPU.
+//!
+//! An expression cost is evaluated at the world distance `x = d_c · h` (`a = h`), with
+//! `F = G = 1`, `k_f = f(x)` and `k_g = f'(x) / d_c`; f' comes from the expression's tape
+//! (forward-mode differentiation, `expr`), and the shader calls the generated `cost_expr`.
+//! At d = 0 the kernel gives `(f(0), 0)`: ∂d/∂p is 0 there (REFERENCE.md).
 
 use serde::{Deserialize, Serialize};
 
-/// The cost f.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+use crate::expr::{self, Program};
+use crate::Result;
+
+/// The cost f, as a scenario writes it.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
 pub enum Cost {
     /// f(x) = x² (Lloyd's cost; the gradient is 2M(p − C)).
@@ -28,6 +37,8 @@ pub enum Cost {
     Exponential { scale: f64 },
     /// f(x) = x^exponent.
     Power { exponent: f64 },
+    /// f(x) written in the expression language (`expr`), x the distance; f' is derived.
+    Expression { expr: String },
 }
 
 /// Kind codes, shared with `shaders/common.wgsl` (keep in sync).
@@ -36,49 +47,77 @@ pub mod kind {
     pub const DISTANCE: u32 = 1;
     pub const EXPONENTIAL: u32 = 2;
     pub const POWER: u32 = 3;
+    pub const EXPRESSION: u32 = 4;
 }
 
-impl Cost {
+/// A cost resolved for a run: the spec and, for an expression, its tape (outputs f, f').
+#[derive(Debug, Clone, PartialEq)]
+pub struct PackedCost {
+    pub spec: Cost,
+    pub program: Option<Program>,
+}
+
+impl PackedCost {
+    /// Compiles an expression cost (errors name the column).
+    pub fn new(spec: &Cost) -> Result<PackedCost> {
+        let program = match spec {
+            Cost::Expression { expr: source } => Some(expr::cost(source)?),
+            _ => None,
+        };
+        Ok(PackedCost {
+            spec: spec.clone(),
+            program,
+        })
+    }
+
     /// The kind code and the kernel's parameter `a` for cell size `h`.
     pub fn code(&self, h: f64) -> (u32, f32) {
-        match *self {
+        match self.spec {
             Cost::Squared => (kind::SQUARED, 0.0),
             Cost::Distance => (kind::DISTANCE, 0.0),
             Cost::Exponential { scale } => (kind::EXPONENTIAL, (h / scale) as f32),
             Cost::Power { exponent } => (kind::POWER, exponent as f32),
+            Cost::Expression { .. } => (kind::EXPRESSION, h as f32),
         }
     }
 
     /// The scales `(F, G)` that turn kernel sums into world units, for cell size `h`.
     pub fn scales(&self, h: f64) -> (f64, f64) {
-        match *self {
+        match self.spec {
             Cost::Squared => (h * h, h),
             Cost::Distance => (h, 1.0),
             Cost::Exponential { .. } => (1.0, 1.0 / h),
             Cost::Power { exponent } => (h.powf(exponent), h.powf(exponent - 1.0)),
+            Cost::Expression { .. } => (1.0, 1.0),
         }
     }
 
-    /// f(d), exactly, in `f64`.
+    /// f(d), exactly (an expression in `f64`).
     pub fn value(&self, d: f64) -> f64 {
-        match *self {
+        match self.spec {
             Cost::Squared => d * d,
             Cost::Distance => d,
             Cost::Exponential { scale } => -(-d / scale).exp_m1(),
             Cost::Power { exponent } => d.powf(exponent),
+            Cost::Expression { .. } => self.program.as_ref().expect("compiled").eval_f64(&[d])[0],
         }
     }
-}
 
-impl Cost {
-    /// f'(d), exactly, in `f64` (0 at d = 0 for the costs with a kink there).
+    /// f'(d), exactly (0 at d = 0 for the costs with a kink there; an expression's derived
+    /// tape in `f64`).
     pub fn derivative(&self, d: f64) -> f64 {
-        match *self {
+        match self.spec {
             Cost::Squared => 2.0 * d,
             Cost::Distance => 1.0,
             Cost::Exponential { scale } => (-d / scale).exp() / scale,
             Cost::Power { exponent } => exponent * d.powf(exponent - 1.0),
+            Cost::Expression { .. } => self.program.as_ref().expect("compiled").eval_f64(&[d])[1],
         }
+    }
+
+    /// The `f32` kernel both backends evaluate (see [`cost_kernel`]).
+    pub fn kernel(&self, kind: u32, a: f32, d2: f32) -> (f32, f32) {
+        cost_kernel(kind, a, self.program.as_ref(), d2)
     }
 }
 
@@ -98,9 +137,15 @@ pub fn one_minus_exp_neg(x: f32) -> f32 {
 }
 
 /// `(k_f, k_g)` for squared distance `d2` in cell units². Twin of `cost_kernel` in
-/// `shaders/common.wgsl`. At `d2 = 0`, `k_g = 0` (REFERENCE.md: ∂d/∂p = 0 at d = 0).
-pub fn cost_kernel(kind: u32, a: f32, d2: f32) -> (f32, f32) {
+/// `shaders/common.wgsl`; `program` is the expression's tape (kind `EXPRESSION`), whose
+/// WGSL twin is the generated `cost_expr`. At `d2 = 0`, `k_g = 0` (REFERENCE.md: ∂d/∂p = 0
+/// at d = 0) and `k_f = f(0)`.
+pub fn cost_kernel(kind: u32, a: f32, program: Option<&Program>, d2: f32) -> (f32, f32) {
+    let cost_expr = |x: f32| program.expect("an expression cost").eval_f32::<2>(&[x]);
     if d2 <= 0.0 {
+        if kind == kind::EXPRESSION {
+            return (cost_expr(0.0)[0], 0.0);
+        }
         return (0.0, 0.0);
     }
     match kind {
@@ -113,6 +158,11 @@ pub fn cost_kernel(kind: u32, a: f32, d2: f32) -> (f32, f32) {
             (one_minus_exp_neg(a * d), a * (-a * d).exp() / d)
         }
         kind::POWER => (d2.powf(0.5 * a), a * d2.powf(0.5 * a - 1.0)),
+        kind::EXPRESSION => {
+            let d = d2.sqrt();
+            let [f, fp] = cost_expr(d * a);
+            (f, fp / d)
+        }
         _ => (d2, 2.0),
     }
 }
@@ -130,12 +180,16 @@ mod tests {
             Cost::Exponential { scale: 0.3 },
             Cost::Power { exponent: 1.5 },
             Cost::Power { exponent: 0.5 },
+            Cost::Expression {
+                expr: "x^2 + sqrt(x)".into(),
+            },
         ];
         for c in costs {
+            let c = PackedCost::new(&c).unwrap();
             let (k, a) = c.code(h);
             let (fs, gs) = c.scales(h);
             for dc in [0.25f64, 3.0, 40.0] {
-                let (kf, kg) = cost_kernel(k, a, (dc * dc) as f32);
+                let (kf, kg) = c.kernel(k, a, (dc * dc) as f32);
                 let d = dc * h;
                 let eps = 1e-6 * d;
                 let fprime = (c.value(d + eps) - c.value(d - eps)) / (2.0 * eps);
@@ -150,7 +204,7 @@ mod tests {
                     "{c:?} g: {g} vs {fprime}"
                 );
             }
-            assert_eq!(cost_kernel(k, a, 0.0), (0.0, 0.0));
+            assert_eq!(c.kernel(k, a, 0.0), (c.value(0.0) as f32, 0.0));
         }
     }
 

@@ -1,15 +1,18 @@
-//! The discrete problem both backends compute: grid, domain on the lattice, φ and f.
+//! The discrete problem both backends compute: grid, domain on the lattice, φ, f and the
+//! norm.
 
 use glam::DVec2;
+use rayon::prelude::*;
 
 use crate::backend::{FixedSums, VehicleSums};
-use crate::cost::Cost;
+use crate::cost::PackedCost;
 use crate::cpu::rasterize;
-use crate::density::Density;
+use crate::density::{density_at, density_is_bad, PackedDensity};
 use crate::fixed::to_f64;
 use crate::grid::{Grid, LatticePoint};
+use crate::metric::Norm;
 use crate::scenario::Placement;
-use crate::shader_data::{sum, DensityTerm, Edge, Params, OUTSIDE};
+use crate::shader_data::{sum, Edge, Params, OUTSIDE};
 
 /// A resolved problem: everything an iteration needs except the vehicles.
 #[derive(Debug, Clone)]
@@ -23,10 +26,40 @@ pub struct Problem {
     pub edges: Vec<Edge>,
     /// `polygon_starts[k]..polygon_starts[k + 1]` are polygon k's edges.
     pub polygon_starts: Vec<u32>,
-    pub density: Density,
-    pub density_terms: Vec<DensityTerm>,
-    pub cost: Cost,
+    /// φ, packed for the backends.
+    pub density: PackedDensity,
+    /// f, with an expression's tape.
+    pub cost: PackedCost,
+    /// The norm of the distance.
+    pub metric: Norm,
     cells_inside: u64,
+}
+
+/// A counted cell where the density is negative or not finite.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BadCell {
+    pub i: u32,
+    pub j: u32,
+    /// World coordinates of its centre.
+    pub centre: DVec2,
+    /// The density there (unnormalised).
+    pub value: f64,
+    pub time: f64,
+}
+
+impl std::fmt::Display for BadCell {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let what = if self.value.is_finite() {
+            format!("negative ({:e})", self.value)
+        } else {
+            format!("not finite ({})", self.value)
+        };
+        write!(
+            f,
+            "the density is {what} at cell ({}, {}), centre ({}, {}), t = {}",
+            self.i, self.j, self.centre.x, self.centre.y, self.time
+        )
+    }
 }
 
 impl Problem {
@@ -34,8 +67,9 @@ impl Problem {
         grid: Grid,
         boundary: Vec<DVec2>,
         obstacles: Vec<Vec<DVec2>>,
-        density: Density,
-        cost: Cost,
+        density: PackedDensity,
+        cost: PackedCost,
+        metric: Norm,
     ) -> Problem {
         let mut edges = Vec::new();
         let mut polygon_starts = vec![0];
@@ -49,7 +83,6 @@ impl Problem {
             }
             polygon_starts.push(edges.len() as u32);
         }
-        let density_terms = density.pack(&grid);
         let mut problem = Problem {
             grid,
             boundary,
@@ -57,8 +90,8 @@ impl Problem {
             edges,
             polygon_starts,
             density,
-            density_terms,
             cost,
+            metric,
             cells_inside: 0,
         };
         let mask =
@@ -80,13 +113,49 @@ impl Problem {
             height: self.grid.height,
             vehicle_count: n,
             tiles_x: self.grid.width.div_ceil(crate::cpu::assign::TILE),
-            density_kind: self.density.code(),
-            term_count: self.density_terms.len() as u32,
+            density_kind: self.density.kind,
+            term_count: self.density.terms.len() as u32,
             cost_kind,
             cost_a,
             cell_size: self.grid.cell_size as f32,
             polygon_count: self.obstacles.len() as u32 + 1,
+            metric: self.metric.code(),
+            origin: [self.grid.origin.x as f32, self.grid.origin.y as f32],
             ..Params::default()
+        }
+    }
+
+    /// The counted cell of lowest index (row-major) where the packed density at `time` is
+    /// negative or not finite: the same cell the backends report while running.
+    pub fn first_bad_density_cell(&self, time: f64) -> Option<BadCell> {
+        let mut params = self.params(0);
+        params.time = time as f32;
+        let mask = rasterize::rasterize(&params, &self.edges, &self.polygon_starts);
+        let width = self.grid.width as usize;
+        let k = mask.par_iter().enumerate().position_first(|(k, &o)| {
+            o != OUTSIDE
+                && density_is_bad(density_at(
+                    &params,
+                    &self.density,
+                    (k % width) as u32,
+                    (k / width) as u32,
+                ))
+        })?;
+        Some(self.bad_cell(k as u32, time))
+    }
+
+    /// The report of cell `k` (row-major) as a bad density cell at `time`.
+    pub fn bad_cell(&self, k: u32, time: f64) -> BadCell {
+        let width = self.grid.width;
+        let (i, j) = (k % width, k / width);
+        let mut params = self.params(0);
+        params.time = time as f32;
+        BadCell {
+            i,
+            j,
+            centre: self.grid.cell_centre(i, j),
+            value: f64::from(density_at(&params, &self.density, i, j)) * self.density.bound,
+            time,
         }
     }
 
@@ -115,7 +184,7 @@ impl Problem {
     /// World-unit results of one vehicle at lattice point `p` from its fixed-point sums.
     pub fn vehicle_sums(&self, fixed: &FixedSums, p: LatticePoint) -> VehicleSums {
         let h = self.grid.cell_size;
-        let area = h * h * self.density.bound();
+        let area = h * h * self.density.bound;
         let (f_scale, g_scale) = self.cost.scales(h);
         let s = |k: usize| to_f64(fixed.sums[k]);
         let position = self.grid.to_world(p);

@@ -6,7 +6,10 @@
 //! keys are errors), then validates every field that can be wrong after parsing:
 //! polygons, grid size and memory, density and cost parameters, control settings, and
 //! each vehicle's start. Validation errors name the field (`vehicles.positions[3]`) and,
-//! where the TOML tree has the field, its line and column. The result is a [`Scenario`]:
+//! where the TOML tree has the field, its line and column (for an expression, the column of
+//! the offending character in the file). Expressions are compiled, a density image is read
+//! (relative to the scenario file), and an expression density is checked on every counted
+//! cell at t = 0. The result is a [`Scenario`]:
 //! the file with defaults filled in, the [`Problem`] both backends compute, and the
 //! initial positions on the lattice.
 
@@ -16,11 +19,13 @@ use glam::DVec2;
 use serde::{Deserialize, Serialize};
 use toml::de::{DeTable, DeValue};
 
-use crate::cost::Cost;
-use crate::density::Density;
+use crate::cost::{Cost, PackedCost};
+use crate::density::{Density, DensityImage, PackedDensity};
 use crate::error::{Error, Location, Result};
+use crate::formation::Formation;
 use crate::geometry;
 use crate::grid::{Grid, MAX_RESOLUTION};
+use crate::metric::Norm;
 use crate::problem::Problem;
 use crate::rng::SplitMix64;
 
@@ -46,11 +51,24 @@ pub struct ScenarioFile {
     pub density: Density,
     #[serde(default)]
     pub cost: Cost,
+    #[serde(default)]
+    pub metric: MetricSpec,
     pub vehicles: VehicleSpec,
     #[serde(default)]
     pub control: ControlSpec,
+    /// Formation constraints (a penalty λF added to the descent).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub formation: Option<Formation>,
     #[serde(default)]
     pub output: OutputSpec,
+}
+
+/// `[metric]`: the norm of the distance, for the assignment, the cost and the gradient.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MetricSpec {
+    #[serde(default)]
+    pub norm: Norm,
 }
 
 /// `[domain]`: the environment.
@@ -153,6 +171,9 @@ pub struct ControlSpec {
     /// Stop when the largest step is below this (world units); 0 never stops early.
     #[serde(default = "default_tolerance")]
     pub tolerance: f64,
+    /// Longest step a vehicle may take per iteration (world units); none by default.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_speed: Option<f64>,
 }
 
 fn default_law() -> Law {
@@ -179,6 +200,7 @@ impl Default for ControlSpec {
             dt: default_dt(),
             iterations: default_iterations(),
             tolerance: default_tolerance(),
+            max_speed: None,
         }
     }
 }
@@ -235,6 +257,9 @@ pub fn parse(text: &str, path: &Path) -> Result<Scenario> {
     let problem = v.problem(&file)?;
     v.control(&file.control)?;
     let positions = v.vehicles(&file.vehicles, &problem)?;
+    if let Some(f) = &file.formation {
+        v.formation(f, positions.len())?;
+    }
     Ok(Scenario {
         file,
         path: path.to_path_buf(),
@@ -423,6 +448,7 @@ const POINT_FIELDS: &[&[&str]] = &[
     &["vehicles", "center"],
     &["density", "center"],
     &["density", "components", "*", "center"],
+    &["density", "components", "*", "velocity"],
 ];
 
 struct Validator<'a> {
@@ -435,6 +461,44 @@ impl Validator<'_> {
     /// An `Invalid` error for the field at `steps`, located at the deepest part of it that
     /// the file spells out.
     fn invalid(&self, steps: &[Step], message: impl Into<String>) -> Error {
+        let (field, span) = self.lookup(steps);
+        Error::Invalid {
+            path: self.path.to_path_buf(),
+            field,
+            location: span.map(|s| Location::from_offset(self.text, s.start)),
+            message: message.into(),
+        }
+    }
+
+    /// An `Invalid` error for an expression error `e` in the string at `steps`, located at
+    /// the offending character when the string is written without escapes.
+    fn invalid_expression(&self, steps: &[Step], e: Error) -> Error {
+        let (field, span) = self.lookup(steps);
+        let Error::Expression { offset, .. } = e else {
+            return self.invalid(steps, e.to_string());
+        };
+        let location = span.map(|s| {
+            let raw = &self.text[s.clone()];
+            let plain = raw.len() >= 2
+                && (raw.starts_with('"') || raw.starts_with('\''))
+                && !raw.starts_with("\"\"\"")
+                && !raw.starts_with("\'\'\'")
+                && !raw.contains('\\');
+            Location::from_offset(
+                self.text,
+                if plain { s.start + 1 + offset } else { s.start },
+            )
+        });
+        Error::Invalid {
+            path: self.path.to_path_buf(),
+            field,
+            location,
+            message: e.to_string(),
+        }
+    }
+
+    /// The field path of `steps` and the span of the deepest part of it the file spells out.
+    fn lookup(&self, steps: &[Step]) -> (String, Option<std::ops::Range<usize>>) {
         let mut field = String::new();
         let mut node = Some(self.tree);
         let mut location = None;
@@ -453,16 +517,11 @@ impl Validator<'_> {
                 }
             };
             if let Some(n) = next {
-                location = Some(Location::from_offset(self.text, n.span().start));
+                location = Some(n.span());
             }
             node = next.map(|n| n.get_ref());
         }
-        Error::Invalid {
-            path: self.path.to_path_buf(),
-            field,
-            location,
-            message: message.into(),
-        }
+        (field, location)
     }
 
     /// Every point has exactly two coordinates.
@@ -593,14 +652,77 @@ impl Validator<'_> {
         }
         self.density(&file.density)?;
         self.cost(&file.cost)?;
-        let problem = Problem::new(grid, boundary, obstacles, file.density.clone(), file.cost);
+        let at = |table: &'static str, field: &'static str| [Step::Key(table), Step::Key(field)];
+        let image = match &file.density {
+            Density::Image {
+                path,
+                invert,
+                gamma,
+            } => {
+                let resolved = self
+                    .path
+                    .parent()
+                    .map_or_else(|| path.clone(), |dir| dir.join(path));
+                Some(
+                    DensityImage::load(&resolved, *invert, *gamma)
+                        .map_err(|m| self.invalid(&at("density", "path"), m))?,
+                )
+            }
+            _ => None,
+        };
+        let density = PackedDensity::new(&file.density, &grid, lo, hi, image)
+            .map_err(|e| self.invalid_expression(&at("density", "expr"), e))?;
+        let cost = PackedCost::new(&file.cost)
+            .map_err(|e| self.invalid_expression(&at("cost", "expr"), e))?;
+        let problem = Problem::new(grid, boundary, obstacles, density, cost, file.metric.norm);
         if problem.cells_inside() == 0 {
             return Err(self.invalid(
                 &res,
                 "no cell centre lies inside the domain; raise the resolution",
             ));
         }
+        if problem.density.program.is_some() {
+            if let Some(bad) = problem.first_bad_density_cell(0.0) {
+                return Err(self.invalid(&at("density", "expr"), bad.to_string()));
+            }
+        }
+        if problem.cost.program.is_some() {
+            self.cost_values(&problem)?;
+        }
         Ok(problem)
+    }
+
+    /// An expression cost must give finite f and f' at every distance a cell can be from a
+    /// vehicle: checked with the backends' `f32` kernel at 4097 distances from 0 to the
+    /// grid box's diameter in the scenario's norm.
+    fn cost_values(&self, problem: &Problem) -> Result<()> {
+        let g = &problem.grid;
+        let extent = DVec2::new(f64::from(g.width), f64::from(g.height));
+        let diameter = problem.metric.length(extent);
+        let (kind, a) = problem.cost.code(g.cell_size);
+        const SAMPLES: u32 = 4096;
+        for k in 0..=SAMPLES {
+            let dc = diameter * f64::from(k) / f64::from(SAMPLES);
+            let (kf, kg) = problem.cost.kernel(kind, a, (dc * dc) as f32);
+            let x = dc * g.cell_size;
+            let bad = if !kf.is_finite() {
+                Some(format!("f(x) = {kf}"))
+            } else if !kg.is_finite() {
+                Some("f'(x) is not finite".to_string())
+            } else {
+                None
+            };
+            if let Some(what) = bad {
+                return Err(self.invalid(
+                    &[Step::Key("cost"), Step::Key("expr")],
+                    format!(
+                        "{what} at x = {x}: the cost must be finite at every distance from 0 to {}",
+                        diameter * g.cell_size
+                    ),
+                ));
+            }
+        }
+        Ok(())
     }
 
     fn density(&self, density: &Density) -> Result<()> {
@@ -645,6 +767,71 @@ impl Validator<'_> {
                     );
                 }
             }
+            Density::Expression { .. } => {}
+            Density::Image { gamma, .. } => {
+                if *gamma <= 0.0 {
+                    return Err(
+                        self.invalid(&at("gamma"), format!("must be positive, got {gamma}"))
+                    );
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn formation(&self, f: &Formation, vehicles: usize) -> Result<()> {
+        let top = |field: &'static str| [Step::Key("formation"), Step::Key(field)];
+        if f.lambda < 0.0 {
+            return Err(self.invalid(
+                &top("lambda"),
+                format!("must not be negative, got {}", f.lambda),
+            ));
+        }
+        if f.pairs.is_empty() {
+            return Err(self.invalid(&top("pairs"), "needs at least one pair"));
+        }
+        let mut seen = std::collections::HashMap::new();
+        for (k, p) in f.pairs.iter().enumerate() {
+            let at = |field: &'static str| {
+                [
+                    Step::Key("formation"),
+                    Step::Key("pairs"),
+                    Step::Index(k),
+                    Step::Key(field),
+                ]
+            };
+            for (field, v) in [("i", p.i), ("j", p.j)] {
+                if v as usize >= vehicles {
+                    return Err(self.invalid(
+                        &at(field),
+                        format!("vehicle {v} does not exist: there are {vehicles} vehicles"),
+                    ));
+                }
+            }
+            if p.i == p.j {
+                return Err(self.invalid(&at("j"), "a pair needs two different vehicles"));
+            }
+            if let Some(first) = seen.insert((p.i.min(p.j), p.i.max(p.j)), k) {
+                return Err(self.invalid(
+                    &at("j"),
+                    format!(
+                        "vehicles {} and {} are already paired in formation.pairs[{first}]",
+                        p.i, p.j
+                    ),
+                ));
+            }
+            if p.distance < 0.0 {
+                return Err(self.invalid(
+                    &at("distance"),
+                    format!("must not be negative, got {}", p.distance),
+                ));
+            }
+            if p.weight < 0.0 {
+                return Err(self.invalid(
+                    &at("weight"),
+                    format!("must not be negative, got {}", p.weight),
+                ));
+            }
         }
         Ok(())
     }
@@ -676,6 +863,11 @@ impl Validator<'_> {
                 &at("tolerance"),
                 format!("must not be negative, got {}", c.tolerance),
             ));
+        }
+        if let Some(v) = c.max_speed {
+            if v <= 0.0 {
+                return Err(self.invalid(&at("max_speed"), format!("must be positive, got {v}")));
+            }
         }
         Ok(())
     }

@@ -61,8 +61,14 @@ pub struct Params {
     pub bucket_origin: [i32; 2],
     /// Number of polygons (the boundary first, then the obstacles).
     pub polygon_count: u32,
-    /// Padding to a multiple of 16 bytes.
+    /// Time t = iteration × dt, for time-varying densities.
+    pub time: f32,
+    /// `metric::kind` code of the norm.
+    pub metric: u32,
+    /// Padding, so `origin` is 8-aligned and the struct a multiple of 16 bytes.
     pub _pad: u32,
+    /// World coordinates of the grid's lower-left corner (f32, for density expressions).
+    pub origin: [f32; 2],
 }
 
 /// One packed density term. Keep in sync with `struct DensityTerm` in shaders/common.wgsl.
@@ -75,6 +81,10 @@ pub struct DensityTerm {
     pub shape: f32,
     /// Weight, already divided by the density's bound.
     pub weight: f32,
+    /// Velocity of the term's centre, world units per unit of time (Gaussians).
+    pub velocity: [f32; 2],
+    /// Padding to a multiple of 16 bytes.
+    pub _pad: [f32; 2],
 }
 
 /// One polygon edge on the lattice. Keep in sync with `struct Edge` in shaders/common.wgsl.
@@ -113,8 +123,8 @@ mod tests {
 
     #[test]
     fn sizes_are_multiples_of_sixteen_where_wgsl_needs_it() {
-        assert_eq!(std::mem::size_of::<Params>(), 64);
-        assert_eq!(std::mem::size_of::<DensityTerm>(), 16);
+        assert_eq!(std::mem::size_of::<Params>(), 80);
+        assert_eq!(std::mem::size_of::<DensityTerm>(), 32);
         assert_eq!(std::mem::size_of::<Edge>(), 16);
         assert_eq!(ACCUMULATOR_WORDS, 25);
     }

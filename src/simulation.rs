@@ -2,12 +2,14 @@
 //!
 //! # How one iteration flows
 //! 1. The backend assigns cells and reduces per-vehicle sums for the current lattice
-//!    positions (`Backend::evaluate`; on the GPU only the per-vehicle sums come back).
+//!    positions at time t = k·dt (`Backend::set_time`, `Backend::evaluate`; on the GPU only
+//!    the per-vehicle sums come back).
 //! 2. The sums become world-unit masses, centroids, costs and gradients
 //!    (`Problem::vehicle_sums`), and the total cost H is their sum.
 //! 3. The observer records iteration k (cost, largest step, positions).
-//! 4. Each vehicle moves by the control law, then is clamped to the grid's box and snapped
-//!    to the lattice; the largest move is the step that decides convergence.
+//! 4. Each vehicle moves by the control law (with the formation penalty, `control.rs`),
+//!    limited to `max_speed`, then is clamped to the grid's box and snapped to the lattice;
+//!    the largest move is the step that decides convergence.
 //!
 //! Iteration 0 is the initial state. The final state is evaluated once more, so the
 //! summary's masses and centroids belong to the final positions.
@@ -15,7 +17,7 @@
 use glam::DVec2;
 
 use crate::backend::{Backend, VehicleSums};
-use crate::control::next_position;
+use crate::control::{limit_speed, next_positions};
 use crate::grid::LatticePoint;
 use crate::scenario::Scenario;
 use crate::Result;
@@ -67,17 +69,20 @@ pub fn simulate(
     let control = &scenario.file.control;
     let mut positions = scenario.positions.clone();
     let mut lattice: Vec<LatticePoint> = positions.iter().map(|&p| grid.snap(p)).collect();
-    let evaluate =
-        |backend: &mut dyn Backend, lattice: &[LatticePoint]| -> Result<Vec<VehicleSums>> {
-            let fixed = backend.evaluate(lattice)?;
-            Ok(fixed
-                .iter()
-                .zip(lattice)
-                .map(|(f, &p)| problem.vehicle_sums(f, p))
-                .collect())
-        };
+    let evaluate = |backend: &mut dyn Backend,
+                    lattice: &[LatticePoint],
+                    iteration: u32|
+     -> Result<Vec<VehicleSums>> {
+        backend.set_time(f64::from(iteration) * control.dt);
+        let fixed = backend.evaluate(lattice)?;
+        Ok(fixed
+            .iter()
+            .zip(lattice)
+            .map(|(f, &p)| problem.vehicle_sums(f, p))
+            .collect())
+    };
     let total = |sums: &[VehicleSums]| sums.iter().map(|s| s.cost).sum::<f64>();
-    let mut sums = evaluate(backend, &lattice)?;
+    let mut sums = evaluate(backend, &lattice, 0)?;
     let mut cost = total(&sums);
     observer.iteration(
         &IterationState {
@@ -93,14 +98,17 @@ pub fn simulate(
     let mut iterations = 0;
     while iterations < control.iterations {
         let mut max_step = 0.0f64;
+        let formation = scenario.file.formation.as_ref();
+        let targets = next_positions(control, formation, &positions, &sums);
         for (k, p) in positions.iter_mut().enumerate() {
-            let next = grid.snapped(next_position(control, *p, &sums[k]));
+            let target = limit_speed(control.max_speed, *p, targets[k], grid.unit());
+            let next = grid.snapped(target);
             max_step = max_step.max((next - *p).length());
             *p = next;
             lattice[k] = grid.snap(next);
         }
         iterations += 1;
-        sums = evaluate(backend, &lattice)?;
+        sums = evaluate(backend, &lattice, iterations)?;
         cost = total(&sums);
         observer.iteration(
             &IterationState {

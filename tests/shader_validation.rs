@@ -1,7 +1,7 @@
 //! Every WGSL stage parses and validates with naga (no GPU needed), and the shared structs
 //! have the same sizes in WGSL as in `shader_data.rs`. All failures are reported at once.
 
-use covgrid::gpu::pipelines::STAGES;
+use covgrid::gpu::pipelines::{ShaderConfig, STAGES};
 use covgrid::shader_data::{DensityTerm, Edge, Params};
 
 fn module(wgsl: &str) -> Result<naga::Module, String> {
@@ -20,7 +20,7 @@ fn every_stage_validates_with_naga() {
     let failures: Vec<String> = STAGES
         .iter()
         .filter_map(|stage| {
-            module(&stage.wgsl())
+            module(&stage.wgsl(&ShaderConfig::default()))
                 .err()
                 .map(|e| format!("{}:\n{e}", stage.name))
         })
@@ -36,7 +36,7 @@ fn every_stage_validates_with_naga() {
 #[test]
 fn every_stage_has_its_entry_point_and_bindings() {
     for stage in STAGES {
-        let m = module(&stage.wgsl()).unwrap();
+        let m = module(&stage.wgsl(&ShaderConfig::default())).unwrap();
         let entry = m.entry_points.iter().find(|e| e.name == stage.name);
         let entry =
             entry.unwrap_or_else(|| panic!("{}: no entry point named after the stage", stage.name));
@@ -57,7 +57,7 @@ fn every_stage_has_its_entry_point_and_bindings() {
 
 #[test]
 fn shared_structs_have_the_same_size_in_wgsl_and_rust() {
-    let m = module(&STAGES[0].wgsl()).unwrap();
+    let m = module(&STAGES[0].wgsl(&ShaderConfig::default())).unwrap();
     let size_of = |name: &str| {
         m.types
             .iter()

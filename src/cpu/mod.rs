@@ -21,6 +21,7 @@ pub struct CpuBackend {
     problem: Problem,
     owners: Vec<u32>,
     cells_inside: u64,
+    time: f64,
     stage_times: [(&'static str, f64); 3],
 }
 
@@ -37,6 +38,7 @@ impl CpuBackend {
             problem: problem.clone(),
             owners,
             cells_inside,
+            time: 0.0,
             stage_times: [("buckets", 0.0), ("assign", 0.0), ("reduce", 0.0)],
         }
     }
@@ -51,27 +53,32 @@ impl Backend for CpuBackend {
         self.cells_inside
     }
 
+    fn set_time(&mut self, time: f64) {
+        self.time = time;
+    }
+
     fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedSums>> {
         let start = Instant::now();
         let buckets = Buckets::build(positions);
         let mut params = self.problem.params(positions.len() as u32);
+        params.time = self.time as f32;
         buckets.apply(&mut params);
         let built = Instant::now();
         assign::assign(&params, &mut self.owners, positions, &buckets);
         let assigned = Instant::now();
-        let sums = reduce::reduce(
-            &params,
-            &self.problem.density_terms,
-            &self.owners,
-            positions,
-        );
+        let reduced = reduce::reduce(&params, &self.problem, &self.owners, positions);
         let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
         self.stage_times = [
             ("buckets", ms(start, built)),
             ("assign", ms(built, assigned)),
             ("reduce", ms(assigned, Instant::now())),
         ];
-        Ok(sums)
+        match reduced.first_bad_cell {
+            Some(k) => Err(crate::Error::Density(
+                self.problem.bad_cell(k, self.time).to_string(),
+            )),
+            None => Ok(reduced.sums),
+        }
     }
 
     fn stage_times(&self) -> Vec<(&'static str, f64)> {

@@ -4,7 +4,9 @@
 //! # How it works
 //! Each cell's values are computed in `f32` by [`cell_values`] from its offset to its
 //! owner (exact lattice difference, then cell units), the packed density and the cost
-//! kernel. Rows are walked in parallel; consecutive cells of one owner are summed in
+//! kernel, with the gradient's direction ∂d/∂p of the norm (`metric.rs`). A cell whose
+//! density is negative or not finite is noted (the lowest such cell index is returned, as
+//! the shader reports it) and the run stops with an error. Rows are walked in parallel; consecutive cells of one owner are summed in
 //! registers (128-bit integers, exact) and flushed to that vehicle's atomic accumulators
 //! when the owner changes, as the shader does per strip. Integer sums do not depend on
 //! the order of additions, so the result is bit-identical for any thread count.
@@ -14,17 +16,36 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use rayon::prelude::*;
 
 use crate::backend::FixedSums;
-use crate::cost::cost_kernel;
-use crate::density::density_at;
+use crate::density::{density_at, density_is_bad};
 use crate::fixed::{to_fixed, AtomicFixed};
 use crate::grid::{Grid, LatticePoint, SUBCELL};
-use crate::shader_data::{DensityTerm, Params, OUTSIDE, SUM_COUNT};
+use crate::metric;
+use crate::problem::Problem;
+use crate::shader_data::{Params, OUTSIDE, SUM_COUNT};
+
+/// `(sign dx, sign dy)` scaled so that `w · k · direction` is the cell's gradient term for
+/// the L1 (`sign` per component) and L∞ (the larger component; half each on a tie) norms.
+/// Twin of `direction` in shaders/reduce.wgsl.
+pub fn direction(metric: u32, dx: i32, dy: i32) -> (f32, f32) {
+    let (sx, sy) = (dx.signum() as f32, dy.signum() as f32);
+    if metric == metric::kind::L1 {
+        return (sx, sy);
+    }
+    let (ax, ay) = (dx.unsigned_abs(), dy.unsigned_abs());
+    if ax > ay {
+        (sx, 0.0)
+    } else if ay > ax {
+        (0.0, sy)
+    } else {
+        (0.5 * sx, 0.5 * sy)
+    }
+}
 
 /// The summed values of cell `(i, j)` owned by the vehicle at `p`, in the order of
 /// `shader_data::sum`. Twin of `cell_values` in shaders/reduce.wgsl.
 pub fn cell_values(
     params: &Params,
-    terms: &[DensityTerm],
+    problem: &Problem,
     p: LatticePoint,
     i: u32,
     j: u32,
@@ -33,10 +54,25 @@ pub fn cell_values(
     let dy = Grid::centre_lattice(j) - p[1];
     let ox = dx as f32 / SUBCELL as f32;
     let oy = dy as f32 / SUBCELL as f32;
-    let w = density_at(params.density_kind, terms, params.cell_size, i, j);
-    let (kf, kg) = cost_kernel(params.cost_kind, params.cost_a, ox * ox + oy * oy);
-    let wg = w * kg;
-    [w, w * ox, w * oy, w * kf, wg * ox, wg * oy]
+    let w = density_at(params, &problem.density, i, j);
+    let kernel = |d2: f32| problem.cost.kernel(params.cost_kind, params.cost_a, d2);
+    if params.metric == metric::kind::L2 {
+        let (kf, kg) = kernel(ox * ox + oy * oy);
+        let wg = w * kg;
+        return [w, w * ox, w * oy, w * kf, wg * ox, wg * oy];
+    }
+    // L1 and L∞: the exact lattice distance, in cell units; f'(d) = G · k_g · d_c.
+    let (ax, ay) = (dx.unsigned_abs(), dy.unsigned_abs());
+    let lattice = if params.metric == metric::kind::L1 {
+        ax + ay
+    } else {
+        ax.max(ay)
+    };
+    let d = lattice as f32 / SUBCELL as f32;
+    let (kf, kg) = kernel(d * d);
+    let wg = w * (kg * d);
+    let (ux, uy) = direction(params.metric, dx, dy);
+    [w, w * ox, w * oy, w * kf, wg * ux, wg * uy]
 }
 
 /// A run of consecutive cells of one owner, summed exactly.
@@ -60,16 +96,26 @@ impl Run {
     }
 }
 
+/// What one reduction gives.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reduced {
+    pub sums: Vec<FixedSums>,
+    /// The lowest index (row-major) of a counted cell whose density is negative or not
+    /// finite.
+    pub first_bad_cell: Option<u32>,
+}
+
 /// Per-vehicle sums over the owner grid `owners`.
 pub fn reduce(
     params: &Params,
-    terms: &[DensityTerm],
+    problem: &Problem,
     owners: &[u32],
     positions: &[LatticePoint],
-) -> Vec<FixedSums> {
+) -> Reduced {
     let n = positions.len();
     let sums: Vec<[AtomicFixed; SUM_COUNT]> = (0..n).map(|_| Default::default()).collect();
     let cells: Vec<AtomicU32> = (0..n).map(|_| AtomicU32::new(0)).collect();
+    let bad = AtomicU32::new(u32::MAX);
     let width = params.width as usize;
     owners.par_chunks(width).enumerate().for_each(|(j, row)| {
         let mut run = Run {
@@ -85,7 +131,16 @@ pub fn reduce(
                 run.flush(&sums, &cells);
                 run.owner = owner;
             }
-            let values = cell_values(params, terms, positions[owner as usize], i as u32, j as u32);
+            let values = cell_values(
+                params,
+                problem,
+                positions[owner as usize],
+                i as u32,
+                j as u32,
+            );
+            if density_is_bad(values[0]) {
+                bad.fetch_min((j * width + i) as u32, Ordering::Relaxed);
+            }
             for (s, v) in run.sums.iter_mut().zip(values) {
                 *s = s.wrapping_add(to_fixed(v));
             }
@@ -93,11 +148,16 @@ pub fn reduce(
         }
         run.flush(&sums, &cells);
     });
-    sums.iter()
-        .zip(&cells)
-        .map(|(s, c)| FixedSums {
-            sums: std::array::from_fn(|k| s[k].get()),
-            cells: c.load(Ordering::Relaxed),
-        })
-        .collect()
+    let first_bad_cell = Some(bad.load(Ordering::Relaxed)).filter(|&k| k != u32::MAX);
+    Reduced {
+        sums: sums
+            .iter()
+            .zip(&cells)
+            .map(|(s, c)| FixedSums {
+                sums: std::array::from_fn(|k| s[k].get()),
+                cells: c.load(Ordering::Relaxed),
+            })
+            .collect(),
+        first_bad_cell,
+    }
 }

@@ -2,14 +2,18 @@
 //!
 //! # How it works
 //! At creation (once per run) the backend checks the problem against the adapter's limits,
-//! allocates every buffer, builds the three pipelines and their bind groups, and runs
+//! allocates every buffer (an image density's texels included), builds the three pipelines
+//! with the problem's generated code (`pipelines::ShaderConfig`: expressions become WGSL)
+//! and their bind groups, and runs
 //! `rasterize` to mark inside cells in the owner buffer. Each iteration then:
 //!
-//! 1. uploads the per-iteration constants, the lattice positions and the bucket grid
-//!    (O(n) words, built on the CPU by `buckets.rs`);
+//! 1. uploads the per-iteration constants (the time t among them: a time-varying density
+//!    is re-evaluated from it, nothing else is uploaded), the lattice positions and the
+//!    bucket grid (O(n) words, built on the CPU by `buckets.rs`);
 //! 2. clears the accumulators, dispatches `assign` (one workgroup per 8×8 tile) and
 //!    `reduce` (one invocation per 16-cell strip), and copies the accumulators (100 bytes
-//!    per vehicle) to a mapped read-back buffer: the only data that comes back;
+//!    per vehicle, and a status word naming the first cell with a bad density) to a mapped
+//!    read-back buffer: the only data that comes back;
 //! 3. waits for the submission (with a timeout, so a hung device is an error, not a hang),
 //!    and checks the device's error sink.
 //!
@@ -30,7 +34,7 @@ use crate::shader_data::{Accumulator, Params, ACCUMULATOR_WORDS, OUTSIDE};
 use crate::{Error, Result};
 
 pub use device::{adapter_report, choose_adapter, Gpu};
-use pipelines::{Pipeline, ASSIGN, RASTERIZE, REDUCE, REDUCE_STRIP};
+use pipelines::{Pipeline, ShaderConfig, ASSIGN, RASTERIZE, REDUCE, REDUCE_STRIP};
 
 /// How long one submission may take before the device counts as hung.
 const SUBMISSION_TIMEOUT: Duration = Duration::from_secs(300);
@@ -39,6 +43,10 @@ const SUBMISSION_TIMEOUT: Duration = Duration::from_secs(300);
 pub struct GpuBackend {
     gpu: Gpu,
     params: Params,
+    /// Time of the next evaluation (`Params::time`).
+    time: f64,
+    /// For naming a bad density cell.
+    problem: Problem,
     n: usize,
     cells: usize,
     cells_inside: u64,
@@ -96,20 +104,26 @@ impl GpuBackend {
         let n = vehicles.max(1);
         let limits = gpu.device.limits();
         let owner_bytes = cells as u64 * 4;
-        let accumulator_bytes = (n * std::mem::size_of::<Accumulator>()) as u64;
+        // The accumulators, then one status word (the lowest bad density cell).
+        let accumulator_bytes = (n * std::mem::size_of::<Accumulator>()) as u64 + 4;
         let bucket_bytes = (Buckets::capacity(n) as u64 + 1) * 4;
-        let largest = owner_bytes.max(accumulator_bytes).max(bucket_bytes);
+        let sample_bytes = std::mem::size_of_val(problem.density.samples()) as u64;
+        let largest = owner_bytes
+            .max(accumulator_bytes)
+            .max(bucket_bytes)
+            .max(sample_bytes);
         let binding_limit = limits
             .max_storage_buffer_binding_size
             .min(limits.max_buffer_size);
         if largest > binding_limit {
             return Err(Error::TooLarge(format!(
-                "the {}×{} grid needs a {} MiB owner buffer and {} vehicles a {} MiB accumulator buffer; {} binds at most {} MiB per buffer (use a lower resolution or the CPU backend)",
+                "the {}×{} grid needs a {} MiB owner buffer, {} vehicles a {} MiB accumulator buffer and the density image {} MiB; {} binds at most {} MiB per buffer (use a lower resolution or the CPU backend)",
                 problem.grid.width,
                 problem.grid.height,
                 owner_bytes >> 20,
                 n,
                 accumulator_bytes >> 20,
+                sample_bytes >> 20,
                 gpu.describe(),
                 binding_limit >> 20
             )));
@@ -176,18 +190,24 @@ impl GpuBackend {
         });
         let density_terms = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("density_terms"),
-            contents: bytemuck::cast_slice(&problem.density_terms),
+            contents: bytemuck::cast_slice(&problem.density.terms),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        let density_samples = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("density_samples"),
+            contents: bytemuck::cast_slice(problem.density.samples()),
             usage: wgpu::BufferUsages::STORAGE,
         });
 
+        let config = ShaderConfig::for_problem(problem);
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let rasterize = Pipeline::new(device, &RASTERIZE);
+        let rasterize = Pipeline::new(device, &RASTERIZE, &config);
         let rasterize_group = rasterize.bind(
             device,
             &RASTERIZE,
             &[&buffers.params, &edges, &polygon_starts, &buffers.owners],
         );
-        let assign = Pipeline::new(device, &ASSIGN);
+        let assign = Pipeline::new(device, &ASSIGN, &config);
         let assign_group = assign.bind(
             device,
             &ASSIGN,
@@ -199,7 +219,7 @@ impl GpuBackend {
                 &buffers.owners,
             ],
         );
-        let reduce = Pipeline::new(device, &REDUCE);
+        let reduce = Pipeline::new(device, &REDUCE, &config);
         let reduce_group = reduce.bind(
             device,
             &REDUCE,
@@ -209,6 +229,7 @@ impl GpuBackend {
                 &density_terms,
                 &buffers.owners,
                 &buffers.accumulators,
+                &density_samples,
             ],
         );
         if let Some(e) = pollster::block_on(scope.pop()) {
@@ -233,6 +254,8 @@ impl GpuBackend {
         }
         let mut backend = GpuBackend {
             params,
+            time: 0.0,
+            problem: problem.clone(),
             n,
             cells,
             cells_inside: 0,
@@ -297,6 +320,10 @@ impl Backend for GpuBackend {
         self.cells_inside
     }
 
+    fn set_time(&mut self, time: f64) {
+        self.time = time;
+    }
+
     fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedSums>> {
         assert_eq!(
             positions.len(),
@@ -305,6 +332,7 @@ impl Backend for GpuBackend {
         );
         let buckets = Buckets::build(positions);
         let mut params = self.params;
+        params.time = self.time as f32;
         buckets.apply(&mut params);
         let queue = &self.gpu.queue;
         let b = &self.buffers;
@@ -347,7 +375,14 @@ impl Backend for GpuBackend {
         self.submit(encoder)?;
         let bytes = self.read(&self.buffers.accumulators_readback)?;
         let words: &[u32] = bytemuck::cast_slice(&bytes);
-        Ok(words
+        let status = words[self.n * ACCUMULATOR_WORDS];
+        if status != 0 {
+            let k = self.cells as u32 - status;
+            return Err(Error::Density(
+                self.problem.bad_cell(k, self.time).to_string(),
+            ));
+        }
+        Ok(words[..self.n * ACCUMULATOR_WORDS]
             .chunks_exact(ACCUMULATOR_WORDS)
             .map(|w| {
                 let a: Accumulator = bytemuck::pod_read_unaligned(bytemuck::cast_slice(w));

@@ -1,6 +1,15 @@
 //! The stage table: each WGSL stage with its bindings, workgroup size and CPU twin, and
 //! the compute pipelines built from it once per run.
+//!
+//! A stage's source is `common.wgsl` followed by the stage's file, with each
+//! `// generated(NAME)` … `// end generated(NAME)` block replaced by the problem's code for
+//! it ([`ShaderConfig`]): an expression density's or cost's tape as WGSL (`expr::wgsl`),
+//! an image's shape as constants. Without a replacement a block keeps its stand-in, so
+//! every stage also validates on its own.
 
+use crate::density::kind as density_kind;
+use crate::expr::{self, literal};
+use crate::problem::Problem;
 use crate::shader_data::Params;
 
 /// How a stage sees one binding.
@@ -58,8 +67,8 @@ pub const ASSIGN: Stage = Stage {
 pub const REDUCE: Stage = Stage {
     name: "reduce",
     source: include_str!("../../shaders/reduce.wgsl"),
-    // params, positions, density_terms, owners, accumulators
-    bindings: &[P, R, R, R, W],
+    // params, positions, density_terms, owners, accumulators, density_samples
+    bindings: &[P, R, R, R, W, R],
     workgroup: [64, 1],
     cpu_twin: "src/cpu/reduce.rs",
 };
@@ -70,10 +79,60 @@ pub const STAGES: [Stage; 3] = [RASTERIZE, ASSIGN, REDUCE];
 /// Cells per reduce invocation (keep in sync with `STRIP` in reduce.wgsl).
 pub const REDUCE_STRIP: u32 = 16;
 
+/// The problem-specific code spliced into the stages: `(block name, WGSL)`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ShaderConfig {
+    pub blocks: Vec<(&'static str, String)>,
+}
+
+impl ShaderConfig {
+    /// The blocks `problem` needs: its density expression, cost expression, image shape.
+    pub fn for_problem(problem: &Problem) -> ShaderConfig {
+        let mut blocks = Vec::new();
+        if let Some(program) = &problem.density.program {
+            blocks.push((
+                "density_expr",
+                program.wgsl("density_expr", &expr::DENSITY_VARS),
+            ));
+        }
+        if let Some(program) = &problem.cost.program {
+            blocks.push(("cost_expr", program.wgsl("cost_expr", &expr::COST_VARS)));
+        }
+        if let (density_kind::IMAGE, Some(image)) = (problem.density.kind, &problem.density.image) {
+            blocks.push((
+                "density_image_shape",
+                format!(
+                    "const IMAGE_COLS: u32 = {}u;\nconst IMAGE_ROWS: u32 = {}u;\nconst IMAGE_SCALE: vec2<f32> = vec2<f32>({}, {});\n",
+                    image.cols,
+                    image.rows,
+                    literal(f64::from(image.scale[0])),
+                    literal(f64::from(image.scale[1]))
+                ),
+            ));
+        }
+        ShaderConfig { blocks }
+    }
+}
+
+/// `source` with the body of every `generated(NAME)` block that `config` names replaced.
+fn splice(source: &str, config: &ShaderConfig) -> String {
+    let mut out = source.to_string();
+    for (name, code) in &config.blocks {
+        let begin = format!("// generated({name})\n");
+        let end = format!("// end generated({name})");
+        if let (Some(b), Some(e)) = (out.find(&begin), out.find(&end)) {
+            let body = b + begin.len();
+            assert!(body <= e, "generated({name}): end before begin");
+            out.replace_range(body..e, code);
+        }
+    }
+    out
+}
+
 impl Stage {
-    /// The full WGSL source: common declarations, then the stage.
-    pub fn wgsl(&self) -> String {
-        format!("{COMMON}\n{}", self.source)
+    /// The full WGSL source: common declarations, then the stage, with `config`'s blocks.
+    pub fn wgsl(&self, config: &ShaderConfig) -> String {
+        splice(&format!("{COMMON}\n{}", self.source), config)
     }
 }
 
@@ -84,8 +143,8 @@ pub struct Pipeline {
 }
 
 impl Pipeline {
-    /// Compiles `stage` on `device`.
-    pub fn new(device: &wgpu::Device, stage: &Stage) -> Pipeline {
+    /// Compiles `stage` on `device`, with `config`'s generated code.
+    pub fn new(device: &wgpu::Device, stage: &Stage, config: &ShaderConfig) -> Pipeline {
         let label = |what: &str| format!("{}::{what}", stage.name);
         let entries: Vec<wgpu::BindGroupLayoutEntry> = stage
             .bindings
@@ -124,7 +183,7 @@ impl Pipeline {
         });
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some(&label("shader")),
-            source: wgpu::ShaderSource::Wgsl(stage.wgsl().into()),
+            source: wgpu::ShaderSource::Wgsl(stage.wgsl(config).into()),
         });
         let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
             label: Some(&label("pipeline")),

@@ -91,13 +91,25 @@ pub fn unit_square(resolution: u32, positions: &[[f64; 2]], extra: &str) -> Scen
 }
 
 /// The reference definitions of REFERENCE.md, in `f64` and by brute force: the owner of
-/// every cell (nearest vehicle, ties to the lowest index) and each vehicle's mass,
-/// centroid, cost and gradient from the exact φ and f. Slow; for small test grids.
+/// every cell (nearest vehicle in the problem's norm, ties to the lowest index) and each
+/// vehicle's mass, centroid, cost and gradient from the exact φ and f at t = 0.
 pub fn reference(
     problem: &Problem,
     positions: &[glam::DVec2],
 ) -> (Vec<u32>, Vec<covgrid::backend::VehicleSums>) {
+    reference_at(problem, positions, 0.0)
+}
+
+/// [`reference`] at time `time`. Distances and ∂d/∂p come from the exact lattice offsets
+/// (so L∞ ties are ties), φ from `PackedDensity::value`, f and f' from `PackedCost`. Slow;
+/// for small test grids.
+pub fn reference_at(
+    problem: &Problem,
+    positions: &[glam::DVec2],
+    time: f64,
+) -> (Vec<u32>, Vec<covgrid::backend::VehicleSums>) {
     use covgrid::cpu::{assign, rasterize};
+    use covgrid::grid::Grid;
     use glam::DVec2;
     let grid = &problem.grid;
     let lattice: Vec<_> = positions.iter().map(|&p| grid.snap(p)).collect();
@@ -105,6 +117,7 @@ pub fn reference(
     let mut owners = rasterize::rasterize(&params, &problem.edges, &problem.polygon_starts);
     assign::assign_brute_force(&params, &mut owners, &lattice);
     let h2 = grid.cell_size * grid.cell_size;
+    let unit = grid.unit();
     let mut mass = vec![0.0; positions.len()];
     let mut moment = vec![DVec2::ZERO; positions.len()];
     let mut cost = vec![0.0; positions.len()];
@@ -119,15 +132,18 @@ pub fn reference(
             (k / grid.width as usize) as u32,
         );
         let q = grid.cell_centre(i, j);
-        let p = grid.to_world(lattice[o as usize]);
-        let w = problem.density.value(q) * h2;
-        let d = (q - p).length();
         let o = o as usize;
+        // p − q, exactly on the lattice.
+        let vx = i64::from(lattice[o][0]) - i64::from(Grid::centre_lattice(i));
+        let vy = i64::from(lattice[o][1]) - i64::from(Grid::centre_lattice(j));
+        let v = DVec2::new(vx as f64, vy as f64) * unit;
+        let w = problem.density.value(grid, q, time) * h2;
+        let d = problem.metric.length(v);
         mass[o] += w;
         moment[o] += q * w;
         cost[o] += problem.cost.value(d) * w;
         if d > 0.0 {
-            gradient[o] += problem.cost.derivative(d) * (p - q) / d * w;
+            gradient[o] += problem.cost.derivative(d) * problem.metric.gradient(vx, vy, v) * w;
         }
         cells[o] += 1;
     }
