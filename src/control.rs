@@ -2,18 +2,27 @@
 //! formation penalty and the speed limit.
 //!
 //! # Formation (seed Section III-C)
-//! With `[formation]`, the vehicles descend `H + λF` (`formation.rs`):
+//! With `[formation]`, the vehicles descend `H + λF` (`formation.rs`) by forward–backward
+//! splitting: the control law's usual (explicit) step on H gives `z`, then a proximal
+//! (implicit) step on λF in the same metric gives the new positions,
 //!
-//! - gradient law: `p_i ← p_i − dt (∇_i H + λ ∇_i F)`;
-//! - Lloyd's law, read as gradient descent with the per-vehicle step `g / (2 M_i)` (for the
-//!   squared cost `∇_i H = 2 M_i (p_i − C_i)`, so that step is exactly Lloyd's):
-//!   `p_i ← p_i + g (M_i / M̃_i) (C_i − p_i) − g λ ∇_i F / (2 M̃_i)`, with
-//!   `M̃_i = max(M_i, M̄ / 10)` and `M̄` the mean mass per vehicle. For every vehicle with at
-//!   least a tenth of the mean mass this is Lloyd's step plus `−g λ ∇_i F / (2 M_i)`; the
-//!   floor keeps light vehicles (and those with no mass, which the formation alone moves)
-//!   from taking huge steps, and only slows them: the fixed points are those of `H + λF`
-//!   either way (`2 M_i (p_i − C_i) + λ ∇_i F = 0`). Without `[formation]` Lloyd's law is
-//!   unchanged.
+//! `p⁺ = argmin_q Σ_i W_i |q_i − z_i|² + λ F(q)`,
+//!
+//! - gradient law: `z = p − dt ∇H` and `W_i = 1 / (2 dt)`, so `p⁺ = p − dt (∇H(p) + λ∇F(p⁺))`
+//!   (semi-implicit Euler of the gradient flow of H + λF);
+//! - Lloyd's law: `z = p + g (C − p)` and `W_i = M_i / g`. For the squared cost
+//!   `∇_i H = 2 M_i (p_i − C_i)`, so Lloyd's step is the gradient step of H with step
+//!   `g / (2 M_i)`, and this is the same splitting in that metric:
+//!   `2 M_i (p⁺_i − C_i) + λ ∇_i F(p⁺)` differs from zero only by how far p⁺ is from p.
+//!   A vehicle's mass is floored at `1e-3` of the mean, so one with no mass still follows
+//!   the formation (and all weights are 1 if no vehicle has mass).
+//!
+//! Either way the fixed points are exactly the stationary points of H + λF
+//! (`∇H + λ∇F = 0`), λ = 0 gives the plain law back, the step is stable however stiff the
+//! formation (unlike adding `−λ∇F` explicitly, which diverges once `λτ` outweighs the
+//! vehicles' masses), and the proximal step keeps the weighted centre `Σ W_i q_i` of `z`,
+//! so coverage moves the group while the formation keeps its shape. Without
+//! `[formation]` the laws are unchanged.
 //!
 //! # Speed limit
 //! `max_speed` caps the length of each step (world units per iteration), measured after the
@@ -26,8 +35,8 @@ use crate::backend::VehicleSums;
 use crate::formation::Formation;
 use crate::scenario::{ControlSpec, Law};
 
-/// The floor of `M̃_i`, as a fraction of the mean mass.
-pub const FORMATION_MASS_FLOOR: f64 = 0.1;
+/// The floor of a vehicle's mass in the Lloyd metric, as a fraction of the mean.
+pub const FORMATION_MASS_FLOOR: f64 = 1e-3;
 
 /// The unconstrained next position of a vehicle at `p` with sums `s`.
 ///
@@ -57,35 +66,34 @@ pub fn next_positions(
     positions: &[DVec2],
     sums: &[VehicleSums],
 ) -> Vec<DVec2> {
-    let Some(formation) = formation else {
-        return positions
-            .iter()
-            .zip(sums)
-            .map(|(&p, s)| next_position(control, p, s))
-            .collect();
-    };
-    let pull = formation.gradient(positions);
-    let lambda = formation.lambda;
-    let mean = sums.iter().map(|s| s.mass).sum::<f64>() / sums.len().max(1) as f64;
-    positions
+    let explicit: Vec<DVec2> = positions
         .iter()
         .zip(sums)
-        .zip(pull)
-        .map(|((&p, s), gf)| {
-            let next = match control.law {
-                Law::Gradient => p - control.dt * (s.gradient + lambda * gf),
-                Law::Lloyd => {
-                    let m = s.mass.max(FORMATION_MASS_FLOOR * mean);
-                    if m > 0.0 {
-                        let g = control.gain;
-                        p + g * (s.mass / m) * (s.centroid - p) - g * lambda * gf / (2.0 * m)
+        .map(|(&p, s)| next_position(control, p, s))
+        .collect();
+    let Some(formation) = formation.filter(|f| f.lambda > 0.0) else {
+        return explicit;
+    };
+    let weights: Vec<f64> = match control.law {
+        Law::Gradient => vec![0.5 / control.dt; sums.len()],
+        Law::Lloyd => {
+            let mean = sums.iter().map(|s| s.mass).sum::<f64>() / sums.len().max(1) as f64;
+            sums.iter()
+                .map(|s| {
+                    if mean > 0.0 {
+                        s.mass.max(FORMATION_MASS_FLOOR * mean) / control.gain
                     } else {
-                        p
+                        1.0
                     }
-                }
-            };
-            finite_or(next, p)
-        })
+                })
+                .collect()
+        }
+    };
+    formation
+        .proximal(&explicit, &weights)
+        .into_iter()
+        .zip(&explicit)
+        .map(|(q, &z)| finite_or(q, z))
         .collect()
 }
 
