@@ -1,7 +1,7 @@
 //! Backends against the reference definitions and against each other, on random inputs:
-//! non-convex domains with obstacles, every density and cost kind, coincident vehicles and
-//! vehicles on cell centres and cell edges. The comparators are proven to fail on pairs
-//! that differ.
+//! non-convex domains with obstacles, every density and cost kind (expressions, images and
+//! time-varying densities included) under every norm, coincident vehicles and vehicles on
+//! cell centres and cell edges. The comparators are proven to fail on pairs that differ.
 
 mod common;
 
@@ -12,7 +12,7 @@ use covgrid::rng::SplitMix64;
 use covgrid::scenario::Scenario;
 use glam::DVec2;
 
-use common::{compare_owners, compare_sums, gpu_backend, reference, scenario};
+use common::{compare_owners, compare_sums, gpu_backend, reference, reference_at, scenario};
 
 const DOMAINS: [&str; 3] = [
     "boundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]",
@@ -34,10 +34,9 @@ const COSTS: [&str; 4] = [
     "kind = \"power\"\nexponent = 0.7",
 ];
 
-/// A random case: scenario `k` of a fixed sequence, with `n` random vehicles.
-fn case(k: usize, n: u32, resolution: u32) -> Scenario {
-    let [x0, y0] = ORIGINS[k % 3];
-    let mut density = DENSITIES[(k / 3) % 3].to_string();
+/// `density` with every `X<v>` / `Y<v>` replaced by the origin's coordinate plus v.
+fn place(density: &str, [x0, y0]: [f64; 2]) -> String {
+    let mut density = density.to_string();
     for (tag, origin) in [("X", x0), ("Y", y0)] {
         while let Some(at) = density.find(tag) {
             let end = at
@@ -49,6 +48,12 @@ fn case(k: usize, n: u32, resolution: u32) -> Scenario {
             density.replace_range(at..end, &format!("{:?}", origin + value));
         }
     }
+    density
+}
+
+/// A random case: scenario `k` of a fixed sequence, with `n` random vehicles.
+fn case(k: usize, n: u32, resolution: u32) -> Scenario {
+    let density = place(DENSITIES[(k / 3) % 3], ORIGINS[k % 3]);
     scenario(&format!(
         "[domain]\n{}\n[grid]\nresolution = {resolution}\n[density]\n{}\n[cost]\n{}\n[vehicles]\ncount = {n}\nseed = {}\n",
         DOMAINS[k % 3],
@@ -188,6 +193,140 @@ fn large_vehicle_counts_and_crowds_assign_exactly() {
                 .unwrap_or_else(|e| panic!("{kind:?}: {e}"));
         },
     );
+}
+
+/// The newer densities: static and time-varying expressions, an image, moving Gaussians
+/// (`IMAGE` stands for a generated PNG's path).
+const NEW_DENSITIES: [&str; 5] = [
+    "kind = \"expression\"\nexpr = \"1.5 + sin(3 * (x - X0.0)) * cos(2 * (y - Y0.0)) + exp(-((x - X0.4)^2 + (y - Y0.5)^2) / 0.05)\"",
+    "kind = \"expression\"\nexpr = \"2 + sin(4 * (x - X0.0) + t) * cos(3 * (y - Y0.0) - 2 * t) + 0.3 * abs(x - X0.5) ^ 1.5\"",
+    "kind = \"image\"\npath = \"IMAGE\"\ngamma = 1.5",
+    "kind = \"gaussian\"\ncomponents = [{ center = [X0.3, Y0.4], sigma = 0.25, weight = 2.0, velocity = [0.2, -0.1] }, { center = [X1.5, Y0.3], sigma = 0.1, weight = 0.5, velocity = [-0.3, 0.05] }]",
+    "kind = \"image\"\npath = \"IMAGE\"\ninvert = true",
+];
+const NEW_COSTS: [&str; 4] = [
+    "kind = \"expression\"\nexpr = \"x^2 + 0.5 * x^3\"",
+    "kind = \"squared\"",
+    "kind = \"expression\"\nexpr = \"1 - exp(-x / 0.3) + 0.1 * sqrt(x + 0.01) + 0.05 * max(x - 0.2, 0)^2\"",
+    "kind = \"distance\"",
+];
+const NORMS: [&str; 3] = ["l2", "l1", "linf"];
+
+/// Case `k` of the newer kinds (each density under each norm, costs and domains
+/// cycling), its image written to `image`, and the time to evaluate it at.
+fn new_case(k: usize, n: u32, resolution: u32, image: &str) -> (Scenario, f64) {
+    let (d, m) = (k % NEW_DENSITIES.len(), k / NEW_DENSITIES.len() % 3);
+    let domain = (d + 2 * m) % 3;
+    let path = common::write_gray16(image, 37, 23, |c, r| {
+        0.6 + 0.35 * (f64::from(c) / 5.0).sin() * (f64::from(r) / 4.0).cos()
+    });
+    let density =
+        place(NEW_DENSITIES[d], ORIGINS[domain]).replace("IMAGE", &path.display().to_string());
+    let s = scenario(&format!(
+        "[domain]\n{}\n[grid]\nresolution = {resolution}\n[density]\n{density}\n[cost]\n{}\n[metric]\nnorm = \"{}\"\n[vehicles]\ncount = {n}\nseed = {}\n",
+        DOMAINS[domain],
+        NEW_COSTS[(d + m) % 4],
+        NORMS[m],
+        k + 3
+    ));
+    let time = if s.problem.density.is_static {
+        0.0
+    } else {
+        0.75
+    };
+    (s, time)
+}
+
+#[test]
+fn new_kinds_match_the_reference_definitions_on_every_backend() {
+    let mut rng = SplitMix64::new(17);
+    for k in 0..15 {
+        let n = [1, 3, 17, 60][k % 4];
+        let (s, time) = new_case(k, n, 48 + (k as u32 % 3) * 8, "reference.png");
+        let lattice = awkward(&s, &mut rng);
+        let world: Vec<DVec2> = lattice
+            .iter()
+            .map(|&p| s.problem.grid.to_world(p))
+            .collect();
+        let (owners, expected) = reference_at(&s.problem, &world, time);
+        common::on_every_backend(
+            "new_kinds_match_the_reference_definitions",
+            &s.problem,
+            lattice.len(),
+            |kind, b| {
+                b.set_time(time);
+                let got = sums(&s, b, &lattice);
+                compare_owners(&b.owners().unwrap(), &owners, s.problem.grid.width as usize)
+                    .unwrap_or_else(|e| panic!("{kind:?} case {k}: owners: {e}"));
+                // f32 cell values (16 ulps, a few more through an expression's primitives)
+                // against exact f64 ones.
+                compare_sums(&got, &expected, size(&s), 1e-5)
+                    .unwrap_or_else(|e| panic!("{kind:?} case {k}: {e}"));
+            },
+        );
+    }
+}
+
+#[test]
+fn gpu_equals_cpu_for_the_new_kinds() {
+    let mut rng = SplitMix64::new(23);
+    for k in 0..15 {
+        let n = [2, 9, 150, 1000][k % 4];
+        let (s, time) = new_case(k, n, 96 + (k as u32 % 4) * 40, "gpu-cpu.png");
+        let lattice = awkward(&s, &mut rng);
+        let Some(mut gpu) = gpu_backend(
+            "gpu_equals_cpu_for_the_new_kinds",
+            &s.problem,
+            lattice.len(),
+        ) else {
+            return;
+        };
+        let mut cpu = CpuBackend::new(&s.problem);
+        for b in [&mut gpu as &mut dyn Backend, &mut cpu] {
+            b.set_time(time);
+        }
+        let (g, c) = (sums(&s, &mut gpu, &lattice), sums(&s, &mut cpu, &lattice));
+        compare_owners(
+            &gpu.owners().unwrap(),
+            &cpu.owners().unwrap(),
+            s.problem.grid.width as usize,
+        )
+        .unwrap_or_else(|e| panic!("case {k}: {e}"));
+        compare_sums(&g, &c, size(&s), 1e-6).unwrap_or_else(|e| panic!("case {k}: {e}"));
+        let again = gpu.evaluate(&lattice).unwrap();
+        assert_eq!(
+            again,
+            gpu.evaluate(&lattice).unwrap(),
+            "case {k}: GPU not deterministic"
+        );
+    }
+}
+
+#[test]
+fn norms_change_the_owners() {
+    // The same vehicles own different cells under different norms (so the norm reaches
+    // both assignments), and each backend agrees with the brute force for each.
+    let owners_under = |norm: &str| {
+        let s = scenario(&format!(
+            "[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\n[grid]\nresolution = 64\n[metric]\nnorm = \"{norm}\"\n[vehicles]\npositions = [[0.2, 0.2], [0.7, 0.4], [0.4, 0.8]]\n"
+        ));
+        let lattice: Vec<LatticePoint> = s
+            .positions
+            .iter()
+            .map(|&p| s.problem.grid.snap(p))
+            .collect();
+        let (owners, _) = reference(&s.problem, &s.positions);
+        common::on_every_backend("norms_change_the_owners", &s.problem, 3, |kind, b| {
+            b.evaluate(&lattice).unwrap();
+            compare_owners(&b.owners().unwrap(), &owners, 64)
+                .unwrap_or_else(|e| panic!("{kind:?} {norm}: {e}"));
+        });
+        owners
+    };
+    let (l2, l1, linf) = (owners_under("l2"), owners_under("l1"), owners_under("linf"));
+    assert!(compare_owners(&l2, &l1, 64).is_err());
+    assert!(compare_owners(&l2, &linf, 64).is_err());
+    assert!(compare_owners(&l1, &linf, 64).is_err());
 }
 
 #[test]

@@ -233,3 +233,40 @@ pub fn compare_owners(a: &[u32], b: &[u32], width: usize) -> Result<(), String> 
         )),
     }
 }
+
+/// A path for a test's scratch file, unique to this process.
+pub fn scratch(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("covgrid-tests-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("scratch folder");
+    dir.join(name)
+}
+
+/// Writes a 16-bit grayscale PNG of `cols × rows` texels, texel `(c, r)` (row 0 at the top)
+/// holding `value(c, r)` in [0, 1], and returns its path.
+pub fn write_gray16(
+    name: &str,
+    cols: u32,
+    rows: u32,
+    value: impl Fn(u32, u32) -> f64,
+) -> std::path::PathBuf {
+    let path = scratch(name);
+    let image = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_fn(cols, rows, |c, r| {
+        image::Luma([(value(c, r).clamp(0.0, 1.0) * 65535.0).round() as u16])
+    });
+    image.save(&path).expect("write the PNG");
+    path
+}
+
+/// Per-vehicle sums of `s` on `backend` at lattice positions `lattice`.
+pub fn sums_at(
+    s: &Scenario,
+    backend: &mut dyn Backend,
+    lattice: &[covgrid::grid::LatticePoint],
+) -> Vec<covgrid::backend::VehicleSums> {
+    let fixed = backend.evaluate(lattice).expect("evaluate");
+    fixed
+        .iter()
+        .zip(lattice)
+        .map(|(f, &p)| s.problem.vehicle_sums(f, p))
+        .collect()
+}
