@@ -49,10 +49,12 @@ pub struct BadCell {
 
 impl std::fmt::Display for BadCell {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let what = if self.value.is_finite() {
-            format!("negative ({:e})", self.value)
+        // The value as the backends computed it, in f32.
+        let value = self.value as f32;
+        let what = if value.is_finite() {
+            format!("negative ({value:e})")
         } else {
-            format!("not finite ({})", self.value)
+            format!("not finite ({value})")
         };
         write!(
             f,

@@ -1,4 +1,5 @@
-//! The gradient ∇_i H each backend reduces, against closed forms and finite differences.
+//! The gradient ∇_i H each backend reduces, against closed forms and finite differences,
+//! for every cost kind (expressions included) under every norm.
 
 mod common;
 
@@ -82,14 +83,21 @@ fn gradients_of_other_costs_match_finite_differences() {
         "[cost]\nkind = \"power\"\nexponent = 1.5",
         "[cost]\nkind = \"power\"\nexponent = 3.0",
         "[cost]\nkind = \"squared\"",
+        "[cost]\nkind = \"expression\"\nexpr = \"x^2 * (1 + sin(5 * x)) + 0.2 * sqrt(x)\"",
+        "[cost]\nkind = \"expression\"\nexpr = \"1 - exp(-x^2 / 0.02) + x / (1 + x)\"",
     ];
-    for cost in costs {
+    // Under L1 and L∞ the distance has kinks where p's x or y meets a cell centre's (never
+    // crossed: p is a third of a cell off) and, for L∞, on the diagonals through p; cells
+    // exactly on a diagonal contribute the mean of the one-sided derivatives, which the
+    // central difference measures and the backends' half-and-half split reproduces.
+    let norms = ["l2", "l1", "linf"];
+    for (cost, norm) in costs.iter().flat_map(|c| norms.iter().map(move |n| (c, n))) {
         let s = make(
             NONCONVEX,
             r,
             &[p],
             &format!(
-                "{cost}\n[density]\nkind = \"exponential\"\ncenter = [0.2, 0.2]\nrate = 2.0\n"
+                "{cost}\n[metric]\nnorm = \"{norm}\"\n[density]\nkind = \"exponential\"\ncenter = [0.2, 0.2]\nrate = 2.0\n"
             ),
         );
         // The finite difference of the f64 reference: truncation (eps²/6)|∂³H| with
@@ -104,7 +112,7 @@ fn gradients_of_other_costs_match_finite_differences() {
             let err = (g - fd).length();
             assert!(
                 err <= 1e-5 * g.length(),
-                "{kind:?} {cost}: gradient {g}, finite difference {fd}, relative error {:e}",
+                "{kind:?} {cost} {norm}: gradient {g}, finite difference {fd}, relative error {:e}",
                 err / g.length()
             );
         });
