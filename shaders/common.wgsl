@@ -101,13 +101,6 @@ fn mul_signed(a: i32, b: i32) -> vec2<u32> {
     return m;
 }
 
-// Squared distance between lattice points, exact. Twin: grid::dist2.
-fn dist2(a: vec2<i32>, b: vec2<i32>) -> vec2<u32> {
-    let dx = u32(abs(a.x - b.x));
-    let dy = u32(abs(a.y - b.y));
-    return add64(mul_wide(dx, dx), mul_wide(dy, dy));
-}
-
 // ---- norms (twin: src/metric.rs) ----
 
 const METRIC_L1: u32 = 1u;

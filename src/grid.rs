@@ -11,7 +11,8 @@
 //! inside/outside decision by construction, not by luck of rounding.
 //!
 //! Lattice coordinates are non-negative and below `2^30` (resolution at most 16384), so
-//! coordinate differences fit in `i32` and their squares in `u64`.
+//! coordinate differences fit in `i32` and their squares in `u64` (distances are compared
+//! through `metric::key`).
 
 use glam::DVec2;
 
@@ -123,13 +124,6 @@ impl Grid {
         let (i, j) = (c.x.floor() as u64, c.y.floor() as u64);
         (i < u64::from(self.width) && j < u64::from(self.height)).then_some((i as u32, j as u32))
     }
-}
-
-/// Squared distance between two lattice points, exact.
-pub fn dist2(a: LatticePoint, b: LatticePoint) -> u64 {
-    let dx = (i64::from(a[0]) - i64::from(b[0])).unsigned_abs();
-    let dy = (i64::from(a[1]) - i64::from(b[1])).unsigned_abs();
-    dx * dx + dy * dy
 }
 
 #[cfg(test)]

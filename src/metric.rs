@@ -132,18 +132,17 @@ pub fn key<N: LatticeNorm>(a: [i32; 2], b: [i32; 2]) -> u64 {
     N::key(d(0), d(1))
 }
 
-/// The exact lattice distance for L1 and L∞ (lattice units); for L2 its square.
-pub fn lattice_key(norm: Norm, a: [i32; 2], b: [i32; 2]) -> u64 {
-    match norm {
-        Norm::L2 => key::<L2>(a, b),
-        Norm::L1 => key::<L1>(a, b),
-        Norm::Linf => key::<Linf>(a, b),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn lattice_key(norm: Norm, a: [i32; 2], b: [i32; 2]) -> u64 {
+        match norm {
+            Norm::L2 => key::<L2>(a, b),
+            Norm::L1 => key::<L1>(a, b),
+            Norm::Linf => key::<Linf>(a, b),
+        }
+    }
 
     #[test]
     fn keys_order_points_as_the_norms_do() {
