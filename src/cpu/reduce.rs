@@ -43,6 +43,7 @@ pub fn direction(metric: u32, dx: i32, dy: i32) -> (f32, f32) {
 
 /// The summed values of cell `(i, j)` owned by the vehicle at `p`, in the order of
 /// `shader_data::sum`. Twin of `cell_values` in shaders/reduce.wgsl.
+#[inline]
 pub fn cell_values(
     params: &Params,
     problem: &Problem,
