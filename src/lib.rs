@@ -2,12 +2,15 @@
 //! Bullo) simulated on a density grid, on the GPU (WGSL compute through wgpu) or the CPU.
 //!
 //! # How it works
-//! n vehicles descend the locational cost `H = Σ_i ∫_{V_i} f(|q − p_i|) φ(q) dq`. The
+//! n vehicles descend the locational cost `H = Σ_i ∫_{V_i} f(|q − p_i|) φ(q) dq`, with
+//! `|·|` the L2, L1 or L∞ norm (`metric`), φ built in, an expression in x, y and t
+//! (`expr`) or an image, and f built in or an expression whose f' is derived. The
 //! domain (a polygon with obstacles) is rasterized once into square cells; every iteration
 //! each inside cell is assigned to its nearest vehicle (an exact discrete Voronoi diagram,
 //! found through a bucket grid, not by brute force), per-vehicle mass, moments, cost and
 //! gradient are reduced exactly in fixed point, and the CPU moves each vehicle by Lloyd's
-//! law or gradient descent. See `docs/ARCHITECTURE.md` for the stages and the files that
+//! law or gradient descent, optionally with a formation penalty (`formation`) and a speed
+//! limit. `docs/SCENARIOS.md` is the scenario reference. See `docs/ARCHITECTURE.md` for the stages and the files that
 //! own them, and `REFERENCE.md` (in `shared/`) for the discrete problem.
 
 pub mod backend;

@@ -5,10 +5,11 @@
 //! Each cell's values are computed in `f32` by [`cell_values`] from its offset to its
 //! owner (exact lattice difference, then cell units), the packed density and the cost
 //! kernel, with the gradient's direction ∂d/∂p of the norm (`metric.rs`). A cell whose
-//! density is negative or not finite is noted (the lowest such cell index is returned, as
-//! the shader reports it) and the run stops with an error. Rows are walked in parallel; consecutive cells of one owner are summed in
-//! registers (128-bit integers, exact) and flushed to that vehicle's atomic accumulators
-//! when the owner changes, as the shader does per strip. Integer sums do not depend on
+//! density is negative or not finite is noted: the lowest such cell index is returned, as
+//! the shader reports it, and the backend fails with `Error::Density`. Rows are walked in
+//! parallel; consecutive cells of one owner are summed in registers (128-bit integers,
+//! exact) and flushed to that vehicle's atomic accumulators when the owner changes, as the
+//! shader does per strip. Integer sums do not depend on
 //! the order of additions, so the result is bit-identical for any thread count.
 
 use std::sync::atomic::{AtomicU32, Ordering};
