@@ -140,28 +140,42 @@ fn gpu_equals_cpu_on_random_inputs() {
         else {
             return;
         };
-        let mut cpu = CpuBackend::new(&s.problem);
-        assert_eq!(
-            gpu.cells_inside(),
-            cpu.cells_inside(),
-            "case {k}: rasterized masks differ"
-        );
-        let (g, c) = (sums(&s, &mut gpu, &lattice), sums(&s, &mut cpu, &lattice));
-        compare_owners(
-            &gpu.owners().unwrap(),
-            &cpu.owners().unwrap(),
-            s.problem.grid.width as usize,
-        )
-        .unwrap_or_else(|e| panic!("case {k}: {e}"));
-        compare_sums(&g, &c, size(&s), 1e-6).unwrap_or_else(|e| panic!("case {k}: {e}"));
-        // Bit-identical from run to run.
-        let again = gpu.evaluate(&lattice).unwrap();
-        assert_eq!(
-            again,
-            gpu.evaluate(&lattice).unwrap(),
-            "case {k}: GPU not deterministic"
-        );
+        gpu_matches_cpu(k, &s, &mut gpu, &lattice, 0.0);
     }
+}
+
+/// Case `k` at time `time`: the GPU rasterizes the same mask, assigns the same owners and
+/// reduces the same sums (to 1e-6) as the CPU, bit-identically from run to run.
+fn gpu_matches_cpu(
+    k: usize,
+    s: &Scenario,
+    gpu: &mut dyn Backend,
+    lattice: &[LatticePoint],
+    time: f64,
+) {
+    let mut cpu = CpuBackend::new(&s.problem);
+    assert_eq!(
+        gpu.cells_inside(),
+        cpu.cells_inside(),
+        "case {k}: rasterized masks differ"
+    );
+    gpu.set_time(time);
+    cpu.set_time(time);
+    let (g, c) = (sums(s, gpu, lattice), sums(s, &mut cpu, lattice));
+    compare_owners(
+        &gpu.owners().unwrap(),
+        &cpu.owners().unwrap(),
+        s.problem.grid.width as usize,
+    )
+    .unwrap_or_else(|e| panic!("case {k}: {e}"));
+    compare_sums(&g, &c, size(s), 1e-6).unwrap_or_else(|e| panic!("case {k}: {e}"));
+    // Bit-identical from run to run.
+    let again = gpu.evaluate(lattice).unwrap();
+    assert_eq!(
+        again,
+        gpu.evaluate(lattice).unwrap(),
+        "case {k}: GPU not deterministic"
+    );
 }
 
 #[test]
@@ -281,24 +295,7 @@ fn gpu_equals_cpu_for_the_new_kinds() {
         ) else {
             return;
         };
-        let mut cpu = CpuBackend::new(&s.problem);
-        for b in [&mut gpu as &mut dyn Backend, &mut cpu] {
-            b.set_time(time);
-        }
-        let (g, c) = (sums(&s, &mut gpu, &lattice), sums(&s, &mut cpu, &lattice));
-        compare_owners(
-            &gpu.owners().unwrap(),
-            &cpu.owners().unwrap(),
-            s.problem.grid.width as usize,
-        )
-        .unwrap_or_else(|e| panic!("case {k}: {e}"));
-        compare_sums(&g, &c, size(&s), 1e-6).unwrap_or_else(|e| panic!("case {k}: {e}"));
-        let again = gpu.evaluate(&lattice).unwrap();
-        assert_eq!(
-            again,
-            gpu.evaluate(&lattice).unwrap(),
-            "case {k}: GPU not deterministic"
-        );
+        gpu_matches_cpu(k, &s, &mut gpu, &lattice, time);
     }
 }
 

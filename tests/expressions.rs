@@ -9,7 +9,7 @@ use covgrid::expr;
 use covgrid::simulation::simulate;
 use covgrid::Error;
 
-use common::{compare_sums, on_every_backend, scenario, sums_at, unit_square};
+use common::{on_every_backend, scenario, unit_square};
 
 fn expression_error(result: covgrid::Result<expr::Program>) -> (usize, String) {
     match result {
@@ -182,34 +182,9 @@ fn expressions_of_the_built_in_kinds_give_the_same_sums() {
         ),
     ];
     for (builtin, written) in pairs {
-        let a = unit_square(64, &positions, builtin);
-        let b = unit_square(64, &positions, written);
-        let lattice: Vec<_> = a
-            .positions
-            .iter()
-            .map(|&p| a.problem.grid.snap(p))
-            .collect();
-        let mut expected = None;
-        on_every_backend(
-            "expressions_of_the_built_in_kinds",
-            &a.problem,
-            4,
-            |kind, backend| {
-                expected = Some(sums_at(&a, backend, &lattice));
-                let _ = kind;
-            },
-        );
-        let expected = expected.unwrap();
-        on_every_backend(
-            "expressions_of_the_built_in_kinds",
-            &b.problem,
-            4,
-            |kind, backend| {
-                let got = sums_at(&b, backend, &lattice);
-                compare_sums(&got, &expected, 1.0, 1e-5)
-                    .unwrap_or_else(|e| panic!("{kind:?} {written}: {e}"));
-            },
-        );
+        let a = unit_square(64, &positions, written);
+        let b = unit_square(64, &positions, builtin);
+        common::assert_same_sums("expressions_of_the_built_in_kinds", &a, &b, 1.0, 1e-5);
     }
 }
 

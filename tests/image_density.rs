@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{compare_sums, on_every_backend, scenario, sums_at, write_gray16};
+use common::{compare_sums, scenario, sums_at, write_gray16};
 
 /// A 2 × 1 box (so x and y scale differently) with four vehicles and `density`.
 fn strip(density: &str, resolution: u32) -> covgrid::scenario::Scenario {
@@ -14,22 +14,9 @@ fn strip(density: &str, resolution: u32) -> covgrid::scenario::Scenario {
     ))
 }
 
-/// The sums of two scenarios with the same vehicles agree to `tol` on every backend.
+/// The image scenario `a` gives the expression scenario `b`'s sums to `tol`.
 fn same_sums(a: &covgrid::scenario::Scenario, b: &covgrid::scenario::Scenario, tol: f64) {
-    let lattice: Vec<_> = a
-        .positions
-        .iter()
-        .map(|&p| a.problem.grid.snap(p))
-        .collect();
-    let mut expected = None;
-    on_every_backend("image_density_reference", &b.problem, 4, |_, backend| {
-        expected = Some(sums_at(b, backend, &lattice));
-    });
-    let expected = expected.unwrap();
-    on_every_backend("image_density", &a.problem, 4, |kind, backend| {
-        compare_sums(&sums_at(a, backend, &lattice), &expected, 2.0, tol)
-            .unwrap_or_else(|e| panic!("{kind:?}: {e}"));
-    });
+    common::assert_same_sums("image_density", a, b, 2.0, tol);
 }
 
 #[test]

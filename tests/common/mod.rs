@@ -270,3 +270,22 @@ pub fn sums_at(
         .map(|(f, &p)| s.problem.vehicle_sums(f, p))
         .collect()
 }
+
+/// `a` on every backend gives the sums `b` gives (evaluated on every backend too, the last
+/// one kept), at `a`'s vehicles, to `tol` (`compare_sums`, domain size `size`).
+pub fn assert_same_sums(test: &str, a: &Scenario, b: &Scenario, size: f64, tol: f64) {
+    let lattice: Vec<_> = a
+        .positions
+        .iter()
+        .map(|&p| a.problem.grid.snap(p))
+        .collect();
+    let mut expected = None;
+    on_every_backend(test, &b.problem, lattice.len(), |_, backend| {
+        expected = Some(sums_at(b, backend, &lattice));
+    });
+    let expected = expected.expect("the CPU backend always runs");
+    on_every_backend(test, &a.problem, lattice.len(), |kind, backend| {
+        compare_sums(&sums_at(a, backend, &lattice), &expected, size, tol)
+            .unwrap_or_else(|e| panic!("{test}: {kind:?}: {e}"));
+    });
+}
