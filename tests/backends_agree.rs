@@ -107,25 +107,27 @@ fn every_backend_matches_the_reference_definitions() {
         let n = [1, 3, 17, 60][k % 4];
         let s = case(k, n, 48 + (k as u32 % 3) * 8);
         let lattice = awkward(&s, &mut rng);
-        let world: Vec<DVec2> = lattice
-            .iter()
-            .map(|&p| s.problem.grid.to_world(p))
-            .collect();
-        let (owners, expected) = reference(&s.problem, &world);
-        common::on_every_backend(
-            "every_backend_matches_the_reference",
-            &s.problem,
-            lattice.len(),
-            |kind, b| {
-                let got = sums(&s, b, &lattice);
-                compare_owners(&b.owners().unwrap(), &owners, s.problem.grid.width as usize)
-                    .unwrap_or_else(|e| panic!("{kind:?} case {k}: owners: {e}"));
-                // f32 cell values (16 ulps) against exact f64 ones.
-                compare_sums(&got, &expected, size(&s), 1e-5)
-                    .unwrap_or_else(|e| panic!("{kind:?} case {k}: {e}"));
-            },
-        );
+        matches_reference("every_backend_matches_the_reference", k, &s, &lattice, 0.0);
     }
+}
+
+/// Case `k` at time `time` on every backend: exactly the reference's owners, and sums to
+/// 1e-5 of its exact f64 ones (f32 cell values are within 16 ulps, a few more through an
+/// expression's primitives).
+fn matches_reference(test: &str, k: usize, s: &Scenario, lattice: &[LatticePoint], time: f64) {
+    let world: Vec<DVec2> = lattice
+        .iter()
+        .map(|&p| s.problem.grid.to_world(p))
+        .collect();
+    let (owners, expected) = reference_at(&s.problem, &world, time);
+    common::on_every_backend(test, &s.problem, lattice.len(), |kind, b| {
+        b.set_time(time);
+        let got = sums(s, b, lattice);
+        compare_owners(&b.owners().unwrap(), &owners, s.problem.grid.width as usize)
+            .unwrap_or_else(|e| panic!("{kind:?} case {k}: owners: {e}"));
+        compare_sums(&got, &expected, size(s), 1e-5)
+            .unwrap_or_else(|e| panic!("{kind:?} case {k}: {e}"));
+    });
 }
 
 #[test]
@@ -258,25 +260,12 @@ fn new_kinds_match_the_reference_definitions_on_every_backend() {
         let n = [1, 3, 17, 60][k % 4];
         let (s, time) = new_case(k, n, 48 + (k as u32 % 3) * 8, "reference.png");
         let lattice = awkward(&s, &mut rng);
-        let world: Vec<DVec2> = lattice
-            .iter()
-            .map(|&p| s.problem.grid.to_world(p))
-            .collect();
-        let (owners, expected) = reference_at(&s.problem, &world, time);
-        common::on_every_backend(
+        matches_reference(
             "new_kinds_match_the_reference_definitions",
-            &s.problem,
-            lattice.len(),
-            |kind, b| {
-                b.set_time(time);
-                let got = sums(&s, b, &lattice);
-                compare_owners(&b.owners().unwrap(), &owners, s.problem.grid.width as usize)
-                    .unwrap_or_else(|e| panic!("{kind:?} case {k}: owners: {e}"));
-                // f32 cell values (16 ulps, a few more through an expression's primitives)
-                // against exact f64 ones.
-                compare_sums(&got, &expected, size(&s), 1e-5)
-                    .unwrap_or_else(|e| panic!("{kind:?} case {k}: {e}"));
-            },
+            k,
+            &s,
+            &lattice,
+            time,
         );
     }
 }
