@@ -206,8 +206,6 @@ fn floor_u32<R: expr::Real>(v: R) -> u32 {
 pub struct PackedDensity {
     /// As the scenario wrote it.
     pub spec: Density,
-    /// `kind` code (`Params::density_kind`).
-    pub kind: u32,
     /// The packed terms (at least one, so buffers are never empty).
     pub terms: Vec<DensityTerm>,
     /// The expression's tape, scaled by `1 / bound`.
@@ -216,8 +214,6 @@ pub struct PackedDensity {
     pub image: Option<Arc<DensityImage>>,
     /// The upper bound packed values are divided by.
     pub bound: f64,
-    /// Whether φ does not depend on t.
-    pub is_static: bool,
 }
 
 impl PackedDensity {
@@ -240,12 +236,10 @@ impl PackedDensity {
         };
         let mut packed = PackedDensity {
             spec: spec.clone(),
-            kind: spec.code(),
             terms: vec![term([0.0; 2], 0.0, 1.0, [0.0; 2])],
             program: None,
             image: None,
             bound: 1.0,
-            is_static: true,
         };
         match spec {
             Density::Uniform => {}
@@ -263,7 +257,6 @@ impl PackedDensity {
                         )
                     })
                     .collect();
-                packed.is_static = components.iter().all(|c| c.velocity == [0.0; 2]);
             }
             Density::Exponential { center, rate } => {
                 packed.terms = vec![term(offset(*center), *rate, 1.0, [0.0; 2])];
@@ -271,7 +264,6 @@ impl PackedDensity {
             Density::Expression { expr: source } => {
                 let raw = expr::density(source, 1.0)?;
                 packed.bound = expression_bound(&raw, grid);
-                packed.is_static = !raw.depends_on(expr::TIME);
                 packed.program = Some(expr::density(source, 1.0 / packed.bound)?);
             }
             Density::Image { .. } => {
@@ -280,6 +272,18 @@ impl PackedDensity {
             }
         }
         Ok(packed)
+    }
+
+    /// Whether φ does not depend on t.
+    pub fn is_static(&self) -> bool {
+        match &self.spec {
+            Density::Gaussian { components } => components.iter().all(|c| c.velocity == [0.0; 2]),
+            Density::Expression { .. } => !self
+                .program
+                .as_ref()
+                .is_some_and(|p| p.depends_on(expr::TIME)),
+            _ => true,
+        }
     }
 
     /// The exact φ (not normalised) at world point `q` and time `t`, in `f64`, for tests
@@ -402,7 +406,7 @@ mod tests {
 
     fn params(grid: &Grid, d: &PackedDensity, time: f32) -> Params {
         Params {
-            density_kind: d.kind,
+            density_kind: d.spec.code(),
             cell_size: grid.cell_size as f32,
             origin: [grid.origin.x as f32, grid.origin.y as f32],
             time,

@@ -115,7 +115,7 @@ impl Problem {
             height: self.grid.height,
             vehicle_count: n,
             tiles_x: self.grid.width.div_ceil(crate::cpu::assign::TILE),
-            density_kind: self.density.kind,
+            density_kind: self.density.spec.code(),
             term_count: self.density.terms.len() as u32,
             cost_kind,
             cost_a,

@@ -245,7 +245,7 @@ fn new_case(k: usize, n: u32, resolution: u32, image: &str) -> (Scenario, f64) {
         NORMS[m],
         k + 3
     ));
-    let time = if s.problem.density.is_static {
+    let time = if s.problem.density.is_static() {
         0.0
     } else {
         0.75

@@ -26,7 +26,7 @@ fn a_moving_gaussian_is_the_gaussian_where_it_has_moved() {
         &VEHICLES,
         "[density]\nkind = \"gaussian\"\ncomponents = [{ center = [0.2, 0.3], sigma = 0.15, weight = 2.0, velocity = [0.4, 0.1] }, { center = [0.8, 0.8], sigma = 0.2, weight = 1.0, velocity = [-0.2, -0.3] }]",
     );
-    assert!(!moving.problem.density.is_static);
+    assert!(!moving.problem.density.is_static());
     let lattice: Vec<_> = moving
         .positions
         .iter()
@@ -44,7 +44,7 @@ fn a_moving_gaussian_is_the_gaussian_where_it_has_moved() {
                 0.8 - 0.3 * t
             ),
         );
-        assert!(placed.problem.density.is_static);
+        assert!(placed.problem.density.is_static());
         let mut expected = CpuBackend::new(&placed.problem);
         let expected = sums_at(&placed, &mut expected, &lattice);
         on_every_backend("a_moving_gaussian", &moving.problem, 5, |kind, b| {
@@ -60,7 +60,7 @@ fn one_backend_follows_the_time_against_the_reference() {
     let s = scenario(
         "[domain]\nboundary = [[-1.0, 2.0], [1.0, 2.0], [1.0, 3.0], [-1.0, 3.0]]\nobstacles = [[[0.1, 2.2], [0.5, 2.2], [0.3, 2.6]]]\n[grid]\nresolution = 96\n[density]\nkind = \"expression\"\nexpr = \"1.2 + sin(3 * x - 2 * t) * cos(4 * (y - 2) + t^2) + exp(-((x - 0.5 * t)^2 + (y - 2.5)^2) / 0.02)\"\n[cost]\nkind = \"expression\"\nexpr = \"x^2 + 0.3 * x^3\"\n[vehicles]\ncount = 40\nseed = 9\n",
     );
-    assert!(!s.problem.density.is_static);
+    assert!(!s.problem.density.is_static());
     let lattice: Vec<_> = s
         .positions
         .iter()

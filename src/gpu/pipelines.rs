@@ -7,7 +7,6 @@
 //! an image's shape as constants. Without a replacement a block keeps its stand-in, so
 //! every stage also validates on its own.
 
-use crate::density::kind as density_kind;
 use crate::expr::{self, literal};
 use crate::problem::Problem;
 use crate::shader_data::Params;
@@ -98,7 +97,7 @@ impl ShaderConfig {
         if let Some(program) = &problem.cost.program {
             blocks.push(("cost_expr", program.wgsl("cost_expr", &expr::COST_VARS)));
         }
-        if let (density_kind::IMAGE, Some(image)) = (problem.density.kind, &problem.density.image) {
+        if let Some(image) = &problem.density.image {
             blocks.push((
                 "density_image_shape",
                 format!(
