@@ -106,13 +106,13 @@ fn stages(c: &mut Criterion) {
             b.iter(|| assign::assign(&params, &mut owners, &lattice, &buckets))
         });
         group.bench_function(id("reduce-twin"), |b| {
-            b.iter(|| reduce::reduce(&params, &p.density_terms, &owners, &lattice))
+            b.iter(|| reduce::reduce(&params, p, &owners, &lattice))
         });
         let tile = spans::tile_side(p.cells_inside(), n);
-        let prefix = spans::Prefix::new(&params, &p.density_terms, &owners, tile);
+        let weights = spans::Weights::new(&params, &p.density, &owners, tile);
         group.bench_function(id("assign+reduce-spans"), |b| {
             b.iter(|| {
-                spans::assign_reduce_squared(&params, &mut owners, &lattice, &buckets, &prefix)
+                spans::assign_reduce_squared(&params, &mut owners, &lattice, &buckets, &weights)
             })
         });
     }

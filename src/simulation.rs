@@ -2,12 +2,14 @@
 //!
 //! # How one iteration flows
 //! 1. The backend assigns cells and reduces per-vehicle sums for the current lattice
-//!    positions (`Backend::evaluate`; on the GPU only the per-vehicle sums come back).
+//!    positions at time t = k·dt (`Backend::set_time`, `Backend::evaluate`; on the GPU only
+//!    the per-vehicle sums come back).
 //! 2. The sums become world-unit masses, centroids, costs and gradients
 //!    (`Problem::vehicle_sums`), and the total cost H is their sum.
 //! 3. The observer records iteration k (cost, largest step, positions).
-//! 4. Each vehicle moves by the control law, then is clamped to the grid's box and snapped
-//!    to the lattice; the largest move is the step that decides convergence.
+//! 4. Each vehicle moves by the control law (with the formation penalty, `control.rs`),
+//!    limited to `max_speed`, then is clamped to the grid's box and snapped to the lattice;
+//!    the largest move is the step that decides convergence.
 //!
 //! Iteration 0 is the initial state. The final state is evaluated once more, so the
 //! summary's masses and centroids belong to the final positions.
@@ -15,7 +17,7 @@
 use glam::DVec2;
 
 use crate::backend::{Backend, VehicleSums};
-use crate::control::next_position;
+use crate::control::{limit_speed, next_positions};
 use crate::grid::LatticePoint;
 use crate::scenario::{Law, Scenario};
 use crate::Result;
@@ -109,17 +111,20 @@ pub fn simulate(
     let control = &scenario.file.control;
     let mut positions = scenario.positions.clone();
     let lattice: Vec<LatticePoint> = positions.iter().map(|&p| grid.snap(p)).collect();
-    let evaluate =
-        |backend: &mut dyn Backend, lattice: &[LatticePoint]| -> Result<Vec<VehicleSums>> {
-            let fixed = backend.evaluate(lattice)?;
-            Ok(fixed
-                .iter()
-                .zip(lattice)
-                .map(|(f, &p)| problem.vehicle_sums(f, p))
-                .collect())
-        };
+    let evaluate = |backend: &mut dyn Backend,
+                    lattice: &[LatticePoint],
+                    iteration: u32|
+     -> Result<Vec<VehicleSums>> {
+        backend.set_time(f64::from(iteration) * control.dt);
+        let fixed = backend.evaluate(lattice)?;
+        Ok(fixed
+            .iter()
+            .zip(lattice)
+            .map(|(f, &p)| problem.vehicle_sums(f, p))
+            .collect())
+    };
     let total = |sums: &[VehicleSums]| sums.iter().map(|s| s.cost).sum::<f64>();
-    let mut sums = evaluate(backend, &lattice)?;
+    let mut sums = evaluate(backend, &lattice, 0)?;
     let mut cost = total(&sums);
     observer.iteration(
         &IterationState {
@@ -136,14 +141,18 @@ pub fn simulate(
     let mut evaluations = 1;
     let mut relaxation = Relaxation::for_law(control.law);
     while iterations < control.iterations {
-        // One update with the current over-relaxation factor ω (1 for plain laws).
+        // One update with the current over-relaxation factor ω (1 for plain laws): the
+        // law's targets (with the formation step), moved ω times as far, speed-limited.
+        let formation = scenario.file.formation.as_ref();
+        let targets = next_positions(control, formation, &positions, &sums);
         let step = |omega: f64| -> (Vec<DVec2>, f64) {
             let mut max_step = 0.0f64;
             let next: Vec<DVec2> = positions
                 .iter()
-                .zip(&sums)
-                .map(|(&p, s)| {
-                    let q = grid.snapped(p + omega * (next_position(control, p, s) - p));
+                .zip(&targets)
+                .map(|(&p, &t)| {
+                    let target = p + omega * (t - p);
+                    let q = grid.snapped(limit_speed(control.max_speed, p, target, grid.unit()));
                     max_step = max_step.max((q - p).length());
                     q
                 })
@@ -152,13 +161,13 @@ pub fn simulate(
         };
         let (mut next, mut max_step) = step(relaxation.omega);
         let mut next_lattice: Vec<LatticePoint> = next.iter().map(|&p| grid.snap(p)).collect();
-        let mut next_sums = evaluate(backend, &next_lattice)?;
+        let mut next_sums = evaluate(backend, &next_lattice, iterations + 1)?;
         evaluations += 1;
         if relaxation.rejects(total(&next_sums), cost) {
             // The over-relaxed step raised H: take the plain Lloyd step instead.
             (next, max_step) = step(1.0);
             next_lattice = next.iter().map(|&p| grid.snap(p)).collect();
-            next_sums = evaluate(backend, &next_lattice)?;
+            next_sums = evaluate(backend, &next_lattice, iterations + 1)?;
             evaluations += 1;
         }
         (positions, sums) = (next, next_sums);

@@ -4,7 +4,8 @@
 //! Each twin mirrors the shader of the same name in `shaders/` and reads side by side with
 //! it: `rasterize.rs` ↔ `rasterize.wgsl`, `assign.rs` ↔ `assign.wgsl`, `reduce.rs` ↔
 //! `reduce.wgsl`. `spans.rs` is the fast path for the squared cost over a static density:
-//! the same exact owners by row envelopes, and sums per run of cells from prefix sums.
+//! the same exact owners by row envelopes, and sums per run of cells from the density's
+//! moments.
 //! Nothing here needs a device.
 
 pub mod assign;
@@ -16,7 +17,6 @@ use std::time::Instant;
 
 use crate::backend::{Backend, FixedSums};
 use crate::buckets::Buckets;
-use crate::cost::Cost;
 use crate::grid::LatticePoint;
 use crate::problem::Problem;
 use crate::shader_data::OUTSIDE;
@@ -26,16 +26,18 @@ use crate::Result;
 pub enum Strategy {
     /// The twins of the shaders, cell by cell.
     Twin,
-    /// Row envelopes and prefix sums (`spans.rs`); squared cost, static density.
-    Spans(spans::Prefix),
+    /// Row envelopes and per-run moments (`spans.rs`): squared cost, L2 metric, static
+    /// density.
+    Spans(spans::Weights),
 }
 
-/// The CPU backend: owns the owner grid (and, on the fast path, the prefix sums).
+/// The CPU backend: owns the owner grid (and, on the fast path, the density per cell).
 pub struct CpuBackend {
     problem: Problem,
     owners: Vec<u32>,
     cells_inside: u64,
     strategy: Strategy,
+    time: f64,
     stage_times: Vec<(&'static str, f64)>,
 }
 
@@ -44,11 +46,11 @@ impl CpuBackend {
     /// domain once; buffers live for the whole run.
     pub fn new(problem: &Problem, vehicles: usize) -> Self {
         let mut backend = Self::twin(problem);
-        if problem.cost == Cost::Squared {
+        if spans::applies(problem) {
             let tile = spans::tile_side(backend.cells_inside, vehicles);
             let params = problem.params(vehicles as u32);
-            let prefix = spans::Prefix::new(&params, &problem.density_terms, &backend.owners, tile);
-            backend.strategy = Strategy::Spans(prefix);
+            let weights = spans::Weights::new(&params, &problem.density, &backend.owners, tile);
+            backend.strategy = Strategy::Spans(weights);
         }
         backend
     }
@@ -63,6 +65,7 @@ impl CpuBackend {
             owners,
             cells_inside,
             strategy: Strategy::Twin,
+            time: 0.0,
             stage_times: Vec::new(),
         }
     }
@@ -87,46 +90,50 @@ impl Backend for CpuBackend {
         self.cells_inside
     }
 
+    fn set_time(&mut self, time: f64) {
+        self.time = time;
+    }
+
     fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedSums>> {
         let start = Instant::now();
         let buckets = Buckets::build(positions);
         let mut params = self.problem.params(positions.len() as u32);
+        params.time = self.time as f32;
         buckets.apply(&mut params);
         let built = Instant::now();
         let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
-        let sums = match &self.strategy {
+        match &self.strategy {
             Strategy::Twin => {
                 assign::assign(&params, &mut self.owners, positions, &buckets);
                 let assigned = Instant::now();
-                let sums = reduce::reduce(
-                    &params,
-                    &self.problem.density_terms,
-                    &self.owners,
-                    positions,
-                );
+                let reduced = reduce::reduce(&params, &self.problem, &self.owners, positions);
                 self.stage_times = vec![
                     ("buckets", ms(start, built)),
                     ("assign", ms(built, assigned)),
                     ("reduce", ms(assigned, Instant::now())),
                 ];
-                sums
+                match reduced.first_bad_cell {
+                    Some(k) => Err(crate::Error::Density(
+                        self.problem.bad_cell(k, self.time).to_string(),
+                    )),
+                    None => Ok(reduced.sums),
+                }
             }
-            Strategy::Spans(prefix) => {
+            Strategy::Spans(weights) => {
                 let sums = spans::assign_reduce_squared(
                     &params,
                     &mut self.owners,
                     positions,
                     &buckets,
-                    prefix,
+                    weights,
                 );
                 self.stage_times = vec![
                     ("buckets", ms(start, built)),
                     ("assign+reduce", ms(built, Instant::now())),
                 ];
-                sums
+                Ok(sums)
             }
-        };
-        Ok(sums)
+        }
     }
 
     fn owners(&mut self) -> Result<Vec<u32>> {

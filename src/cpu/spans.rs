@@ -1,5 +1,5 @@
-//! The CPU backend's fast path: exact owners by row envelopes, and O(1) sums per run of
-//! cells for the squared cost from per-row prefix sums of the (static) density.
+//! The CPU backend's fast path: exact owners by row envelopes, and the squared cost's sums
+//! per run of cells from the moments of the (static) density.
 //!
 //! # How it works
 //! Cells are taken in square tiles of side `T` (chosen per run from the cells per vehicle).
@@ -15,24 +15,35 @@
 //! at a cost per row that grows with the tile's candidates, not with the cells.
 //!
 //! For the squared cost each run of cells `[a, b)` of one owner needs `Σw`, `Σw·o` and
-//! `Σw·|o|²` (o the cell's offset from the vehicle, cell units). With the row's local prefix
-//! sums `A0 = Σw`, `A1 = Σw·m`, `A2 = Σw·m²` (m the column within the tile, `f32`, made once
-//! per run) these are a few multiply-adds per run. Each tile's per-vehicle sums are added in
-//! `f64` in a fixed order, converted to the fixed-point format of `fixed.rs` and merged by
-//! integer addition, so the result does not depend on the thread count.
+//! `Σw·|o|²` (o the cell's offset from the vehicle, cell units). The loop that writes the
+//! run's owners also sums `M0 = Σw`, `M1 = Σw·m`, `M2 = Σw·m²` in `f64` (w the packed
+//! density, evaluated once per run; m the column within the tile); the offsets are
+//! `o = (m + dx, dy)` with `dx`, `dy` constant on the run, so the sums follow in a few
+//! multiply-adds per run, with no per-cell distance or cost evaluation. Each tile's
+//! per-vehicle sums are added in `f64` in a fixed order, converted to the fixed-point format
+//! of `fixed.rs` and merged by integer addition, so the result does not depend on the
+//! thread count.
 //!
-//! Memory: the owner grid (4 bytes per cell) and the three prefix arrays (12 bytes per
-//! cell): 16 bytes per cell.
+//! Memory: the owner grid and the density, 4 bytes each: 8 bytes per cell.
 
 use rayon::prelude::*;
 
 use crate::backend::FixedSums;
 use crate::buckets::Buckets;
 use crate::cpu::assign::candidates;
-use crate::density::density_at;
+use crate::density::{density_at, PackedDensity};
 use crate::fixed::{to_fixed_f64, FRACTION_BITS};
 use crate::grid::{Grid, LatticePoint, SUBCELL};
-use crate::shader_data::{sum, DensityTerm, Params, OUTSIDE, SUM_COUNT};
+use crate::metric::L2;
+use crate::shader_data::{sum, Params, OUTSIDE, SUM_COUNT};
+
+/// Whether the fast path computes `problem`: the squared cost under the L2 metric over a
+/// density that does not change in time (its values are made once per run).
+pub fn applies(problem: &crate::problem::Problem) -> bool {
+    problem.cost.spec == crate::cost::Cost::Squared
+        && problem.metric == crate::metric::Norm::L2
+        && problem.density.is_static()
+}
 
 /// Tile side for `vehicles` vehicles on `cells` inside cells: about one mean Voronoi cell
 /// across (the smallest power of two at least `sqrt(cells / vehicles)`), from 8 to 64 —
@@ -54,74 +65,28 @@ pub fn tile_side(cells: u64, vehicles: usize) -> u32 {
     t
 }
 
-/// Per-row prefix sums of the packed density over each tile's columns (zero outside the
-/// domain), made once per run.
-pub struct Prefix {
+/// The packed density at every cell centre (zero outside the domain), made once per run:
+/// the fast path's only per-cell state beside the owner grid.
+pub struct Weights {
     tile: u32,
     width: usize,
-    a0: Vec<f32>,
-    a1: Vec<f32>,
-    a2: Vec<f32>,
+    w: Vec<f32>,
 }
 
-impl Prefix {
-    /// Prefix sums for the inside cells of `owners` (`OUTSIDE` elsewhere).
-    pub fn new(params: &Params, terms: &[DensityTerm], owners: &[u32], tile: u32) -> Prefix {
+impl Weights {
+    /// φ for the inside cells of `owners` (`OUTSIDE` elsewhere), for tiles of side `tile`.
+    pub fn new(params: &Params, density: &PackedDensity, owners: &[u32], tile: u32) -> Weights {
         let width = params.width as usize;
-        let cells = owners.len();
-        let (mut a0, mut a1, mut a2) = (vec![0f32; cells], vec![0f32; cells], vec![0f32; cells]);
-        a0.par_chunks_mut(width)
-            .zip(a1.par_chunks_mut(width))
-            .zip(a2.par_chunks_mut(width))
-            .enumerate()
-            .for_each(|(j, ((r0, r1), r2))| {
-                let row = &owners[j * width..][..width];
-                let (mut s0, mut s1, mut s2) = (0f32, 0f32, 0f32);
-                for i in 0..width {
-                    let m = (i % tile as usize) as f32;
-                    if m == 0.0 {
-                        (s0, s1, s2) = (0.0, 0.0, 0.0);
-                    }
-                    if row[i] != OUTSIDE {
-                        let w = density_at(
-                            params.density_kind,
-                            terms,
-                            params.cell_size,
-                            i as u32,
-                            j as u32,
-                        );
-                        s0 += w;
-                        s1 += w * m;
-                        s2 += w * m * m;
-                    }
-                    (r0[i], r1[i], r2[i]) = (s0, s1, s2);
+        let mut w = vec![0f32; owners.len()];
+        w.par_chunks_mut(width).enumerate().for_each(|(j, row)| {
+            let inside = &owners[j * width..][..width];
+            for (i, (w, &o)) in row.iter_mut().zip(inside).enumerate() {
+                if o != OUTSIDE {
+                    *w = density_at(params, density, i as u32, j as u32);
                 }
-            });
-        Prefix {
-            tile,
-            width,
-            a0,
-            a1,
-            a2,
-        }
-    }
-
-    /// `(Σw, Σw·m, Σw·m²)` over columns `[a, b)` of row `j`, all within one tile.
-    fn span(&self, j: usize, a: usize, b: usize) -> [f64; 3] {
-        let row = j * self.width;
-        let at = |v: &[f32], i: usize| -> f64 {
-            if i % self.tile as usize == 0 {
-                0.0
-            } else {
-                f64::from(v[row + i - 1])
             }
-        };
-        let end = |v: &[f32]| f64::from(v[row + b - 1]);
-        [
-            end(&self.a0) - at(&self.a0, a),
-            end(&self.a1) - at(&self.a1, a),
-            end(&self.a2) - at(&self.a2, a),
-        ]
+        });
+        Weights { tile, width, w }
     }
 }
 
@@ -255,10 +220,10 @@ pub fn assign_reduce_squared(
     owners: &mut [u32],
     positions: &[LatticePoint],
     buckets: &Buckets,
-    prefix: &Prefix,
+    weights: &Weights,
 ) -> Vec<FixedSums> {
     let (width, height) = (params.width, params.height);
-    let tile = prefix.tile;
+    let tile = weights.tile;
     let band = (tile * width) as usize;
     let sub = SUBCELL as f64;
     let tiles: Vec<TileSums> = owners
@@ -283,7 +248,7 @@ pub fn assign_reduce_squared(
                 if !inside {
                     continue;
                 }
-                candidates(buckets, positions, lo, hi, &mut list);
+                candidates::<L2>(buckets, positions, lo, hi, &mut list);
                 sorted.clear();
                 sorted.extend(list.iter().map(|&v| (positions[v as usize], v)));
                 sorted.sort_unstable_by_key(|&(p, v)| (p[0], v));
@@ -300,20 +265,27 @@ pub fn assign_reduce_squared(
                         &mut runs,
                     );
                     let row = &mut rows[((j - j0) * width) as usize..][..width as usize];
+                    let row_w = &weights.w[j as usize * weights.width..][..width as usize];
                     for &(a, b, v) in &runs {
                         let (a, b) = (a as usize, b as usize);
+                        // Write the owner into the run's inside cells, and sum Σw, Σw·m and
+                        // Σw·m² (m the column within the tile) on the way, in f64.
                         let mut cells = 0u32;
-                        for c in &mut row[a..b] {
+                        let (mut m0, mut m1, mut m2) = (0f64, 0f64, 0f64);
+                        for (k, (c, &w)) in row[a..b].iter_mut().zip(&row_w[a..b]).enumerate() {
                             if *c != OUTSIDE {
                                 *c = v;
                                 cells += 1;
                             }
+                            let (w, m) = (f64::from(w), (a + k - i0 as usize) as f64);
+                            m0 += w;
+                            m1 += w * m;
+                            m2 += w * m * m;
                         }
                         if cells == 0 {
                             continue;
                         }
                         let p = positions[v as usize];
-                        let [m0, m1, m2] = prefix.span(j as usize, a, b);
                         // Offsets in cells: o_x = m + dx for local column m, o_y = dy.
                         let dx = f64::from(i0) + 0.5 - f64::from(p[0]) / sub;
                         let dy = f64::from(j) + 0.5 - f64::from(p[1]) / sub;
@@ -353,7 +325,7 @@ pub fn assign_reduce_squared(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cpu::assign::{assign_brute_force, nearest};
+    use crate::cpu::assign::nearest;
     use crate::rng::SplitMix64;
 
     #[test]
@@ -398,7 +370,7 @@ mod tests {
             for &(a, b, v) in &runs {
                 assert_eq!(a, i, "case {case}: runs must tile the row");
                 for c in a..b {
-                    let expected = nearest(
+                    let expected = nearest::<L2>(
                         &all,
                         &positions,
                         [Grid::centre_lattice(c as u32), Grid::centre_lattice(j)],
@@ -409,6 +381,5 @@ mod tests {
             }
             assert_eq!(i, i1, "case {case}: runs end at the row's end");
         }
-        let _ = assign_brute_force;
     }
 }

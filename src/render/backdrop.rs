@@ -70,9 +70,12 @@ impl Backdrop {
                 if c == NO_CELL {
                     0.0
                 } else {
-                    problem
-                        .density
-                        .value(view.pixel_centre((p % width) as u32, (p / width) as u32))
+                    // φ at t = 0: the heat map is made once per run (see docs/RENDERING.md).
+                    problem.density.value(
+                        &problem.grid,
+                        view.pixel_centre((p % width) as u32, (p / width) as u32),
+                        0.0,
+                    )
                 }
             })
             .collect();
@@ -91,7 +94,7 @@ impl Backdrop {
             heat,
             heat_scale,
             overlay: overlay(problem, &view),
-            markers: markers(&problem.density),
+            markers: markers(&problem.density.spec),
         }
     }
 
@@ -181,5 +184,6 @@ fn markers(density: &Density) -> Vec<DVec2> {
             components.iter().map(|c| DVec2::from(c.center)).collect()
         }
         Density::Exponential { center, .. } => vec![DVec2::from(*center)],
+        Density::Expression { .. } | Density::Image { .. } => Vec::new(),
     }
 }

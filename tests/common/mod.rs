@@ -99,13 +99,25 @@ pub fn unit_square(resolution: u32, positions: &[[f64; 2]], extra: &str) -> Scen
 }
 
 /// The reference definitions of REFERENCE.md, in `f64` and by brute force: the owner of
-/// every cell (nearest vehicle, ties to the lowest index) and each vehicle's mass,
-/// centroid, cost and gradient from the exact φ and f. Slow; for small test grids.
+/// every cell (nearest vehicle in the problem's norm, ties to the lowest index) and each
+/// vehicle's mass, centroid, cost and gradient from the exact φ and f at t = 0.
 pub fn reference(
     problem: &Problem,
     positions: &[glam::DVec2],
 ) -> (Vec<u32>, Vec<covgrid::backend::VehicleSums>) {
+    reference_at(problem, positions, 0.0)
+}
+
+/// [`reference`] at time `time`. Distances and ∂d/∂p come from the exact lattice offsets
+/// (so L∞ ties are ties), φ from `PackedDensity::value`, f and f' from `PackedCost`. Slow;
+/// for small test grids.
+pub fn reference_at(
+    problem: &Problem,
+    positions: &[glam::DVec2],
+    time: f64,
+) -> (Vec<u32>, Vec<covgrid::backend::VehicleSums>) {
     use covgrid::cpu::{assign, rasterize};
+    use covgrid::grid::Grid;
     use glam::DVec2;
     let grid = &problem.grid;
     let lattice: Vec<_> = positions.iter().map(|&p| grid.snap(p)).collect();
@@ -113,6 +125,7 @@ pub fn reference(
     let mut owners = rasterize::rasterize(&params, &problem.edges, &problem.polygon_starts);
     assign::assign_brute_force(&params, &mut owners, &lattice);
     let h2 = grid.cell_size * grid.cell_size;
+    let unit = grid.unit();
     let mut mass = vec![0.0; positions.len()];
     let mut moment = vec![DVec2::ZERO; positions.len()];
     let mut cost = vec![0.0; positions.len()];
@@ -127,15 +140,18 @@ pub fn reference(
             (k / grid.width as usize) as u32,
         );
         let q = grid.cell_centre(i, j);
-        let p = grid.to_world(lattice[o as usize]);
-        let w = problem.density.value(q) * h2;
-        let d = (q - p).length();
         let o = o as usize;
+        // p − q, exactly on the lattice.
+        let vx = i64::from(lattice[o][0]) - i64::from(Grid::centre_lattice(i));
+        let vy = i64::from(lattice[o][1]) - i64::from(Grid::centre_lattice(j));
+        let v = DVec2::new(vx as f64, vy as f64) * unit;
+        let w = problem.density.value(grid, q, time) * h2;
+        let d = problem.metric.length(v);
         mass[o] += w;
         moment[o] += q * w;
         cost[o] += problem.cost.value(d) * w;
         if d > 0.0 {
-            gradient[o] += problem.cost.derivative(d) * (p - q) / d * w;
+            gradient[o] += problem.cost.derivative(d) * problem.metric.gradient(vx, vy, v) * w;
         }
         cells[o] += 1;
     }
@@ -224,4 +240,60 @@ pub fn compare_owners(a: &[u32], b: &[u32], width: usize) -> Result<(), String> 
             a.iter().zip(b).filter(|(x, y)| x != y).count()
         )),
     }
+}
+
+/// A path for a test's scratch file, unique to this process.
+pub fn scratch(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("covgrid-tests-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("scratch folder");
+    dir.join(name)
+}
+
+/// Writes a 16-bit grayscale PNG of `cols × rows` texels, texel `(c, r)` (row 0 at the top)
+/// holding `value(c, r)` in [0, 1], and returns its path.
+pub fn write_gray16(
+    name: &str,
+    cols: u32,
+    rows: u32,
+    value: impl Fn(u32, u32) -> f64,
+) -> std::path::PathBuf {
+    let path = scratch(name);
+    let image = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_fn(cols, rows, |c, r| {
+        image::Luma([(value(c, r).clamp(0.0, 1.0) * 65535.0).round() as u16])
+    });
+    image.save(&path).expect("write the PNG");
+    path
+}
+
+/// Per-vehicle sums of `s` on `backend` at lattice positions `lattice`.
+pub fn sums_at(
+    s: &Scenario,
+    backend: &mut dyn Backend,
+    lattice: &[covgrid::grid::LatticePoint],
+) -> Vec<covgrid::backend::VehicleSums> {
+    let fixed = backend.evaluate(lattice).expect("evaluate");
+    fixed
+        .iter()
+        .zip(lattice)
+        .map(|(f, &p)| s.problem.vehicle_sums(f, p))
+        .collect()
+}
+
+/// `a` on every backend gives the sums `b` gives (evaluated on every backend too, the last
+/// one kept), at `a`'s vehicles, to `tol` (`compare_sums`, domain size `size`).
+pub fn assert_same_sums(test: &str, a: &Scenario, b: &Scenario, size: f64, tol: f64) {
+    let lattice: Vec<_> = a
+        .positions
+        .iter()
+        .map(|&p| a.problem.grid.snap(p))
+        .collect();
+    let mut expected = None;
+    on_every_backend(test, &b.problem, lattice.len(), |_, backend| {
+        expected = Some(sums_at(b, backend, &lattice));
+    });
+    let expected = expected.expect("the CPU backend always runs");
+    on_every_backend(test, &a.problem, lattice.len(), |kind, backend| {
+        compare_sums(&sums_at(a, backend, &lattice), &expected, size, tol)
+            .unwrap_or_else(|e| panic!("{test}: {kind:?}: {e}"));
+    });
 }
