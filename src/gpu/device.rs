@@ -113,6 +113,11 @@ impl Gpu {
     /// Opens a device on `adapter` with the adapter's own limits (so large grids fit).
     pub fn open(adapter: wgpu::Adapter) -> Result<Gpu> {
         let limits = adapter.limits();
+        Self::open_with_limits(adapter, limits)
+    }
+
+    /// Opens a device on `adapter` with `limits` (tests use tighter ones than the adapter's).
+    pub fn open_with_limits(adapter: wgpu::Adapter, limits: wgpu::Limits) -> Result<Gpu> {
         let features = adapter.features() & wgpu::Features::TIMESTAMP_QUERY;
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("covgrid::device"),

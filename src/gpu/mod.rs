@@ -212,14 +212,15 @@ impl GpuBackend {
         });
 
         let config = ShaderConfig::for_problem(problem);
+        let rasterize = Pipeline::build(device, &RASTERIZE, &config)?;
+        let assign = Pipeline::build(device, &ASSIGN, &config)?;
+        let reduce = Pipeline::build(device, &REDUCE, &config)?;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let rasterize = Pipeline::new(device, &RASTERIZE, &config);
         let rasterize_group = rasterize.bind(
             device,
             &RASTERIZE,
             &[&buffers.params, &edges, &polygon_starts, &buffers.owners],
         );
-        let assign = Pipeline::new(device, &ASSIGN, &config);
         let assign_group = assign.bind(
             device,
             &ASSIGN,
@@ -231,7 +232,6 @@ impl GpuBackend {
                 &buffers.owners,
             ],
         );
-        let reduce = Pipeline::new(device, &REDUCE, &config);
         let reduce_group = reduce.bind(
             device,
             &REDUCE,
@@ -245,7 +245,7 @@ impl GpuBackend {
             ],
         );
         if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(Error::Gpu(format!("building the pipelines: {e}")));
+            return Err(Error::Gpu(format!("binding the buffers: {e}")));
         }
 
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {

@@ -195,6 +195,24 @@ impl Pipeline {
         Pipeline { layout, pipeline }
     }
 
+    /// Compiles `stage` like [`Pipeline::new`], turning a shader or validation error into
+    /// an error that names the stage instead of a panic or a silently broken pipeline.
+    pub fn build(
+        device: &wgpu::Device,
+        stage: &Stage,
+        config: &ShaderConfig,
+    ) -> crate::Result<Pipeline> {
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let pipeline = Pipeline::new(device, stage, config);
+        match pollster::block_on(scope.pop()) {
+            Some(e) => Err(crate::Error::Gpu(format!(
+                "building the {} stage: {e}",
+                stage.name
+            ))),
+            None => Ok(pipeline),
+        }
+    }
+
     /// A bind group over `buffers`, in binding order.
     pub fn bind(
         &self,
