@@ -271,16 +271,21 @@ pub fn assign_reduce_squared(
                         // Write the owner into the run's inside cells, and sum Σw, Σw·m and
                         // Σw·m² (m the column within the tile) on the way, in f64.
                         let mut cells = 0u32;
-                        let (mut m0, mut m1, mut m2) = (0f64, 0f64, 0f64);
-                        for (k, (c, &w)) in row[a..b].iter_mut().zip(&row_w[a..b]).enumerate() {
+                        for c in &mut row[a..b] {
                             if *c != OUTSIDE {
                                 *c = v;
                                 cells += 1;
                             }
-                            let (w, m) = (f64::from(w), (a + k - i0 as usize) as f64);
+                        }
+                        // Two loops, so that each vectorizes (w is 0 outside the domain).
+                        let (mut m0, mut m1, mut m2) = (0f64, 0f64, 0f64);
+                        let mut m = (a - i0 as usize) as f64;
+                        for &w in &row_w[a..b] {
+                            let w = f64::from(w);
                             m0 += w;
                             m1 += w * m;
                             m2 += w * m * m;
+                            m += 1.0;
                         }
                         if cells == 0 {
                             continue;
