@@ -77,13 +77,14 @@ pub fn peak_rss_mib() -> Option<f64> {
     Some(kib / 1024.0)
 }
 
-/// Runs the benchmark.
+/// Runs the benchmark (`cpu_twin`: the CPU backend runs its shader twins, not its fast path).
 pub fn run(
     resolution: u32,
     vehicles: usize,
     iterations: u32,
     warmup: u32,
     choice: BackendChoice,
+    cpu_twin: bool,
 ) -> Result<BenchReport> {
     let s = bench_scenario(resolution, vehicles)?;
     let grid = s.problem.grid;
@@ -94,6 +95,8 @@ pub fn run(
             gpu.enable_timestamps();
             Box::new(gpu)
         }
+        // The shaders' CPU twins instead of the CPU backend's fast path.
+        BackendChoice::Cpu if cpu_twin => Box::new(crate::cpu::CpuBackend::twin(&s.problem)),
         _ => backend::create(choice, &s.problem, vehicles)?.0,
     };
     let mut positions = s.positions.clone();

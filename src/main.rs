@@ -14,6 +14,28 @@ use covgrid::render::RenderObserver;
 use covgrid::scenario::{self, Scenario};
 use covgrid::simulation::{simulate, IterationState, Observer};
 
+/// `print!` to stdout that ends the program quietly when stdout is closed (as in
+/// `covgrid bench | head -1`) instead of panicking.
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write;
+        if let Err(e) = write!(std::io::stdout(), $($arg)*) {
+            if e.kind() == std::io::ErrorKind::BrokenPipe {
+                std::process::exit(0);
+            }
+            return Err(e.into());
+        }
+    }};
+}
+
+/// `println!` likewise.
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        out!($($arg)*);
+        out!("\n");
+    }};
+}
+
 /// Coverage control for mobile sensing networks on a density grid (GPU or CPU).
 #[derive(Parser)]
 #[command(version, about)]
@@ -75,6 +97,9 @@ enum Command {
         /// Print one JSON object instead of text.
         #[arg(long)]
         json: bool,
+        /// With --backend cpu: run the shaders' CPU twins instead of the fast path.
+        #[arg(long)]
+        cpu_twin: bool,
     },
     /// List the GPU adapters wgpu can see (honours WGPU_BACKEND) and their limits.
     Info,
@@ -110,48 +135,50 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             backend,
             threads,
             json,
+            cpu_twin,
         } => {
             set_threads(threads)?;
-            let r = covgrid::bench::run(resolution, vehicles, iterations, warmup, backend)?;
+            let r =
+                covgrid::bench::run(resolution, vehicles, iterations, warmup, backend, cpu_twin)?;
             if json {
-                println!("{}", serde_json::to_string(&r).expect("report serializes"));
+                outln!("{}", serde_json::to_string(&r).expect("report serializes"));
             } else {
-                println!(
+                outln!(
                     "{}x{} cells, {} vehicles, {}: median {:.3} ms per iteration (min {:.3}), {:.2} ns per cell",
                     r.resolution, r.resolution, r.vehicles, r.adapter, r.ms_per_iteration_median, r.ms_per_iteration_min, r.ns_per_cell
                 );
                 for (stage, ms) in &r.stages_ms_median {
-                    println!("  {stage:>8}: {ms:.3} ms");
+                    outln!("  {stage:>8}: {ms:.3} ms");
                 }
                 if let Some(m) = r.peak_rss_mib {
-                    println!("  peak memory: {m:.1} MiB resident");
+                    outln!("  peak memory: {m:.1} MiB resident");
                 }
             }
             Ok(())
         }
         Command::Info => {
-            print!("{}", covgrid::gpu::adapter_report());
+            out!("{}", covgrid::gpu::adapter_report());
             match covgrid::gpu::choose_adapter(false) {
-                Ok(a) => println!(
+                Ok(a) => outln!(
                     "--backend gpu would use: {}",
                     covgrid::gpu::device::describe(&a.get_info())
                 ),
-                Err(e) => println!("--backend gpu: {e}"),
+                Err(e) => outln!("--backend gpu: {e}"),
             }
             match covgrid::gpu::choose_adapter(true) {
-                Ok(a) => println!(
+                Ok(a) => outln!(
                     "--backend auto would use: {}",
                     covgrid::gpu::device::describe(&a.get_info())
                 ),
-                Err(e) => println!("--backend auto: the CPU ({e})"),
+                Err(e) => outln!("--backend auto: the CPU ({e})"),
             }
             Ok(())
         }
         Command::Check { scenario } => {
             let s = scenario::load(&scenario)?;
-            print!("{}", scenario::to_toml(&s.file));
+            out!("{}", scenario::to_toml(&s.file));
             let g = &s.problem.grid;
-            println!(
+            outln!(
                 "# resolved: grid {}x{}, cell size {}, {} cells inside, {} vehicles",
                 g.width,
                 g.height,
@@ -163,7 +190,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Render { dir } => {
             covgrid::render::redraw(&dir)?;
-            println!("figures redrawn in {}", dir.display());
+            outln!("figures redrawn in {}", dir.display());
             Ok(())
         }
         Command::Run {
