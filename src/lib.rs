@@ -13,6 +13,29 @@
 //! limit. `docs/SCENARIOS.md` is the scenario reference. See `docs/ARCHITECTURE.md` for the stages and the files that
 //! own them, and `REFERENCE.md` (in `shared/`) for the discrete problem.
 
+//!
+//! # Example
+//! ```
+//! use std::path::Path;
+//! use covgrid::backend::{create, BackendChoice};
+//!
+//! let text = r#"
+//!     [domain]
+//!     boundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
+//!     [grid]
+//!     resolution = 64
+//!     [vehicles]
+//!     positions = [[0.3, 0.6]]
+//! "#;
+//! let s = covgrid::scenario::parse(text, Path::new("inline.toml"))?;
+//! let (mut backend, _) = create(BackendChoice::Cpu, &s.problem, s.positions.len())?;
+//! let result = covgrid::simulation::simulate(&s, backend.as_mut(), &mut ())?;
+//! // One vehicle in the unit square ends at its centre, with H = (1/6)(1 − 1/64²).
+//! assert!((result.positions[0] - glam::DVec2::splat(0.5)).length() < 1e-12);
+//! assert!((result.final_cost - (1.0 - 1.0 / 4096.0) / 6.0).abs() < 1e-12);
+//! # Ok::<(), covgrid::Error>(())
+//! ```
+
 pub mod backend;
 pub mod bench;
 pub mod buckets;
