@@ -39,10 +39,9 @@ fn sizes() -> Vec<(u32, usize)> {
 fn iterate(s: &Scenario, backend: &mut dyn Backend, positions: &mut [glam::DVec2]) {
     let grid = &s.problem.grid;
     let lattice: Vec<LatticePoint> = positions.iter().map(|&p| grid.snap(p)).collect();
-    let fixed = backend.evaluate(&lattice).expect("evaluate");
-    for ((p, f), &l) in positions.iter_mut().zip(&fixed).zip(&lattice) {
-        let v = s.problem.vehicle_sums(f, l);
-        *p = grid.snapped(next_position(&s.file.control, *p, &v));
+    let sums = covgrid::backend::evaluate(backend, &s.problem, &lattice).expect("evaluate");
+    for (p, v) in positions.iter_mut().zip(&sums) {
+        *p = grid.snapped(next_position(&s.file.control, *p, v));
     }
 }
 

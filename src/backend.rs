@@ -55,6 +55,20 @@ pub trait Backend {
     }
 }
 
+/// Evaluates `lattice` on `backend`: each vehicle's results in world units.
+pub fn evaluate(
+    backend: &mut dyn Backend,
+    problem: &Problem,
+    lattice: &[LatticePoint],
+) -> Result<Vec<VehicleSums>> {
+    let fixed = backend.evaluate(lattice)?;
+    Ok(fixed
+        .iter()
+        .zip(lattice)
+        .map(|(f, &p)| problem.vehicle_sums(f, p))
+        .collect())
+}
+
 /// Bytes either backend holds per vehicle across iterations: the lattice position (8), the
 /// bucket list entry and start (8), and the accumulator (100).
 pub const BYTES_PER_VEHICLE: usize = 8 + 8 + std::mem::size_of::<crate::shader_data::Accumulator>();

@@ -105,12 +105,7 @@ pub fn run(
     for k in 0..warmup + iterations {
         let lattice: Vec<_> = positions.iter().map(|&p| grid.snap(p)).collect();
         let start = Instant::now();
-        let fixed = backend.evaluate(&lattice)?;
-        let sums: Vec<_> = fixed
-            .iter()
-            .zip(&lattice)
-            .map(|(f, &p)| s.problem.vehicle_sums(f, p))
-            .collect();
+        let sums = backend::evaluate(backend.as_mut(), &s.problem, &lattice)?;
         for (p, v) in positions.iter_mut().zip(&sums) {
             *p = grid.snapped(crate::control::next_position(&s.file.control, *p, v));
         }

@@ -116,12 +116,7 @@ pub fn simulate(
                     iteration: u32|
      -> Result<Vec<VehicleSums>> {
         backend.set_time(f64::from(iteration) * control.dt);
-        let fixed = backend.evaluate(lattice)?;
-        Ok(fixed
-            .iter()
-            .zip(lattice)
-            .map(|(f, &p)| problem.vehicle_sums(f, p))
-            .collect())
+        crate::backend::evaluate(backend, problem, lattice)
     };
     let total = |sums: &[VehicleSums]| sums.iter().map(|s| s.cost).sum::<f64>();
     let mut sums = evaluate(backend, &lattice, 0)?;

@@ -12,7 +12,9 @@ use covgrid::rng::SplitMix64;
 use covgrid::scenario::Scenario;
 use glam::DVec2;
 
-use common::{compare_owners, compare_sums, gpu_backend, reference, reference_at, scenario};
+use common::{
+    compare_owners, compare_sums, gpu_backend, reference, reference_at, scenario, sums_at,
+};
 
 const DOMAINS: [&str; 3] = [
     "boundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]",
@@ -61,15 +63,6 @@ fn case(k: usize, n: u32, resolution: u32) -> Scenario {
         COSTS[(k / 9) % 4],
         k + 1
     ))
-}
-
-fn sums(s: &Scenario, b: &mut dyn Backend, lattice: &[LatticePoint]) -> Vec<VehicleSums> {
-    let fixed = b.evaluate(lattice).expect("evaluate");
-    fixed
-        .iter()
-        .zip(lattice)
-        .map(|(f, &p)| s.problem.vehicle_sums(f, p))
-        .collect()
 }
 
 fn size(s: &Scenario) -> f64 {
@@ -122,7 +115,7 @@ fn matches_reference(test: &str, k: usize, s: &Scenario, lattice: &[LatticePoint
     let (owners, expected) = reference_at(&s.problem, &world, time);
     common::on_every_backend(test, &s.problem, lattice.len(), |kind, b| {
         b.set_time(time);
-        let got = sums(s, b, lattice);
+        let got = sums_at(s, b, lattice);
         compare_owners(&b.owners().unwrap(), &owners, s.problem.grid.width as usize)
             .unwrap_or_else(|e| panic!("{kind:?} case {k}: owners: {e}"));
         compare_sums(&got, &expected, size(s), 1e-5)
@@ -163,7 +156,7 @@ fn gpu_matches_cpu(
     );
     gpu.set_time(time);
     cpu.set_time(time);
-    let (g, c) = (sums(s, gpu, lattice), sums(s, &mut cpu, lattice));
+    let (g, c) = (sums_at(s, gpu, lattice), sums_at(s, &mut cpu, lattice));
     compare_owners(
         &gpu.owners().unwrap(),
         &cpu.owners().unwrap(),
@@ -324,7 +317,7 @@ fn comparators_fail_on_results_that_differ() {
         .map(|&p| s.problem.grid.snap(p))
         .collect();
     let mut cpu = CpuBackend::new(&s.problem, lattice.len());
-    let base = sums(&s, &mut cpu, &lattice);
+    let base = sums_at(&s, &mut cpu, &lattice);
     let d = size(&s);
     assert!(compare_sums(&base, &base, d, 1e-6).is_ok());
     let perturbed: [fn(&mut VehicleSums); 5] = [

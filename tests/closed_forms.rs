@@ -32,12 +32,7 @@ fn evaluate(
         .iter()
         .map(|&p| s.problem.grid.snap(p))
         .collect();
-    let fixed = backend.evaluate(&lattice).expect("evaluate");
-    fixed
-        .iter()
-        .zip(&lattice)
-        .map(|(f, &p)| s.problem.vehicle_sums(f, p))
-        .collect()
+    common::sums_at(s, backend, &lattice)
 }
 
 fn rel(a: f64, b: f64) -> f64 {

@@ -15,12 +15,7 @@ const NONCONVEX: &str =
 
 fn evaluate(s: &Scenario, b: &mut dyn Backend, positions: &[DVec2]) -> Vec<VehicleSums> {
     let lattice: Vec<_> = positions.iter().map(|&p| s.problem.grid.snap(p)).collect();
-    let fixed = b.evaluate(&lattice).expect("evaluate");
-    fixed
-        .iter()
-        .zip(&lattice)
-        .map(|(f, &p)| s.problem.vehicle_sums(f, p))
-        .collect()
+    common::sums_at(s, b, &lattice)
 }
 
 fn make(boundary: &str, resolution: u32, positions: &[[f64; 2]], extra: &str) -> Scenario {

@@ -166,13 +166,12 @@ fn initial_state(s: &Scenario, size: u32) -> (FrameRenderer, Snapshot) {
         .iter()
         .map(|&p| s.problem.grid.snap(p))
         .collect();
-    let sums = backend.evaluate(&lattice).unwrap();
-    let owners = backend.owners().unwrap();
-    let centroids = sums
+    let centroids = covgrid::backend::evaluate(&mut backend, &s.problem, &lattice)
+        .unwrap()
         .iter()
-        .zip(&lattice)
-        .map(|(f, &p)| s.problem.vehicle_sums(f, p).centroid)
+        .map(|v| v.centroid)
         .collect();
+    let owners = backend.owners().unwrap();
     let output = &s.file.output;
     let renderer = FrameRenderer::new(Backdrop::new(
         &s.problem,

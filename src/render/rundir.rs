@@ -161,11 +161,9 @@ fn snapshot(
 ) -> Result<Snapshot> {
     let problem = &scenario.problem;
     let lattice: Vec<LatticePoint> = positions.iter().map(|&p| problem.grid.snap(p)).collect();
-    let sums = backend.evaluate(&lattice)?;
-    let centroids = sums
+    let centroids = crate::backend::evaluate(backend, problem, &lattice)?
         .iter()
-        .zip(&lattice)
-        .map(|(f, &p)| problem.vehicle_sums(f, p).centroid)
+        .map(|v| v.centroid)
         .collect();
     Ok(Snapshot {
         iteration,

@@ -271,12 +271,7 @@ pub fn sums_at(
     backend: &mut dyn Backend,
     lattice: &[covgrid::grid::LatticePoint],
 ) -> Vec<covgrid::backend::VehicleSums> {
-    let fixed = backend.evaluate(lattice).expect("evaluate");
-    fixed
-        .iter()
-        .zip(lattice)
-        .map(|(f, &p)| s.problem.vehicle_sums(f, p))
-        .collect()
+    covgrid::backend::evaluate(backend, &s.problem, lattice).expect("evaluate")
 }
 
 /// `a` on every backend gives the sums `b` gives (evaluated on every backend too, the last
