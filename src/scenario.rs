@@ -34,8 +34,9 @@ pub const DEFAULT_SCENARIO: &str = include_str!("../examples/paper-fig2.toml");
 /// The name the default scenario is loaded under in messages.
 pub const DEFAULT_SCENARIO_PATH: &str = "<built-in paper-fig2>";
 
-/// Bytes of grid state per cell on either backend (the owner grid, one `u32`).
-pub const BYTES_PER_CELL: u64 = 4;
+/// Bytes of grid state per cell, the larger of the backends: the owner grid (`u32`) and, on
+/// the CPU fast path, φ per cell (`f32`); the GPU keeps only the owner grid.
+pub const BYTES_PER_CELL: u64 = 8;
 
 /// A scenario file as written, with defaults filled in.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -89,7 +90,8 @@ pub struct GridSpec {
     /// Cells along the longer side of the domain's bounding box (1 to 16384).
     #[serde(default = "default_resolution")]
     pub resolution: u32,
-    /// Largest grid memory allowed, MiB (the owner grid takes 4 bytes per cell).
+    /// Largest grid memory allowed, MiB (8 bytes per cell: the owner grid and, on the CPU
+    /// fast path, φ per cell).
     #[serde(default = "default_max_memory_mb")]
     pub max_memory_mb: u64,
 }

@@ -395,7 +395,7 @@ fn resolution_over_the_memory_limit() {
     ));
     let stderr = t.rejects_at(&text, 4, 14, "grid.resolution", "grid.max_memory_mb");
     assert!(
-        stderr.contains("16384×16384") && stderr.contains("1024 MiB"),
+        stderr.contains("16384×16384") && stderr.contains("2048 MiB"),
         "{stderr}"
     );
 }
