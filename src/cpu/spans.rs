@@ -32,7 +32,7 @@ use crate::backend::FixedSums;
 use crate::buckets::Buckets;
 use crate::cpu::assign::candidates;
 use crate::density::{density_at, PackedDensity};
-use crate::fixed::{to_fixed_f64, FRACTION_BITS};
+use crate::fixed::to_fixed_f64;
 use crate::grid::{Grid, LatticePoint, SUBCELL};
 use crate::metric::L2;
 use crate::shader_data::{sum, Params, OUTSIDE, SUM_COUNT};
@@ -297,7 +297,15 @@ pub fn assign_reduce_squared(
                         let mx = m1 + dx * m0;
                         let my = dy * m0;
                         let cost = m2 + 2.0 * dx * m1 + (dx * dx + dy * dy) * m0;
-                        let add = [m0, mx, my, cost, 2.0 * mx, 2.0 * my];
+                        // The squared cost's kernel gradient is 2·o (cost.rs), so its sums are
+                        // twice the moments.
+                        let mut add = [0f64; SUM_COUNT];
+                        add[sum::MASS] = m0;
+                        add[sum::MOMENT_X] = mx;
+                        add[sum::MOMENT_Y] = my;
+                        add[sum::COST] = cost;
+                        add[sum::GRAD_X] = 2.0 * mx;
+                        add[sum::GRAD_Y] = 2.0 * my;
                         match sums.iter_mut().find(|(u, _, _)| *u == v) {
                             Some((_, s, n)) => {
                                 for (x, y) in s.iter_mut().zip(add) {
@@ -322,8 +330,6 @@ pub fn assign_reduce_squared(
         }
         r.cells += n;
     }
-    debug_assert_eq!(sum::MASS, 0);
-    debug_assert_eq!(FRACTION_BITS, 64);
     result
 }
 
