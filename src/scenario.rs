@@ -417,38 +417,56 @@ fn field_at<'a>(
     best: &mut Option<(usize, String, &'a DeValue<'a>)>,
 ) {
     let holds = |s: std::ops::Range<usize>| s.start <= span.start && span.end <= s.end;
-    let mut visit = |field: &mut String,
-                     key_span: Option<std::ops::Range<usize>>,
-                     item: &'a toml::Spanned<DeValue<'a>>| {
+    let _ = for_each_child(value, field, &mut |field, key_span, item| {
         if (key_span.is_some_and(holds) || holds(item.span()))
             && best.as_ref().is_none_or(|b| b.0 < depth + 1)
         {
             *best = Some((depth + 1, field.clone(), item.get_ref()));
         }
         field_at(item.get_ref(), span, field, depth + 1, best);
+        Ok(())
+    });
+}
+
+/// A visitor of one child of a table or array: its field path, its key's span (tables
+/// only), and the child.
+type ChildVisitor<'v, 'a> = dyn FnMut(&mut String, Option<std::ops::Range<usize>>, &'a toml::Spanned<DeValue<'a>>) -> Result<()>
+    + 'v;
+
+/// Calls `visit` on each child of a table or array, with `field` extended by the child's
+/// key (`grid.resolution`) or index (`boundary[3]`) for the call, and the key's span.
+fn for_each_child<'a>(
+    value: &'a DeValue<'a>,
+    field: &mut String,
+    visit: &mut ChildVisitor<'_, 'a>,
+) -> Result<()> {
+    let mut step = |field: &mut String, name: &str, key_span, item| {
+        let len = field.len();
+        field.push_str(name);
+        let result = visit(field, key_span, item);
+        field.truncate(len);
+        result
     };
     match value {
         DeValue::Table(table) => {
             for (key, item) in table.iter() {
-                let len = field.len();
-                if !field.is_empty() {
-                    field.push('.');
-                }
-                field.push_str(key.get_ref());
-                visit(field, Some(key.span()), item);
-                field.truncate(len);
+                let dot = if field.is_empty() { "" } else { "." };
+                step(
+                    field,
+                    &format!("{dot}{}", key.get_ref()),
+                    Some(key.span()),
+                    item,
+                )?;
             }
         }
         DeValue::Array(items) => {
             for (k, item) in items.iter().enumerate() {
-                let len = field.len();
-                field.push_str(&format!("[{k}]"));
-                visit(field, None, item);
-                field.truncate(len);
+                step(field, &format!("[{k}]"), None, item)?;
             }
         }
         _ => {}
     }
+    Ok(())
 }
 
 fn check_finite(
@@ -470,26 +488,9 @@ fn check_finite(
                 });
             }
         }
-        DeValue::Array(items) => {
-            for (k, item) in items.iter().enumerate() {
-                let len = field.len();
-                field.push_str(&format!("[{k}]"));
-                check_finite(text, path, item.get_ref(), field, item.span().start)?;
-                field.truncate(len);
-            }
-        }
-        DeValue::Table(table) => {
-            for (key, item) in table.iter() {
-                let len = field.len();
-                if !field.is_empty() {
-                    field.push('.');
-                }
-                field.push_str(key.get_ref());
-                check_finite(text, path, item.get_ref(), field, item.span().start)?;
-                field.truncate(len);
-            }
-        }
-        _ => {}
+        _ => for_each_child(value, field, &mut |field, _, item| {
+            check_finite(text, path, item.get_ref(), field, item.span().start)
+        })?,
     }
     Ok(())
 }
