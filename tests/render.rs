@@ -599,3 +599,30 @@ fn the_examples_are_valid() {
         assert_eq!(s.positions.len(), 16, "{name}");
     }
 }
+
+#[test]
+fn a_moving_density_is_drawn_where_it_is_at_the_frames_time() {
+    let s = parse(
+        "[domain]\nboundary = [[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0]]\n[grid]\nresolution = 128\n[density]\nkind = \"gaussian\"\ncomponents = [{ center = [0.5, 0.5], sigma = 0.1, weight = 1.0, velocity = [0.1, 0.0] }]\n[vehicles]\npositions = [[1.0, 0.5]]\n",
+    );
+    let mut backend = CpuBackend::new(&s.problem, 1);
+    let lattice = [s.problem.grid.snap(s.positions[0])];
+    backend.evaluate(&lattice).unwrap();
+    let mask = backend.owners().unwrap();
+    let scale = s.file.output.colormap_scale;
+    let at = |t: f64| Backdrop::at_time(&s.problem, 200, scale, &mask, t);
+    let (start, later) = (at(0.0), at(10.0));
+    // The bump's centre moves from (0.5, 0.5) to (1.5, 0.5), and so do its marker and the
+    // brightest pixel of the heat map.
+    assert_eq!(start.markers(), &[DVec2::new(0.5, 0.5)]);
+    assert_eq!(later.markers(), &[DVec2::new(1.5, 0.5)]);
+    let brightest = |b: &Backdrop| {
+        let k = (0..b.heat().len())
+            .max_by_key(|&k| b.heat()[k].iter().map(|&c| u32::from(c)).sum::<u32>())
+            .unwrap();
+        let v = b.view();
+        v.pixel_centre(k as u32 % v.width, k as u32 / v.width)
+    };
+    assert!((brightest(&start) - DVec2::new(0.5, 0.5)).length() < 0.05);
+    assert!((brightest(&later) - DVec2::new(1.5, 0.5)).length() < 0.05);
+}

@@ -37,7 +37,7 @@ pub struct Backdrop {
     heat_scale: HeatScale,
     /// The static vector layer's visible pixels: index and premultiplied RGBA.
     overlay: Vec<(u32, [u8; 4])>,
-    /// Centres of the density's bumps (marked as large circles, as in the seed's Fig. 3).
+    /// Centres of the density's bumps at time `time`.(marked as large circles, as in the seed's Fig. 3).
     markers: Vec<DVec2>,
 }
 
@@ -45,6 +45,17 @@ impl Backdrop {
     /// The backdrop of `problem` at `size` pixels on the longer side. `mask` is an owner
     /// grid of the run (`OUTSIDE` outside the domain).
     pub fn new(problem: &Problem, size: u32, scale: ColormapScale, mask: &[u32]) -> Backdrop {
+        Self::at_time(problem, size, scale, mask, 0.0)
+    }
+
+    /// The backdrop with the density's heat map at time `time` (for densities that move).
+    pub fn at_time(
+        problem: &Problem,
+        size: u32,
+        scale: ColormapScale,
+        mask: &[u32],
+        time: f64,
+    ) -> Backdrop {
         let grid = &problem.grid;
         let view = View::new(grid, size);
         let mut cells = Vec::with_capacity(view.pixels());
@@ -70,11 +81,10 @@ impl Backdrop {
                 if c == NO_CELL {
                     0.0
                 } else {
-                    // φ at t = 0: the heat map is made once per run (see docs/RENDERING.md).
                     problem.density.value(
                         &problem.grid,
                         view.pixel_centre((p % width) as u32, (p / width) as u32),
-                        0.0,
+                        time,
                     )
                 }
             })
@@ -94,7 +104,7 @@ impl Backdrop {
             heat,
             heat_scale,
             overlay: overlay(problem, &view),
-            markers: markers(&problem.density.spec),
+            markers: markers(&problem.density.spec, time),
         }
     }
 
@@ -176,13 +186,14 @@ fn overlay(problem: &Problem, view: &View) -> Vec<(u32, [u8; 4])> {
         .collect()
 }
 
-/// Centres of the density's bumps.
-fn markers(density: &Density) -> Vec<DVec2> {
+/// Centres of the density's bumps at time `time`.
+fn markers(density: &Density, time: f64) -> Vec<DVec2> {
     match density {
         Density::Uniform => Vec::new(),
-        Density::Gaussian { components } => {
-            components.iter().map(|c| DVec2::from(c.center)).collect()
-        }
+        Density::Gaussian { components } => components
+            .iter()
+            .map(|c| DVec2::from(c.center) + DVec2::from(c.velocity) * time)
+            .collect(),
         Density::Exponential { center, .. } => vec![DVec2::from(*center)],
         Density::Expression { .. } | Density::Image { .. } => Vec::new(),
     }

@@ -83,6 +83,7 @@ impl RenderObserver {
             dir: dir.to_path_buf(),
             problem: scenario.problem.clone(),
             output: output.clone(),
+            dt: scenario.file.control.dt,
             renderer: None,
             history: History::default(),
             initial: None,
@@ -211,6 +212,8 @@ struct Worker {
     dir: PathBuf,
     problem: Problem,
     output: OutputSpec,
+    /// Time step: a frame of a time-varying density shows φ at t = iteration × dt.
+    dt: f64,
     renderer: Option<FrameRenderer>,
     history: History,
     initial: Option<Snapshot>,
@@ -283,6 +286,21 @@ impl Worker {
     fn frame(&mut self, snapshot: &Snapshot) -> Result<()> {
         let Some(renderer) = &self.renderer else {
             return Ok(());
+        };
+        // A density that moves gets its heat map redrawn for the frame's time (the
+        // once-per-run backdrop's cost, ~50 ms at 800 px, per frame); others reuse it.
+        let moving;
+        let renderer = if self.problem.density.is_static() {
+            renderer
+        } else {
+            moving = FrameRenderer::new(Backdrop::at_time(
+                &self.problem,
+                self.output.frame_size,
+                self.output.colormap_scale,
+                &snapshot.owners,
+                f64::from(snapshot.iteration) * self.dt,
+            ));
+            &moving
         };
         let pixmap = renderer.render(
             snapshot,
