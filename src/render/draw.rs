@@ -36,6 +36,17 @@ fn stroke(width: f32) -> Stroke {
     }
 }
 
+/// Strokes `path` in `rgb` at `alpha`, `width` pixels wide, round caps and joins.
+fn stroke_with(pixmap: &mut Pixmap, path: &tiny_skia::Path, rgb: [u8; 3], alpha: f32, width: f32) {
+    pixmap.stroke_path(
+        path,
+        &paint(rgb, alpha),
+        &stroke(width),
+        Transform::identity(),
+        None,
+    );
+}
+
 /// Appends the path through `points` (pixel-space decimated) to `pb`, closed when
 /// `closed`.
 fn push_polyline(pb: &mut PathBuilder, view: &View, points: &[DVec2], closed: bool) {
@@ -82,13 +93,7 @@ pub fn stroke_polygon(
     width: f32,
 ) {
     if let Some(path) = polygon_path(view, points) {
-        pixmap.stroke_path(
-            &path,
-            &paint(rgb, 1.0),
-            &stroke(width),
-            Transform::identity(),
-            None,
-        );
+        stroke_with(pixmap, &path, rgb, 1.0, width);
     }
 }
 
@@ -107,13 +112,7 @@ pub fn polylines(
         push_polyline(&mut pb, view, line, false);
     }
     if let Some(path) = pb.finish() {
-        pixmap.stroke_path(
-            &path,
-            &paint(rgb, alpha),
-            &stroke(width),
-            Transform::identity(),
-            None,
-        );
+        stroke_with(pixmap, &path, rgb, alpha, width);
     }
 }
 
@@ -146,13 +145,7 @@ pub fn dots(
             None,
         );
         if ring > 0.0 {
-            pixmap.stroke_path(
-                &path,
-                &paint(ring_rgb, 1.0),
-                &stroke(ring),
-                Transform::identity(),
-                None,
-            );
+            stroke_with(pixmap, &path, ring_rgb, 1.0, ring);
         }
     }
 }
@@ -167,13 +160,7 @@ pub fn circles(
     width: f32,
 ) {
     if let Some(path) = circles_path(view, centres, radius) {
-        pixmap.stroke_path(
-            &path,
-            &paint(rgb, 1.0),
-            &stroke(width),
-            Transform::identity(),
-            None,
-        );
+        stroke_with(pixmap, &path, rgb, 1.0, width);
     }
 }
 
@@ -195,13 +182,7 @@ pub fn crosses(
         pb.line_to(x + arm, y - arm);
     }
     if let Some(path) = pb.finish() {
-        pixmap.stroke_path(
-            &path,
-            &paint(rgb, 1.0),
-            &stroke(width),
-            Transform::identity(),
-            None,
-        );
+        stroke_with(pixmap, &path, rgb, 1.0, width);
     }
 }
 
@@ -228,13 +209,7 @@ pub fn polyline_px(pixmap: &mut Pixmap, points: &[(f32, f32)], rgb: [u8; 3], wid
         }
     }
     if let Some(path) = pb.finish() {
-        pixmap.stroke_path(
-            &path,
-            &paint(rgb, 1.0),
-            &stroke(width),
-            Transform::identity(),
-            None,
-        );
+        stroke_with(pixmap, &path, rgb, 1.0, width);
     }
 }
 
