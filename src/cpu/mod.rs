@@ -3,7 +3,8 @@
 //!
 //! Each twin mirrors the shader of the same name in `shaders/` and reads side by side with
 //! it: `rasterize.rs` ↔ `rasterize.wgsl`, `assign.rs` ↔ `assign.wgsl`, `reduce.rs` ↔
-//! `reduce.wgsl`. `spans.rs` is the fast path for the squared cost over a static density:
+//! `reduce.wgsl`. `spans.rs` is the fast path for the squared cost, L2 metric and a static
+//! density:
 //! the same exact owners by row envelopes, and sums per run of cells from the density's
 //! moments.
 //! Nothing here needs a device.

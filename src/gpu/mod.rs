@@ -18,6 +18,8 @@
 //!    and checks the device's error sink.
 //!
 //! The owner grid is copied back only when [`Backend::owners`] asks (frames, neighbours).
+//! With [`GpuBackend::enable_timestamps`] (as `covgrid bench` does), the assign and reduce
+//! passes are timed with timestamp queries.
 
 pub mod device;
 pub mod pipelines;
