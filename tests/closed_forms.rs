@@ -23,18 +23,6 @@ fn run(s: &covgrid::scenario::Scenario, backend: &mut dyn Backend) -> RunResult 
     simulate(s, backend, &mut ()).expect("run")
 }
 
-fn evaluate(
-    s: &covgrid::scenario::Scenario,
-    backend: &mut dyn Backend,
-) -> Vec<covgrid::backend::VehicleSums> {
-    let lattice: Vec<_> = s
-        .positions
-        .iter()
-        .map(|&p| s.problem.grid.snap(p))
-        .collect();
-    common::sums_at(s, backend, &lattice)
-}
-
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs()
 }
@@ -56,7 +44,7 @@ fn k_by_k_grids_are_fixed_points_with_the_discrete_cost() {
             &s.problem,
             k * k,
             |kind, b| {
-                let sums = evaluate(&s, b);
+                let sums = common::sums_at_start(&s, b);
                 let h: f64 = sums.iter().map(|v| v.cost).sum();
                 assert!(
                     rel(h, expected) <= 1e-9,
@@ -202,7 +190,7 @@ fn unit_disk_single_vehicle_cost_is_pi_over_two_within_the_grid_bound() {
         + f64::from(cut) * h * h * (1.0 + h).powi(2)
         + polygon_deficit;
     on_every_backend("unit_disk_single_vehicle", &s.problem, 1, |kind, b| {
-        let cost = evaluate(&s, b)[0].cost;
+        let cost = common::sums_at_start(&s, b)[0].cost;
         let err = (cost - std::f64::consts::FRAC_PI_2).abs();
         assert!(
             err <= bound,
@@ -219,7 +207,7 @@ fn unit_square_distance_cost_matches_its_closed_form() {
     // Midpoint rule: error ≈ (h²/24)∫Δf = (h²/24)∫ 1/|q − p| = (h²/24)·4 ln(1 + √2)
     // ≈ 0.147 h² = 9e-6 at R = 128; 1e-4 relative leaves a margin of four.
     on_every_backend("unit_square_distance_cost", &s.problem, 1, |kind, b| {
-        let cost = evaluate(&s, b)[0].cost;
+        let cost = common::sums_at_start(&s, b)[0].cost;
         assert!(
             rel(cost, exact) <= 1e-4,
             "{kind:?}: H = {cost}, exact {exact}"
@@ -280,7 +268,7 @@ fn thin_strip_converges_to_the_one_dimensional_optimum_at_the_predicted_rate() {
             "{kind:?}: final error {}",
             errors.last().unwrap()
         );
-        let cost: f64 = evaluate(&s, b).iter().map(|v| v.cost).sum();
+        let cost: f64 = common::sums_at_start(&s, b).iter().map(|v| v.cost).sum();
         let expected = delta / (12.0 * (n * n) as f64) * (1.0 - (n * n) as f64 / f64::from(r * r));
         // A vehicle a cell off the optimum adds at most M·h² (parallel axis), M = delta.
         assert!(

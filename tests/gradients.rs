@@ -3,7 +3,6 @@
 
 mod common;
 
-use covgrid::backend::{Backend, VehicleSums};
 use covgrid::grid::SUBCELL;
 use covgrid::scenario::Scenario;
 use glam::DVec2;
@@ -12,11 +11,6 @@ use common::{on_every_backend, scenario};
 
 const NONCONVEX: &str =
     "[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.55, 1.0], [0.5, 0.45], [0.45, 1.0], [0.0, 1.0]]";
-
-fn evaluate(s: &Scenario, b: &mut dyn Backend, positions: &[DVec2]) -> Vec<VehicleSums> {
-    let lattice: Vec<_> = positions.iter().map(|&p| s.problem.grid.snap(p)).collect();
-    common::sums_at(s, b, &lattice)
-}
 
 fn make(boundary: &str, resolution: u32, positions: &[[f64; 2]], extra: &str) -> Scenario {
     let list: Vec<String> = positions
@@ -37,7 +31,7 @@ fn squared_cost_gradient_is_twice_mass_times_offset_from_centroid() {
         &s.problem,
         s.positions.len(),
         |kind, b| {
-            for (v, p) in evaluate(&s, b, &s.positions).iter().zip(&s.positions) {
+            for (v, p) in common::sums_at_start(&s, b).iter().zip(&s.positions) {
                 let expected = 2.0 * v.mass * (*p - v.centroid);
                 // The two are the same fixed-point sums scaled two ways: equal to rounding.
                 assert!(
@@ -100,7 +94,7 @@ fn gradients_of_other_costs_match_finite_differences() {
         // rounding 1e-16·H/eps, negligible.
         let fd = finite_difference(&s, eps);
         on_every_backend("gradients_of_other_costs", &s.problem, 1, |kind, b| {
-            let g = evaluate(&s, b, &s.positions)[0].gradient;
+            let g = common::sums_at_start(&s, b)[0].gradient;
             // The backend sums f32 cell values exactly; each is within 16 ulps (2^-20
             // relative), so the gradient is within 2^-20 of Σ|terms| ≤ a few |∇H| here:
             // 1e-5 relative is a safe bound for both errors together.

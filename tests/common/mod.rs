@@ -274,6 +274,19 @@ pub fn sums_at(
     covgrid::backend::evaluate(backend, &s.problem, lattice).expect("evaluate")
 }
 
+/// Per-vehicle sums of `s` on `backend` with its vehicles where the scenario starts them.
+pub fn sums_at_start(
+    s: &Scenario,
+    backend: &mut dyn Backend,
+) -> Vec<covgrid::backend::VehicleSums> {
+    let lattice: Vec<_> = s
+        .positions
+        .iter()
+        .map(|&p| s.problem.grid.snap(p))
+        .collect();
+    sums_at(s, backend, &lattice)
+}
+
 /// `a` on every backend gives the sums `b` gives (evaluated on every backend too, the last
 /// one kept), at `a`'s vehicles, to `tol` (`compare_sums`, domain size `size`).
 pub fn assert_same_sums(test: &str, a: &Scenario, b: &Scenario, size: f64, tol: f64) {
