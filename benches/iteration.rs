@@ -107,12 +107,9 @@ fn stages(c: &mut Criterion) {
         group.bench_function(id("reduce-twin"), |b| {
             b.iter(|| reduce::reduce(&params, p, &owners, &lattice))
         });
-        let tile = spans::tile_side(p.cells_inside(), n);
-        let weights = spans::Weights::new(&params, &p.density, &owners, tile);
+        let mut fast = spans::FastPath::new(&params, &p.density, &owners);
         group.bench_function(id("assign+reduce-spans"), |b| {
-            b.iter(|| {
-                spans::assign_reduce_squared(&params, &mut owners, &lattice, &buckets, &weights)
-            })
+            b.iter(|| spans::assign_reduce_squared(&params, &mut owners, &lattice, &mut fast))
         });
     }
     group.finish();

@@ -13,6 +13,7 @@ pub mod assign;
 pub mod rasterize;
 pub mod reduce;
 pub mod spans;
+pub mod sweep;
 
 use std::time::Instant;
 
@@ -27,9 +28,9 @@ use crate::Result;
 pub enum Strategy {
     /// The twins of the shaders, cell by cell.
     Twin,
-    /// Row envelopes and per-run moments (`spans.rs`): squared cost, L2 metric, static
-    /// density.
-    Spans(spans::Weights),
+    /// Row envelopes and per-run moments (`spans.rs`, `sweep.rs`): squared cost, L2
+    /// metric, static density.
+    Spans(Box<spans::FastPath>),
 }
 
 /// The CPU backend: owns the owner grid (and, on the fast path, the density per cell).
@@ -48,10 +49,9 @@ impl CpuBackend {
     pub fn new(problem: &Problem, vehicles: usize) -> Self {
         let mut backend = Self::twin(problem);
         if spans::applies(problem) {
-            let tile = spans::tile_side(backend.cells_inside, vehicles);
             let params = problem.params(vehicles as u32);
-            let weights = spans::Weights::new(&params, &problem.density, &backend.owners, tile);
-            backend.strategy = Strategy::Spans(weights);
+            let fast = spans::FastPath::new(&params, &problem.density, &backend.owners);
+            backend.strategy = Strategy::Spans(Box::new(fast));
         }
         backend
     }
@@ -97,14 +97,14 @@ impl Backend for CpuBackend {
 
     fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedSums>> {
         let start = Instant::now();
-        let buckets = Buckets::build(positions);
         let mut params = self.problem.params(positions.len() as u32);
         params.time = self.time as f32;
-        buckets.apply(&mut params);
-        let built = Instant::now();
         let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
-        match &self.strategy {
+        match &mut self.strategy {
             Strategy::Twin => {
+                let buckets = Buckets::build(positions);
+                buckets.apply(&mut params);
+                let built = Instant::now();
                 assign::assign(&params, &mut self.owners, positions, &buckets);
                 let assigned = Instant::now();
                 let reduced = reduce::reduce(&params, &self.problem, &self.owners, positions);
@@ -120,17 +120,12 @@ impl Backend for CpuBackend {
                     None => Ok(reduced.sums),
                 }
             }
-            Strategy::Spans(weights) => {
-                let sums = spans::assign_reduce_squared(
-                    &params,
-                    &mut self.owners,
-                    positions,
-                    &buckets,
-                    weights,
-                );
+            Strategy::Spans(fast) => {
+                let sums = spans::assign_reduce_squared(&params, &mut self.owners, positions, fast);
+                let sweep = fast.sweep_ms();
                 self.stage_times = vec![
-                    ("buckets", ms(start, built)),
-                    ("assign+reduce", ms(built, Instant::now())),
+                    ("sweep", sweep),
+                    ("assign+reduce", ms(start, Instant::now()) - sweep),
                 ];
                 Ok(sums)
             }
