@@ -106,7 +106,8 @@ fn frames_have_the_expected_size_and_count() {
     ));
     let dir = out_dir("frames");
     let report = run(&s, &dir);
-    let expected: Vec<PathBuf> = [0, 3, 6, 9]
+    // Every third iteration, and the last one (10) as well.
+    let expected: Vec<PathBuf> = [0, 3, 6, 9, 10]
         .iter()
         .map(|&k| render::frame_path(&dir, k))
         .collect();
@@ -122,9 +123,19 @@ fn frames_have_the_expected_size_and_count() {
             "frame_00000.png",
             "frame_00003.png",
             "frame_00006.png",
-            "frame_00009.png"
+            "frame_00009.png",
+            "frame_00010.png"
         ]
     );
+    // A last iteration on a multiple of frames_every gets one frame, not two.
+    let s10 = parse(&scenario_text(
+        UNIFORM,
+        10,
+        "frames_every = 5\nframe_size = 32",
+    ));
+    let dir10 = out_dir("frames-on-the-last");
+    let frames: Vec<PathBuf> = [0, 5, 10].map(|k| render::frame_path(&dir10, k)).into();
+    assert_eq!(run(&s10, &dir10).frames, frames);
     let view = View::new(&s.problem.grid, 200);
     assert_eq!(view.width.max(view.height), 200);
     for path in &expected {
@@ -598,6 +609,31 @@ fn the_examples_are_valid() {
         let s = scenario::load(&path).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(s.positions.len(), 16, "{name}");
     }
+}
+
+#[test]
+fn the_final_figure_draws_a_moving_density_at_the_last_iterations_time() {
+    // One bump moving from (0.5, 0.5) to (1.5, 0.5) over ten iterations of dt = 1.
+    let s = parse(
+        "[domain]\nboundary = [[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0]]\n[grid]\nresolution = 64\n[density]\nkind = \"gaussian\"\ncomponents = [{ center = [0.5, 0.5], sigma = 0.1, weight = 1.0, velocity = [0.1, 0.0] }]\n[vehicles]\npositions = [[1.0, 0.2]]\n[control]\niterations = 10\ntolerance = 0.0\ndt = 1.0\n[output]\nframe_size = 200\n",
+    );
+    let dir = out_dir("moving-final");
+    run(&s, &dir);
+    let view = View::new(&s.problem.grid, 200);
+    let brightness = |name: &str, p: DVec2| {
+        let (w, _, data) = decode(&dir.join(name));
+        // Beside the bump's centre, clear of its marker ring and the vehicle.
+        let (x, y) = pixel(&view, p + DVec2::new(0.0, 0.04));
+        let k = 3 * (y * w + x) as usize;
+        data[k..k + 3].iter().map(|&c| u32::from(c)).sum::<u32>()
+    };
+    let (start, end) = (DVec2::new(0.5, 0.5), DVec2::new(1.5, 0.5));
+    assert!(brightness("final.png", end) > brightness("initial.png", end));
+    assert!(brightness("initial.png", start) > brightness("final.png", start));
+    // `covgrid render` redraws the same final figure.
+    let before = decode(&dir.join("final.png"));
+    render::rundir::redraw(&dir).unwrap();
+    assert!(before == decode(&dir.join("final.png")), "redraw differs");
 }
 
 #[test]

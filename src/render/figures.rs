@@ -161,19 +161,23 @@ fn legend(pixmap: &mut Pixmap, renderer: &FrameRenderer) {
     );
 }
 
-/// Writes the five figures into `dir`.
+/// Writes the five figures into `dir`. `renderer` draws φ at t = 0 (paths, initial,
+/// density); `last_renderer` draws it at the last iteration's time (final), which differs
+/// only for a density that moves.
 pub fn write_all(
     dir: &Path,
     renderer: &FrameRenderer,
+    last_renderer: &FrameRenderer,
     history: &History,
     initial: &Snapshot,
     last: &Snapshot,
 ) -> Result<()> {
     let size = renderer.view().width.max(renderer.view().height);
+    let view = last_renderer.view();
     let figures = [
         paths(renderer, history),
         renderer.render(initial, &[], &initial.caption("initial", renderer.view())),
-        renderer.render(last, &[], &last.caption("final", renderer.view())),
+        last_renderer.render(last, &[], &last.caption("final", view)),
         cost_plot(&history.costs, size),
         density(renderer),
     ];

@@ -8,7 +8,8 @@
 //! iterations noted since the last message, through a bounded channel to a worker thread.
 //! The worker keeps the run's [`History`], builds the [`FrameRenderer`] from iteration 0's
 //! owner grid (which also gives the domain mask), draws and writes each frame, and at the
-//! end writes the summary figures and the animation. If the worker fails, the next send
+//! end writes a frame of the last iteration (unless it already has one), the summary
+//! figures and the animation. If the worker fails, the next send
 //! finds the channel closed and the run stops with the worker's error.
 
 use std::path::{Path, PathBuf};
@@ -252,10 +253,17 @@ impl Worker {
             }
             Job::Finish { owners } => {
                 let last = self.snapshot(owners);
+                // The last iteration gets a frame of its own unless it already has one.
+                let every = self.output.frames_every;
+                if every > 0 && last.iteration % every != 0 {
+                    self.frame(&last)?;
+                }
                 let (Some(renderer), Some(initial)) = (&self.renderer, &self.initial) else {
                     return Ok(true);
                 };
-                figures::write_all(&self.dir, renderer, &self.history, initial, &last)?;
+                let moved = self.moved(&last);
+                let at_end = moved.as_ref().unwrap_or(renderer);
+                figures::write_all(&self.dir, renderer, at_end, &self.history, initial, &last)?;
                 self.report.animation =
                     animation::write(&self.dir, self.output.animation, &self.report.frames)?;
                 Ok(true)
@@ -283,25 +291,27 @@ impl Worker {
         }
     }
 
-    fn frame(&mut self, snapshot: &Snapshot) -> Result<()> {
-        let Some(renderer) = &self.renderer else {
-            return Ok(());
-        };
-        // A density that moves gets its heat map redrawn for the frame's time (the
-        // once-per-run backdrop's cost, ~50 ms at 800 px, per frame); others reuse it.
-        let moving;
-        let renderer = if self.problem.density.is_static() {
-            renderer
-        } else {
-            moving = FrameRenderer::new(Backdrop::at_time(
+    /// For a density that moves, a renderer whose heat map is redrawn for `snapshot`'s time
+    /// (the once-per-run backdrop's cost, ~50 ms at 800 px); `None` when the run's own
+    /// renderer serves.
+    fn moved(&self, snapshot: &Snapshot) -> Option<FrameRenderer> {
+        (!self.problem.density.is_static()).then(|| {
+            FrameRenderer::new(Backdrop::at_time(
                 &self.problem,
                 self.output.frame_size,
                 self.output.colormap_scale,
                 &snapshot.owners,
                 f64::from(snapshot.iteration) * self.dt,
-            ));
-            &moving
+            ))
+        })
+    }
+
+    fn frame(&mut self, snapshot: &Snapshot) -> Result<()> {
+        let Some(renderer) = &self.renderer else {
+            return Ok(());
         };
+        let moved = self.moved(snapshot);
+        let renderer = moved.as_ref().unwrap_or(renderer);
         let pixmap = renderer.render(
             snapshot,
             &self.history.trails,

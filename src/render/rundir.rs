@@ -223,6 +223,9 @@ pub fn redraw(dir: &Path) -> Result<()> {
     let mut backend = CpuBackend::new(&scenario.problem, scenario.positions.len());
     let (first, last) = (costs[0], costs[costs.len() - 1]);
     let initial = snapshot(&scenario, &mut backend, first.0, first.1, &iterations[0])?;
+    // The last state, as the run saw it: φ at t = iteration × dt.
+    let dt = scenario.file.control.dt;
+    backend.set_time(f64::from(last.0) * dt);
     let last = snapshot(
         &scenario,
         &mut backend,
@@ -231,15 +234,22 @@ pub fn redraw(dir: &Path) -> Result<()> {
         &iterations[iterations.len() - 1],
     )?;
     let output = &scenario.file.output;
-    let backdrop = Backdrop::new(
-        &scenario.problem,
-        output.frame_size,
-        output.colormap_scale,
-        &initial.owners,
-    );
+    let renderer_at = |owners: &[u32], time: f64| {
+        FrameRenderer::new(Backdrop::at_time(
+            &scenario.problem,
+            output.frame_size,
+            output.colormap_scale,
+            owners,
+            time,
+        ))
+    };
+    let renderer = renderer_at(&initial.owners, 0.0);
+    let at_end = (!scenario.problem.density.is_static())
+        .then(|| renderer_at(&last.owners, f64::from(last.iteration) * dt));
     figures::write_all(
         dir,
-        &FrameRenderer::new(backdrop),
+        &renderer,
+        at_end.as_ref().unwrap_or(&renderer),
         &history,
         &initial,
         &last,
