@@ -14,6 +14,7 @@ use covgrid::backend::Backend;
 use covgrid::bench::bench_scenario;
 use covgrid::buckets::Buckets;
 use covgrid::control::next_position;
+use covgrid::cpu::sweep::RowCandidates;
 use covgrid::cpu::{assign, rasterize, reduce, spans, CpuBackend};
 use covgrid::grid::LatticePoint;
 use covgrid::scenario::Scenario;
@@ -107,8 +108,12 @@ fn stages(c: &mut Criterion) {
         group.bench_function(id("reduce-twin"), |b| {
             b.iter(|| reduce::reduce(&params, p, &owners, &lattice))
         });
+        let mut candidates = RowCandidates::default();
+        group.bench_function(id("sweep"), |b| {
+            b.iter(|| candidates.build(&lattice, params.width, params.height))
+        });
         let mut fast = spans::FastPath::new(&params, &p.density, &owners);
-        group.bench_function(id("assign+reduce-spans"), |b| {
+        group.bench_function(id("sweep+assign+reduce-spans"), |b| {
             b.iter(|| spans::assign_reduce_squared(&params, &mut owners, &lattice, &mut fast))
         });
     }

@@ -53,6 +53,16 @@ pub trait Backend {
     fn stage_times(&self) -> Vec<(&'static str, f64)> {
         Vec::new()
     }
+    /// Bytes the backend holds from one iteration to the next for `cells` cells and
+    /// `vehicles` vehicles: the part that grows with the grid, and the part that grows
+    /// with the vehicles. By default the budget both backends are sized within
+    /// ([`crate::scenario::BYTES_PER_CELL`], [`BYTES_PER_VEHICLE`]).
+    fn state_bytes(&self, cells: usize, vehicles: usize) -> (u64, u64) {
+        (
+            cells as u64 * crate::scenario::BYTES_PER_CELL,
+            (vehicles * BYTES_PER_VEHICLE) as u64,
+        )
+    }
 }
 
 /// Evaluates `lattice` on `backend`: each vehicle's results in world units.
@@ -69,8 +79,8 @@ pub fn evaluate(
         .collect())
 }
 
-/// Bytes either backend holds per vehicle across iterations: the lattice position (8), the
-/// bucket list entry and start (8), and the accumulator (100).
+/// Bytes the GPU backend holds per vehicle across iterations: the lattice position (8),
+/// the bucket list entry and start (8), and the accumulator (100).
 pub const BYTES_PER_VEHICLE: usize = 8 + 8 + std::mem::size_of::<crate::shader_data::Accumulator>();
 
 /// Which backend to use.

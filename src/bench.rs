@@ -27,8 +27,8 @@ pub struct BenchReport {
     pub ns_per_cell: f64,
     /// Median milliseconds per stage, where the backend reports stages.
     pub stages_ms_median: Vec<(String, f64)>,
-    /// Peak resident memory of this process, MiB (Linux), and the grid and per-vehicle
-    /// buffers the backend holds, bytes.
+    /// Peak resident memory of this process, MiB (Linux), and the bytes the backend holds
+    /// from one iteration to the next per cell and per vehicle (`Backend::state_bytes`).
     pub peak_rss_mib: Option<f64>,
     pub bytes_per_cell: f64,
     pub bytes_per_vehicle: f64,
@@ -131,6 +131,7 @@ pub fn run(
         .collect();
     let name = backend.name();
     let med = median(times.clone());
+    let (grid_bytes, vehicle_bytes) = backend.state_bytes(grid.cells(), vehicles);
     Ok(BenchReport {
         resolution,
         vehicles,
@@ -147,7 +148,7 @@ pub fn run(
         ns_per_cell: med * 1e6 / grid.cells() as f64,
         stages_ms_median,
         peak_rss_mib: peak_rss_mib(),
-        bytes_per_cell: scenario::BYTES_PER_CELL as f64,
-        bytes_per_vehicle: backend::BYTES_PER_VEHICLE as f64,
+        bytes_per_cell: grid_bytes as f64 / grid.cells() as f64,
+        bytes_per_vehicle: vehicle_bytes as f64 / vehicles.max(1) as f64,
     })
 }

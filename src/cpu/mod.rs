@@ -3,11 +3,10 @@
 //!
 //! Each twin mirrors the shader of the same name in `shaders/` and reads side by side with
 //! it: `rasterize.rs` ↔ `rasterize.wgsl`, `assign.rs` ↔ `assign.wgsl`, `reduce.rs` ↔
-//! `reduce.wgsl`. `spans.rs` is the fast path for the squared cost, L2 metric and a static
-//! density:
-//! the same exact owners by row envelopes, and sums per run of cells from the density's
-//! moments.
-//! Nothing here needs a device.
+//! `reduce.wgsl`. `sweep.rs` and `spans.rs` are the fast path for the squared cost, L2
+//! metric and a static density: each row's candidates from two carried envelopes, the same
+//! exact owners by row envelopes over them, and sums per run of cells from the density's
+//! moments. Nothing here needs a device.
 
 pub mod assign;
 pub mod rasterize;
@@ -138,5 +137,17 @@ impl Backend for CpuBackend {
 
     fn stage_times(&self) -> Vec<(&'static str, f64)> {
         self.stage_times.clone()
+    }
+
+    fn state_bytes(&self, _cells: usize, _vehicles: usize) -> (u64, u64) {
+        let owners = (self.owners.capacity() * 4) as u64;
+        match &self.strategy {
+            // The twins rebuild their buckets and sums each iteration.
+            Strategy::Twin => (owners, 0),
+            Strategy::Spans(fast) => {
+                let (grid, vehicles) = fast.state_bytes();
+                (owners + grid, vehicles)
+            }
+        }
     }
 }

@@ -101,6 +101,19 @@ impl FastPath {
         }
     }
 
+    /// Bytes held beside the owner grid, by capacity: the density and the per-row tables
+    /// (grid), and the row candidates and per-thread accumulators (vehicles).
+    pub fn state_bytes(&self) -> (u64, u64) {
+        let grid = self.w.capacity() * 4 + self.extents.capacity() * 12;
+        let pool = self.pool.lock().map_or(0, |pool| {
+            pool.iter()
+                .map(|b| b.slot.capacity() * 4 + b.sums.capacity() * size_of::<(u32, Partial)>())
+                .sum()
+        });
+        let (rows, vehicles) = self.candidates.state_bytes();
+        ((grid + rows) as u64, (vehicles + pool) as u64)
+    }
+
     /// Milliseconds the last iteration's sweeps took (`sweep.rs`).
     pub fn sweep_ms(&self) -> f64 {
         self.sweep_ms

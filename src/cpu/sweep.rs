@@ -260,6 +260,18 @@ impl RowCandidates {
         );
     }
 
+    /// Bytes held, by capacity: per-row tables, and what grows with the vehicles (the
+    /// ranked vehicles, sorting buffers and the candidate lists, whose length is about the
+    /// rows each vehicle's cell spans).
+    pub fn state_bytes(&self) -> (usize, usize) {
+        let [below, above] = [&self.below, &self.above];
+        let rows = (below.rows.capacity() + above.rows.capacity()) * 8 + self.group.capacity() * 4;
+        let vehicles = self.sites.capacity() * size_of::<Site>()
+            + (self.joining.capacity() + self.order.capacity() + self.scratch.capacity()) * 4
+            + (below.ranks.capacity() + above.ranks.capacity()) * 4;
+        (rows, vehicles)
+    }
+
     /// The vehicles by `px`, then index; the candidate lists hold ranks into it.
     pub fn sites(&self) -> &[Site] {
         &self.sites
