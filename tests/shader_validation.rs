@@ -107,7 +107,8 @@ const GENERATED: [(&str, &str); 5] = [
 
 #[test]
 fn generated_sources_validate_with_naga() {
-    let image = std::env::temp_dir().join(format!("covgrid-shader-{}.png", std::process::id()));
+    let image = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("covgrid-shader-{}.png", std::process::id()));
     image::GrayImage::from_fn(5, 3, |c, r| image::Luma([(40 * c + 30 * r) as u8]))
         .save(&image)
         .unwrap();

@@ -242,9 +242,11 @@ pub fn compare_owners(a: &[u32], b: &[u32], width: usize) -> Result<(), String> 
     }
 }
 
-/// A path for a test's scratch file, unique to this process.
+/// A path for a test's scratch file, unique to this process, under the build's own
+/// temporary folder (`target/tmp`, which `cargo clean` removes), not the system's.
 pub fn scratch(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("covgrid-tests-{}", std::process::id()));
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("covgrid-tests-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("scratch folder");
     dir.join(name)
 }
