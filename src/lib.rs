@@ -7,12 +7,12 @@
 //! (`expr`) or an image, and f built in or an expression whose f' is derived. The
 //! domain (a polygon with obstacles) is rasterized once into square cells; every iteration
 //! each inside cell is assigned to its nearest vehicle (an exact discrete Voronoi diagram,
-//! found through a bucket grid, not by brute force), per-vehicle mass, moments, cost and
-//! gradient are reduced exactly in fixed point, and the CPU moves each vehicle by Lloyd's
-//! law or gradient descent, optionally with a formation penalty (`formation`) and a speed
-//! limit. `docs/SCENARIOS.md` is the scenario reference. See `docs/ARCHITECTURE.md` for the stages and the files that
-//! own them, and `REFERENCE.md` (in `shared/`) for the discrete problem.
-
+//! found by a sweep over rows on the CPU and through a bucket grid on the GPU, not by brute
+//! force), per-vehicle mass, moments, cost and gradient are reduced exactly in fixed point,
+//! and the CPU moves each vehicle by Lloyd's law or gradient descent, optionally with a
+//! formation penalty (`formation`) and a speed limit. `docs/SCENARIOS.md` is the scenario reference. See `docs/ARCHITECTURE.md` for the
+//! stages and the files that own them, and `REFERENCE.md` (in `shared/`) for the discrete
+//! problem.
 //!
 //! # Example
 //! ```

@@ -16,8 +16,9 @@
 //! misses the line `y = Y`, so it lies wholly below that line. Rows above add vehicles, which
 //! only shrink that cell, so `v` is never a member again. Hence `below(Y')` for the next
 //! row `Y' > Y` is the envelope of `below(Y)` and the vehicles with `Y < py ≤ Y'` alone.
-//! `above` is carried downward in the same way. Each row costs a convex-hull pass over a
-//! list already sorted by `px`, about as long as the row's own envelope.
+//! `above` is carried downward in the same way. A row costs a merge and, every other row,
+//! a convex-hull pass over a list already sorted by `px`, about as long as the row's own
+//! envelope (the rows between keep the merged list: a superset serves as well).
 //!
 //! Exactness: the hull keeps a line that touches the envelope at a single point (the
 //! tests are exact 128-bit cross products, and only strict losers are dropped), so the
@@ -96,8 +97,9 @@ impl Line {
     }
 }
 
-/// Calls `each` with the best line of every run of equal `px` in `ranks` (ascending): the lowest `k`, then the lowest index. The others never own a cell of the
-/// row: they are parallel and above it, or the same line with a higher index.
+/// Calls `each` with the best line of every run of equal `px` in `ranks` (ascending): the
+/// lowest `k`, then the lowest index. The others never own a cell of the row: they are
+/// parallel and above it, or the same line with a higher index.
 pub fn best_per_px(ranks: &[u32], sites: &[Site], y: i32, mut each: impl FnMut(Line)) {
     let mut pending: Option<Line> = None;
     for &r in ranks {
@@ -144,9 +146,9 @@ fn product_less(a: i64, b: i64, c: i64, d: i64) -> bool {
     i128::from(a) * i128::from(b) < i128::from(c) * i128::from(d)
 }
 
-/// The members of the lower envelope of the lines of `ranks` (ascending) at height `y` over `0 ≤ X ≤ x_max`, appended to `out` in order: every line that is
-/// lowest somewhere there, ties included (a line touching the envelope at one point is
-/// kept).
+/// The members of the lower envelope of the lines of `ranks` (ascending) at height `y`
+/// over `0 ≤ X ≤ x_max`, appended to `out` in order: every line that is lowest somewhere
+/// there, ties included (a line touching the envelope at one point is kept).
 fn envelope_members(
     ranks: &[u32],
     sites: &[Site],
@@ -313,8 +315,8 @@ impl Sweep {
                 envelope_members(&merged, sites, y, x_max, &mut stack, &mut members);
             } else {
                 // Every other row keeps the merged list as it is: a superset of the members
-                // is all the next row needs, and the hull costs more than the few extra
-                // candidates do.
+                // is all the next row needs. Half the hull passes, for the 49 or so
+                // vehicles joining per row (at 100,000 on 2048²) kept one row longer.
                 members.extend_from_slice(&merged);
             }
             self.rows[j as usize] = (self.ranks.len() as u32, members.len() as u32);

@@ -37,7 +37,8 @@ pub struct Backdrop {
     heat_scale: HeatScale,
     /// The static vector layer's visible pixels: index and premultiplied RGBA.
     overlay: Vec<(u32, [u8; 4])>,
-    /// Centres of the density's bumps at time `time`.(marked as large circles, as in the seed's Fig. 3).
+    /// Centres of the density's bumps at time `time` (marked as large circles, as in the
+    /// seed's Fig. 3).
     markers: Vec<DVec2>,
 }
 

@@ -7,8 +7,9 @@
 //! positions as small black discs and final ones as larger red discs. `initial.png` and
 //! `final.png` are frames of the first and last iteration without trajectories (Fig. 2's
 //! bottom row). `density.png` is the heat map inside the domain with the density's centres
-//! circled and a colour bar with its end values, and `cost.png` is [`cost_plot`]. The same [`History`] and [`Snapshot`]s give the
-//! same bytes, whether they come from a live run or from `covgrid render` reading one back.
+//! circled and a colour bar with its end values, and `cost.png` is [`cost_plot`]. The same
+//! [`History`] and [`Snapshot`]s give the same bytes, whether they come from a live run or
+//! from `covgrid render` reading one back.
 
 use std::path::Path;
 
