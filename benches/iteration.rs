@@ -114,7 +114,9 @@ fn stages(c: &mut Criterion) {
         });
         let mut fast = spans::FastPath::new(&params, &p.density, &owners);
         group.bench_function(id("sweep+assign+reduce-spans"), |b| {
-            b.iter(|| spans::assign_reduce_squared(&params, &mut owners, &lattice, &mut fast))
+            b.iter(|| {
+                spans::assign_reduce_squared(&params, &mut owners, &lattice, &mut fast, false)
+            })
         });
     }
     group.finish();

@@ -123,6 +123,44 @@ fn matches_reference(test: &str, k: usize, s: &Scenario, lattice: &[LatticePoint
     });
 }
 
+/// The owner grid a backend hands out is that of its latest evaluation, whether or not it
+/// was asked for in between (the CPU fast path writes it only when asked).
+#[test]
+fn owners_follow_the_latest_evaluation() {
+    let mut rng = SplitMix64::new(5);
+    let s = case(0, 40, 64);
+    let first = awkward(&s, &mut rng);
+    let second: Vec<LatticePoint> = first.iter().rev().map(|&[x, y]| [y, x]).collect();
+    let expected = |lattice: &[LatticePoint]| {
+        let world: Vec<DVec2> = lattice
+            .iter()
+            .map(|&p| s.problem.grid.to_world(p))
+            .collect();
+        reference_at(&s.problem, &world, 0.0).0
+    };
+    let (owners_first, owners_second) = (expected(&first), expected(&second));
+    assert!(
+        compare_owners(&owners_first, &owners_second, 64).is_err(),
+        "the two evaluations must differ in their owners for this test to mean anything"
+    );
+    common::on_every_backend(
+        "owners_follow_the_latest_evaluation",
+        &s.problem,
+        40,
+        |kind, b| {
+            sums_at(&s, b, &first);
+            sums_at(&s, b, &second);
+            compare_owners(&b.owners().unwrap(), &owners_second, 64)
+                .unwrap_or_else(|e| panic!("{kind:?}, not asked in between: {e}"));
+            sums_at(&s, b, &first);
+            compare_owners(&b.owners().unwrap(), &owners_first, 64)
+                .unwrap_or_else(|e| panic!("{kind:?}, asked after each: {e}"));
+            compare_owners(&b.owners().unwrap(), &owners_first, 64)
+                .unwrap_or_else(|e| panic!("{kind:?}, asked twice: {e}"));
+        },
+    );
+}
+
 #[test]
 fn gpu_equals_cpu_on_random_inputs() {
     let mut rng = SplitMix64::new(11);

@@ -38,6 +38,10 @@ pub struct CpuBackend {
     owners: Vec<u32>,
     cells_inside: u64,
     strategy: Strategy,
+    /// The positions of the last evaluation, and whether `owners` still lacks their owners
+    /// (the fast path writes them only when asked for).
+    last_positions: Vec<LatticePoint>,
+    owners_stale: bool,
     time: f64,
     stage_times: Vec<(&'static str, f64)>,
 }
@@ -65,6 +69,8 @@ impl CpuBackend {
             owners,
             cells_inside,
             strategy: Strategy::Twin,
+            last_positions: Vec::new(),
+            owners_stale: false,
             time: 0.0,
             stage_times: Vec::new(),
         }
@@ -120,18 +126,29 @@ impl Backend for CpuBackend {
                 }
             }
             Strategy::Spans(fast) => {
-                let sums = spans::assign_reduce_squared(&params, &mut self.owners, positions, fast);
+                let sums =
+                    spans::assign_reduce_squared(&params, &mut self.owners, positions, fast, false);
                 let sweep = fast.sweep_ms();
                 self.stage_times = vec![
                     ("sweep", sweep),
                     ("assign+reduce", ms(start, Instant::now()) - sweep),
                 ];
+                self.last_positions.clear();
+                self.last_positions.extend_from_slice(positions);
+                self.owners_stale = true;
                 Ok(sums)
             }
         }
     }
 
     fn owners(&mut self) -> Result<Vec<u32>> {
+        if let (Strategy::Spans(fast), true) = (&mut self.strategy, self.owners_stale) {
+            // The last iteration again, now writing the owners (its sums are the same).
+            let positions = &self.last_positions;
+            let params = self.problem.params(positions.len() as u32);
+            spans::assign_reduce_squared(&params, &mut self.owners, positions, fast, true);
+            self.owners_stale = false;
+        }
         Ok(self.owners.clone())
     }
 
@@ -146,7 +163,8 @@ impl Backend for CpuBackend {
             Strategy::Twin => (owners, 0),
             Strategy::Spans(fast) => {
                 let (grid, vehicles) = fast.state_bytes();
-                (owners + grid, vehicles)
+                let positions = (self.last_positions.capacity() * size_of::<LatticePoint>()) as u64;
+                (owners + grid, vehicles + positions)
             }
         }
     }

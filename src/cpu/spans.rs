@@ -25,6 +25,9 @@
 //! converted once to the fixed-point format of `fixed.rs`. Neither order depends on the
 //! thread count.
 //!
+//! Owners: an iteration writes the runs' owners into the grid only when asked
+//! (`write_owners`); the backend does so when the grid is read, rerunning the iteration.
+//!
 //! Memory: the owner grid and the density, 4 bytes each: 8 bytes per cell; the row
 //! candidates (`sweep.rs`) and one `f64` accumulator per vehicle for each thread.
 
@@ -119,12 +122,14 @@ impl FastPath {
         self.sweep_ms
     }
 
-    /// Assigns row `j` (`row`, its owners) and adds its runs' sums to `sums`.
+    /// Adds the sums of row `j`'s runs to `sums`, and writes their owners into `row` when
+    /// `write_owners` (otherwise `row` is only read, for which cells are inside).
     #[allow(clippy::too_many_arguments)]
     fn row(
         &self,
         j: u32,
         row: &mut [u32],
+        write_owners: bool,
         sums: &mut BandSums,
         merged: &mut Vec<u32>,
         hull: &mut Vec<(Line, i64)>,
@@ -142,25 +147,30 @@ impl FastPath {
         let sub = SUBCELL as f64;
         for &(a, b, line) in runs.iter() {
             let (a, b, v) = (a as usize, b as usize, line.v);
-            // Write the owner into the run's inside cells, and sum Σw, Σw·m and Σw·m² (m
-            // the column within the run) on the way, in f64.
-            let cells = if solid {
-                row[a..b].fill(v);
-                (b - a) as u32
-            } else {
-                let mut cells = 0u32;
-                for c in &mut row[a..b] {
-                    if *c != OUTSIDE {
-                        *c = v;
-                        cells += 1;
-                    }
+            // Count the run's inside cells, writing the owner into them if asked.
+            let cells = match (solid, write_owners) {
+                (true, true) => {
+                    row[a..b].fill(v);
+                    (b - a) as u32
                 }
-                cells
+                (true, false) => (b - a) as u32,
+                (false, true) => {
+                    let mut cells = 0u32;
+                    for c in &mut row[a..b] {
+                        if *c != OUTSIDE {
+                            *c = v;
+                            cells += 1;
+                        }
+                    }
+                    cells
+                }
+                (false, false) => row[a..b].iter().filter(|&&c| c != OUTSIDE).count() as u32,
             };
             if cells == 0 {
                 continue;
             }
-            // Two loops, so that each vectorizes (w is 0 outside the domain).
+            // Σw, Σw·m and Σw·m² (m the column within the run), in f64; w is 0 outside
+            // the domain.
             let (mut m0, mut m1, mut m2) = (0f64, 0f64, 0f64);
             let mut m = 0f64;
             for &w in &row_w[a..b] {
@@ -305,12 +315,16 @@ impl BandSums {
     }
 }
 
-/// Assigns every inside cell and reduces the squared-cost sums (see the module docs).
+/// Reduces the squared-cost sums of every vehicle (see the module docs), and writes every
+/// inside cell's owner into `owners` when `write_owners`. Unwritten, `owners` keeps what it
+/// held (the domain's mask, or older owners): iterations without a frame skip the grid's
+/// writes, half of the memory traffic at few vehicles.
 pub fn assign_reduce_squared(
     params: &Params,
     owners: &mut [u32],
     positions: &[LatticePoint],
     fast: &mut FastPath,
+    write_owners: bool,
 ) -> Vec<FixedSums> {
     let width = params.width;
     let start = std::time::Instant::now();
@@ -344,7 +358,15 @@ pub fn assign_reduce_squared(
             let mut j = j0;
             for rows in bands {
                 for row in rows.chunks_mut(width as usize) {
-                    fast.row(j, row, &mut sums, &mut merged, &mut hull, &mut runs);
+                    fast.row(
+                        j,
+                        row,
+                        write_owners,
+                        &mut sums,
+                        &mut merged,
+                        &mut hull,
+                        &mut runs,
+                    );
                     j += 1;
                 }
                 out.push(sums.take());
