@@ -34,9 +34,10 @@ pub const DEFAULT_SCENARIO: &str = include_str!("../examples/paper-fig2.toml");
 /// The name the default scenario is loaded under in messages.
 pub const DEFAULT_SCENARIO_PATH: &str = "<built-in paper-fig2>";
 
-/// Bytes of grid state per cell, the larger of the backends: the owner grid (`u32`) and, on
-/// the CPU fast path, φ per cell (`f32`); the GPU keeps only the owner grid.
-pub const BYTES_PER_CELL: u64 = 8;
+/// Bytes of grid state per cell, the larger of the backends, rounded up: the owner grid
+/// (`u32`) and, on the CPU fast path, φ per cell (`f32`) and its moments per 16 cells
+/// (1.5 bytes a cell); the GPU keeps only the owner grid.
+pub const BYTES_PER_CELL: u64 = 10;
 
 /// A scenario file as written, with defaults filled in.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -90,8 +91,8 @@ pub struct GridSpec {
     /// Cells along the longer side of the domain's bounding box (1 to 16384).
     #[serde(default = "default_resolution")]
     pub resolution: u32,
-    /// Largest grid memory allowed, MiB (8 bytes per cell: the owner grid and, on the CPU
-    /// fast path, φ per cell).
+    /// Largest grid memory allowed, MiB (10 bytes per cell: the owner grid and, on the CPU
+    /// fast path, φ per cell and its block moments).
     #[serde(default = "default_max_memory_mb")]
     pub max_memory_mb: u64,
 }

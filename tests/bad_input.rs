@@ -394,8 +394,9 @@ fn resolution_over_the_memory_limit() {
         "[grid]\nresolution = 16384\nmax_memory_mb = 1\n{VEHICLES}"
     ));
     let stderr = t.rejects_at(&text, 4, 14, "grid.resolution", "grid.max_memory_mb");
+    let mib = (16384u64 * 16384 * covgrid::scenario::BYTES_PER_CELL) >> 20;
     assert!(
-        stderr.contains("16384×16384") && stderr.contains("2048 MiB"),
+        stderr.contains("16384×16384") && stderr.contains(&format!("{mib} MiB")),
         "{stderr}"
     );
 }

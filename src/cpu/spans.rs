@@ -14,11 +14,13 @@
 //! with the Voronoi cells the row crosses.
 //!
 //! For the squared cost each run of cells `[a, b)` of one owner needs `Σw`, `Σw·o` and
-//! `Σw·|o|²` (o the cell's offset from the vehicle, cell units). The loop that writes the
-//! run's owners also sums `M0 = Σw`, `M1 = Σw·m`, `M2 = Σw·m²` in `f64` (w the packed
-//! density, evaluated once per run; m the column within the run); the offsets are
-//! `o = (m + dx, dy)` with `dx`, `dy` constant on the run, so the sums follow in a few
-//! multiply-adds per run, with no per-cell distance or cost evaluation.
+//! `Σw·|o|²` (o the cell's offset from the vehicle, cell units). From the run's moments
+//! `M0 = Σw`, `M1 = Σw·m`, `M2 = Σw·m²` (w the packed density, evaluated once per run; m
+//! the column within the run) they follow in a few multiply-adds, since `o = (m + dx, dy)`
+//! with `dx`, `dy` constant on the run: no per-cell distance or cost evaluation. The moments
+//! themselves come from each row's blocks of [`BLOCK`] columns, whose moments are made once
+//! per run too, and from the cells before and after the run's whole blocks, one by one
+//! ([`run_moments`]): a run of L cells costs about L / 16 + 16 steps.
 //!
 //! Determinism: rows are taken in bands of [`BAND`] rows, in parallel; each band sums its
 //! runs per vehicle in `f64` in row order, and the bands' sums are added in band order, then
@@ -28,8 +30,9 @@
 //! Owners: an iteration writes the runs' owners into the grid only when asked
 //! (`write_owners`); the backend does so when the grid is read, rerunning the iteration.
 //!
-//! Memory: the owner grid and the density, 4 bytes each: 8 bytes per cell; the row
-//! candidates (`sweep.rs`) and one `f64` accumulator per vehicle for each thread.
+//! Memory: the owner grid and the density, 4 bytes each, and 24 bytes of block moments per
+//! 16 cells: 9.5 bytes per cell; the row candidates (`sweep.rs`) and one `f64` accumulator
+//! per vehicle for each thread.
 
 use std::sync::Mutex;
 
@@ -58,6 +61,10 @@ pub fn applies(problem: &crate::problem::Problem) -> bool {
 pub struct FastPath {
     width: usize,
     w: Vec<f32>,
+    /// Per row, per block of [`BLOCK`] columns: the moments of `w` over the block
+    /// ([`BlockMoments`]); a run sums its whole blocks from these.
+    blocks: Vec<BlockMoments>,
+    blocks_per_row: usize,
     /// Per row, the columns `[first, last + 1)` from its first to its last inside cell,
     /// and whether every cell between them is inside.
     extents: Vec<(u32, u32, bool)>,
@@ -80,6 +87,14 @@ impl FastPath {
                 }
             }
         });
+        let blocks_per_row = width.div_ceil(BLOCK);
+        let blocks = w
+            .chunks(width)
+            .flat_map(|row| {
+                row.chunks(BLOCK)
+                    .map(|block| add_cells([0.0; 3], block, 0.0))
+            })
+            .collect();
         let extents = owners
             .chunks(width)
             .map(|row| {
@@ -97,6 +112,8 @@ impl FastPath {
         FastPath {
             width,
             w,
+            blocks,
+            blocks_per_row,
             extents,
             candidates: RowCandidates::default(),
             pool: Mutex::new(Vec::new()),
@@ -107,7 +124,9 @@ impl FastPath {
     /// Bytes held beside the owner grid, by capacity: the density and the per-row tables
     /// (grid), and the row candidates and per-thread accumulators (vehicles).
     pub fn state_bytes(&self) -> (u64, u64) {
-        let grid = self.w.capacity() * 4 + self.extents.capacity() * 12;
+        let grid = self.w.capacity() * 4
+            + self.blocks.capacity() * size_of::<BlockMoments>()
+            + self.extents.capacity() * 12;
         let pool = self.pool.lock().map_or(0, |pool| {
             pool.iter()
                 .map(|b| b.slot.capacity() * 4 + b.sums.capacity() * size_of::<(u32, Partial)>())
@@ -144,6 +163,7 @@ impl FastPath {
         let y = Grid::centre_lattice(j);
         row_envelope(merged, sites, y, i0.into(), i1.into(), hull, runs);
         let row_w = &self.w[j as usize * self.width..][..self.width];
+        let row_blocks = &self.blocks[j as usize * self.blocks_per_row..][..self.blocks_per_row];
         let sub = SUBCELL as f64;
         for &(a, b, line) in runs.iter() {
             let (a, b, v) = (a as usize, b as usize, line.v);
@@ -169,17 +189,7 @@ impl FastPath {
             if cells == 0 {
                 continue;
             }
-            // Σw, Σw·m and Σw·m² (m the column within the run), in f64; w is 0 outside
-            // the domain.
-            let (mut m0, mut m1, mut m2) = (0f64, 0f64, 0f64);
-            let mut m = 0f64;
-            for &w in &row_w[a..b] {
-                let w = f64::from(w);
-                m0 += w;
-                m1 += w * m;
-                m2 += w * m * m;
-                m += 1.0;
-            }
+            let [m0, m1, m2] = run_moments(row_w, row_blocks, a, b);
             let p = sites[line.rank as usize];
             // Offsets in cells: o_x = m + dx for column m of the run, o_y = dy.
             let dx = a as f64 + 0.5 - f64::from(p.x) / sub;
@@ -190,6 +200,46 @@ impl FastPath {
             sums.add(line.rank, [m0, mx, my, cost], cells);
         }
     }
+}
+
+/// Columns per block of precomputed density moments.
+pub const BLOCK: usize = 16;
+
+/// `[Σw, Σw·m, Σw·m²]` over some cells, m the column counted from the first.
+type BlockMoments = [f64; 3];
+
+/// `acc` plus the moments of `w`, its first cell at column `m0` of the run.
+fn add_cells(mut acc: BlockMoments, w: &[f32], m0: f64) -> BlockMoments {
+    let mut m = m0;
+    for &w in w {
+        let w = f64::from(w);
+        acc[0] += w;
+        acc[1] += w * m;
+        acc[2] += w * m * m;
+        m += 1.0;
+    }
+    acc
+}
+
+/// The moments `[Σw, Σw·m, Σw·m²]` of the run of columns `[a, b)` of a row (`row_w` its
+/// densities, 0 outside the domain; `row_blocks` their [`BLOCK`] moments), m the column
+/// within the run, in `f64`: the cells before the first whole block and after the last
+/// one by one, each whole block from its moments shifted by its offset `o` in the run
+/// (`Σw(m+o) = b1 + o·b0`, `Σw(m+o)² = b2 + 2o·b1 + o²·b0`). Every term is non-negative,
+/// so nothing cancels; the order of the additions depends on `a` and `b` alone.
+fn run_moments(row_w: &[f32], row_blocks: &[BlockMoments], a: usize, b: usize) -> BlockMoments {
+    let (first, last) = (a.div_ceil(BLOCK), b / BLOCK);
+    if first >= last {
+        return add_cells([0.0; 3], &row_w[a..b], 0.0);
+    }
+    let mut acc = add_cells([0.0; 3], &row_w[a..first * BLOCK], 0.0);
+    for (k, [b0, b1, b2]) in row_blocks[first..last].iter().enumerate() {
+        let o = ((first + k) * BLOCK - a) as f64;
+        acc[0] += b0;
+        acc[1] += b1 + o * b0;
+        acc[2] += b2 + 2.0 * o * b1 + o * o * b0;
+    }
+    add_cells(acc, &row_w[last * BLOCK..b], (last * BLOCK - a) as f64)
 }
 
 /// Whether `b` beats `a` (`a.px < b.px`) at column `i`: strictly nearer to its centre, or
@@ -412,6 +462,44 @@ mod tests {
     use crate::cpu::assign::nearest;
     use crate::metric::L2;
     use crate::rng::SplitMix64;
+
+    #[test]
+    fn run_moments_equal_the_sums_cell_by_cell() {
+        let mut rng = SplitMix64::new(11);
+        let width = 5 * BLOCK + 3;
+        for case in 0..400 {
+            // Densities over many magnitudes, zeros (outside cells) included.
+            let row_w: Vec<f32> = (0..width)
+                .map(|_| match rng.next_u64() % 4 {
+                    0 => 0.0,
+                    1 => (rng.next_u64() % 1000) as f32 * 1e-6,
+                    _ => (rng.next_u64() % 1000) as f32 / 7.0,
+                })
+                .collect();
+            let blocks: Vec<BlockMoments> = row_w
+                .chunks(BLOCK)
+                .map(|w| add_cells([0.0; 3], w, 0.0))
+                .collect();
+            let a = (rng.next_u64() % width as u64) as usize;
+            let b = a + (rng.next_u64() % (width - a + 1) as u64) as usize;
+            let mut expected = [0f64; 3];
+            for (m, &w) in row_w[a..b].iter().enumerate() {
+                let (w, m) = (f64::from(w), m as f64);
+                expected[0] += w;
+                expected[1] += w * m;
+                expected[2] += w * m * m;
+            }
+            let got = run_moments(&row_w, &blocks, a, b);
+            for (g, e) in got.iter().zip(expected) {
+                // Sums of non-negative terms in another order: within a few hundred
+                // roundings of 2^-53 of each other.
+                assert!(
+                    (g - e).abs() <= 1e-13 * e,
+                    "case {case}, columns {a}..{b}: {got:?} vs {expected:?}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn row_envelope_equals_scanning_every_candidate() {
