@@ -1,6 +1,6 @@
 """Plot `covgrid bench --json` results: time per iteration against vehicle count, one line
-per grid size. Usage: python3 docs/perf/plot.py docs/perf/cpu-2core.jsonl docs/images/performance.png
-(needs matplotlib)."""
+per grid size. Usage: python3 docs/perf/plot.py docs/perf/cpu-2core.jsonl docs/images/performance-cpu.png
+"MACHINE, DATE" (the title names the machine; needs matplotlib)."""
 import json
 import sys
 from collections import defaultdict
