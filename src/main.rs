@@ -106,6 +106,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    quiet_display_probe();
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -115,6 +116,17 @@ fn main() -> ExitCode {
                 .map_or(1, |e| e.exit_code());
             ExitCode::from(code as u8)
         }
+    }
+}
+
+/// When wgpu starts, Mesa's drivers probe for a Wayland display, and libwayland prints
+/// "error: XDG_RUNTIME_DIR is invalid or not set in the environment" wherever that variable
+/// is unset, as on any headless machine. The message is not covgrid's error, but it reads
+/// like one, so the variable is pointed at the temporary folder when unset. Nothing in
+/// covgrid reads it, and this runs before any thread starts.
+fn quiet_display_probe() {
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
     }
 }
 

@@ -6,6 +6,8 @@ use std::process::{Command, Output};
 
 use serde_json::Value;
 
+mod common;
+
 /// A fresh temporary folder for one test, removed when dropped.
 struct TempDir(PathBuf);
 
@@ -334,6 +336,31 @@ fn a_run_that_fails_midway_leaves_no_summary() {
     assert!(!dir.join(".summary.json.partial").exists());
     // It did get going: cost.csv has its header at least.
     assert!(read(&dir.join("cost.csv")).starts_with("iteration,cost,max_step\n"));
+}
+
+/// Mesa's display probe, as wgpu starts, made libwayland print "error: XDG_RUNTIME_DIR is
+/// invalid or not set" on headless machines: a successful run must print no error line.
+#[test]
+fn a_gpu_run_without_xdg_runtime_dir_prints_no_error_line() {
+    let test = "a_gpu_run_without_xdg_runtime_dir_prints_no_error_line";
+    if let Err(e) = covgrid::gpu::choose_adapter(false) {
+        return common::skip(test, &e.to_string());
+    }
+    let tmp = TempDir::new("headless");
+    let file = tmp.join("small.toml");
+    std::fs::write(&file, SMALL).unwrap();
+    let mut c = covgrid(
+        &["run", file.to_str().unwrap(), "--backend", "gpu", "-q"],
+        &tmp.join("out"),
+    );
+    c.env_remove("XDG_RUNTIME_DIR");
+    let o = run(c);
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        !err.contains("error"),
+        "a successful run printed an error:\n{err}"
+    );
 }
 
 #[test]
