@@ -77,7 +77,8 @@ pub fn peak_rss_mib() -> Option<f64> {
     Some(kib / 1024.0)
 }
 
-/// Runs the benchmark (`cpu_twin`: the CPU backend runs its shader twins, not its fast path).
+/// Runs the benchmark (`cpu_twin`: the CPU backend runs its shader twins, not its fast path),
+/// calling `progress` with the number of iterations done, warm-up included, after each.
 pub fn run(
     resolution: u32,
     vehicles: usize,
@@ -85,8 +86,28 @@ pub fn run(
     warmup: u32,
     choice: BackendChoice,
     cpu_twin: bool,
+    progress: &mut dyn FnMut(u32),
 ) -> Result<BenchReport> {
-    let s = bench_scenario(resolution, vehicles)?;
+    let option = |field: &str, message: String| crate::Error::Invalid {
+        path: "covgrid bench".into(),
+        field: field.into(),
+        location: None,
+        message,
+    };
+    if iterations == 0 {
+        return Err(option("--iterations", "must be at least 1".into()));
+    }
+    // The scenario's checks, reported against the options that set the fields.
+    let s = bench_scenario(resolution, vehicles).map_err(|e| match e {
+        crate::Error::Invalid { field, message, .. } if field == "grid.resolution" => {
+            option("--resolution", message)
+        }
+        crate::Error::Invalid { field, message, .. } if field == "vehicles.count" => option(
+            "--vehicles",
+            message.replace("grid.resolution", "--resolution"),
+        ),
+        e => e,
+    })?;
     let grid = s.problem.grid;
     let mut backend: Box<dyn crate::backend::Backend> = match choice {
         // The GPU backend with its passes timed by timestamp queries where it can.
@@ -114,6 +135,7 @@ pub fn run(
             times.push(ms);
             stages.push(backend.stage_times());
         }
+        progress(k + 1);
     }
     let names: Vec<&'static str> = stages
         .first()

@@ -83,8 +83,8 @@ enum Command {
         /// Number of vehicles.
         #[arg(long, default_value_t = 1000)]
         vehicles: usize,
-        /// Timed iterations (after the warm-up).
-        #[arg(long, default_value_t = 20)]
+        /// Timed iterations (after the warm-up), at least 1.
+        #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u32).range(1..))]
         iterations: u32,
         /// Untimed iterations first.
         #[arg(long, default_value_t = 3)]
@@ -150,8 +150,18 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             cpu_twin,
         } => {
             set_threads(threads)?;
-            let r =
-                covgrid::bench::run(resolution, vehicles, iterations, warmup, backend, cpu_twin)?;
+            let mut progress = BenchProgress::new(warmup + iterations);
+            let r = covgrid::bench::run(
+                resolution,
+                vehicles,
+                iterations,
+                warmup,
+                backend,
+                cpu_twin,
+                &mut |done| progress.update(done),
+            );
+            progress.done();
+            let r = r?;
             if json {
                 outln!("{}", serde_json::to_string(&r).expect("report serializes"));
             } else {
@@ -281,6 +291,51 @@ impl<A: Observer, B: Observer> Observer for Both<'_, A, B> {
     fn iteration(&mut self, s: &IterationState, b: &mut dyn Backend) -> covgrid::Result<()> {
         self.0.iteration(s, b)?;
         self.1.iteration(s, b)
+    }
+}
+
+/// The benchmark's progress on stderr: a bar on a terminal; otherwise a line at most every
+/// 10 seconds, so that short benchmarks print nothing but their result.
+struct BenchProgress {
+    bar: Option<indicatif::ProgressBar>,
+    total: u32,
+    last_line: std::time::Instant,
+}
+
+impl BenchProgress {
+    fn new(total: u32) -> Self {
+        let bar = std::io::stderr().is_terminal().then(|| {
+            let bar = indicatif::ProgressBar::new(u64::from(total));
+            bar.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{bar:30} {pos}/{len} iterations (warm-up included)  [{elapsed}]",
+                )
+                .expect("valid template"),
+            );
+            bar
+        });
+        BenchProgress {
+            bar,
+            total,
+            last_line: std::time::Instant::now(),
+        }
+    }
+
+    fn update(&mut self, done: u32) {
+        match &self.bar {
+            Some(bar) => bar.set_position(u64::from(done)),
+            None if self.last_line.elapsed().as_secs() >= 10 => {
+                eprintln!("bench: {done}/{} iterations (warm-up included)", self.total);
+                self.last_line = std::time::Instant::now();
+            }
+            None => {}
+        }
+    }
+
+    fn done(&self) {
+        if let Some(bar) = &self.bar {
+            bar.finish_and_clear();
+        }
     }
 }
 

@@ -737,6 +737,36 @@ fn cluster_center_with_three_coordinates() {
     );
 }
 
+// --- covgrid bench --------------------------------------------------------------------
+
+/// `covgrid bench ARGS` rejects its numbers with exit code 2, a message naming `names`,
+/// and nothing on stdout.
+fn bench_rejects(args: &[&str], names: &str) {
+    let output = Command::new(env!("CARGO_BIN_EXE_covgrid"))
+        .arg("bench")
+        .args(["--backend", "cpu"])
+        .args(args)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(2), "{args:?}: {stderr}");
+    assert!(stderr.contains(names), "{args:?}: {stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(output.stdout.is_empty(), "{args:?} printed a result");
+}
+
+#[test]
+fn bench_rejects_bad_numbers() {
+    bench_rejects(&["--iterations", "0"], "--iterations");
+    bench_rejects(&["--iterations=-3"], "--iterations");
+    bench_rejects(&["--resolution", "0"], "covgrid bench: --resolution: ");
+    bench_rejects(&["--resolution", "100000"], "covgrid bench: --resolution: ");
+    bench_rejects(&["--vehicles", "0"], "covgrid bench: --vehicles: ");
+    let crowded = ["--resolution", "8", "--vehicles", "100"];
+    bench_rejects(&crowded, "covgrid bench: --vehicles: ");
+    bench_rejects(&crowded, "raise --resolution");
+}
+
 // --- covgrid check --------------------------------------------------------------------
 
 #[test]

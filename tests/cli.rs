@@ -338,6 +338,36 @@ fn a_run_that_fails_midway_leaves_no_summary() {
     assert!(read(&dir.join("cost.csv")).starts_with("iteration,cost,max_step\n"));
 }
 
+#[test]
+fn bench_prints_one_json_report() {
+    let output = Command::new(env!("CARGO_BIN_EXE_covgrid"))
+        .args([
+            "bench",
+            "--backend",
+            "cpu",
+            "--resolution",
+            "64",
+            "--vehicles",
+            "8",
+        ])
+        .args(["--iterations", "3", "--warmup", "1", "--json"])
+        .output()
+        .unwrap();
+    assert!(output.status.success(), "{}", stderr(&output));
+    let stdout = String::from_utf8(output.stdout).unwrap();
+    assert_eq!(stdout.lines().count(), 1, "one JSON line:\n{stdout}");
+    let r: Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(r["resolution"], 64);
+    assert_eq!(r["vehicles"], 8);
+    assert_eq!(r["iterations"], 3);
+    assert_eq!(r["backend"], "cpu");
+    assert_eq!(r["adapter"], "cpu (spans)");
+    let median = r["ms_per_iteration_median"].as_f64().expect("a number");
+    assert!(median > 0.0 && median.is_finite(), "{r}");
+    let stages = r["stages_ms_median"].as_array().expect("stages");
+    assert!(!stages.is_empty(), "{r}");
+}
+
 /// Mesa's display probe, as wgpu starts, made libwayland print "error: XDG_RUNTIME_DIR is
 /// invalid or not set" on headless machines: a successful run must print no error line.
 #[test]
