@@ -9,8 +9,8 @@
 //! The worker keeps the run's [`History`], builds the [`FrameRenderer`] from iteration 0's
 //! owner grid (which also gives the domain mask), draws and writes each frame, and at the
 //! end writes a frame of the last iteration (unless it already has one), the summary
-//! figures and the animation. If the worker fails, the next send
-//! finds the channel closed and the run stops with the worker's error.
+//! figures and the animation. If the worker fails, the next send finds the channel closed
+//! and the run stops with the worker's error.
 
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{sync_channel, SyncSender};
