@@ -5,6 +5,7 @@
 //! owner grid is fetched only when asked for (frames, Voronoi neighbours at the end).
 
 use glam::DVec2;
+use rayon::prelude::*;
 
 use crate::cpu::CpuBackend;
 use crate::grid::LatticePoint;
@@ -72,8 +73,9 @@ pub fn evaluate(
     lattice: &[LatticePoint],
 ) -> Result<Vec<VehicleSums>> {
     let fixed = backend.evaluate(lattice)?;
+    // Each vehicle on its own: in parallel, and the same whatever the thread count.
     Ok(fixed
-        .iter()
+        .par_iter()
         .zip(lattice)
         .map(|(f, &p)| problem.vehicle_sums(f, p))
         .collect())

@@ -437,7 +437,7 @@ pub fn assign_reduce_squared(
         t.1 += n;
     }
     total
-        .into_iter()
+        .into_par_iter()
         .map(|([m, sx, sy, cost], cells)| {
             let mut sums = [0f64; SUM_COUNT];
             sums[sum::MASS] = m;
