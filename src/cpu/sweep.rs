@@ -56,8 +56,10 @@ pub struct RowCandidates {
     group: Vec<u32>,
     below: Sweep,
     above: Sweep,
+    /// Sorting buffers: the order, its scratch and the digit counts.
     order: Vec<u32>,
     scratch: Vec<u32>,
+    digits: Vec<u32>,
 }
 
 /// One sweep's output: per row, a range of `ranks`.
@@ -65,9 +67,20 @@ pub struct RowCandidates {
 struct Sweep {
     rows: Vec<(u32, u32)>,
     ranks: Vec<u32>,
+    /// Scratch kept from one iteration to the next: the merged list, the hull's stack and
+    /// the current members.
+    merged: Vec<u32>,
+    stack: Vec<(Line, i64, i64)>,
+    members: Vec<u32>,
 }
 
 impl Sweep {
+    /// Bytes held by the lists and scratch, by capacity (the per-row table aside).
+    fn bytes(&self) -> usize {
+        (self.ranks.capacity() + self.merged.capacity() + self.members.capacity()) * 4
+            + self.stack.capacity() * size_of::<(Line, i64, i64)>()
+    }
+
     fn row(&self, j: u32) -> &[u32] {
         let (start, len) = self.rows[j as usize];
         &self.ranks[start as usize..][..len as usize]
@@ -182,12 +195,18 @@ fn envelope_members(
 
 /// Vehicle indices sorted by lattice `x`, then index: two stable counting passes over
 /// 15-bit digits (lattice coordinates are below 2^30).
-fn sorted_by_x(positions: &[LatticePoint], out: &mut Vec<u32>, scratch: &mut Vec<u32>) {
+/// `count` is scratch for the digit counts.
+fn sorted_by_x(
+    positions: &[LatticePoint],
+    out: &mut Vec<u32>,
+    scratch: &mut Vec<u32>,
+    count: &mut Vec<u32>,
+) {
     out.clear();
     out.extend(0..positions.len() as u32);
     scratch.clear();
     scratch.resize(positions.len(), 0);
-    let mut count = vec![0u32; (1 << 15) + 1];
+    count.resize((1 << 15) + 1, 0);
     for shift in [0, 15] {
         let digit = |v: u32| ((positions[v as usize][0] as u32 >> shift) & 0x7fff) as usize;
         count.iter_mut().for_each(|c| *c = 0);
@@ -219,7 +238,12 @@ fn row_group(py: i32, height: u32) -> usize {
 impl RowCandidates {
     /// The candidate lists of every row of a `width × height` grid for `positions`.
     pub fn build(&mut self, positions: &[LatticePoint], width: u32, height: u32) {
-        sorted_by_x(positions, &mut self.order, &mut self.scratch);
+        sorted_by_x(
+            positions,
+            &mut self.order,
+            &mut self.scratch,
+            &mut self.digits,
+        );
         self.sites.clear();
         self.sites.extend(self.order.iter().map(|&v| {
             let p = positions[v as usize];
@@ -267,10 +291,11 @@ impl RowCandidates {
     /// rows each vehicle's cell spans).
     pub fn state_bytes(&self) -> (usize, usize) {
         let [below, above] = [&self.below, &self.above];
-        let rows = (below.rows.capacity() + above.rows.capacity()) * 8 + self.group.capacity() * 4;
+        let rows = (below.rows.capacity() + above.rows.capacity()) * 8
+            + (self.group.capacity() + self.digits.capacity()) * 4;
         let vehicles = self.sites.capacity() * size_of::<Site>()
             + (self.joining.capacity() + self.order.capacity() + self.scratch.capacity()) * 4
-            + (below.ranks.capacity() + above.ranks.capacity()) * 4;
+            + [below, above].iter().map(|s| s.bytes()).sum::<usize>();
         (rows, vehicles)
     }
 
@@ -305,22 +330,22 @@ impl Sweep {
         self.rows.clear();
         self.rows.resize(height as usize, (0, 0));
         self.ranks.clear();
-        let (mut merged, mut stack) = (Vec::new(), Vec::new());
-        let mut members: Vec<u32> = Vec::new();
+        let (merged, stack, members) = (&mut self.merged, &mut self.stack, &mut self.members);
+        members.clear();
         for (n, j) in rows.enumerate() {
-            merge_ranks(&members, joining(j), &mut merged);
+            merge_ranks(members, joining(j), merged);
             members.clear();
             if n % 2 == 0 {
                 let y = Grid::centre_lattice(j);
-                envelope_members(&merged, sites, y, x_max, &mut stack, &mut members);
+                envelope_members(merged, sites, y, x_max, stack, members);
             } else {
                 // Every other row keeps the merged list as it is: a superset of the members
                 // is all the next row needs. Half the hull passes, for the 49 or so
                 // vehicles joining per row (at 100,000 on 2048²) kept one row longer.
-                members.extend_from_slice(&merged);
+                members.extend_from_slice(merged);
             }
             self.rows[j as usize] = (self.ranks.len() as u32, members.len() as u32);
-            self.ranks.extend_from_slice(&members);
+            self.ranks.extend_from_slice(members);
         }
     }
 }
@@ -437,8 +462,8 @@ mod tests {
     fn sorting_by_x_is_stable_and_complete() {
         let mut rng = SplitMix64::new(2);
         let pts = positions(&mut rng, 5000, 4000, 10);
-        let (mut out, mut scratch) = (Vec::new(), Vec::new());
-        sorted_by_x(&pts, &mut out, &mut scratch);
+        let (mut out, mut scratch, mut count) = (Vec::new(), Vec::new(), Vec::new());
+        sorted_by_x(&pts, &mut out, &mut scratch, &mut count);
         let mut expected: Vec<u32> = (0..pts.len() as u32).collect();
         expected.sort_by_key(|&v| (pts[v as usize][0], v));
         assert_eq!(out, expected);
