@@ -15,11 +15,11 @@
 //!
 //! For the squared cost each run of cells `[a, b)` of one owner needs `Σw`, `Σw·o` and
 //! `Σw·|o|²` (o the cell's offset from the vehicle, cell units). From the run's moments
-//! `M0 = Σw`, `M1 = Σw·m`, `M2 = Σw·m²` (w the packed density, evaluated once per run; m
-//! the column within the run) they follow in a few multiply-adds, since `o = (m + dx, dy)`
+//! `M0 = Σw`, `M1 = Σw·m`, `M2 = Σw·m²` (w the packed density, evaluated once per
+//! simulation; m the column within the run) they follow in a few multiply-adds, since `o = (m + dx, dy)`
 //! with `dx`, `dy` constant on the run: no per-cell distance or cost evaluation. The moments
 //! themselves come from each row's blocks of [`BLOCK`] columns, whose moments are made once
-//! per run too, and from the cells before and after the run's whole blocks, one by one
+//! per simulation too, and from the cells before and after the run's whole blocks, one by one
 //! ([`run_moments`]): a run of L cells costs about L / 16 + 16 steps.
 //!
 //! Determinism: rows are taken in bands of [`BAND`] rows, in parallel; each band sums its
@@ -368,7 +368,7 @@ impl BandSums {
 /// Reduces the squared-cost sums of every vehicle (see the module docs), and writes every
 /// inside cell's owner into `owners` when `write_owners`. Unwritten, `owners` keeps what it
 /// held (the domain's mask, or older owners): iterations without a frame skip the grid's
-/// writes, half of the memory traffic at few vehicles.
+/// writes, 4 bytes a cell.
 pub fn assign_reduce_squared(
     params: &Params,
     owners: &mut [u32],
