@@ -123,7 +123,7 @@ pub fn run(
     let mut positions = s.positions.clone();
     let mut times = Vec::new();
     let mut stages: Vec<Vec<(&'static str, f64)>> = Vec::new();
-    for k in 0..warmup + iterations {
+    for k in 0..warmup.saturating_add(iterations) {
         let lattice: Vec<_> = positions.iter().map(|&p| grid.snap(p)).collect();
         let start = Instant::now();
         let sums = backend::evaluate(backend.as_mut(), &s.problem, &lattice)?;

@@ -150,7 +150,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             cpu_twin,
         } => {
             set_threads(threads)?;
-            let mut progress = BenchProgress::new(warmup + iterations);
+            let mut progress = BenchProgress::new(warmup.saturating_add(iterations));
             let r = covgrid::bench::run(
                 resolution,
                 vehicles,

@@ -49,7 +49,7 @@ use crate::shader_data::{sum, Params, OUTSIDE, SUM_COUNT};
 pub const BAND: u32 = 16;
 
 /// Whether the fast path computes `problem`: the squared cost under the L2 metric over a
-/// density that does not change in time (its values are made once per run).
+/// density that does not change in time (its values are made once per simulation).
 pub fn applies(problem: &crate::problem::Problem) -> bool {
     problem.cost.spec == crate::cost::Cost::Squared
         && problem.metric == crate::metric::Norm::L2
