@@ -294,6 +294,13 @@ impl<A: Observer, B: Observer> Observer for Both<'_, A, B> {
     }
 }
 
+/// A progress bar over `total` iterations drawn by `template` (indicatif's syntax).
+fn terminal_bar(total: u32, template: &str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(u64::from(total));
+    bar.set_style(indicatif::ProgressStyle::with_template(template).expect("valid template"));
+    bar
+}
+
 /// The benchmark's progress on stderr: a bar on a terminal; otherwise a line at most every
 /// 10 seconds, so that short benchmarks print nothing but their result.
 struct BenchProgress {
@@ -305,14 +312,10 @@ struct BenchProgress {
 impl BenchProgress {
     fn new(total: u32) -> Self {
         let bar = std::io::stderr().is_terminal().then(|| {
-            let bar = indicatif::ProgressBar::new(u64::from(total));
-            bar.set_style(
-                indicatif::ProgressStyle::with_template(
-                    "{bar:30} {pos}/{len} iterations (warm-up included)  [{elapsed}]",
-                )
-                .expect("valid template"),
-            );
-            bar
+            terminal_bar(
+                total,
+                "{bar:30} {pos}/{len} iterations (warm-up included)  [{elapsed}]",
+            )
         });
         BenchProgress {
             bar,
@@ -348,16 +351,8 @@ struct Progress {
 
 impl Progress {
     fn new(total: u32, quiet: bool) -> Self {
-        let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
-            let bar = indicatif::ProgressBar::new(u64::from(total));
-            bar.set_style(
-                indicatif::ProgressStyle::with_template(
-                    "{bar:30} {pos}/{len} iterations  {msg}  [{elapsed}]",
-                )
-                .expect("valid template"),
-            );
-            bar
-        });
+        let bar = (!quiet && std::io::stderr().is_terminal())
+            .then(|| terminal_bar(total, "{bar:30} {pos}/{len} iterations  {msg}  [{elapsed}]"));
         Progress { bar, total, quiet }
     }
 
