@@ -10,9 +10,9 @@
 //! found by a sweep over rows on the CPU and through a bucket grid on the GPU, not by brute
 //! force), per-vehicle mass, moments, cost and gradient are reduced exactly in fixed point,
 //! and the CPU moves each vehicle by Lloyd's law or gradient descent, optionally with a
-//! formation penalty (`formation`) and a speed limit. `docs/SCENARIOS.md` is the scenario reference. See `docs/ARCHITECTURE.md` for the
-//! stages and the files that own them, and `REFERENCE.md` (in `shared/`) for the discrete
-//! problem.
+//! formation penalty (`formation`) and a speed limit. `docs/SCENARIOS.md` is the scenario
+//! reference. See `docs/ARCHITECTURE.md` for the stages and the files that own them, and
+//! `REFERENCE.md` (in `shared/`) for the discrete problem.
 //!
 //! # Example
 //! ```

@@ -16,11 +16,12 @@
 //! For the squared cost each run of cells `[a, b)` of one owner needs `Σw`, `Σw·o` and
 //! `Σw·|o|²` (o the cell's offset from the vehicle, cell units). From the run's moments
 //! `M0 = Σw`, `M1 = Σw·m`, `M2 = Σw·m²` (w the packed density, evaluated once per
-//! simulation; m the column within the run) they follow in a few multiply-adds, since `o = (m + dx, dy)`
-//! with `dx`, `dy` constant on the run: no per-cell distance or cost evaluation. The moments
-//! themselves come from each row's blocks of [`BLOCK`] columns, whose moments are made once
-//! per simulation too, and from the cells before and after the run's whole blocks, one by one
-//! ([`run_moments`]): a run of L cells costs about L / 16 + 16 steps.
+//! simulation; m the column within the run) they follow in a few multiply-adds, since
+//! `o = (m + dx, dy)` with `dx`, `dy` constant on the run: no per-cell distance or cost
+//! evaluation. The moments themselves come from each row's blocks of [`BLOCK`] columns,
+//! whose moments are made once per simulation too, and from the cells before and after the
+//! run's whole blocks, one by one ([`run_moments`]): a run of L cells costs about
+//! L / 16 + 16 steps.
 //!
 //! Determinism: rows are taken in bands of [`BAND`] rows, in parallel; each band sums its
 //! runs per vehicle in `f64` in row order, and the bands' sums are added in band order, then
@@ -89,8 +90,8 @@ impl FastPath {
         });
         let blocks_per_row = width.div_ceil(BLOCK);
         let blocks = w
-            .chunks(width)
-            .flat_map(|row| {
+            .par_chunks(width)
+            .flat_map_iter(|row| {
                 row.chunks(BLOCK)
                     .map(|block| add_cells([0.0; 3], block, 0.0))
             })
