@@ -26,8 +26,10 @@ struct Params {
     polygon_count: u32,
     time: f32,
     metric: u32,
-    _pad: u32,
+    cost_b: f32,
     origin: vec2<f32>,
+    fraction_bits: vec4<i32>,
+    limit_bits: vec4<i32>,
 }
 
 struct DensityTerm {
@@ -152,14 +154,14 @@ fn neg128(a: vec4<u32>) -> vec4<u32> {
     return add128(~a, vec4<u32>(1u, 0u, 0u, 0u));
 }
 
-// v * 2^64 truncated toward zero. Twin: fixed::to_fixed (bit for bit).
-fn to_fixed(v: f32) -> vec4<u32> {
+// v * 2^fraction_bits truncated toward zero. Twin: fixed::to_fixed (bit for bit).
+fn to_fixed(v: f32, fraction_bits: i32) -> vec4<u32> {
     let bits = bitcast<u32>(v);
     let exponent = i32((bits >> 23u) & 0xffu);
     if (exponent == 0) {
         return vec4<u32>(0u);
     }
-    let shift = exponent - 86;
+    let shift = exponent - 150 + fraction_bits;
     var m = vec4<u32>(0u);
     if (exponent == 255 || shift > 103) {
         m = vec4<u32>(0xffffffffu, 0xffffffffu, 0xffffffffu, 0x7fffffffu);
@@ -183,6 +185,12 @@ fn to_fixed(v: f32) -> vec4<u32> {
         return neg128(m);
     }
     return m;
+}
+
+// Whether v is finite and below 2^limit_bits in magnitude, on its exponent bits.
+// Twin: fixed::fits.
+fn value_fits(v: f32, limit_bits: i32) -> bool {
+    return i32((bitcast<u32>(v) >> 23u) & 0xffu) < limit_bits + 127;
 }
 
 // ---- density (twin: density::density_at) ----
@@ -239,7 +247,8 @@ fn one_minus_exp_neg(x: f32) -> f32 {
 }
 
 // (k_f, k_g) for squared distance d2 in cell units². Twin: cost::cost_kernel.
-fn cost_kernel(kind: u32, a: f32, d2: f32) -> vec2<f32> {
+// b scales d2 for the power kernel (a power of two, so exactly).
+fn cost_kernel(kind: u32, a: f32, b: f32, d2: f32) -> vec2<f32> {
     if (d2 <= 0.0) {
         if (kind == COST_EXPRESSION) {
             return vec2<f32>(cost_expr(0.0).x, 0.0);
@@ -256,7 +265,8 @@ fn cost_kernel(kind: u32, a: f32, d2: f32) -> vec2<f32> {
             return vec2<f32>(one_minus_exp_neg(a * d), a * exp(-a * d) / d);
         }
         case COST_POWER: {
-            return vec2<f32>(pow(d2, 0.5 * a), a * pow(d2, 0.5 * a - 1.0));
+            let u2 = d2 * b;
+            return vec2<f32>(pow(u2, 0.5 * a), a * pow(u2, 0.5 * a - 1.0) * b);
         }
         case COST_EXPRESSION: {
             let d = sqrt(d2);

@@ -2,9 +2,10 @@
 // and gradient. Twin: src/cpu/reduce.rs. Each invocation walks a strip of STRIP cells of
 // one row, sums runs of one owner in registers (128-bit, exact) and flushes a run to the
 // owner's accumulator with 32-bit atomics and explicit carries, so the totals are the
-// same bits whatever the order of the flushes. A cell whose density is negative or not
-// finite raises the status word after the accumulators to `cells - index`, so its
-// maximum names the lowest such cell.
+// same bits whatever the order of the flushes. Two status words follow the accumulators:
+// a cell whose density is negative or not finite raises the first to `cells - index`, a
+// cell with a value out of its quantity's range (fixed::Scale), not finite, or a negative
+// cost raises the second, so each maximum names the lowest such cell.
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> positions: array<vec2<i32>>;
@@ -15,6 +16,8 @@
 
 const STRIP: u32 = 16u;
 const SUM_COUNT: u32 = 6u;
+// The fixed::Quantity of each sum (mass, moments, cost, gradient). Twin: fixed::QUANTITY_OF_SUM.
+const QUANTITY_OF_SUM: array<u32, 6> = array<u32, 6>(0u, 1u, 1u, 2u, 3u, 3u);
 // u32 words per vehicle: SUM_COUNT sums of 4 words, then the cell count.
 // Keep in sync with shader_data::Accumulator.
 const ACCUMULATOR_WORDS: u32 = 25u;
@@ -94,7 +97,12 @@ fn density_at(i: u32, j: u32) -> f32 {
 // finite). Twin: density::density_is_bad.
 fn density_is_bad(w: f32) -> bool {
     let bits = bitcast<u32>(w);
-    return (bits & 0x7f800000u) == 0x7f800000u || bits > 0x80000000u;
+    return (bits & 0x7f800000u) == 0x7f800000u || value_is_negative(w);
+}
+
+// Below -0 (NaN with the sign bit too). Twin: reduce::is_negative.
+fn value_is_negative(v: f32) -> bool {
+    return bitcast<u32>(v) > 0x80000000u;
 }
 
 // The gradient direction for L1 (sign per component) and L∞ (the larger component, half
@@ -124,7 +132,7 @@ fn cell_values(p: vec2<i32>, i: u32, j: u32) -> array<f32, 6> {
     let oy = f32(dy) / f32(SUBCELL);
     let w = density_at(i, j);
     if (params.metric != METRIC_L1 && params.metric != METRIC_LINF) {
-        let k = cost_kernel(params.cost_kind, params.cost_a, ox * ox + oy * oy);
+        let k = cost_kernel(params.cost_kind, params.cost_a, params.cost_b, ox * ox + oy * oy);
         let wg = w * k.y;
         return array<f32, 6>(w, w * ox, w * oy, w * k.x, wg * ox, wg * oy);
     }
@@ -133,7 +141,7 @@ fn cell_values(p: vec2<i32>, i: u32, j: u32) -> array<f32, 6> {
     let ay = u32(abs(dy));
     let lattice = select(max(ax, ay), ax + ay, params.metric == METRIC_L1);
     let d = f32(lattice) / f32(SUBCELL);
-    let k = cost_kernel(params.cost_kind, params.cost_a, d * d);
+    let k = cost_kernel(params.cost_kind, params.cost_a, params.cost_b, d * d);
     let wg = w * (k.y * d);
     let u = direction(dx, dy);
     return array<f32, 6>(w, w * ox, w * oy, w * k.x, wg * u.x, wg * u.y);
@@ -196,13 +204,19 @@ fn reduce(@builtin(global_invocation_id) id: vec3<u32>) {
             run.owner = owner;
         }
         var values = cell_values(positions[owner], i, j);
+        let cells = params.width * params.height;
+        let status = params.vehicle_count * ACCUMULATOR_WORDS;
         if (density_is_bad(values[0])) {
-            let cells = params.width * params.height;
-            let status = params.vehicle_count * ACCUMULATOR_WORDS;
             atomicMax(&accumulators[status], cells - (j * params.width + i));
         }
+        var fits = !value_is_negative(values[3]);
         for (var s = 0u; s < SUM_COUNT; s++) {
-            run.sums[s] = add128(run.sums[s], to_fixed(values[s]));
+            let q = QUANTITY_OF_SUM[s];
+            fits = fits && value_fits(values[s], params.limit_bits[q]);
+            run.sums[s] = add128(run.sums[s], to_fixed(values[s], params.fraction_bits[q]));
+        }
+        if (!fits) {
+            atomicMax(&accumulators[status + 1u], cells - (j * params.width + i));
         }
         run.cells += 1u;
     }

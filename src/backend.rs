@@ -66,7 +66,9 @@ pub trait Backend {
     }
 }
 
-/// Evaluates `lattice` on `backend`: each vehicle's results in world units.
+/// Evaluates `lattice` on `backend`: each vehicle's results in world units. They are
+/// finite by construction (`Problem::scales`); a result that is not is an error, never a
+/// reported number.
 pub fn evaluate(
     backend: &mut dyn Backend,
     problem: &Problem,
@@ -74,11 +76,21 @@ pub fn evaluate(
 ) -> Result<Vec<VehicleSums>> {
     let fixed = backend.evaluate(lattice)?;
     // Each vehicle on its own: in parallel, and the same whatever the thread count.
-    Ok(fixed
+    let sums: Vec<VehicleSums> = fixed
         .par_iter()
         .zip(lattice)
         .map(|(f, &p)| problem.vehicle_sums(f, p))
-        .collect())
+        .collect();
+    let finite = |s: &VehicleSums| {
+        s.mass.is_finite() && s.cost.is_finite() && s.centroid.is_finite() && s.gradient.is_finite()
+    };
+    match sums.iter().position(|s| !finite(s)) {
+        None => Ok(sums),
+        Some(v) => Err(crate::Error::NotFinite(format!(
+            "vehicle {v}: {:?}",
+            sums[v]
+        ))),
+    }
 }
 
 /// Bytes the GPU backend holds per vehicle across iterations: the lattice position (8),

@@ -14,6 +14,16 @@
 //! in `f64` keeps per-cell values small integers when the geometry allows, which is what
 //! lets the closed-form tests of REFERENCE.md hold to 1e-9 on an `f32` GPU.
 //!
+//! The power kernel measures distance in units of `L = 2^length_bits` cells, the smallest
+//! power of two with which `(D / L)^p` stays below 2^100 for the grid's diameter `D`
+//! (`L = 1`, cell units, unless `D^p` would pass that): `k_f = (d_c² / L²)^(p/2)`, exact
+//! scaling by a power of two, and `F = (h L)^p`. So `f32` never overflows, and the
+//! kernel's values from one cell to `D` stay within `f32`'s range, or the problem is
+//! refused ([`PackedCost::power_range`]).
+//!
+//! [`PackedCost::kernel_bounds`] bounds the kernel's values over the grid, from which the
+//! fixed-point format of the cost and gradient sums is chosen (`fixed::Scale`).
+//!
 //! An expression cost is evaluated at the world distance `x = d_c · h` (`a = h`), with
 //! `F = G = 1`, `k_f = f(x)` and `k_g = f'(x) / d_c`; f' comes from the expression's tape
 //! (forward-mode differentiation, `expr`), and the shader calls the generated `cost_expr`.
@@ -55,7 +65,18 @@ pub mod kind {
 pub struct PackedCost {
     pub spec: Cost,
     pub program: Option<Program>,
+    /// The power kernel's distance unit is `2^length_bits` cells ([`PackedCost::for_diameter`]).
+    pub length_bits: i32,
 }
+
+/// The largest value the power kernel may reach on the grid, `2^POWER_KERNEL_BITS`: room
+/// below `f32`'s 2^128 for the density and the gradient's factor p.
+const POWER_KERNEL_BITS: f64 = 100.0;
+/// The power kernel at one cell's distance must stay above `2^-POWER_FLOOR_BITS`, well
+/// inside `f32`'s normal range (2^-126), so that near cells are not lost.
+const POWER_FLOOR_BITS: f64 = 100.0;
+/// Expression costs are bounded by sampling: their bounds get this much room (2^8).
+const SAMPLED_HEADROOM: f64 = 256.0;
 
 impl PackedCost {
     /// Compiles an expression cost (errors name the column).
@@ -67,17 +88,61 @@ impl PackedCost {
         Ok(PackedCost {
             spec: spec.clone(),
             program,
+            length_bits: 0,
         })
     }
 
-    /// The kind code and the kernel's parameter `a` for cell size `h`.
-    pub fn code(&self, h: f64) -> (u32, f32) {
+    /// The cost for a grid whose largest cell-to-vehicle distance is `diameter` cells:
+    /// the power kernel's distance unit ([`POWER_KERNEL_BITS`]).
+    pub fn for_diameter(mut self, diameter: f64) -> PackedCost {
+        if let Cost::Power { exponent } = self.spec {
+            let excess = diameter.max(1.0).log2() - POWER_KERNEL_BITS / exponent;
+            self.length_bits = (excess.ceil() as i32).max(0);
+        }
+        self
+    }
+
+    /// For the power cost: `Err` with the largest exponent this grid allows when the
+    /// kernel from one cell's distance to `diameter` spans more than `f32` holds.
+    pub fn power_range(&self, diameter: f64) -> std::result::Result<(), f64> {
+        let Cost::Power { exponent } = self.spec else {
+            return Ok(());
+        };
+        let fits = |p: f64| {
+            let c = PackedCost {
+                spec: Cost::Power { exponent: p },
+                program: None,
+                length_bits: 0,
+            }
+            .for_diameter(diameter);
+            p * f64::from(c.length_bits) <= POWER_FLOOR_BITS
+        };
+        if fits(exponent) {
+            return Ok(());
+        }
+        // The largest exponent that fits, to one decimal.
+        let mut p = exponent.min(1e4).floor();
+        while p > 1.0 && !fits(p) {
+            p = (p * 0.9).floor();
+        }
+        while fits(p + 0.1) {
+            p += 0.1;
+        }
+        Err((p * 10.0).floor() / 10.0)
+    }
+
+    /// The kind code and the kernel's parameters `a`, `b` for cell size `h`.
+    pub fn code(&self, h: f64) -> (u32, f32, f32) {
         match self.spec {
-            Cost::Squared => (kind::SQUARED, 0.0),
-            Cost::Distance => (kind::DISTANCE, 0.0),
-            Cost::Exponential { scale } => (kind::EXPONENTIAL, (h / scale) as f32),
-            Cost::Power { exponent } => (kind::POWER, exponent as f32),
-            Cost::Expression { .. } => (kind::EXPRESSION, h as f32),
+            Cost::Squared => (kind::SQUARED, 0.0, 1.0),
+            Cost::Distance => (kind::DISTANCE, 0.0, 1.0),
+            Cost::Exponential { scale } => (kind::EXPONENTIAL, (h / scale) as f32, 1.0),
+            Cost::Power { exponent } => (
+                kind::POWER,
+                exponent as f32,
+                2f32.powi(-2 * self.length_bits),
+            ),
+            Cost::Expression { .. } => (kind::EXPRESSION, h as f32, 1.0),
         }
     }
 
@@ -87,8 +152,52 @@ impl PackedCost {
             Cost::Squared => (h * h, h),
             Cost::Distance => (h, 1.0),
             Cost::Exponential { .. } => (1.0, 1.0 / h),
-            Cost::Power { exponent } => (h.powf(exponent), h.powf(exponent - 1.0)),
+            Cost::Power { exponent } => {
+                let unit = h * 2f64.powi(self.length_bits);
+                (unit.powf(exponent), unit.powf(exponent) / h)
+            }
             Cost::Expression { .. } => (1.0, 1.0),
+        }
+    }
+
+    /// Upper bounds of `|k_f|` and of the gradient's factor (`|k_g|·|o|` under L2,
+    /// `|k_g|·d` under L1 and L∞) over cell-unit distances up to `diameter`, for cell size
+    /// `h`. Exact suprema for the built-in costs (at least one lattice pitch from the
+    /// vehicle, where the power kernel's factor for p < 1 is largest); for an expression,
+    /// the largest of 4097 samples of the `f32` kernel times 2^8. Not finite when a sample
+    /// is not.
+    pub fn kernel_bounds(&self, diameter: f64, h: f64) -> (f64, f64) {
+        let d = diameter.max(1.0);
+        let (_, a, b) = self.code(h);
+        let (a, b) = (f64::from(a), f64::from(b));
+        match self.spec {
+            Cost::Squared => (d * d, 2.0 * d),
+            Cost::Distance => (d, 1.0),
+            Cost::Exponential { .. } => (1.0, a),
+            Cost::Power { exponent: p } => {
+                // k_f = u^p, factor p·u^(p−1)·√b with u = d_c·√b: both monotone in d_c.
+                let u = |dc: f64| dc * b.sqrt();
+                let pitch = 1.0 / crate::grid::SUBCELL as f64;
+                let factor = |dc: f64| p * u(dc).powf(p - 1.0) * b.sqrt();
+                (
+                    u(d).powf(p).max(u(pitch).powf(p)),
+                    factor(d).max(factor(pitch)),
+                )
+            }
+            Cost::Expression { .. } => {
+                const SAMPLES: u32 = 4096;
+                let (mut f, mut g) = (0.0f64, 0.0f64);
+                for k in 0..=SAMPLES {
+                    let dc = d * f64::from(k) / f64::from(SAMPLES);
+                    let (kf, kg) = self.kernel(kind::EXPRESSION, a as f32, 1.0, (dc * dc) as f32);
+                    f = f.max(f64::from(kf).abs());
+                    g = g.max((f64::from(kg) * dc).abs());
+                    if !(kf.is_finite() && kg.is_finite()) {
+                        return (f64::INFINITY, f64::INFINITY);
+                    }
+                }
+                (f * SAMPLED_HEADROOM, g * SAMPLED_HEADROOM)
+            }
         }
     }
 
@@ -116,8 +225,8 @@ impl PackedCost {
     }
 
     /// The `f32` kernel both backends evaluate (see [`cost_kernel`]).
-    pub fn kernel(&self, kind: u32, a: f32, d2: f32) -> (f32, f32) {
-        cost_kernel(kind, a, self.program.as_ref(), d2)
+    pub fn kernel(&self, kind: u32, a: f32, b: f32, d2: f32) -> (f32, f32) {
+        cost_kernel(kind, a, b, self.program.as_ref(), d2)
     }
 }
 
@@ -137,10 +246,11 @@ pub fn one_minus_exp_neg(x: f32) -> f32 {
 }
 
 /// `(k_f, k_g)` for squared distance `d2` in cell units². Twin of `cost_kernel` in
-/// `shaders/common.wgsl`; `program` is the expression's tape (kind `EXPRESSION`), whose
+/// `shaders/common.wgsl`; `b` scales `d2` for the power kernel (a power of two);
+/// `program` is the expression's tape (kind `EXPRESSION`), whose
 /// WGSL twin is the generated `cost_expr`. At `d2 = 0`, `k_g = 0` (REFERENCE.md: ∂d/∂p = 0
 /// at d = 0) and `k_f = f(0)`.
-pub fn cost_kernel(kind: u32, a: f32, program: Option<&Program>, d2: f32) -> (f32, f32) {
+pub fn cost_kernel(kind: u32, a: f32, b: f32, program: Option<&Program>, d2: f32) -> (f32, f32) {
     let cost_expr = |x: f32| program.expect("an expression cost").eval_f32::<2>(&[x]);
     if d2 <= 0.0 {
         if kind == kind::EXPRESSION {
@@ -157,7 +267,10 @@ pub fn cost_kernel(kind: u32, a: f32, program: Option<&Program>, d2: f32) -> (f3
             let d = d2.sqrt();
             (one_minus_exp_neg(a * d), a * (-a * d).exp() / d)
         }
-        kind::POWER => (d2.powf(0.5 * a), a * d2.powf(0.5 * a - 1.0)),
+        kind::POWER => {
+            let u2 = d2 * b;
+            (u2.powf(0.5 * a), a * u2.powf(0.5 * a - 1.0) * b)
+        }
         kind::EXPRESSION => {
             let d = d2.sqrt();
             let [f, fp] = cost_expr(d * a);
@@ -185,11 +298,11 @@ mod tests {
             },
         ];
         for c in costs {
-            let c = PackedCost::new(&c).unwrap();
-            let (k, a) = c.code(h);
+            let c = PackedCost::new(&c).unwrap().for_diameter(300.0);
+            let (k, a, b) = c.code(h);
             let (fs, gs) = c.scales(h);
             for dc in [0.25f64, 3.0, 40.0] {
-                let (kf, kg) = c.kernel(k, a, (dc * dc) as f32);
+                let (kf, kg) = c.kernel(k, a, b, (dc * dc) as f32);
                 let d = dc * h;
                 let eps = 1e-6 * d;
                 let fprime = (c.value(d + eps) - c.value(d - eps)) / (2.0 * eps);
@@ -204,7 +317,7 @@ mod tests {
                     "{c:?} g: {g} vs {fprime}"
                 );
             }
-            assert_eq!(c.kernel(k, a, 0.0), (c.value(0.0) as f32, 0.0));
+            assert_eq!(c.kernel(k, a, b, 0.0), (c.value(0.0) as f32, 0.0));
         }
     }
 

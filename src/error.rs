@@ -98,6 +98,17 @@ pub enum Error {
     #[error("{0}")]
     Density(String),
 
+    /// A cell's cost or its derivative is negative, not finite, or past the range the
+    /// exact sums were sized for, found while running (an expression cost between its
+    /// samples, a density that grew in time).
+    #[error("{0}")]
+    Cost(String),
+
+    /// A world-unit result is not finite (never expected: the sums' ranges are chosen so
+    /// that it cannot happen; reported rather than written).
+    #[error("a result is not finite: {0}")]
+    NotFinite(String),
+
     /// `--backend gpu` was asked for and no adapter was found (or none matched
     /// `WGPU_ADAPTER_NAME`).
     #[error("no GPU adapter: {0}")]
@@ -119,9 +130,9 @@ impl Error {
         match self {
             Error::Parse { .. } | Error::Invalid { .. } | Error::TooLarge(_) => 2,
             Error::Read { .. } | Error::Corrupt { .. } => 2,
-            Error::Expression { .. } | Error::Density(_) => 2,
+            Error::Expression { .. } | Error::Density(_) | Error::Cost(_) => 2,
             Error::NoAdapter(_) => 3,
-            Error::Write { .. } | Error::Gpu(_) => 1,
+            Error::Write { .. } | Error::Gpu(_) | Error::NotFinite(_) => 1,
         }
     }
 }

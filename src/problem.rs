@@ -8,7 +8,7 @@ use crate::backend::{FixedSums, VehicleSums};
 use crate::cost::PackedCost;
 use crate::cpu::rasterize;
 use crate::density::{density_at, density_is_bad, PackedDensity};
-use crate::fixed::to_f64;
+use crate::fixed::{to_f64, Quantity, Scale, QUANTITY_COUNT, QUANTITY_OF_SUM};
 use crate::grid::{Grid, LatticePoint};
 use crate::metric::Norm;
 use crate::scenario::Placement;
@@ -32,7 +32,47 @@ pub struct Problem {
     pub cost: PackedCost,
     /// The norm of the distance.
     pub metric: Norm,
+    /// The fixed-point format of each quantity's sums (`fixed::Quantity` order).
+    pub scales: [Scale; QUANTITY_COUNT],
     cells_inside: u64,
+}
+
+/// Why a problem's sums cannot be held exactly.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RangeError {
+    /// The power cost's kernel spans more than `f32` holds between one cell's distance and
+    /// the grid's diameter; the largest exponent this grid allows.
+    Exponent { largest: f64, diameter: f64 },
+    /// A cell's value of `quantity` can reach `bound`, past `f32`'s range (or not finite).
+    Kernel { quantity: Quantity, bound: f64 },
+    /// A sum of `quantity` in world units can reach `bound`, past `f64`'s range.
+    World { quantity: Quantity, bound: f64 },
+}
+
+impl std::fmt::Display for RangeError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let what = |q: &Quantity| match q {
+            Quantity::Cost => "the cost f",
+            Quantity::Gradient => "the cost's derivative f'",
+            Quantity::Mass | Quantity::Moment => "the density",
+        };
+        match self {
+            RangeError::Exponent { largest, diameter } => write!(
+                f,
+                "x^p from one cell to the grid's diameter ({diameter:.0} cells) spans more than f32 holds; at most {largest} at this resolution (or lower the resolution)"
+            ),
+            RangeError::Kernel { quantity, bound } => write!(
+                f,
+                "{} reaches {bound:.3e} (per cell, in cell units) over the grid's distances, past f32's range of 3.4e38",
+                what(quantity)
+            ),
+            RangeError::World { quantity, bound } => write!(
+                f,
+                "{} makes sums of up to {bound:.3e} possible, past f64's range of 1.8e308",
+                what(quantity)
+            ),
+        }
+    }
 }
 
 /// A counted cell where the density is negative or not finite.
@@ -65,6 +105,8 @@ impl std::fmt::Display for BadCell {
 }
 
 impl Problem {
+    /// The problem, with the fixed-point scales of its sums chosen from bounds of its cells'
+    /// values; `Err` when they cannot be held (see [`RangeError`]).
     pub fn new(
         grid: Grid,
         boundary: Vec<DVec2>,
@@ -72,7 +114,14 @@ impl Problem {
         density: PackedDensity,
         cost: PackedCost,
         metric: Norm,
-    ) -> Problem {
+    ) -> std::result::Result<Problem, RangeError> {
+        let extent = DVec2::new(f64::from(grid.width), f64::from(grid.height));
+        // The largest distance, in cell units, from a vehicle in the grid's box to a cell.
+        let diameter = metric.length(extent);
+        if let Err(largest) = cost.power_range(diameter) {
+            return Err(RangeError::Exponent { largest, diameter });
+        }
+        let cost = cost.for_diameter(diameter);
         let mut edges = Vec::new();
         let mut polygon_starts = vec![0];
         for poly in std::iter::once(&boundary).chain(&obstacles) {
@@ -94,12 +143,67 @@ impl Problem {
             density,
             cost,
             metric,
+            scales: [Scale {
+                fraction_bits: 0,
+                limit_bits: 0,
+            }; QUANTITY_COUNT],
             cells_inside: 0,
         };
         let mask =
             rasterize::rasterize(&problem.params(0), &problem.edges, &problem.polygon_starts);
         problem.cells_inside = mask.iter().filter(|&&o| o != OUTSIDE).count() as u64;
-        problem
+        problem.scales = problem.choose_scales(diameter, extent.length())?;
+        Ok(problem)
+    }
+
+    /// Each quantity's scale from the bound of its cells' values: the density's bound
+    /// (1, or 2^8 for an expression, which is bounded by sampling) times the offset
+    /// (`offset`, the grid's diagonal in cells) or the cost kernel's bounds over distances
+    /// up to `diameter` cells. The largest sums in world units must be finite in `f64` too.
+    fn choose_scales(
+        &self,
+        diameter: f64,
+        offset: f64,
+    ) -> std::result::Result<[Scale; QUANTITY_COUNT], RangeError> {
+        let h = self.grid.cell_size;
+        let density = if self.density.program.is_some() {
+            256.0
+        } else {
+            // Built-in kinds and images are at most 1 once divided by their bound.
+            1.0
+        };
+        let (kf, kg) = self.cost.kernel_bounds(diameter, h);
+        let bounds = [density, density * offset, density * kf, density * kg];
+        let quantities = [
+            Quantity::Mass,
+            Quantity::Moment,
+            Quantity::Cost,
+            Quantity::Gradient,
+        ];
+        let mut scales = [Scale {
+            fraction_bits: 0,
+            limit_bits: 0,
+        }; QUANTITY_COUNT];
+        let (f_scale, g_scale) = self.cost.scales(h);
+        let area = h * h * self.density.bound;
+        let world = [area, area * h, area * f_scale, area * g_scale];
+        for (k, q) in quantities.into_iter().enumerate() {
+            let scale =
+                Scale::for_bound(bounds[k], self.cells_inside).ok_or(RangeError::Kernel {
+                    quantity: q,
+                    bound: bounds[k],
+                })?;
+            // The largest sum the scale admits, in world units.
+            let largest = 2f64.powi(127 - scale.fraction_bits) * world[k];
+            if !largest.is_finite() {
+                return Err(RangeError::World {
+                    quantity: q,
+                    bound: bounds[k] * self.cells_inside as f64 * world[k],
+                });
+            }
+            scales[k] = scale;
+        }
+        Ok(scales)
     }
 
     /// Cells whose centre is in the domain.
@@ -109,7 +213,7 @@ impl Problem {
 
     /// The iteration constants for `n` vehicles (bucket fields are filled per iteration).
     pub fn params(&self, n: u32) -> Params {
-        let (cost_kind, cost_a) = self.cost.code(self.grid.cell_size);
+        let (cost_kind, cost_a, cost_b) = self.cost.code(self.grid.cell_size);
         Params {
             width: self.grid.width,
             height: self.grid.height,
@@ -119,10 +223,13 @@ impl Problem {
             term_count: self.density.terms.len() as u32,
             cost_kind,
             cost_a,
+            cost_b,
             cell_size: self.grid.cell_size as f32,
             polygon_count: self.obstacles.len() as u32 + 1,
             metric: self.metric.code(),
             origin: [self.grid.origin.x as f32, self.grid.origin.y as f32],
+            fraction_bits: self.scales.map(|s| s.fraction_bits),
+            limit_bits: self.scales.map(|s| s.limit_bits),
             ..Params::default()
         }
     }
@@ -161,6 +268,75 @@ impl Problem {
         }
     }
 
+    /// Why counted cell `k` (row-major) could not be summed for vehicles at `positions` at
+    /// `time` (a cell the backends reported, `values_fit`): its owner's values, said in
+    /// the user's terms. A density error when φ itself is to blame, else a cost error.
+    pub fn unfit_cell(&self, k: u32, positions: &[LatticePoint], time: f64) -> crate::Error {
+        use crate::metric::{Linf, L1, L2};
+        let width = self.grid.width;
+        let (i, j) = (k % width, k / width);
+        let centre = [Grid::centre_lattice(i), Grid::centre_lattice(j)];
+        let all: Vec<u32> = (0..positions.len() as u32).collect();
+        let owner = match self.metric {
+            Norm::L2 => crate::cpu::assign::nearest::<L2>(&all, positions, centre),
+            Norm::L1 => crate::cpu::assign::nearest::<L1>(&all, positions, centre),
+            Norm::Linf => crate::cpu::assign::nearest::<Linf>(&all, positions, centre),
+        };
+        let mut params = self.params(positions.len() as u32);
+        params.time = time as f32;
+        let p = positions[owner as usize];
+        let values = crate::cpu::reduce::cell_values(&params, self, p, i, j);
+        let q = self.grid.cell_centre(i, j);
+        let offset = self.grid.to_world(p) - q;
+        let x = self.metric.length(offset);
+        let at = format!(
+            "cell ({i}, {j}), centre ({}, {}), vehicle {owner} at distance x = {x}, t = {time}",
+            q.x, q.y
+        );
+        let density = self.scales[Quantity::Mass as usize];
+        if !crate::fixed::fits(values[0], density.limit_bits) {
+            return crate::Error::Density(format!(
+                "the density reaches {:.6e} at {at}, over 2^{} times the bound it was scaled by ({:e}), which the exact sums cannot hold; rescale the density",
+                f64::from(values[0]) * self.density.bound,
+                density.limit_bits,
+                self.density.bound
+            ));
+        }
+        let f = self.cost.value(x);
+        let fp = self.cost.derivative(x);
+        let message = if !(f.is_finite() && fp.is_finite())
+            || crate::cpu::reduce::is_negative(values[3])
+        {
+            format!("f(x) = {f:e}, f'(x) = {fp:e} at {at}: the cost must be finite and not negative at every distance")
+        } else {
+            let quantity = (0..values.len())
+                .find(|&s| {
+                    !crate::fixed::fits(values[s], self.scales[QUANTITY_OF_SUM[s]].limit_bits)
+                })
+                .map_or(Quantity::Cost, |s| match QUANTITY_OF_SUM[s] {
+                    0 => Quantity::Mass,
+                    1 => Quantity::Moment,
+                    2 => Quantity::Cost,
+                    _ => Quantity::Gradient,
+                });
+            let scale = self.scales[quantity as usize];
+            format!(
+                "φ·f = {:e}, φ·f' = {:e} (cell units) at {at}: past the 2^{} per cell the exact sums were sized for from φ's and f's bounds over the grid; the density grew past its bound or the cost past its samples",
+                values[3], values[4].hypot(values[5]), scale.limit_bits
+            )
+        };
+        crate::Error::Cost(message)
+    }
+
+    /// The error for vehicle `v`'s sums passing their scales' range on the CPU's fast path
+    /// (a static density far above its sampled bound).
+    pub fn sums_out_of_range(&self, v: u32) -> crate::Error {
+        crate::Error::Density(format!(
+            "the sums of vehicle {v} pass the range the exact sums were sized for from the density's bound ({:e}, sampled): the density is far larger between the samples; rescale it",
+            self.density.bound
+        ))
+    }
+
     /// Where `p` falls, decided for its lattice point with the rasterizer's exact test.
     pub fn locate(&self, p: DVec2) -> Placement {
         let (lo, hi) = (
@@ -188,7 +364,7 @@ impl Problem {
         let h = self.grid.cell_size;
         let area = h * h * self.density.bound;
         let (f_scale, g_scale) = self.cost.scales(h);
-        let s = |k: usize| to_f64(fixed.sums[k]);
+        let s = |k: usize| to_f64(fixed.sums[k], self.scales[QUANTITY_OF_SUM[k]].fraction_bits);
         let position = self.grid.to_world(p);
         let mass = s(sum::MASS);
         let centroid = if mass > 0.0 {

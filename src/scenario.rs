@@ -738,7 +738,11 @@ impl Validator<'_> {
             .map_err(|e| self.invalid_expression(&at("density", "expr"), e))?;
         let cost = PackedCost::new(&file.cost)
             .map_err(|e| self.invalid_expression(&at("cost", "expr"), e))?;
-        let problem = Problem::new(grid, boundary, obstacles, density, cost, file.metric.norm);
+        if cost.program.is_some() {
+            self.cost_values(&grid, file.metric.norm, &cost)?;
+        }
+        let problem = Problem::new(grid, boundary, obstacles, density, cost, file.metric.norm)
+            .map_err(|e| self.invalid(&cost_field(&file.cost), e.to_string()))?;
         if problem.cells_inside() == 0 {
             return Err(self.invalid(
                 &res,
@@ -750,27 +754,25 @@ impl Validator<'_> {
                 return Err(self.invalid(&at("density", "expr"), bad.to_string()));
             }
         }
-        if problem.cost.program.is_some() {
-            self.cost_values(&problem)?;
-        }
         Ok(problem)
     }
 
-    /// An expression cost must give finite f and f' at every distance a cell can be from a
-    /// vehicle: checked with the backends' `f32` kernel at 4097 distances from 0 to the
+    /// An expression cost must give finite f and f', and f not negative, at every distance a
+    /// cell can be from a vehicle: checked with the backends' `f32` kernel at 4097 distances from 0 to the
     /// grid box's diameter in the scenario's norm.
-    fn cost_values(&self, problem: &Problem) -> Result<()> {
-        let g = &problem.grid;
+    fn cost_values(&self, g: &Grid, metric: Norm, cost: &PackedCost) -> Result<()> {
         let extent = DVec2::new(f64::from(g.width), f64::from(g.height));
-        let diameter = problem.metric.length(extent);
-        let (kind, a) = problem.cost.code(g.cell_size);
+        let diameter = metric.length(extent);
+        let (kind, a, b) = cost.code(g.cell_size);
         const SAMPLES: u32 = 4096;
         for k in 0..=SAMPLES {
             let dc = diameter * f64::from(k) / f64::from(SAMPLES);
-            let (kf, kg) = problem.cost.kernel(kind, a, (dc * dc) as f32);
+            let (kf, kg) = cost.kernel(kind, a, b, (dc * dc) as f32);
             let x = dc * g.cell_size;
             let bad = if !kf.is_finite() {
                 Some(format!("f(x) = {kf}"))
+            } else if kf < 0.0 {
+                Some(format!("f(x) = {kf:e} is negative"))
             } else if !kg.is_finite() {
                 Some("f'(x) is not finite".to_string())
             } else {
@@ -780,7 +782,7 @@ impl Validator<'_> {
                 return Err(self.invalid(
                     &[Step::Key("cost"), Step::Key("expr")],
                     format!(
-                        "{what} at x = {x}: the cost must be finite at every distance from 0 to {}",
+                        "{what} at x = {x}: the cost must be finite and not negative at every distance from 0 to {}",
                         diameter * g.cell_size
                     ),
                 ));
@@ -1081,6 +1083,17 @@ impl Validator<'_> {
 }
 
 /// Whether all of `poly`'s points lie on one line (to a relative 1e-12).
+/// The field a range error of the cost names: the parameter that sets its size.
+fn cost_field(cost: &Cost) -> [Step<'static>; 2] {
+    let field = match cost {
+        Cost::Power { .. } => "exponent",
+        Cost::Exponential { .. } => "scale",
+        Cost::Expression { .. } => "expr",
+        Cost::Squared | Cost::Distance => "kind",
+    };
+    [Step::Key("cost"), Step::Key(field)]
+}
+
 fn collinear(poly: &[DVec2]) -> bool {
     let a = poly[0];
     let far = poly

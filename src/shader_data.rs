@@ -65,10 +65,15 @@ pub struct Params {
     pub time: f32,
     /// `metric::kind` code of the norm.
     pub metric: u32,
-    /// Padding, so `origin` is 8-aligned and the struct a multiple of 16 bytes.
-    pub _pad: u32,
+    /// The cost kernel's second parameter (the power kernel's distance scale, a power of
+    /// two).
+    pub cost_b: f32,
     /// World coordinates of the grid's lower-left corner (f32, for density expressions).
     pub origin: [f32; 2],
+    /// Fraction bits of each `fixed::Quantity`'s sums (`fixed::Scale`).
+    pub fraction_bits: [i32; 4],
+    /// A cell's value of each `fixed::Quantity` must be below `2^limit_bits`.
+    pub limit_bits: [i32; 4],
 }
 
 /// One packed density term. Keep in sync with `struct DensityTerm` in shaders/common.wgsl.
@@ -95,8 +100,8 @@ pub struct Edge {
     pub b: [i32; 2],
 }
 
-/// Fixed-point sums of one vehicle: each sum is a 128-bit two's-complement integer with 64
-/// fraction bits, as four little-endian `u32` words, so that adding in any order gives the
+/// Fixed-point sums of one vehicle: each sum is a 128-bit two's-complement integer with its
+/// quantity's fraction bits (`Params::fraction_bits`), as four little-endian `u32` words, so that adding in any order gives the
 /// same bits. Keep in sync with the accumulator layout in shaders/reduce.wgsl.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Pod, Zeroable)]
@@ -123,7 +128,7 @@ mod tests {
 
     #[test]
     fn sizes_are_multiples_of_sixteen_where_wgsl_needs_it() {
-        assert_eq!(std::mem::size_of::<Params>(), 80);
+        assert_eq!(std::mem::size_of::<Params>(), 112);
         assert_eq!(std::mem::size_of::<DensityTerm>(), 32);
         assert_eq!(std::mem::size_of::<Edge>(), 16);
         assert_eq!(ACCUMULATOR_WORDS, 25);

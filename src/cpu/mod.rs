@@ -118,16 +118,18 @@ impl Backend for CpuBackend {
                     ("assign", ms(built, assigned)),
                     ("reduce", ms(assigned, Instant::now())),
                 ];
-                match reduced.first_bad_cell {
-                    Some(k) => Err(crate::Error::Density(
+                match (reduced.first_bad_cell, reduced.first_unfit_cell) {
+                    (Some(k), _) => Err(crate::Error::Density(
                         self.problem.bad_cell(k, self.time).to_string(),
                     )),
-                    None => Ok(reduced.sums),
+                    (None, Some(k)) => Err(self.problem.unfit_cell(k, positions, self.time)),
+                    (None, None) => Ok(reduced.sums),
                 }
             }
             Strategy::Spans(fast) => {
                 let sums =
-                    spans::assign_reduce_squared(&params, &mut self.owners, positions, fast, false);
+                    spans::assign_reduce_squared(&params, &mut self.owners, positions, fast, false)
+                        .map_err(|v| self.problem.sums_out_of_range(v))?;
                 let sweep = fast.sweep_ms();
                 self.stage_times = vec![
                     ("sweep", sweep),
@@ -146,7 +148,8 @@ impl Backend for CpuBackend {
             // The last iteration again, now writing the owners (its sums are the same).
             let positions = &self.last_positions;
             let params = self.problem.params(positions.len() as u32);
-            spans::assign_reduce_squared(&params, &mut self.owners, positions, fast, true);
+            spans::assign_reduce_squared(&params, &mut self.owners, positions, fast, true)
+                .map_err(|v| self.problem.sums_out_of_range(v))?;
             self.owners_stale = false;
         }
         Ok(self.owners.clone())

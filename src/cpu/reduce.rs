@@ -5,8 +5,10 @@
 //! Each cell's values are computed in `f32` by [`cell_values`] from its offset to its
 //! owner (exact lattice difference, then cell units), the packed density and the cost
 //! kernel, with the gradient's direction ∂d/∂p of the norm (`metric.rs`). A cell whose
-//! density is negative or not finite is noted: the lowest such cell index is returned, as
-//! the shader reports it, and the backend fails with `Error::Density`. Rows are walked in
+//! density is negative or not finite is noted, and so is a cell with a value outside its
+//! quantity's range (`fixed::Scale`), not finite, or a negative cost: the lowest such cell
+//! indices are returned, as the shader reports them, and the backend fails (the problem
+//! says why, `Problem::check_cell`). Rows are walked in
 //! parallel; consecutive cells of one owner are summed in registers (128-bit integers,
 //! exact) and flushed to that vehicle's atomic accumulators when the owner changes, as the
 //! shader does per strip. Integer sums do not depend on
@@ -18,7 +20,7 @@ use rayon::prelude::*;
 
 use crate::backend::FixedSums;
 use crate::density::{density_at, density_is_bad};
-use crate::fixed::{to_fixed, AtomicFixed};
+use crate::fixed::{fits, to_fixed, AtomicFixed, QUANTITY_OF_SUM};
 use crate::grid::{Grid, LatticePoint, SUBCELL};
 use crate::metric;
 use crate::problem::Problem;
@@ -57,7 +59,11 @@ pub fn cell_values(
     let ox = dx as f32 / SUBCELL as f32;
     let oy = dy as f32 / SUBCELL as f32;
     let w = density_at(params, &problem.density, i, j);
-    let kernel = |d2: f32| problem.cost.kernel(params.cost_kind, params.cost_a, d2);
+    let kernel = |d2: f32| {
+        problem
+            .cost
+            .kernel(params.cost_kind, params.cost_a, params.cost_b, d2)
+    };
     if params.metric == metric::kind::L2 {
         let (kf, kg) = kernel(ox * ox + oy * oy);
         let wg = w * kg;
@@ -105,6 +111,26 @@ pub struct Reduced {
     /// The lowest index (row-major) of a counted cell whose density is negative or not
     /// finite.
     pub first_bad_cell: Option<u32>,
+    /// The lowest index of a counted cell with a value that does not fit its quantity's
+    /// range ([`values_fit`]).
+    pub first_unfit_cell: Option<u32>,
+}
+
+/// Below −0 (NaN with the sign bit too), on the bits. Twin of `value_is_negative` in
+/// shaders/reduce.wgsl.
+pub fn is_negative(v: f32) -> bool {
+    v.to_bits() > 0x8000_0000
+}
+
+/// Whether a cell's values can be summed: each finite and within its quantity's limit
+/// (`Params::limit_bits`), and the cost not negative. Twin of the check in
+/// shaders/reduce.wgsl.
+pub fn values_fit(params: &Params, values: &[f32; SUM_COUNT]) -> bool {
+    !is_negative(values[crate::shader_data::sum::COST])
+        && values
+            .iter()
+            .zip(QUANTITY_OF_SUM)
+            .all(|(&v, q)| fits(v, params.limit_bits[q]))
 }
 
 /// Per-vehicle sums over the owner grid `owners`.
@@ -118,6 +144,7 @@ pub fn reduce(
     let sums: Vec<[AtomicFixed; SUM_COUNT]> = (0..n).map(|_| Default::default()).collect();
     let cells: Vec<AtomicU32> = (0..n).map(|_| AtomicU32::new(0)).collect();
     let bad = AtomicU32::new(u32::MAX);
+    let unfit = AtomicU32::new(u32::MAX);
     let width = params.width as usize;
     owners.par_chunks(width).enumerate().for_each(|(j, row)| {
         let mut run = Run {
@@ -140,17 +167,21 @@ pub fn reduce(
                 i as u32,
                 j as u32,
             );
+            let index = (j * width + i) as u32;
             if density_is_bad(values[0]) {
-                bad.fetch_min((j * width + i) as u32, Ordering::Relaxed);
+                bad.fetch_min(index, Ordering::Relaxed);
             }
-            for (s, v) in run.sums.iter_mut().zip(values) {
-                *s = s.wrapping_add(to_fixed(v));
+            if !values_fit(params, &values) {
+                unfit.fetch_min(index, Ordering::Relaxed);
+            }
+            for ((s, v), q) in run.sums.iter_mut().zip(values).zip(QUANTITY_OF_SUM) {
+                *s = s.wrapping_add(to_fixed(v, params.fraction_bits[q]));
             }
             run.cells += 1;
         }
         run.flush(&sums, &cells);
     });
-    let first_bad_cell = Some(bad.load(Ordering::Relaxed)).filter(|&k| k != u32::MAX);
+    let lowest = |cell: AtomicU32| Some(cell.into_inner()).filter(|&k| k != u32::MAX);
     Reduced {
         sums: sums
             .iter()
@@ -160,6 +191,7 @@ pub fn reduce(
                 cells: c.load(Ordering::Relaxed),
             })
             .collect(),
-        first_bad_cell,
+        first_bad_cell: lowest(bad),
+        first_unfit_cell: lowest(unfit),
     }
 }

@@ -42,7 +42,7 @@ use rayon::prelude::*;
 use crate::backend::FixedSums;
 use crate::cpu::sweep::{best_per_px, merge_ranks, Line, RowCandidates, Site};
 use crate::density::{density_at, PackedDensity};
-use crate::fixed::to_fixed_f64;
+use crate::fixed::{to_fixed_f64, QUANTITY_OF_SUM};
 use crate::grid::{Grid, LatticePoint, SUBCELL};
 use crate::shader_data::{sum, Params, OUTSIDE, SUM_COUNT};
 
@@ -369,14 +369,16 @@ impl BandSums {
 /// Reduces the squared-cost sums of every vehicle (see the module docs), and writes every
 /// inside cell's owner into `owners` when `write_owners`. Unwritten, `owners` keeps what it
 /// held (the domain's mask, or older owners): iterations without a frame skip the grid's
-/// writes, 4 bytes a cell.
+/// writes, 4 bytes a cell. `Err(v)` names the lowest vehicle whose sums pass the 128-bit
+/// range of their scales (`Params::fraction_bits`), which a static density's bound rules
+/// out unless its sampled bound was far too low.
 pub fn assign_reduce_squared(
     params: &Params,
     owners: &mut [u32],
     positions: &[LatticePoint],
     fast: &mut FastPath,
     write_owners: bool,
-) -> Vec<FixedSums> {
+) -> Result<Vec<FixedSums>, u32> {
     let width = params.width;
     let start = std::time::Instant::now();
     fast.candidates.build(positions, width, params.height);
@@ -449,11 +451,22 @@ pub fn assign_reduce_squared(
             // the moments.
             sums[sum::GRAD_X] = 2.0 * sx;
             sums[sum::GRAD_Y] = 2.0 * sy;
-            FixedSums {
-                sums: sums.map(to_fixed_f64),
-                cells,
+            let mut fixed = [0u128; SUM_COUNT];
+            for (k, (f, v)) in fixed.iter_mut().zip(sums).enumerate() {
+                let bits = params.fraction_bits[QUANTITY_OF_SUM[k]];
+                // |v| · 2^bits < 2^127, or the sum would not be exact (NaN neither).
+                let in_range = v.abs() < 2f64.powi(127 - bits);
+                if !in_range {
+                    return None;
+                }
+                *f = to_fixed_f64(v, bits);
             }
+            Some(FixedSums { sums: fixed, cells })
         })
+        .collect::<Vec<_>>()
+        .into_iter()
+        .enumerate()
+        .map(|(v, sums)| sums.ok_or(v as u32))
         .collect()
 }
 

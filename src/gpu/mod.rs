@@ -12,8 +12,9 @@
 //!    bucket grid (O(n) words, built on the CPU by `buckets.rs`);
 //! 2. clears the accumulators, dispatches `assign` (one workgroup per 8×8 tile) and
 //!    `reduce` (one invocation per 16-cell strip), and copies the accumulators (100 bytes
-//!    per vehicle, and a status word naming the first cell with a bad density) to a mapped
-//!    read-back buffer: the only data that comes back;
+//!    per vehicle, and two status words naming the first cell with a bad density and the
+//!    first with a value out of its sum's range) to a mapped read-back buffer: the only
+//!    data that comes back;
 //! 3. waits for the submission (with a timeout, so a hung device is an error, not a hang),
 //!    and checks the device's error sink.
 //!
@@ -118,8 +119,9 @@ impl GpuBackend {
         let n = vehicles.max(1);
         let limits = gpu.device.limits();
         let owner_bytes = cells as u64 * 4;
-        // The accumulators, then one status word (the lowest bad density cell).
-        let accumulator_bytes = (n * std::mem::size_of::<Accumulator>()) as u64 + 4;
+        // The accumulators, then two status words (the lowest bad density cell, the lowest
+        // cell with a value out of range).
+        let accumulator_bytes = (n * std::mem::size_of::<Accumulator>()) as u64 + 8;
         let bucket_bytes = (Buckets::capacity(n) as u64 + 1) * 4;
         let sample_bytes = std::mem::size_of_val(problem.density.samples()) as u64;
         let largest = owner_bytes
@@ -458,6 +460,11 @@ impl Backend for GpuBackend {
             return Err(Error::Density(
                 self.problem.bad_cell(k, self.time).to_string(),
             ));
+        }
+        let unfit = words[self.n * ACCUMULATOR_WORDS + 1];
+        if unfit != 0 {
+            let k = self.cells as u32 - unfit;
+            return Err(self.problem.unfit_cell(k, positions, self.time));
         }
         Ok(words[..self.n * ACCUMULATOR_WORDS]
             .chunks_exact(ACCUMULATOR_WORDS)
