@@ -112,6 +112,44 @@ pub struct DensityImage {
     pub scale: [f32; 2],
 }
 
+/// Ok when `path` is a regular file (symbolic links followed). A folder, a FIFO or a device
+/// is an error, told from its metadata without opening it: opening a FIFO for reading
+/// blocks until a writer comes. Used for the scenario file and image densities.
+pub(crate) fn regular_file(path: &Path) -> std::io::Result<()> {
+    let kind = std::fs::metadata(path)?.file_type();
+    if kind.is_file() {
+        return Ok(());
+    }
+    let what = if kind.is_dir() {
+        "a folder"
+    } else {
+        special_kind(&kind)
+    };
+    Err(std::io::Error::new(
+        std::io::ErrorKind::InvalidInput,
+        format!("not a regular file ({what})"),
+    ))
+}
+
+#[cfg(unix)]
+fn special_kind(kind: &std::fs::FileType) -> &'static str {
+    use std::os::unix::fs::FileTypeExt;
+    if kind.is_fifo() {
+        "a FIFO"
+    } else if kind.is_socket() {
+        "a socket"
+    } else if kind.is_char_device() || kind.is_block_device() {
+        "a device"
+    } else {
+        "a special file"
+    }
+}
+
+#[cfg(not(unix))]
+fn special_kind(_: &std::fs::FileType) -> &'static str {
+    "a special file"
+}
+
 /// Largest image side accepted.
 pub const MAX_IMAGE_SIDE: u32 = 16384;
 
@@ -119,6 +157,7 @@ impl DensityImage {
     /// Reads `path` (PNG or GIF) into texel values: gray level or Rec. 709 luminance in
     /// [0, 1], inverted if asked, raised to `gamma`. Errors are messages for the scenario.
     pub fn load(path: &Path, invert: bool, gamma: f64) -> std::result::Result<Self, String> {
+        regular_file(path).map_err(|e| format!("cannot read '{}': {e}", path.display()))?;
         let image = image::ImageReader::open(path)
             .map_err(|e| format!("cannot read '{}': {e}", path.display()))?
             .with_guessed_format()

@@ -287,12 +287,15 @@ pub struct Scenario {
     pub positions: Vec<DVec2>,
 }
 
-/// Reads and validates a scenario file.
+/// Reads and validates a scenario file. Anything but a regular file (a folder, a FIFO, a
+/// device) is refused before it is opened, since reading it could block forever.
 pub fn load(path: &Path) -> Result<Scenario> {
-    let text = std::fs::read_to_string(path).map_err(|source| Error::Read {
+    let read_error = |source| Error::Read {
         path: path.to_path_buf(),
         source,
-    })?;
+    };
+    crate::density::regular_file(path).map_err(read_error)?;
+    let text = std::fs::read_to_string(path).map_err(read_error)?;
     parse(&text, path)
 }
 
@@ -303,16 +306,17 @@ pub fn parse(text: &str, path: &Path) -> Result<Scenario> {
     check_finite(text, path, &tree, &mut String::new(), 0)?;
     let mut file: ScenarioFile =
         toml::from_str(text).map_err(|e| field_error(text, path, &tree, &e))?;
-    if file.name.is_empty() {
-        file.name = path
-            .file_stem()
-            .map_or("scenario".into(), |s| s.to_string_lossy().into_owned());
-    }
     let v = Validator {
         text,
         path,
         tree: &tree,
     };
+    if file.name.is_empty() && tree.get("name").is_none() {
+        file.name = path
+            .file_stem()
+            .map_or("scenario".into(), |s| s.to_string_lossy().into_owned());
+    }
+    v.name(&file.name)?;
     v.points()?;
     let problem = v.problem(&file)?;
     v.control(&file.control)?;
@@ -932,6 +936,26 @@ impl Validator<'_> {
             if v <= 0.0 {
                 return Err(self.invalid(&at("max_speed"), format!("must be positive, got {v}")));
             }
+        }
+        Ok(())
+    }
+
+    /// `name` names the output folder `covgrid-out/<name>`: a plain file name (letters,
+    /// digits, '-', '_', '.'; not empty, not "." or ".."), so that it stays inside.
+    fn name(&self, name: &str) -> Result<()> {
+        let plain = |c: char| c.is_alphanumeric() || matches!(c, '-' | '_' | '.');
+        if name.is_empty() || name == "." || name == ".." || !name.chars().all(plain) {
+            let whose = if self.tree.get("name").is_some() {
+                ""
+            } else {
+                " (the file's stem; set `name`)"
+            };
+            return Err(self.invalid(
+                &[Step::Key("name")],
+                format!(
+                    "{name:?}{whose} is not a plain file name: letters, digits, '-', '_' and '.', not empty, \".\" or \"..\""
+                ),
+            ));
         }
         Ok(())
     }
