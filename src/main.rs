@@ -3,6 +3,8 @@
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::Context;
@@ -12,7 +14,7 @@ use covgrid::backend::{self, Backend, BackendChoice};
 use covgrid::output::RunWriter;
 use covgrid::render::RenderObserver;
 use covgrid::scenario::{self, Scenario};
-use covgrid::simulation::{simulate, IterationState, Observer};
+use covgrid::simulation::{simulate_until, IterationState, Observer, Stopped};
 
 /// `print!` to stdout that ends the program quietly when stdout is closed (as in
 /// `covgrid bench | head -1`) instead of panicking.
@@ -56,8 +58,8 @@ enum Command {
         /// Which backend computes the iterations.
         #[arg(long, value_enum, default_value = "auto")]
         backend: BackendChoice,
-        /// CPU threads (default: all cores); results do not depend on it.
-        #[arg(long)]
+        /// CPU threads, 1 to 1024 (default: all cores); results do not depend on it.
+        #[arg(long, value_parser = threads_parser())]
         threads: Option<usize>,
         /// Print nothing but errors.
         #[arg(long, short)]
@@ -91,8 +93,8 @@ enum Command {
         warmup: u32,
         #[arg(long, value_enum, default_value = "auto")]
         backend: BackendChoice,
-        /// CPU threads (default: all cores).
-        #[arg(long)]
+        /// CPU threads, 1 to 1024 (default: all cores).
+        #[arg(long, value_parser = threads_parser())]
         threads: Option<usize>,
         /// Print one JSON object instead of text.
         #[arg(long)]
@@ -105,10 +107,17 @@ enum Command {
     Info,
 }
 
+/// The most `--threads` accepted.
+const MAX_THREADS: u64 = 1024;
+
+fn threads_parser() -> clap::builder::RangedU64ValueParser<usize> {
+    clap::builder::RangedU64ValueParser::new().range(1..=MAX_THREADS)
+}
+
 fn main() -> ExitCode {
     quiet_display_probe();
     match run(Cli::parse()) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => ExitCode::from(code),
         Err(e) => {
             eprintln!("error: {e:#}");
             let code = e
@@ -137,7 +146,9 @@ fn load(path: Option<&PathBuf>) -> covgrid::Result<Scenario> {
     }
 }
 
-fn run(cli: Cli) -> anyhow::Result<()> {
+/// Runs a command; its exit status on success (0, or 128 + the signal that interrupted a
+/// run).
+fn run(cli: Cli) -> anyhow::Result<u8> {
     match cli.command {
         Command::Bench {
             resolution,
@@ -176,7 +187,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     outln!("  peak memory: {m:.1} MiB resident");
                 }
             }
-            Ok(())
+            Ok(0)
         }
         Command::Info => {
             out!("{}", covgrid::gpu::adapter_report());
@@ -194,7 +205,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 ),
                 Err(e) => outln!("--backend auto: the CPU ({e})"),
             }
-            Ok(())
+            Ok(0)
         }
         Command::Check { scenario } => {
             let s = scenario::load(&scenario)?;
@@ -208,12 +219,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 s.problem.cells_inside(),
                 s.positions.len()
             );
-            Ok(())
+            Ok(0)
         }
         Command::Render { dir } => {
             covgrid::render::redraw(&dir)?;
             outln!("figures redrawn in {}", dir.display());
-            Ok(())
+            Ok(0)
         }
         Command::Run {
             scenario,
@@ -222,10 +233,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             threads,
             quiet,
         } => {
+            let signals = Signals::install()?;
+            // An older run's summary must not outlive a new run that fails, even on bad input.
+            if let Some(dir) = &out {
+                covgrid::output::remove_stale_summary(dir)?;
+            }
             set_threads(threads)?;
             let s = load(scenario.as_ref())?;
             let dir = out.unwrap_or_else(|| PathBuf::from("covgrid-out").join(&s.file.name));
-            // An older run's summary must not outlive a new run that fails, even before it starts.
             covgrid::output::remove_stale_summary(&dir)?;
             let (mut backend, notice) = backend::create(backend, &s.problem, s.positions.len())?;
             if let (Some(n), false) = (notice, quiet) {
@@ -239,7 +254,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let result = {
                 let mut pictures = Both(&mut progress, &mut render);
                 let mut all = Both(&mut writer, &mut pictures);
-                simulate(&s, backend.as_mut(), &mut all)?
+                simulate_until(&s, backend.as_mut(), &mut all, &signals.interrupted)
+                    .map_err(|e| located_density_error(&s, e))?
             };
             progress.done();
             let seconds = start.elapsed().as_secs_f64();
@@ -250,10 +266,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     "{}: {} iterations ({}), final cost {:.6e}, {:.2} s on {} ({} threads); outputs in {}",
                     summary.scenario,
                     summary.iterations,
-                    if summary.converged {
-                        "converged"
-                    } else {
-                        "not converged"
+                    match summary.stopped {
+                        Stopped::Tolerance => "converged",
+                        Stopped::Iterations => "not converged",
+                        Stopped::Lattice => "stopped on a lattice cycle",
+                        Stopped::Interrupted => "interrupted",
                     },
                     summary.final_cost,
                     summary.seconds,
@@ -269,8 +286,81 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     eprintln!("animation: {}", animation.display());
                 }
             }
-            Ok(())
+            Ok(match result.stopped {
+                Stopped::Interrupted => signals.exit_status(),
+                _ => 0,
+            })
         }
+    }
+}
+
+/// SIGINT and SIGTERM during `covgrid run`: the first sets `interrupted`, which the
+/// simulation reads at the end of each iteration, and the run ends there with all its
+/// outputs; a second one ends the process at once, with status 128 + its number.
+struct Signals {
+    interrupted: Arc<AtomicBool>,
+    /// The signal that set `interrupted`.
+    which: Arc<AtomicUsize>,
+}
+
+impl Signals {
+    fn install() -> anyhow::Result<Self> {
+        use signal_hook::consts::{SIGINT, SIGTERM};
+        use signal_hook::flag;
+        let signals = Signals {
+            interrupted: Arc::new(AtomicBool::new(false)),
+            which: Arc::new(AtomicUsize::new(0)),
+        };
+        for signal in [SIGINT, SIGTERM] {
+            // In this order: the shutdown, armed only once `interrupted` is set, comes first.
+            flag::register_conditional_shutdown(signal, 128 + signal, signals.interrupted.clone())
+                .and_then(|_| flag::register_usize(signal, signals.which.clone(), signal as usize))
+                .and_then(|_| flag::register(signal, signals.interrupted.clone()))
+                .context("installing the signal handlers")?;
+        }
+        Ok(signals)
+    }
+
+    /// 128 + the number of the signal that interrupted the run (130 for SIGINT, 143 for
+    /// SIGTERM).
+    fn exit_status(&self) -> u8 {
+        (128 + self.which.load(Ordering::SeqCst)).min(255) as u8
+    }
+}
+
+/// A density that turns negative or non-finite while running, as the same error a bad
+/// density at load time is: the scenario file, the field (`density.expr` for an
+/// expression, else `density`) and its line and column.
+fn located_density_error(s: &Scenario, e: covgrid::Error) -> covgrid::Error {
+    let covgrid::Error::Density(message) = e else {
+        return e;
+    };
+    let keys: &[&str] = match s.file.density {
+        covgrid::density::Density::Expression { .. } => &["density", "expr"],
+        _ => &["density"],
+    };
+    // The field's value's position in the file, read again (the built-in scenario has no
+    // file; a path that is no longer a regular file is not opened, as it could block).
+    let text = s
+        .path
+        .is_file()
+        .then(|| std::fs::read_to_string(&s.path).ok());
+    let location = text.flatten().and_then(|text| {
+        let table = toml::de::DeTable::parse(&text).ok()?;
+        let mut node = toml::de::DeValue::Table(table.into_inner());
+        let mut span = None;
+        for key in keys {
+            let next = node.get(*key)?.clone();
+            span = Some(next.span());
+            node = next.into_inner();
+        }
+        span.map(|span| covgrid::error::Location::from_offset(&text, span.start))
+    });
+    covgrid::Error::Invalid {
+        path: s.path.clone(),
+        field: keys.join("."),
+        location,
+        message,
     }
 }
 

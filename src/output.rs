@@ -1,8 +1,10 @@
-//! Run outputs: `cost.csv` and `trajectory.csv` streamed as the run goes, `summary.json`
-//! written last and atomically (a temporary file renamed into place), so a failed or
-//! interrupted run never leaves a summary that looks complete. An old summary in the
-//! folder is removed before the run starts. `scenario.toml`, the resolved scenario, is
-//! written at the start (for `covgrid render`).
+//! Run outputs. `cost.csv`, `trajectory.csv` and `scenario.toml` (the resolved scenario,
+//! for `covgrid render`) are written under temporary names (`.cost.csv.partial`, ...) as
+//! the run goes and renamed into place when it ends, finished or interrupted; then
+//! `summary.json` is written, atomically (a temporary file renamed into place). A run that
+//! fails removes its temporary files, so its folder never holds a result of a run that did
+//! not end, and an older `summary.json` is removed before the run starts: a folder without
+//! `summary.json` holds no finished run.
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -14,7 +16,7 @@ use crate::backend::Backend;
 use crate::error::{Error, Result};
 use crate::neighbors::neighbors;
 use crate::scenario::{to_toml, Scenario, ScenarioFile};
-use crate::simulation::{IterationState, Observer, RunResult};
+use crate::simulation::{IterationState, Observer, RunResult, Stopped};
 
 /// `summary.json`.
 #[derive(Debug, Serialize)]
@@ -27,6 +29,8 @@ pub struct Summary {
     /// Backend evaluations: iterations + 1, plus over-relaxed steps taken back.
     pub evaluations: u32,
     pub converged: bool,
+    /// Why the run ended: "tolerance", "iterations", "lattice" or "interrupted".
+    pub stopped: Stopped,
     pub final_cost: f64,
     pub vehicles: Vec<VehicleSummary>,
     pub seconds: f64,
@@ -49,20 +53,32 @@ pub struct VehicleSummary {
     pub neighbors: Vec<u32>,
 }
 
-/// Removes `dir/summary.json` if an earlier run left one (nothing else is touched).
+/// Removes `dir/summary.json` if an earlier run left one (nothing else is touched; a `dir`
+/// that does not exist, or is not a folder, holds none).
 pub fn remove_stale_summary(dir: &Path) -> Result<()> {
+    use std::io::ErrorKind::{NotADirectory, NotFound};
     let summary = dir.join("summary.json");
     match std::fs::remove_file(&summary) {
-        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(write_error(&summary)(e)),
+        Err(e) if !matches!(e.kind(), NotFound | NotADirectory) => Err(write_error(&summary)(e)),
         _ => Ok(()),
     }
 }
 
-/// Writes a run's outputs into one folder.
+/// The temporary name `dir/.NAME.partial` under which `dir/NAME` is written.
+fn partial(dir: &Path, name: &str) -> PathBuf {
+    dir.join(format!(".{name}.partial"))
+}
+
+/// Writes a run's outputs into one folder. Dropped without [`RunWriter::finish`] (a failed
+/// run), it removes the temporary files it wrote.
 pub struct RunWriter {
     dir: PathBuf,
     cost: BufWriter<File>,
     trajectory: BufWriter<File>,
+    /// The files written under temporary names, with their final names.
+    pending: Vec<(PathBuf, PathBuf)>,
+    /// Whether `dir` was made for this run (a failed run removes it again when empty).
+    made_dir: bool,
 }
 
 fn write_error(path: &Path) -> impl Fn(std::io::Error) -> Error + '_ {
@@ -79,29 +95,47 @@ fn create(path: &Path) -> Result<BufWriter<File>> {
 }
 
 impl RunWriter {
-    /// Creates `dir` and the CSV files with their headers (removing an older summary).
+    /// Creates `dir` and the CSV files, under their temporary names, with their headers
+    /// (removing an older summary).
     pub fn create(dir: &Path) -> Result<Self> {
+        let made_dir = !dir.exists();
         std::fs::create_dir_all(dir).map_err(write_error(dir))?;
         remove_stale_summary(dir)?;
+        let (c, t) = (partial(dir, "cost.csv"), partial(dir, "trajectory.csv"));
+        let cost = create(&c)?;
+        let trajectory = create(&t).inspect_err(|_| {
+            let _ = std::fs::remove_file(&c);
+            if made_dir {
+                let _ = std::fs::remove_dir(dir);
+            }
+        })?;
+        // From here on a failure drops `w`, which removes both files.
         let mut w = RunWriter {
             dir: dir.to_path_buf(),
-            cost: create(&dir.join("cost.csv"))?,
-            trajectory: create(&dir.join("trajectory.csv"))?,
+            cost,
+            trajectory,
+            pending: vec![
+                (c.clone(), dir.join("cost.csv")),
+                (t.clone(), dir.join("trajectory.csv")),
+            ],
+            made_dir,
         };
-        let (c, t) = (dir.join("cost.csv"), dir.join("trajectory.csv"));
         writeln!(w.cost, "iteration,cost,max_step").map_err(write_error(&c))?;
         writeln!(w.trajectory, "iteration,vehicle,x,y").map_err(write_error(&t))?;
         Ok(w)
     }
 
-    /// Writes `scenario.toml`: the resolved scenario, defaults filled in, so that
-    /// `covgrid render` can rebuild the domain and density of this run later.
-    pub fn write_scenario(&self, file: &ScenarioFile) -> Result<()> {
-        let path = self.dir.join("scenario.toml");
+    /// Writes `scenario.toml` (under its temporary name until the run ends): the resolved
+    /// scenario, defaults filled in, so that `covgrid render` can rebuild the domain and
+    /// density of this run later.
+    pub fn write_scenario(&mut self, file: &ScenarioFile) -> Result<()> {
+        let path = partial(&self.dir, "scenario.toml");
+        self.pending
+            .push((path.clone(), self.dir.join("scenario.toml")));
         std::fs::write(&path, to_toml(file)).map_err(write_error(&path))
     }
 
-    /// Flushes the CSVs and writes `summary.json`.
+    /// Flushes the CSVs, renames the files into place and writes `summary.json`.
     pub fn finish(
         mut self,
         scenario: &Scenario,
@@ -111,27 +145,47 @@ impl RunWriter {
     ) -> Result<Summary> {
         self.cost
             .flush()
-            .map_err(write_error(&self.dir.join("cost.csv")))?;
+            .map_err(write_error(&partial(&self.dir, "cost.csv")))?;
         self.trajectory
             .flush()
-            .map_err(write_error(&self.dir.join("trajectory.csv")))?;
+            .map_err(write_error(&partial(&self.dir, "trajectory.csv")))?;
         let summary = summarize(scenario, backend, result, seconds)?;
         let path = self.dir.join("summary.json");
-        let tmp = self.dir.join(".summary.json.partial");
+        let tmp = partial(&self.dir, "summary.json");
         let mut text = serde_json::to_string_pretty(&summary).expect("summary serializes");
         text.push('\n');
+        self.pending.push((tmp.clone(), path.clone()));
         std::fs::write(&tmp, text).map_err(write_error(&tmp))?;
-        std::fs::rename(&tmp, &path).map_err(write_error(&path))?;
+        // summary.json last, so that its presence means every other file is in place.
+        while !self.pending.is_empty() {
+            let (from, to) = &self.pending[0];
+            std::fs::rename(from, to).map_err(write_error(to))?;
+            self.pending.remove(0);
+        }
+        self.made_dir = false;
         Ok(summary)
+    }
+}
+
+impl Drop for RunWriter {
+    fn drop(&mut self) {
+        // Best effort: the run has already failed with an error that says why.
+        for (path, _) in &self.pending {
+            let _ = std::fs::remove_file(path);
+        }
+        if self.made_dir {
+            // Only when empty: the folder `frames/` (with what a failed run drew) stays.
+            let _ = std::fs::remove_dir(&self.dir);
+        }
     }
 }
 
 impl Observer for RunWriter {
     fn iteration(&mut self, s: &IterationState, _: &mut dyn Backend) -> Result<()> {
-        let c = self.dir.join("cost.csv");
+        let c = partial(&self.dir, "cost.csv");
         writeln!(self.cost, "{},{},{}", s.iteration, s.cost, s.max_step)
             .map_err(write_error(&c))?;
-        let t = self.dir.join("trajectory.csv");
+        let t = partial(&self.dir, "trajectory.csv");
         for (k, p) in s.positions.iter().enumerate() {
             writeln!(self.trajectory, "{},{},{},{}", s.iteration, k, p.x, p.y)
                 .map_err(write_error(&t))?;
@@ -163,6 +217,7 @@ pub fn summarize(
         iterations: result.iterations,
         evaluations: result.evaluations,
         converged: result.converged,
+        stopped: result.stopped,
         final_cost: result.final_cost,
         vehicles: result
             .positions

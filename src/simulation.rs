@@ -13,6 +13,11 @@
 //!
 //! Iteration 0 is the initial state. The final state is evaluated once more, so the
 //! summary's masses and centroids belong to the final positions.
+//!
+//! [`simulate_until`] also reads an interruption flag once per iteration, after the
+//! observer has recorded it: when set, the run ends there ([`Stopped::Interrupted`]).
+
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use glam::DVec2;
 
@@ -55,9 +60,25 @@ pub struct RunResult {
     pub evaluations: u32,
     /// Whether the largest step fell below the tolerance.
     pub converged: bool,
+    /// Why the run ended.
+    pub stopped: Stopped,
     pub final_cost: f64,
     pub positions: Vec<DVec2>,
     pub sums: Vec<VehicleSums>,
+}
+
+/// Why a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Stopped {
+    /// The largest step fell below `control.tolerance`.
+    Tolerance,
+    /// `control.iterations` ran out.
+    Iterations,
+    /// Positions stopped changing at the lattice's resolution (a cycle).
+    Lattice,
+    /// SIGINT or SIGTERM.
+    Interrupted,
 }
 
 /// Adaptive over-relaxation of Lloyd's step (`law = "relaxed-lloyd"`).
@@ -106,6 +127,18 @@ pub fn simulate(
     backend: &mut dyn Backend,
     observer: &mut dyn Observer,
 ) -> Result<RunResult> {
+    simulate_until(scenario, backend, observer, &AtomicBool::new(false))
+}
+
+/// [`simulate`], ending early at the end of the first iteration (the initial state
+/// included) after which `interrupt` is set: the result then has `converged` false and
+/// [`Stopped::Interrupted`], and the observer has seen every iteration it counts.
+pub fn simulate_until(
+    scenario: &Scenario,
+    backend: &mut dyn Backend,
+    observer: &mut dyn Observer,
+    interrupt: &AtomicBool,
+) -> Result<RunResult> {
     let problem = &scenario.problem;
     let grid = &problem.grid;
     let control = &scenario.file.control;
@@ -132,10 +165,18 @@ pub fn simulate(
         backend,
     )?;
     let mut converged = false;
+    let mut stopped = Stopped::Iterations;
     let mut iterations = 0;
     let mut evaluations = 1;
     let mut relaxation = Relaxation::for_law(control.law);
-    while iterations < control.iterations {
+    loop {
+        if interrupt.load(Ordering::Relaxed) {
+            stopped = Stopped::Interrupted;
+            break;
+        }
+        if iterations >= control.iterations {
+            break;
+        }
         // One update with the current over-relaxation factor ω (1 for plain laws): the
         // law's targets (with the formation step), moved ω times as far, speed-limited.
         let formation = scenario.file.formation.as_ref();
@@ -180,6 +221,7 @@ pub fn simulate(
         )?;
         if max_step < control.tolerance {
             converged = true;
+            stopped = Stopped::Tolerance;
             break;
         }
     }
@@ -187,6 +229,7 @@ pub fn simulate(
         iterations,
         evaluations,
         converged,
+        stopped,
         final_cost: cost,
         positions,
         sums,

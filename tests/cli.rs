@@ -310,15 +310,15 @@ const STALE: &str = "{\"scenario\": \"an older run\"}\n";
 #[test]
 #[cfg(target_os = "linux")]
 fn a_run_that_fails_midway_leaves_no_summary() {
-    // trajectory.csv is a link to /dev/full: the run starts, writes fail with ENOSPC once
-    // the buffer is flushed, and the run stops with a write error.
+    // trajectory.csv's temporary file is a link to /dev/full: the run starts, writes fail
+    // with ENOSPC once the buffer is flushed, and the run stops with a write error.
     let tmp = TempDir::new("midway");
     let file = tmp.join("small.toml");
     std::fs::write(&file, SMALL).unwrap();
     let dir = tmp.join("out");
     std::fs::create_dir(&dir).unwrap();
     std::fs::write(dir.join("summary.json"), STALE).unwrap();
-    std::os::unix::fs::symlink("/dev/full", dir.join("trajectory.csv")).unwrap();
+    std::os::unix::fs::symlink("/dev/full", dir.join(".trajectory.csv.partial")).unwrap();
     let o = run(covgrid(
         &["run", file.to_str().unwrap(), "--backend", "cpu", "-q"],
         &dir,
@@ -333,9 +333,12 @@ fn a_run_that_fails_midway_leaves_no_summary() {
         !dir.join("summary.json").exists(),
         "a failed run left summary.json"
     );
-    assert!(!dir.join(".summary.json.partial").exists());
-    // It did get going: cost.csv has its header at least.
-    assert!(read(&dir.join("cost.csv")).starts_with("iteration,cost,max_step\n"));
+    // Nothing of the failed run is left: no CSVs, no scenario, no temporary files.
+    let left: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert!(left.is_empty(), "a failed run left {left:?}");
 }
 
 #[test]
