@@ -255,7 +255,7 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
                 let mut pictures = Both(&mut progress, &mut render);
                 let mut all = Both(&mut writer, &mut pictures);
                 simulate_until(&s, backend.as_mut(), &mut all, &signals.interrupted)
-                    .map_err(|e| located_density_error(&s, e))?
+                    .map_err(|e| located_value_error(&s, e))?
             };
             progress.done();
             let seconds = start.elapsed().as_secs_f64();
@@ -328,16 +328,22 @@ impl Signals {
     }
 }
 
-/// A density that turns negative or non-finite while running, as the same error a bad
-/// density at load time is: the scenario file, the field (`density.expr` for an
-/// expression, else `density`) and its line and column.
-fn located_density_error(s: &Scenario, e: covgrid::Error) -> covgrid::Error {
-    let covgrid::Error::Density(message) = e else {
-        return e;
-    };
-    let keys: &[&str] = match s.file.density {
+/// A density or cost value that turns bad while running (negative, not finite, or past the
+/// range of the exact sums), as the same error a bad value at load time is: the scenario
+/// file, the field (`density.expr` / `cost.expr` for an expression, else the table) and its
+/// line and column. A cost error of a built-in cost comes from a density that grew.
+fn located_value_error(s: &Scenario, e: covgrid::Error) -> covgrid::Error {
+    let density: &[&str] = match s.file.density {
         covgrid::density::Density::Expression { .. } => &["density", "expr"],
         _ => &["density"],
+    };
+    let (keys, message) = match e {
+        covgrid::Error::Density(message) => (density, message),
+        covgrid::Error::Cost(message) => match s.file.cost {
+            covgrid::cost::Cost::Expression { .. } => (&["cost", "expr"][..], message),
+            _ => (density, message),
+        },
+        other => return other,
     };
     // The field's value's position in the file, read again (the built-in scenario has no
     // file; a path that is no longer a regular file is not opened, as it could block).

@@ -392,3 +392,28 @@ fn a_thread_count_above_1024_is_refused() {
     }
     assert_eq!(listing(&tmp.0), Vec::<String>::new(), "nothing is written");
 }
+
+#[test]
+fn a_cost_that_turns_infinite_while_running_is_a_located_error() {
+    // 1/|x − 0.25| is positive at every sampled distance, so the scenario loads; the cell
+    // centre at exactly 0.25 from the vehicle makes it infinite in the first evaluation.
+    let tmp = TempDir::new("pole");
+    let file = tmp.join("pole.toml");
+    std::fs::write(
+        &file,
+        format!("name = \"pole\"\n{SQUARE}[cost]\nkind = \"expression\"\nexpr = \"1/abs(x-0.25)\"\n[grid]\nresolution = 4\n[vehicles]\npositions = [[0.375, 0.125]]\n"),
+    )
+    .unwrap();
+    let dir = tmp.join("out");
+    let o = output({
+        let mut c = covgrid(&["run", file.to_str().unwrap(), "--backend", "cpu", "-q"]);
+        c.arg("--out").arg(&dir);
+        c
+    });
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    let expected = format!("{}:6:8: cost.expr: f(x) = inf", file.display());
+    assert!(err.contains(&expected), "{err}");
+    assert!(err.contains("x = 0.25") && err.contains("t = 0"), "{err}");
+    assert!(!dir.exists(), "{:?}", listing(&dir));
+}
