@@ -22,7 +22,15 @@
 //! (`atan2(y, x)`, `clamp(v, lo, hi) = min(max(v, lo), hi)`). `a^n` for an integer
 //! constant |n| ≤ 16 is repeated multiplication (defined for a < 0); any other power is
 //! `exp(b ln a)` for a > 0, 0 or 1 or ∞ at a = 0, and NaN for a < 0. A constant
-//! subexpression that is not finite (`ln(0)`) is an error.
+//! subexpression that is not finite (`ln(0)`) is an error, and so are a division by a
+//! constant 0 and a variable power of a constant base that is not above 0 (`0^x`).
+//!
+//! # Limits
+//! Nesting (parentheses, calls, signs, exponents) is at most [`MAX_DEPTH`] deep and an
+//! expression at most [`MAX_OPS`] operations long, both checked while parsing, so no
+//! input can overflow the stack: the parser and the lowering recurse at most that deep,
+//! and the derivative, the evaluators and the WGSL generator walk the flat tape in loops.
+//! Messages quote at most [`parse::MAX_QUOTE`] characters of the input.
 
 mod eval;
 pub mod parse;
@@ -30,7 +38,7 @@ mod program;
 mod wgsl;
 
 pub use eval::{pow, powi, sign, Real};
-pub use parse::{parse, Func};
+pub use parse::{parse, Func, MAX_DEPTH};
 pub use program::{Op, Program, Slot, LOG10_E, MAX_INTEGER_POWER, MAX_OPS};
 pub use wgsl::literal;
 
@@ -100,5 +108,66 @@ mod tests {
         assert_eq!(column("1 + expp(x)").1, "unknown function 'expp'");
         assert_eq!(column("x + y").0, 5);
         assert_eq!(column("ln(0) + x").0, 1);
+    }
+
+    fn density_error(source: &str) -> (usize, String) {
+        match density(source, 1.0) {
+            Err(crate::Error::Expression {
+                column, message, ..
+            }) => (column, message),
+            other => panic!("{source}: expected an expression error, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_density_and_a_cost_treat_powers_and_divisions_alike() {
+        for (source, col, message) in [
+            (
+                "1 + 0^x",
+                5,
+                "'0^x' raises 0 to a variable power: the base of a power whose exponent \
+                 varies must be above 0",
+            ),
+            (
+                "pow(1 - 3, x) + 1",
+                1,
+                "'pow(1 - 3, x)' raises -2 to a variable power: the base of a power whose \
+                 exponent varies must be above 0",
+            ),
+            ("x + 2 * x / (1 - 1)", 5, "'2 * x / (1 - 1)' divides by 0"),
+        ] {
+            assert_eq!(column(source), (col, message.to_string()), "{source}");
+            assert_eq!(
+                density_error(source),
+                (col, message.to_string()),
+                "{source}"
+            );
+        }
+        // A base above 0, and a variable base of any sign, are fine in both.
+        for source in ["0.5^x", "2^(x + 1)", "x^x", "(x - 1)^0.5 * 0", "x / 2"] {
+            cost(source).unwrap_or_else(|e| panic!("{source}: {e}"));
+            density(source, 1.0).unwrap_or_else(|e| panic!("{source}: {e}"));
+        }
+    }
+
+    #[test]
+    fn a_derivative_that_is_not_finite_says_so() {
+        // f is finite, but f' = 1e38^9 = 1e342 overflows f64 (at the ninth factor).
+        let nine = format!("{}x{}", "1e38 * (".repeat(9), ")".repeat(9));
+        let (col, message) = column(&format!("x + {nine}"));
+        assert_eq!(col, 5);
+        assert!(
+            message.starts_with("the derivative of '1e38 * (1e38 * (")
+                && message.ends_with("has a constant part that is inf"),
+            "{message}"
+        );
+        // f' holds the constant 3e38 · 3e38 / 1e38 = 9e38, beyond f32.
+        let (col, message) = column("3e38 * (3e38 * x) / 1e38");
+        assert_eq!(col, 1);
+        assert!(
+            message.starts_with("the derivative of '3e38 * (3e38 * x) / 1e38' has the constant"),
+            "{message}"
+        );
+        assert!(message.ends_with("too large for f32"), "{message}");
     }
 }

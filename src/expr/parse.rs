@@ -10,22 +10,68 @@
 //! power   := atom ('^' unary)?
 //! atom    := number | name | name '(' sum (',' sum)* ')' | '(' sum ')'
 //! ```
+//!
+//! Hostile input is refused before it can exhaust the stack or the memory:
+//!
+//! - Tokens are read one at a time as the parser asks for them, so an error stops the
+//!   reading where it is found.
+//! - The recursion nests at most [`MAX_DEPTH`] deep: each parenthesized group, function
+//!   call, unary sign and exponent is one level. A flat sum or product is a loop, and its
+//!   node ([`NodeKind::Chain`]) holds its terms in a list, so the tree's height is at most
+//!   [`MAX_HEIGHT`] and every recursion over it (lowering in `program.rs`, and the derived
+//!   `Drop`, `Clone`, `PartialEq` and `Debug`) is bounded by the same limit.
+//! - Every number, name, operator and call counts as one operation as it is parsed, and
+//!   more than [`MAX_OPS`] is an error there, before the rest is read.
+//! - Messages quote at most [`MAX_QUOTE`] characters of the input ([`excerpt`]).
 
 use std::ops::Range;
 
+use super::program::MAX_OPS;
 use crate::{Error, Result};
 
 /// Byte range of a node in the source.
 pub type Span = Range<usize>;
 
-/// Binary operators.
+/// Deepest nesting of parenthesized groups, function calls, unary signs and exponents.
+pub const MAX_DEPTH: usize = 64;
+
+/// Greatest height of a parsed tree: each level of nesting adds at most a sum, a product,
+/// a power and a call or sign node.
+pub const MAX_HEIGHT: usize = 4 * (MAX_DEPTH + 1);
+
+/// Most characters of the input (or of a number) that a message quotes.
+pub const MAX_QUOTE: usize = 60;
+
+/// `text`, cut to at most [`MAX_QUOTE`] characters, the last of them an ellipsis, when it
+/// is longer.
+pub fn excerpt(text: &str) -> String {
+    match text.char_indices().nth(MAX_QUOTE) {
+        None => text.to_string(),
+        Some(_) => {
+            let (cut, _) = text.char_indices().nth(MAX_QUOTE - 1).expect("longer");
+            format!("{}…", &text[..cut])
+        }
+    }
+}
+
+/// `v` for a message: its shortest decimal form, or its exponent form when the decimal
+/// one is longer than [`MAX_QUOTE`] characters (`1e308`, not 309 digits).
+pub fn number(v: f64) -> String {
+    let plain = v.to_string();
+    if plain.len() <= MAX_QUOTE {
+        plain
+    } else {
+        format!("{v:e}")
+    }
+}
+
+/// The operators of a chain: `+ -` in a sum, `* /` in a product.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BinOp {
     Add,
     Sub,
     Mul,
     Div,
-    Pow,
 }
 
 /// Built-in functions.
@@ -92,14 +138,19 @@ pub enum NodeKind {
     /// Variable `k` of the list the expression was parsed with.
     Var(usize),
     Neg(Box<Node>),
-    Binary(BinOp, Box<Node>, Box<Node>),
+    /// `first op₁ term₁ op₂ term₂ …`, evaluated left to right: a sum (`+ -`) or a
+    /// product (`* /`) of at least two terms.
+    Chain(Box<Node>, Vec<(BinOp, Node)>),
+    /// `base ^ exponent`.
+    Pow(Box<Node>, Box<Node>),
     Call(Func, Vec<Node>),
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 enum Token {
     Number(f64),
-    Name(String),
+    /// A name; its text is the token's span.
+    Name,
     Symbol(char),
     End,
 }
@@ -114,89 +165,91 @@ pub fn error(source: &str, offset: usize, message: impl Into<String>) -> Error {
     }
 }
 
-fn tokenize(source: &str) -> Result<Vec<(Token, Span)>> {
-    let mut tokens = Vec::new();
+/// The token that starts at or after byte `k` of `source` (after whitespace).
+fn token(source: &str, mut k: usize) -> Result<(Token, Span)> {
     let bytes = source.as_bytes();
-    let mut k = 0;
-    while k < source.len() {
-        let c = source[k..].chars().next().expect("k is on a char boundary");
-        let start = k;
-        if c.is_whitespace() {
-            k += c.len_utf8();
-        } else if c.is_ascii_digit() || c == '.' {
-            while k < bytes.len() && (bytes[k].is_ascii_digit() || bytes[k] == b'.') {
-                k += 1;
+    while let Some(c) = source[k..].chars().next().filter(|c| c.is_whitespace()) {
+        k += c.len_utf8();
+    }
+    let start = k;
+    let Some(c) = source[k..].chars().next() else {
+        return Ok((Token::End, k..k));
+    };
+    if c.is_ascii_digit() || c == '.' {
+        while k < bytes.len() && (bytes[k].is_ascii_digit() || bytes[k] == b'.') {
+            k += 1;
+        }
+        // An exponent only when digits follow `e` (so `2e` is `2` then the name `e`).
+        if k < bytes.len() && (bytes[k] == b'e' || bytes[k] == b'E') {
+            let mut m = k + 1;
+            if m < bytes.len() && (bytes[m] == b'+' || bytes[m] == b'-') {
+                m += 1;
             }
-            // An exponent only when digits follow `e` (so `2e` is `2` then the name `e`).
-            if k < bytes.len() && (bytes[k] == b'e' || bytes[k] == b'E') {
-                let mut m = k + 1;
-                if m < bytes.len() && (bytes[m] == b'+' || bytes[m] == b'-') {
+            if m < bytes.len() && bytes[m].is_ascii_digit() {
+                while m < bytes.len() && bytes[m].is_ascii_digit() {
                     m += 1;
                 }
-                if m < bytes.len() && bytes[m].is_ascii_digit() {
-                    while m < bytes.len() && bytes[m].is_ascii_digit() {
-                        m += 1;
-                    }
-                    k = m;
-                }
+                k = m;
             }
-            let text = &source[start..k];
-            let value: f64 = text
-                .parse()
-                .map_err(|_| error(source, start, format!("invalid number '{text}'")))?;
-            if !value.is_finite() {
-                return Err(error(
-                    source,
-                    start,
-                    format!("the number '{text}' is out of range"),
-                ));
-            }
-            tokens.push((Token::Number(value), start..k));
-        } else if c.is_ascii_alphabetic() || c == '_' {
-            while k < bytes.len() && (bytes[k].is_ascii_alphanumeric() || bytes[k] == b'_') {
-                k += 1;
-            }
-            tokens.push((Token::Name(source[start..k].to_string()), start..k));
-        } else if "+-*/^(),".contains(c) {
-            k += 1;
-            tokens.push((Token::Symbol(c), start..k));
-        } else {
-            return Err(error(source, start, format!("unexpected character '{c}'")));
         }
+        let text = &source[start..k];
+        let value: f64 = text
+            .parse()
+            .map_err(|_| error(source, start, format!("invalid number '{}'", excerpt(text))))?;
+        if !value.is_finite() {
+            return Err(error(
+                source,
+                start,
+                format!("the number '{}' is out of range", excerpt(text)),
+            ));
+        }
+        Ok((Token::Number(value), start..k))
+    } else if c.is_ascii_alphabetic() || c == '_' {
+        while k < bytes.len() && (bytes[k].is_ascii_alphanumeric() || bytes[k] == b'_') {
+            k += 1;
+        }
+        Ok((Token::Name, start..k))
+    } else if "+-*/^(),".contains(c) {
+        Ok((Token::Symbol(c), start..k + 1))
+    } else {
+        Err(error(source, start, format!("unexpected character '{c}'")))
     }
-    tokens.push((Token::End, source.len()..source.len()));
-    Ok(tokens)
 }
 
 struct Parser<'a> {
     source: &'a str,
     vars: &'a [&'a str],
-    tokens: Vec<(Token, Span)>,
-    at: usize,
+    /// The next token, read ahead.
+    current: (Token, Span),
+    /// Levels of nesting entered and not left.
+    depth: usize,
+    /// Operations read so far: nodes, and each operator of a chain.
+    nodes: usize,
 }
 
 fn describe(token: &Token, source: &str, span: &Span) -> String {
     match token {
         Token::End => "the end of the expression".into(),
-        _ => format!("'{}'", &source[span.clone()]),
+        _ => format!("'{}'", excerpt(&source[span.clone()])),
     }
 }
 
 impl Parser<'_> {
     fn peek(&self) -> &(Token, Span) {
-        &self.tokens[self.at]
+        &self.current
     }
 
-    fn next(&mut self) -> (Token, Span) {
-        let t = self.tokens[self.at].clone();
+    /// The current token; reads the one after it.
+    fn next(&mut self) -> Result<(Token, Span)> {
+        let t = self.current.clone();
         if t.0 != Token::End {
-            self.at += 1;
+            self.current = token(self.source, t.1.end)?;
         }
-        t
+        Ok(t)
     }
 
     fn symbol(&self) -> Option<char> {
-        match self.peek().0 {
+        match self.current.0 {
             Token::Symbol(c) => Some(c),
             _ => None,
         }
@@ -214,45 +267,93 @@ impl Parser<'_> {
         )
     }
 
-    fn sum(&mut self) -> Result<Node> {
-        let mut left = self.product()?;
-        while let Some(op @ ('+' | '-')) = self.symbol() {
-            self.next();
-            let right = self.product()?;
-            let op = if op == '+' { BinOp::Add } else { BinOp::Sub };
-            left = binary(op, left, right);
+    /// Counts one more operation, the one at byte `at`, against [`MAX_OPS`].
+    fn count(&mut self, at: usize) -> Result<()> {
+        self.nodes += 1;
+        if self.nodes > MAX_OPS {
+            return Err(error(
+                self.source,
+                at,
+                format!("the expression is too long (more than {MAX_OPS} operations)"),
+            ));
         }
-        Ok(left)
+        Ok(())
+    }
+
+    /// A new node, counted.
+    fn node(&mut self, kind: NodeKind, span: Span) -> Result<Node> {
+        self.count(span.start)?;
+        Ok(Node { kind, span })
+    }
+
+    /// `inner` one level of nesting deeper, the level starting at byte `at`.
+    fn nested<T>(&mut self, at: usize, inner: impl FnOnce(&mut Self) -> Result<T>) -> Result<T> {
+        if self.depth >= MAX_DEPTH {
+            return Err(error(
+                self.source,
+                at,
+                format!(
+                    "the expression nests more than {MAX_DEPTH} deep (parentheses, \
+                     function calls, signs and exponents); write it with less nesting"
+                ),
+            ));
+        }
+        self.depth += 1;
+        let result = inner(self);
+        self.depth -= 1;
+        result
+    }
+
+    /// `first` followed by the terms `term` reads while the next symbol is one of `ops`.
+    fn chain(
+        &mut self,
+        first: Node,
+        ops: [(char, BinOp); 2],
+        term: fn(&mut Self) -> Result<Node>,
+    ) -> Result<Node> {
+        let mut rest = Vec::new();
+        while let Some(op) = self
+            .symbol()
+            .and_then(|c| ops.iter().find(|(s, _)| *s == c).map(|&(_, op)| op))
+        {
+            let at = self.next()?.1.start;
+            self.count(at)?;
+            rest.push((op, term(self)?));
+        }
+        if rest.is_empty() {
+            return Ok(first);
+        }
+        let span = first.span.start..rest.last().expect("a term").1.span.end;
+        Ok(Node {
+            kind: NodeKind::Chain(Box::new(first), rest),
+            span,
+        })
+    }
+
+    fn sum(&mut self) -> Result<Node> {
+        let first = self.product()?;
+        self.chain(first, [('+', BinOp::Add), ('-', BinOp::Sub)], Self::product)
     }
 
     fn product(&mut self) -> Result<Node> {
-        let mut left = self.unary()?;
-        while let Some(op @ ('*' | '/')) = self.symbol() {
-            self.next();
-            let right = self.unary()?;
-            let op = if op == '*' { BinOp::Mul } else { BinOp::Div };
-            left = binary(op, left, right);
-        }
-        Ok(left)
+        let first = self.unary()?;
+        self.chain(first, [('*', BinOp::Mul), ('/', BinOp::Div)], Self::unary)
     }
 
     fn unary(&mut self) -> Result<Node> {
         match self.symbol() {
             Some(sign @ ('+' | '-')) => {
-                let start = self.next().1.start;
-                let operand = self.unary()?;
+                let start = self.next()?.1.start;
+                let operand = self.nested(start, Self::unary)?;
                 let span = start..operand.span.end;
-                Ok(if sign == '+' {
-                    Node {
+                if sign == '+' {
+                    Ok(Node {
                         kind: operand.kind,
                         span,
-                    }
+                    })
                 } else {
-                    Node {
-                        kind: NodeKind::Neg(Box::new(operand)),
-                        span,
-                    }
-                })
+                    self.node(NodeKind::Neg(Box::new(operand)), span)
+                }
             }
             _ => self.power(),
         }
@@ -261,9 +362,10 @@ impl Parser<'_> {
     fn power(&mut self) -> Result<Node> {
         let base = self.atom()?;
         if self.symbol() == Some('^') {
-            self.next();
-            let exponent = self.unary()?;
-            return Ok(binary(BinOp::Pow, base, exponent));
+            let at = self.next()?.1.start;
+            let exponent = self.nested(at, Self::unary)?;
+            let span = base.span.start..exponent.span.end;
+            return self.node(NodeKind::Pow(Box::new(base), Box::new(exponent)), span);
         }
         Ok(base)
     }
@@ -272,41 +374,39 @@ impl Parser<'_> {
         let (token, span) = self.peek().clone();
         match token {
             Token::Number(v) => {
-                self.next();
-                Ok(Node {
-                    kind: NodeKind::Number(v),
-                    span,
-                })
+                self.next()?;
+                self.node(NodeKind::Number(v), span)
             }
             Token::Symbol('(') => {
-                self.next();
-                let inner = self.sum()?;
-                self.close(span.start)?;
-                Ok(inner)
+                self.next()?;
+                self.nested(span.start, |p| {
+                    let inner = p.sum()?;
+                    let close = p.close(span.start)?;
+                    // The group's span holds its parentheses: `(-1)^0.5` quotes as written.
+                    Ok(Node {
+                        kind: inner.kind,
+                        span: span.start..close.end,
+                    })
+                })
             }
-            Token::Name(name) => {
-                self.next();
+            Token::Name => {
+                self.next()?;
+                let name = &self.source[span.clone()];
                 if self.symbol() == Some('(') {
-                    return self.call(&name, span);
+                    return self.call(span);
                 }
                 if let Some(k) = self.vars.iter().position(|v| *v == name) {
-                    return Ok(Node {
-                        kind: NodeKind::Var(k),
-                        span,
-                    });
+                    return self.node(NodeKind::Var(k), span);
                 }
-                let constant = match name.as_str() {
+                let constant = match name {
                     "pi" => Some(std::f64::consts::PI),
                     "e" => Some(std::f64::consts::E),
                     _ => None,
                 };
                 if let Some(v) = constant {
-                    return Ok(Node {
-                        kind: NodeKind::Number(v),
-                        span,
-                    });
+                    return self.node(NodeKind::Number(v), span);
                 }
-                if Func::named(&name).is_some() {
+                if Func::named(name).is_some() {
                     return Err(error(
                         self.source,
                         span.start,
@@ -317,7 +417,8 @@ impl Parser<'_> {
                     self.source,
                     span.start,
                     format!(
-                        "unknown variable '{name}' (this expression knows {}, pi and e)",
+                        "unknown variable '{}' (this expression knows {}, pi and e)",
+                        excerpt(name),
                         self.vars.join(", ")
                     ),
                 ))
@@ -328,7 +429,7 @@ impl Parser<'_> {
 
     fn close(&mut self, open: usize) -> Result<Span> {
         if self.symbol() == Some(')') {
-            return Ok(self.next().1);
+            return Ok(self.next()?.1);
         }
         let (token, span) = self.peek();
         Err(error(
@@ -342,21 +443,24 @@ impl Parser<'_> {
         ))
     }
 
-    fn call(&mut self, name: &str, name_span: Span) -> Result<Node> {
+    fn call(&mut self, name_span: Span) -> Result<Node> {
+        let name = &self.source[name_span.clone()];
         let Some(func) = Func::named(name) else {
             return Err(error(
                 self.source,
                 name_span.start,
-                format!("unknown function '{name}'"),
+                format!("unknown function '{}'", excerpt(name)),
             ));
         };
-        let open = self.next().1.start;
-        let mut args = vec![self.sum()?];
-        while self.symbol() == Some(',') {
-            self.next();
-            args.push(self.sum()?);
-        }
-        let end = self.close(open)?.end;
+        let open = self.next()?.1.start;
+        let (args, end) = self.nested(name_span.start, |p| {
+            let mut args = vec![p.sum()?];
+            while p.symbol() == Some(',') {
+                p.next()?;
+                args.push(p.sum()?);
+            }
+            Ok((args, p.close(open)?.end))
+        })?;
         if args.len() != func.arity() {
             let plural = if func.arity() == 1 { "" } else { "s" };
             return Err(error(
@@ -369,32 +473,22 @@ impl Parser<'_> {
                 ),
             ));
         }
-        Ok(Node {
-            kind: NodeKind::Call(func, args),
-            span: name_span.start..end,
-        })
-    }
-}
-
-fn binary(op: BinOp, left: Node, right: Node) -> Node {
-    let span = left.span.start..right.span.end;
-    Node {
-        kind: NodeKind::Binary(op, Box::new(left), Box::new(right)),
-        span,
+        self.node(NodeKind::Call(func, args), name_span.start..end)
     }
 }
 
 /// Parses `source`, whose variables are `vars` (in that order).
 pub fn parse(source: &str, vars: &[&str]) -> Result<Node> {
-    let tokens = tokenize(source)?;
-    if tokens.len() == 1 {
+    let first = token(source, 0)?;
+    if first.0 == Token::End {
         return Err(error(source, 0, "the expression is empty"));
     }
     let mut parser = Parser {
         source,
         vars,
-        tokens,
-        at: 0,
+        current: first,
+        depth: 0,
+        nodes: 0,
     };
     let node = parser.sum()?;
     if parser.peek().0 != Token::End {
@@ -410,4 +504,154 @@ pub fn parse(source: &str, vars: &[&str]) -> Result<Node> {
         return Err(error(source, parser.peek().1.start, message));
     }
     Ok(node)
+}
+
+/// The height of `node`'s tree (a leaf is 1).
+#[cfg(test)]
+pub fn height(node: &Node) -> usize {
+    1 + match &node.kind {
+        NodeKind::Number(_) | NodeKind::Var(_) => 0,
+        NodeKind::Neg(a) => height(a),
+        NodeKind::Chain(first, rest) => rest
+            .iter()
+            .map(|(_, n)| height(n))
+            .fold(height(first), usize::max),
+        NodeKind::Pow(a, b) => height(a).max(height(b)),
+        NodeKind::Call(_, args) => args.iter().map(height).max().unwrap_or(0),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const VARS: [&str; 1] = ["x"];
+
+    fn message(source: &str) -> (usize, String) {
+        match parse(source, &VARS) {
+            Err(Error::Expression {
+                column, message, ..
+            }) => (column, message),
+            other => panic!("expected an expression error, got {other:?}"),
+        }
+    }
+
+    /// `levels` copies of `open`, then `x`, then `levels` copies of `close`.
+    fn nest(open: &str, close: &str, levels: usize) -> String {
+        format!("{}x{}", open.repeat(levels), close.repeat(levels))
+    }
+
+    /// Every construct that nests, on its own and mixed.
+    const NESTINGS: [(&str, &str); 7] = [
+        ("(", ")"),
+        ("abs(", ")"),
+        ("-", ""),
+        ("+", ""),
+        ("x^", ""),
+        ("max(1, ", ")"),
+        ("-(x * 2 + ", ")"),
+    ];
+
+    #[test]
+    fn nesting_up_to_the_limit_parses_and_one_more_is_an_error() {
+        for (open, close) in NESTINGS {
+            // `-(x * 2 + ` nests two levels per copy.
+            let per = if open.starts_with("-(") { 2 } else { 1 };
+            let deepest = nest(open, close, MAX_DEPTH / per);
+            let node = parse(&deepest, &VARS).unwrap_or_else(|e| panic!("{open}: {e}"));
+            assert!(
+                height(&node) <= MAX_HEIGHT,
+                "{open}: height {}",
+                height(&node)
+            );
+            let (column, m) = message(&nest(open, close, MAX_DEPTH / per + 1));
+            assert!(
+                m.starts_with("the expression nests more than 64 deep"),
+                "{m}"
+            );
+            // The error names the construct that goes one level too deep.
+            let at = open.len() * (MAX_DEPTH / per) + if per == 2 { 1 } else { 0 };
+            assert!(column <= at + open.len(), "{open}: column {column}");
+            assert!(column > at - open.len(), "{open}: column {column}");
+        }
+    }
+
+    #[test]
+    fn the_tallest_trees_stay_within_the_height_bound() {
+        // Per level: a sum, a product, a power and a call, then the next level.
+        let mut tallest = "x".to_string();
+        for _ in 0..MAX_DEPTH / 2 {
+            tallest = format!("x + x * abs(x + x * ({tallest})^x)^x");
+        }
+        let node = parse(&tallest, &VARS).unwrap();
+        let h = height(&node);
+        assert!(h <= MAX_HEIGHT, "height {h}");
+        assert!(h > 3 * MAX_DEPTH, "height {h}: not the tallest shape");
+    }
+
+    #[test]
+    fn a_long_flat_sum_is_refused_while_it_is_read() {
+        let sum = vec!["1"; 50_000].join("+");
+        let (column, m) = message(&sum);
+        assert_eq!(m, "the expression is too long (more than 4096 operations)");
+        // 4096 operations are 2048 numbers and 2048 '+' signs, one character each: the
+        // error is at the next number, long before the end.
+        assert_eq!(column, MAX_OPS + 1);
+        // A flat sum within the limit is a single chain node, whatever its length.
+        let node = parse(&vec!["x"; 2048].join("-"), &VARS).unwrap();
+        assert_eq!(height(&node), 2);
+    }
+
+    #[test]
+    fn reading_stops_at_the_first_error() {
+        // The '$' after the error is never read.
+        assert_eq!(message("2 x $").1, "expected an operator, found 'x'");
+        assert_eq!(message("x $ 1").1, "unexpected character '$'");
+    }
+
+    #[test]
+    fn a_group_quotes_with_its_parentheses() {
+        let node = parse("(-1)^0.5", &VARS).unwrap();
+        assert_eq!(node.span, 0..8);
+        let NodeKind::Pow(base, _) = &node.kind else {
+            panic!("{node:?}")
+        };
+        assert_eq!(base.span, 0..4);
+    }
+
+    #[test]
+    fn long_tokens_are_cut_in_messages() {
+        let name = "a".repeat(1_000_000);
+        let (column, m) = message(&format!("x + {name}"));
+        assert_eq!(column, 5);
+        let quoted = format!("'{}…'", "a".repeat(MAX_QUOTE - 1));
+        assert!(
+            m.starts_with(&format!("unknown variable {quoted} (")),
+            "{m}"
+        );
+        let digits = format!("1.{}", "2".repeat(500));
+        let m = message(&format!("{digits}.5")).1;
+        assert_eq!(m, format!("invalid number '1.{}…'", "2".repeat(57)));
+        let huge = format!("1{}", "0".repeat(400));
+        let m = message(&huge).1;
+        assert_eq!(
+            m,
+            format!("the number '1{}…' is out of range", "0".repeat(58))
+        );
+    }
+
+    #[test]
+    fn excerpt_and_number_keep_to_sixty_characters() {
+        assert_eq!(excerpt("short"), "short");
+        let exactly = "é".repeat(MAX_QUOTE);
+        assert_eq!(excerpt(&exactly), exactly);
+        let longer = "é".repeat(MAX_QUOTE + 1);
+        let cut = excerpt(&longer);
+        assert_eq!(cut.chars().count(), MAX_QUOTE);
+        assert_eq!(cut, format!("{}…", "é".repeat(MAX_QUOTE - 1)));
+        assert_eq!(number(1e39), "1000000000000000000000000000000000000000");
+        assert_eq!(number(-1e308), "-1e308");
+        assert_eq!(number(1e-300), "1e-300");
+        assert_eq!(number(0.5), "0.5");
+    }
 }

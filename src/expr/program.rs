@@ -11,7 +11,7 @@
 
 use std::collections::HashMap;
 
-use super::parse::{error, BinOp, Func, Node, NodeKind, Span};
+use super::parse::{error, excerpt, number, BinOp, Func, Node, NodeKind, Span};
 use crate::Result;
 
 /// Index of an operation's result.
@@ -162,6 +162,8 @@ struct Builder<'a> {
     ops: Vec<Op>,
     spans: Vec<Span>,
     index: HashMap<(u8, [u64; 4]), Slot>,
+    /// The operations from this index on belong to the derivative (for messages).
+    derivative_from: usize,
 }
 
 impl Builder<'_> {
@@ -182,14 +184,13 @@ impl Builder<'_> {
         let op = if !ins.is_empty() && ins.iter().all(|&s| self.constant_of(s).is_some()) {
             let v = super::eval::apply(&op, |s| self.constant_of(s).unwrap_or(0.0));
             if !v.is_finite() {
-                return Err(error(
-                    self.source,
-                    span.start,
-                    format!(
-                        "'{}' is {v}, not a finite number",
-                        &self.source[span.clone()]
-                    ),
-                ));
+                let quoted = excerpt(&self.source[span.clone()]);
+                let message = if self.ops.len() >= self.derivative_from {
+                    format!("the derivative of '{quoted}' has a constant part that is {v}")
+                } else {
+                    format!("'{quoted}' is {v}, not a finite number")
+                };
+                return Err(error(self.source, span.start, message));
             }
             Op::Const(v)
         } else {
@@ -217,18 +218,45 @@ impl Builder<'_> {
         self.push(Op::Const(v), span)
     }
 
-    /// `a^b`: multiplications for a small integer constant `b`.
+    /// `a^b`: multiplications for a small integer constant `b`. A constant base with a
+    /// variable exponent must be above 0: `0^b` is a step (1 at b = 0, 0 above) and a
+    /// negative base gives NaN, for a density and a cost alike.
     fn power(&mut self, a: Slot, b: Slot, span: &Span) -> Result<Slot> {
-        if let Some(e) = self.constant_of(b) {
-            if e.fract() == 0.0 && e.abs() <= f64::from(MAX_INTEGER_POWER) {
+        match (self.constant_of(a), self.constant_of(b)) {
+            (_, Some(e)) if e.fract() == 0.0 && e.abs() <= f64::from(MAX_INTEGER_POWER) => {
                 return match e as i32 {
                     0 => self.constant(1.0, span),
                     1 => Ok(a),
                     n => self.push(Op::PowI(a, n), span),
                 };
             }
+            (Some(base), None) if base <= 0.0 => {
+                return Err(error(
+                    self.source,
+                    span.start,
+                    format!(
+                        "'{}' raises {} to a variable power: the base of a power \
+                         whose exponent varies must be above 0",
+                        excerpt(&self.source[span.clone()]),
+                        number(base)
+                    ),
+                ));
+            }
+            _ => {}
         }
         self.push(Op::Pow(a, b), span)
+    }
+
+    /// `a / b`; a constant `b` of 0 is an error (a density and a cost alike).
+    fn divide(&mut self, a: Slot, b: Slot, span: &Span) -> Result<Slot> {
+        if self.is(b, 0.0) {
+            return Err(error(
+                self.source,
+                span.start,
+                format!("'{}' divides by 0", excerpt(&self.source[span.clone()])),
+            ));
+        }
+        self.push(Op::Div(a, b), span)
     }
 
     fn lower(&mut self, node: &Node) -> Result<Slot> {
@@ -240,15 +268,24 @@ impl Builder<'_> {
                 let a = self.lower(a)?;
                 self.push(Op::Neg(a), span)
             }
-            NodeKind::Binary(op, a, b) => {
-                let (a, b) = (self.lower(a)?, self.lower(b)?);
-                match op {
-                    BinOp::Add => self.push(Op::Add(a, b), span),
-                    BinOp::Sub => self.push(Op::Sub(a, b), span),
-                    BinOp::Mul => self.push(Op::Mul(a, b), span),
-                    BinOp::Div => self.push(Op::Div(a, b), span),
-                    BinOp::Pow => self.power(a, b, span),
+            NodeKind::Chain(first, rest) => {
+                let mut left = self.lower(first)?;
+                for (op, term) in rest {
+                    let right = self.lower(term)?;
+                    // The span of the chain so far, as a left-nested tree would have it.
+                    let span = &(span.start..term.span.end);
+                    left = match op {
+                        BinOp::Add => self.push(Op::Add(left, right), span)?,
+                        BinOp::Sub => self.push(Op::Sub(left, right), span)?,
+                        BinOp::Mul => self.push(Op::Mul(left, right), span)?,
+                        BinOp::Div => self.divide(left, right, span)?,
+                    };
                 }
+                Ok(left)
+            }
+            NodeKind::Pow(a, b) => {
+                let (a, b) = (self.lower(a)?, self.lower(b)?);
+                self.power(a, b, span)
             }
             NodeKind::Call(func, args) => {
                 let a: Vec<Slot> = args.iter().map(|n| self.lower(n)).collect::<Result<_>>()?;
@@ -491,14 +528,16 @@ impl Builder<'_> {
             }
             match *op {
                 Op::Const(c) if (c as f32).is_infinite() => {
-                    return Err(error(
-                        self.source,
-                        self.spans[s].start,
+                    let quoted = excerpt(&self.source[self.spans[s].clone()]);
+                    let message = if s >= self.derivative_from {
                         format!(
-                            "'{}' = {c} is too large for f32",
-                            &self.source[self.spans[s].clone()]
-                        ),
-                    ));
+                            "the derivative of '{quoted}' has the constant {}, too large for f32",
+                            number(c)
+                        )
+                    } else {
+                        format!("'{quoted}' = {} is too large for f32", number(c))
+                    };
+                    return Err(error(self.source, self.spans[s].start, message));
                 }
                 Op::Var(k) => depends[k] = true,
                 _ => {}
@@ -533,6 +572,7 @@ impl Program {
             ops: Vec::new(),
             spans: Vec::new(),
             index: HashMap::new(),
+            derivative_from: usize::MAX,
         };
         let value = b.lower(node)?;
         let whole = node.span.clone();
@@ -546,6 +586,7 @@ impl Program {
         let mut outputs = vec![scaled(&mut b, value)?];
         if let Some(var) = derivative {
             let len = b.ops.len();
+            b.derivative_from = len;
             let d = b.derivative(var, len)?;
             let dv = match d[value as usize] {
                 Some(s) => s,
