@@ -44,7 +44,20 @@ impl Program {
             n => panic!("{name}: {n} outputs"),
         };
         let mut out = String::new();
-        let _ = writeln!(out, "// {}", self.source.replace('\n', " "));
+        // Every line break WGSL knows (`\r`, U+2028, ...) is whitespace to the parser and
+        // would end the comment: the source is written on one line.
+        let comment: String = self
+            .source
+            .chars()
+            .map(|c| {
+                if c.is_whitespace() || c.is_control() {
+                    ' '
+                } else {
+                    c
+                }
+            })
+            .collect();
+        let _ = writeln!(out, "// {comment}");
         let _ = writeln!(out, "fn {name}({args}) -> {ret} {{");
         for (s, op) in self.ops.iter().enumerate() {
             let a = |k: usize| operand(op.inputs()[k]);
@@ -90,5 +103,21 @@ impl Program {
         }
         out.push_str("}\n");
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_source_comment_stays_on_one_line() {
+        // Each of these is whitespace to the expression and a line break to WGSL.
+        let breaks = [
+            '\n', '\r', '\u{b}', '\u{c}', '\u{85}', '\u{2028}', '\u{2029}',
+        ];
+        let source: String = breaks.iter().map(|b| format!("x{b}+")).collect::<String>() + "1";
+        let program = super::super::cost(&source).unwrap();
+        let wgsl = program.wgsl("f", &["x"]);
+        assert!(!wgsl.lines().next().unwrap().contains(breaks), "{wgsl}");
+        assert!(wgsl.starts_with("// x +x +x +x +x +x +x +1\n"), "{wgsl}");
     }
 }
