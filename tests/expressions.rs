@@ -23,7 +23,7 @@ fn expression_error(result: covgrid::Result<expr::Program>) -> (usize, String) {
 #[test]
 fn parser_errors_name_their_position() {
     // (expression, column, how the message starts)
-    let density_cases: [(&str, usize, &str); 17] = [
+    let density_cases: [(&str, usize, &str); 19] = [
         ("1 + expp(x)", 5, "unknown function 'expp'"),
         (
             "x + z",
@@ -49,6 +49,13 @@ fn parser_errors_name_their_position() {
             "'1e39' = 1000000000000000000000000000000000000000 is too large for f32",
         ),
         ("x + é", 5, "unexpected character 'é'"),
+        // A group is quoted with its parentheses.
+        ("(-1)^0.5 + x", 1, "'(-1)^0.5' is NaN, not a finite number"),
+        (
+            "x + 0^x",
+            5,
+            "'0^x' raises 0 to a variable power: the base of a power whose exponent varies must be above 0",
+        ),
     ];
     for (source, column, message) in density_cases {
         let (c, m) = expression_error(expr::density(source, 1.0));
@@ -62,6 +69,14 @@ fn parser_errors_name_their_position() {
         .to_string();
         assert_eq!(shown, format!("{m} at column {column}"));
     }
+    // Nesting deeper than the limit: the error is at the 65th '('.
+    let deep = format!("x + {}x{}", "(".repeat(65), ")".repeat(65));
+    let (c, m) = expression_error(expr::density(&deep, 1.0));
+    assert_eq!(c, 4 + 65, "{m}");
+    assert!(
+        m.starts_with("the expression nests more than 64 deep"),
+        "{m}"
+    );
     // A cost knows only x.
     let (c, m) = expression_error(expr::cost("x + t"));
     assert_eq!(c, 5);

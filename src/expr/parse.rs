@@ -42,16 +42,28 @@ pub const MAX_HEIGHT: usize = 4 * (MAX_DEPTH + 1);
 /// Most characters of the input (or of a number) that a message quotes.
 pub const MAX_QUOTE: usize = 60;
 
-/// `text`, cut to at most [`MAX_QUOTE`] characters, the last of them an ellipsis, when it
-/// is longer.
+/// `c` as a message shows it: control and other unprintable characters escaped
+/// (`\n`, `\u{202e}`), so a message stays one plain line.
+fn shown(c: char) -> String {
+    match c {
+        '\'' | '"' | '\\' => c.to_string(),
+        _ => c.escape_debug().to_string(),
+    }
+}
+
+/// `text` as a message quotes it: unprintable characters escaped, and cut to at most
+/// [`MAX_QUOTE`] characters, the last of them an ellipsis, when it is longer.
 pub fn excerpt(text: &str) -> String {
-    match text.char_indices().nth(MAX_QUOTE) {
-        None => text.to_string(),
-        Some(_) => {
-            let (cut, _) = text.char_indices().nth(MAX_QUOTE - 1).expect("longer");
-            format!("{}…", &text[..cut])
+    let mut out: Vec<char> = Vec::with_capacity(MAX_QUOTE + 8);
+    for c in text.chars() {
+        out.extend(shown(c).chars());
+        if out.len() > MAX_QUOTE {
+            out.truncate(MAX_QUOTE - 1);
+            out.push('…');
+            break;
         }
     }
+    out.into_iter().collect()
 }
 
 /// `v` for a message: its shortest decimal form, or its exponent form when the decimal
@@ -212,7 +224,11 @@ fn token(source: &str, mut k: usize) -> Result<(Token, Span)> {
     } else if "+-*/^(),".contains(c) {
         Ok((Token::Symbol(c), start..k + 1))
     } else {
-        Err(error(source, start, format!("unexpected character '{c}'")))
+        Err(error(
+            source,
+            start,
+            format!("unexpected character '{}'", shown(c)),
+        ))
     }
 }
 
@@ -649,6 +665,8 @@ mod tests {
         let cut = excerpt(&longer);
         assert_eq!(cut.chars().count(), MAX_QUOTE);
         assert_eq!(cut, format!("{}…", "é".repeat(MAX_QUOTE - 1)));
+        assert_eq!(excerpt("a\tb\nc"), "a\\tb\\nc");
+        assert_eq!(excerpt("\u{202e}'\\"), "\\u{202e}'\\");
         assert_eq!(number(1e39), "1000000000000000000000000000000000000000");
         assert_eq!(number(-1e308), "-1e308");
         assert_eq!(number(1e-300), "1e-300");
