@@ -44,12 +44,22 @@ pub enum Quantity {
 /// Number of [`Quantity`] kinds.
 pub const QUANTITY_COUNT: usize = 4;
 
+impl Quantity {
+    /// Every kind, in index order.
+    pub const ALL: [Quantity; QUANTITY_COUNT] = [
+        Quantity::Mass,
+        Quantity::Moment,
+        Quantity::Cost,
+        Quantity::Gradient,
+    ];
+}
+
 /// The kind of each sum, in the order of `shader_data::sum` (the WGSL twin is
 /// `QUANTITY_OF_SUM` in shaders/reduce.wgsl).
 pub const QUANTITY_OF_SUM: [usize; crate::shader_data::SUM_COUNT] = [0, 1, 1, 2, 3, 3];
 
 /// How the values of one [`Quantity`] are held.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Scale {
     /// A sum is an integer times `2^-fraction_bits` (negative: a multiple of a power of
     /// two above 1).

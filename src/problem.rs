@@ -143,10 +143,7 @@ impl Problem {
             density,
             cost,
             metric,
-            scales: [Scale {
-                fraction_bits: 0,
-                limit_bits: 0,
-            }; QUANTITY_COUNT],
+            scales: [Scale::default(); QUANTITY_COUNT],
             cells_inside: 0,
         };
         let mask =
@@ -174,20 +171,11 @@ impl Problem {
         };
         let (kf, kg) = self.cost.kernel_bounds(diameter, h);
         let bounds = [density, density * offset, density * kf, density * kg];
-        let quantities = [
-            Quantity::Mass,
-            Quantity::Moment,
-            Quantity::Cost,
-            Quantity::Gradient,
-        ];
-        let mut scales = [Scale {
-            fraction_bits: 0,
-            limit_bits: 0,
-        }; QUANTITY_COUNT];
+        let mut scales = [Scale::default(); QUANTITY_COUNT];
         let (f_scale, g_scale) = self.cost.scales(h);
         let area = h * h * self.density.bound;
         let world = [area, area * h, area * f_scale, area * g_scale];
-        for (k, q) in quantities.into_iter().enumerate() {
+        for (k, q) in Quantity::ALL.into_iter().enumerate() {
             let scale =
                 Scale::for_bound(bounds[k], self.cells_inside).ok_or(RangeError::Kernel {
                     quantity: q,
@@ -305,7 +293,7 @@ impl Problem {
         let f = self.cost.value(x);
         let fp = self.cost.derivative(x);
         let message = if !(f.is_finite() && fp.is_finite())
-            || crate::cpu::reduce::is_negative(values[3])
+            || crate::cpu::reduce::is_negative(values[crate::shader_data::sum::COST])
         {
             format!("f(x) = {f:e}, f'(x) = {fp:e} at {at}: the cost must be finite and not negative at every distance")
         } else {
@@ -313,12 +301,7 @@ impl Problem {
                 .find(|&s| {
                     !crate::fixed::fits(values[s], self.scales[QUANTITY_OF_SUM[s]].limit_bits)
                 })
-                .map_or(Quantity::Cost, |s| match QUANTITY_OF_SUM[s] {
-                    0 => Quantity::Mass,
-                    1 => Quantity::Moment,
-                    2 => Quantity::Cost,
-                    _ => Quantity::Gradient,
-                });
+                .map_or(Quantity::Cost, |s| Quantity::ALL[QUANTITY_OF_SUM[s]]);
             let scale = self.scales[quantity as usize];
             format!(
                 "φ·f = {:e}, φ·f' = {:e} (cell units) at {at}: past the 2^{} per cell the exact sums were sized for from φ's and f's bounds over the grid; the density grew past its bound or the cost past its samples",
