@@ -275,3 +275,41 @@ fn reported_costs_are_finite_and_positive_for_every_built_in_cost() {
         );
     }
 }
+
+#[test]
+fn the_comparison_catches_sums_with_64_fraction_bits() {
+    // The sixth power at 512² with the single 64-fraction-bit format every sum had: the
+    // cost wraps, and the comparison against the reference fails, as it must.
+    use covgrid::cpu::{assign, rasterize, reduce};
+    use covgrid::fixed::to_f64;
+    use covgrid::shader_data::sum;
+    let s = scenario(&four_vehicles(512, "kind = \"power\"\nexponent = 6.0"));
+    let lattice: Vec<_> = s.positions.iter().map(|&q| s.problem.grid.snap(q)).collect();
+    let mut params = s.problem.params(4);
+    let mut owners = rasterize::rasterize(&params, &s.problem.edges, &s.problem.polygon_starts);
+    assign::assign_brute_force(&params, &mut owners, &lattice);
+    let (_, expected) = common::reference(&s.problem, &s.positions);
+    let h = s.problem.grid.cell_size;
+    let (f_scale, _) = s.problem.cost.scales(h);
+    let cost_of = |params: &covgrid::shader_data::Params| -> Vec<f64> {
+        let reduced = reduce::reduce(params, &s.problem, &owners, &lattice);
+        let bits = params.fraction_bits[2];
+        reduced
+            .sums
+            .iter()
+            .map(|f| to_f64(f.sums[sum::COST], bits) * f_scale * h * h)
+            .collect()
+    };
+    let worst = |costs: &[f64]| {
+        costs
+            .iter()
+            .zip(&expected)
+            .map(|(c, e)| (c - e.cost).abs() / e.cost)
+            .fold(0.0, f64::max)
+    };
+    assert!(worst(&cost_of(&params)) <= power_tolerance(6.0));
+    params.fraction_bits = [64; 4];
+    params.limit_bits = [127; 4];
+    let wrapped = worst(&cost_of(&params));
+    assert!(wrapped > 1e-3, "the wrapped sums compare as close: {wrapped:e}");
+}
