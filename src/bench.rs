@@ -97,6 +97,12 @@ pub fn run(
     if iterations == 0 {
         return Err(option("--iterations", "must be at least 1".into()));
     }
+    if u32::try_from(vehicles).is_err() {
+        return Err(option(
+            "--vehicles",
+            format!("must be at most {}, got {vehicles}", u32::MAX),
+        ));
+    }
     // The scenario's checks, reported against the options that set the fields.
     let s = bench_scenario(resolution, vehicles).map_err(|e| match e {
         crate::Error::Invalid { field, message, .. } if field == "grid.resolution" => {

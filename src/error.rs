@@ -15,9 +15,14 @@ pub struct Location {
 }
 
 impl Location {
-    /// The line and column of byte `offset` in `text`.
+    /// The line and column of byte `offset` in `text` (an offset inside a character counts
+    /// as that character).
     pub fn from_offset(text: &str, offset: usize) -> Self {
-        let before = &text[..offset.min(text.len())];
+        let mut end = offset.min(text.len());
+        while !text.is_char_boundary(end) {
+            end -= 1;
+        }
+        let before = &text[..end];
         let line = before.matches('\n').count() + 1;
         let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
         Location { line, column }
@@ -27,6 +32,101 @@ impl Location {
 impl fmt::Display for Location {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "{}:{}", self.line, self.column)
+    }
+}
+
+/// Most characters of a value echoed in a message; longer ones are cut with an ellipsis.
+pub const ECHO_LIMIT: usize = 60;
+
+/// `value` cut to [`ECHO_LIMIT`] characters, with `…` where it was cut.
+pub fn clip(value: &str) -> String {
+    match value.char_indices().nth(ECHO_LIMIT) {
+        Some((end, _)) => format!("{}…", &value[..end]),
+        None => value.to_string(),
+    }
+}
+
+/// A number as messages echo it: shortest round-trip digits, in exponent form where the
+/// plain form is long (`-1e308`, not 309 digits), cut by [`clip`].
+pub fn number(v: f64) -> String {
+    let plain = v.to_string();
+    clip(&if plain.len() > 20 {
+        format!("{v:e}")
+    } else {
+        plain
+    })
+}
+
+/// `message` with every echoed value cut by [`clip`]: the text between double quotes or
+/// backticks, and any other run of more than [`ECHO_LIMIT`] non-blank characters.
+pub fn clip_message(message: &str) -> String {
+    let mut out = String::with_capacity(message.len().min(1024));
+    let mut rest = message;
+    while let Some(start) = rest.find(['"', '`']) {
+        clip_words(&rest[..start], &mut out);
+        let quote = rest.as_bytes()[start];
+        let body = &rest[start + 1..];
+        // The closing quote; `\"` inside a double-quoted (Debug-escaped) string is not one.
+        let mut end = None;
+        let mut escaped = false;
+        for (k, b) in body.bytes().enumerate() {
+            if b == quote && !escaped {
+                end = Some(k);
+                break;
+            }
+            escaped = quote == b'"' && b == b'\\' && !escaped;
+        }
+        let q = quote as char;
+        match end {
+            Some(k) => {
+                out.push(q);
+                out.push_str(&clip(&body[..k]));
+                out.push(q);
+                rest = &body[k + 1..];
+            }
+            None => {
+                out.push(q);
+                rest = body;
+            }
+        }
+    }
+    clip_words(rest, &mut out);
+    out
+}
+
+fn clip_words(text: &str, out: &mut String) {
+    let mut first = true;
+    for word in text.split(' ') {
+        if !first {
+            out.push(' ');
+        }
+        first = false;
+        out.push_str(&clip(word));
+    }
+}
+
+/// `n` and the noun, singular for 1: `1 cell`, `3 cells`.
+pub fn count(n: u64, singular: &str, plural: &str) -> String {
+    format!("{n} {}", if n == 1 { singular } else { plural })
+}
+
+/// A size in bytes as a person reads it: `640 bytes`, `2.5 KiB`, `2560 MiB`.
+pub fn bytes(n: u64) -> String {
+    const KIB: u64 = 1 << 10;
+    const MIB: u64 = 1 << 20;
+    let scaled = |unit: u64, name: &str| {
+        if n % unit == 0 {
+            format!("{} {name}", n / unit)
+        } else {
+            format!("{:.1} {name}", n as f64 / unit as f64)
+        }
+    };
+    if n < KIB {
+        count(n, "byte", "bytes")
+    } else if n < MIB {
+        scaled(KIB, "KiB")
+    } else {
+        scaled(MIB, "MiB")
     }
 }
 
@@ -57,7 +157,7 @@ pub enum Error {
 
     /// The scenario file is not valid TOML, has an unknown or missing key, or a value of the
     /// wrong type.
-    #[error("{}{}: {message}", path.display(), at(location))]
+    #[error("{}{}: {}", path.display(), at(location), clip_message(message))]
     Parse {
         path: PathBuf,
         location: Option<Location>,
@@ -66,7 +166,7 @@ pub enum Error {
 
     /// A field parsed but its value is unusable (a self-intersecting polygon, a vehicle
     /// outside the domain, a non-finite number, ...).
-    #[error("{}{}: {field}: {message}", path.display(), at(location))]
+    #[error("{}{}: {}: {}", path.display(), at(location), clip_message(field), clip_message(message))]
     Invalid {
         path: PathBuf,
         field: String,

@@ -56,6 +56,11 @@ pub struct Formation {
     pub pairs: Vec<FormationPair>,
 }
 
+/// Largest ratio of a pair's stiffness λτ to the heaviest vehicle weight the proximal step
+/// solves with; beyond it the formation is held rigid to about 1e-9 of the group's extent (a
+/// larger ratio loses more to round-off than it gains in rigidity).
+pub const HARD_RATIO: f64 = 1e8;
+
 /// Most Gauss–Newton iterations of the proximal step.
 pub const PROXIMAL_ITERATIONS: usize = 100;
 
@@ -112,11 +117,38 @@ impl Formation {
     }
 
     /// The proximal step of `λF` from `z` with weights `weights` (module doc).
+    ///
+    /// A λτ beyond [`HARD_RATIO`] times the heaviest weight enforces the formation as hard
+    /// as `f64` can: the step is solved with the pair stiffnesses `λτ_ij` capped there
+    /// (their ratios kept), so neither λτ nor its squares overflow, whatever λ and τ are.
     pub fn proximal(&self, z: &[DVec2], weights: &[f64]) -> Vec<DVec2> {
-        let mut q = z.to_vec();
         if self.lambda <= 0.0 || z.is_empty() {
-            return q;
+            return z.to_vec();
         }
+        let heaviest = weights.iter().copied().fold(0.0, f64::max);
+        let stiffest = self.pairs.iter().map(|p| p.weight).fold(0.0, f64::max);
+        if !(heaviest > 0.0 && heaviest.is_finite() && stiffest > 0.0) {
+            return z.to_vec();
+        }
+        // λ' = min(λ, R W / τ_max); the stiffnesses λ'τ_ij, with λ' folded into the pairs.
+        let lambda = self.lambda.min(HARD_RATIO * heaviest / stiffest);
+        let scaled = Formation {
+            lambda: 1.0,
+            pairs: self
+                .pairs
+                .iter()
+                .map(|p| FormationPair {
+                    weight: lambda * p.weight,
+                    ..*p
+                })
+                .collect(),
+        };
+        scaled.solve(z, weights)
+    }
+
+    /// The proximal step for stiffnesses that fit `f64` (`proximal`).
+    fn solve(&self, z: &[DVec2], weights: &[f64]) -> Vec<DVec2> {
+        let mut q = z.to_vec();
         let n = z.len();
         let (lo, hi) = z
             .iter()
@@ -347,6 +379,39 @@ mod tests {
         for (a, b) in [(0, 1), (1, 2), (0, 2)] {
             let q = f.proximal(&z, &w);
             assert!((q[a].distance(q[b]) - 0.3).abs() < 1e-5);
+        }
+    }
+
+    #[test]
+    fn huge_lambda_or_pair_weight_enforces_the_formation_hard() {
+        let z = vec![DVec2::new(0.1, 0.2), DVec2::new(0.7, 0.3)];
+        let w = [0.5, 1.0];
+        let pair = |weight| FormationPair {
+            i: 0,
+            j: 1,
+            distance: 0.3,
+            weight,
+        };
+        for (lambda, weight) in [(1e154, 1.0), (1e300, 1.0), (1.0, 1e300), (1e300, 1e300)] {
+            let f = Formation {
+                lambda,
+                pairs: vec![pair(weight)],
+            };
+            let q = f.proximal(&z, &w);
+            assert!(
+                q.iter().all(|p| p.is_finite()),
+                "λ = {lambda}, τ = {weight}"
+            );
+            // Not the unmoved start (which is what a discarded step returns).
+            assert_ne!(q, z);
+            let gap = (q[0].distance(q[1]) - 0.3).abs();
+            assert!(gap < 1e-8, "λ = {lambda}, τ = {weight}: |r − d| = {gap}");
+            let centre = |p: &[DVec2]| p.iter().zip(&w).map(|(p, w)| *p * *w).sum::<DVec2>();
+            // Both well below a lattice pitch (h / 65536) at any resolution on this scale.
+            assert!(
+                (centre(&q) - centre(&z)).length() < 1e-8,
+                "λ = {lambda}, τ = {weight}"
+            );
         }
     }
 }

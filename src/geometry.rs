@@ -6,24 +6,46 @@
 
 use glam::DVec2;
 
-/// Signed area (positive when counter-clockwise), by the shoelace formula (seed IV-B).
+/// Signed area (positive when counter-clockwise), by the shoelace formula (seed IV-B),
+/// taken about the first vertex so that a polygon far from the origin loses no precision
+/// (the plain formula cancels terms of size |x|² down to the area).
 pub fn signed_area(poly: &[DVec2]) -> f64 {
+    let Some(&o) = poly.first() else {
+        return 0.0;
+    };
     let n = poly.len();
     (0..n)
-        .map(|k| poly[k].perp_dot(poly[(k + 1) % n]))
+        .map(|k| (poly[k] - o).perp_dot(poly[(k + 1) % n] - o))
         .sum::<f64>()
         / 2.0
 }
 
-/// Centroid of a simple polygon (seed IV-B).
+/// Centroid of a simple polygon (seed IV-B), about the first vertex as [`signed_area`].
 pub fn centroid(poly: &[DVec2]) -> DVec2 {
+    let o = poly[0];
     let n = poly.len();
     let mut c = DVec2::ZERO;
     for k in 0..n {
-        let (a, b) = (poly[k], poly[(k + 1) % n]);
+        let (a, b) = (poly[k] - o, poly[(k + 1) % n] - o);
         c += (a + b) * a.perp_dot(b);
     }
-    c / (6.0 * signed_area(poly))
+    o + c / (6.0 * signed_area(poly))
+}
+
+/// Whether lattice point `p` lies on the closed segment `ab` (exact integer arithmetic).
+pub fn on_lattice_segment(a: [i32; 2], b: [i32; 2], p: [i32; 2]) -> bool {
+    let d = |u: [i32; 2], v: [i32; 2]| {
+        [
+            i64::from(v[0]) - i64::from(u[0]),
+            i64::from(v[1]) - i64::from(u[1]),
+        ]
+    };
+    let (ab, ap) = (d(a, b), d(a, p));
+    ab[0] * ap[1] - ab[1] * ap[0] == 0
+        && p[0] >= a[0].min(b[0])
+        && p[0] <= a[0].max(b[0])
+        && p[1] >= a[1].min(b[1])
+        && p[1] <= a[1].max(b[1])
 }
 
 fn orientation(a: DVec2, b: DVec2, c: DVec2) -> f64 {
@@ -146,6 +168,22 @@ mod tests {
             DVec2::new(1.0, 1.0),
         ];
         assert!(self_intersection(&spike).is_some());
+    }
+
+    #[test]
+    fn area_far_from_the_origin_is_exact() {
+        let far: Vec<DVec2> = square().iter().map(|&p| p + 1e8).collect();
+        assert_eq!(signed_area(&far), 1.0);
+        assert_eq!(centroid(&far), DVec2::splat(1e8 + 0.5));
+    }
+
+    #[test]
+    fn lattice_segment_holds_its_ends_and_points_between() {
+        let (a, b) = ([0, 0], [4, 2]);
+        assert!(on_lattice_segment(a, b, [2, 1]));
+        assert!(on_lattice_segment(a, b, a) && on_lattice_segment(a, b, b));
+        assert!(!on_lattice_segment(a, b, [6, 3]));
+        assert!(!on_lattice_segment(a, b, [2, 2]));
     }
 
     #[test]

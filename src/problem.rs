@@ -161,7 +161,8 @@ impl Problem {
         }
     }
 
-    /// Where `p` falls, decided for its lattice point with the rasterizer's exact test.
+    /// Where `p` falls, decided for its lattice point with the rasterizer's exact test; the
+    /// domain is closed (a point on an edge is inside).
     pub fn locate(&self, p: DVec2) -> Placement {
         let (lo, hi) = (
             self.grid.origin,
@@ -171,6 +172,14 @@ impl Problem {
             return Placement::Outside;
         }
         let [x, y] = self.grid.snap(p);
+        // The domain is closed: a point on any edge (the boundary's or an obstacle's) is in it.
+        if self
+            .edges
+            .iter()
+            .any(|e| crate::geometry::on_lattice_segment(e.a, e.b, [x, y]))
+        {
+            return Placement::Inside;
+        }
         let polygon = |k: usize| {
             &self.edges[self.polygon_starts[k] as usize..self.polygon_starts[k + 1] as usize]
         };

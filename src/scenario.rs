@@ -21,7 +21,7 @@ use toml::de::{DeTable, DeValue};
 
 use crate::cost::{Cost, PackedCost};
 use crate::density::{Density, DensityImage, PackedDensity};
-use crate::error::{Error, Location, Result};
+use crate::error::{self, number, Error, Location, Result};
 use crate::formation::Formation;
 use crate::geometry;
 use crate::grid::{Grid, MAX_RESOLUTION};
@@ -38,6 +38,20 @@ pub const DEFAULT_SCENARIO_PATH: &str = "<built-in paper-fig2>";
 /// (`u32`) and, on the CPU fast path, φ per cell (`f32`) and its moments per 16 cells
 /// (1.5 bytes a cell); the GPU keeps only the owner grid.
 pub const BYTES_PER_CELL: u64 = 10;
+
+/// Largest world coordinate, centre, distance or displacement accepted: the backends
+/// square world lengths in `f32` (up to about 3.4e38), so lengths stay below 1e18.
+pub const WORLD_LIMIT: f64 = 1e18;
+/// Largest `dt` and `dt × iterations`: t = iteration · dt is an `f32` in the shaders.
+pub const TIME_LIMIT: f64 = 1e30;
+/// Smallest `dt`: the formation step weighs vehicles by 1/(2 dt).
+pub const DT_MIN: f64 = 1e-30;
+/// Largest exponential `rate`: it is an `f32` in the shaders.
+pub const RATE_LIMIT: f64 = 1e38;
+/// Smallest Gaussian `sigma`: 1/(2 sigma²) is an `f32` in the shaders.
+pub const SIGMA_MIN: f64 = 1e-19;
+/// Range of cell size / `scale` of the exponential cost: an `f32` factor of the kernels.
+pub const SCALE_RATIO: (f64, f64) = (1e-30, 1e30);
 
 /// A scenario file as written, with defaults filled in.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -289,9 +303,22 @@ pub struct Scenario {
 
 /// Reads and validates a scenario file.
 pub fn load(path: &Path) -> Result<Scenario> {
-    let text = std::fs::read_to_string(path).map_err(|source| Error::Read {
+    let bytes = std::fs::read(path).map_err(|source| Error::Read {
         path: path.to_path_buf(),
         source,
+    })?;
+    let text = String::from_utf8(bytes).map_err(|e| {
+        let bytes = e.as_bytes();
+        let bad = e.utf8_error().valid_up_to();
+        let valid = std::str::from_utf8(&bytes[..bad]).unwrap_or_default();
+        Error::Parse {
+            path: path.to_path_buf(),
+            location: Some(Location::from_offset(valid, bad)),
+            message: format!(
+                "invalid UTF-8 (byte 0x{:02x} at byte offset {bad})",
+                bytes[bad]
+            ),
+        }
     })?;
     parse(&text, path)
 }
@@ -314,8 +341,8 @@ pub fn parse(text: &str, path: &Path) -> Result<Scenario> {
         tree: &tree,
     };
     v.points()?;
-    let problem = v.problem(&file)?;
     v.control(&file.control)?;
+    let problem = v.problem(&file)?;
     v.output(&file.output)?;
     let positions = v.vehicles(&file.vehicles, &problem)?;
     if let Some(f) = &file.formation {
@@ -345,6 +372,11 @@ fn toml_error(text: &str, path: &Path, e: &toml::de::Error) -> Error {
 
 /// A deserialization error (unknown, missing or mistyped key) with the field it is about,
 /// found from the error's span in the spanned tree: `grid.resolution: invalid type: ...`.
+///
+/// Inside internally tagged tables (`[density]`, `[cost]`) serde loses the spans and the
+/// error points at the table; the field is then found by deserializing modified copies of
+/// the tree ([`probe`]): the key whose removal changes the error is the one it is about. A
+/// missing key is reported on the deepest table that accepts it.
 fn field_error(text: &str, path: &Path, tree: &DeValue, e: &toml::de::Error) -> Error {
     let message = e.message().trim();
     let named = |prefix: &str| {
@@ -354,42 +386,46 @@ fn field_error(text: &str, path: &Path, tree: &DeValue, e: &toml::de::Error) -> 
             .map(str::to_string)
     };
     let span = e.span().filter(|s| !(s.start == 0 && s.end == 0));
-    let (mut field, node, mut at) = match &span {
+    let (mut steps, mut at) = match &span {
         Some(span) => {
             let mut best = None;
-            field_at(tree, span, &mut String::new(), 0, &mut best);
-            match best {
-                Some((_, field, node)) => (field, Some(node), Some(span.start)),
-                None => (String::new(), None, Some(span.start)),
-            }
+            path_at(tree, span, &mut Vec::new(), &mut best);
+            (best.unwrap_or_default(), Some(span.start))
         }
         // An empty span at the start: the document itself (e.g. a missing top-level table).
-        None => (String::new(), Some(tree), None),
+        None => (Vec::new(), None),
     };
-    let join = |field: &str, key: &str| {
-        if field.is_empty() {
-            key.to_string()
-        } else {
-            format!("{field}.{key}")
-        }
-    };
-    let mut message = message.to_string();
+    let mut message = plain_types(message);
     if let Some(key) = named("missing field `") {
-        field = join(&field, &key);
+        if let Some(owner) = missing_key_owner(tree, &steps, &key) {
+            steps.truncate(owner);
+            at = node_at(tree, &steps).and_then(|(_, s)| s).map(|s| s.start);
+        }
+        steps.push(PathKey::Name(key));
         message = "missing key".into();
     } else if let Some(key) = named("unknown field `") {
         // Errors inside internally tagged tables (`[density]`, `[cost]`) point at the table;
         // point at the unknown key itself (other errors already point at the key).
-        let on_key = field.rsplit('.').next() == Some(key.as_str());
-        if let Some((k, _)) = node
+        let on_key = matches!(steps.last(), Some(PathKey::Name(k)) if *k == key);
+        if let Some((k, _)) = node_at(tree, &steps)
             .filter(|_| !on_key)
-            .and_then(table_of)
+            .and_then(|(n, _)| table_of(n))
             .and_then(|t| t.get_key_value(key.as_str()))
         {
-            field = join(&field, &key);
             at = Some(k.span().start);
+            steps.push(PathKey::Name(key));
+        }
+    } else if node_at(tree, &steps).is_some_and(|(n, _)| table_of(n).is_some()) {
+        // A value error reported on a whole table: find the key it is about.
+        if let Some(base) = probe(tree) {
+            let before = steps.len();
+            narrow(tree, &mut steps, &base);
+            if steps.len() > before {
+                at = node_at(tree, &steps).and_then(|(_, s)| s).map(|s| s.start);
+            }
         }
     }
+    let field = field_name(&steps);
     Error::Parse {
         path: path.to_path_buf(),
         location: at.map(|offset| Location::from_offset(text, offset)),
@@ -401,6 +437,175 @@ fn field_error(text: &str, path: &Path, tree: &DeValue, e: &toml::de::Error) -> 
     }
 }
 
+/// serde's names of the schema's Rust types replaced by what a file writes:
+/// `expected struct DomainSpec` reads `expected a table`.
+fn plain_types(message: &str) -> String {
+    let mut out = message.to_string();
+    for (rust, plain) in [
+        ("internally tagged enum ", "a table"),
+        ("struct ", "a table"),
+        ("enum ", "a string"),
+    ] {
+        while let Some(start) = out.find(&format!("expected {rust}")) {
+            let name_start = start + "expected ".len() + rust.len();
+            let name_end = out[name_start..]
+                .find(|c: char| !c.is_alphanumeric() && c != '_')
+                .map_or(out.len(), |k| name_start + k);
+            if name_end == name_start {
+                break;
+            }
+            out.replace_range(start..name_end, &format!("expected {plain}"));
+        }
+    }
+    out
+}
+
+/// One step of an owned field path.
+#[derive(Debug, Clone, PartialEq)]
+enum PathKey {
+    Name(String),
+    At(usize),
+}
+
+fn field_name(steps: &[PathKey]) -> String {
+    let mut field = String::new();
+    for step in steps {
+        match step {
+            PathKey::Name(k) => {
+                if !field.is_empty() {
+                    field.push('.');
+                }
+                field.push_str(k);
+            }
+            PathKey::At(i) => field.push_str(&format!("[{i}]")),
+        }
+    }
+    field
+}
+
+/// The node at `steps` and its span (none for the document itself).
+fn node_at<'t, 'a>(
+    tree: &'t DeValue<'a>,
+    steps: &[PathKey],
+) -> Option<(&'t DeValue<'a>, Option<std::ops::Range<usize>>)> {
+    let mut node = tree;
+    let mut span = None;
+    for step in steps {
+        let child = match step {
+            PathKey::Name(k) => node.get(k.as_str()),
+            PathKey::At(i) => node.get(*i),
+        }?;
+        span = Some(child.span());
+        node = child.get_ref();
+    }
+    Some((node, span))
+}
+
+fn node_at_mut<'t, 'a>(
+    tree: &'t mut DeValue<'a>,
+    steps: &[PathKey],
+) -> Option<&'t mut DeValue<'a>> {
+    let mut node = tree;
+    for step in steps {
+        node = match (node, step) {
+            (DeValue::Table(t), PathKey::Name(k)) => t.get_mut(k.as_str())?.get_mut(),
+            (DeValue::Array(a), PathKey::At(i)) => a.get_mut(*i)?.get_mut(),
+            _ => return None,
+        };
+    }
+    Some(node)
+}
+
+/// The message of the error deserializing a scenario from `tree`, if any.
+fn probe(tree: &DeValue) -> Option<String> {
+    let value = toml::Spanned::new(0..0, tree.clone());
+    ScenarioFile::deserialize(toml::de::ValueDeserializer::from(value))
+        .err()
+        .map(|e| e.message().trim().to_string())
+}
+
+/// Extends `steps` (a table) by the key, and on through nested tables and arrays of
+/// tables, that the error `base` is about: in a table the key whose removal changes the
+/// error; in an array of tables or arrays the element that alone gives the same error.
+fn narrow(tree: &DeValue, steps: &mut Vec<PathKey>, base: &str) {
+    loop {
+        let Some((node, _)) = node_at(tree, steps) else {
+            return;
+        };
+        let found = match node {
+            DeValue::Table(t) => t
+                .iter()
+                .map(|(k, _)| k.get_ref().to_string())
+                // The tag is read first: removing it always changes the error.
+                .filter(|k| k != "kind")
+                .find(|k| {
+                    let mut copy = tree.clone();
+                    if let Some(DeValue::Table(t)) = node_at_mut(&mut copy, steps) {
+                        t.remove(k.as_str());
+                    }
+                    probe(&copy).as_deref() != Some(base)
+                })
+                .map(PathKey::Name),
+            DeValue::Array(items) if items.len() > 1 => (0..items.len())
+                .filter(|&k| matches!(items[k].get_ref(), DeValue::Table(_) | DeValue::Array(_)))
+                .find(|&k| {
+                    let mut copy = tree.clone();
+                    if let Some(DeValue::Array(a)) = node_at_mut(&mut copy, steps) {
+                        let mut alone = toml::de::DeArray::new();
+                        alone.push(a[k].clone());
+                        *a = alone;
+                    }
+                    probe(&copy).as_deref() == Some(base)
+                })
+                .map(PathKey::At),
+            DeValue::Array(items)
+                if items.len() == 1 && matches!(items[0].get_ref(), DeValue::Table(_)) =>
+            {
+                Some(PathKey::At(0))
+            }
+            _ => None,
+        };
+        let Some(next) = found else {
+            return;
+        };
+        steps.push(next);
+        // Stop at a value that is not a container of tables or arrays: its own error
+        // (`[0.5]` has the wrong length) is about all of it.
+        let descend = node_at(tree, steps).is_some_and(|(n, _)| match n {
+            DeValue::Table(_) => true,
+            DeValue::Array(a) => a
+                .iter()
+                .any(|v| matches!(v.get_ref(), DeValue::Table(_) | DeValue::Array(_))),
+            _ => false,
+        });
+        if !descend {
+            return;
+        }
+    }
+}
+
+/// Of the tables along `steps` (the document first), the deepest that accepts `key`: the
+/// length of its path. A table accepts the key when giving it one makes the error
+/// neither "missing" nor "unknown" for that key.
+fn missing_key_owner(tree: &DeValue, steps: &[PathKey], key: &str) -> Option<usize> {
+    let missing = format!("missing field `{key}`");
+    let unknown = format!("unknown field `{key}`");
+    (0..=steps.len()).rev().find(|&len| {
+        let mut copy = tree.clone();
+        let Some(DeValue::Table(t)) = node_at_mut(&mut copy, &steps[..len]) else {
+            return false;
+        };
+        if t.contains_key(key) {
+            return false;
+        }
+        t.insert(
+            toml::Spanned::new(0..0, std::borrow::Cow::Owned(key.to_string())),
+            toml::Spanned::new(0..0, DeValue::Boolean(false)),
+        );
+        probe(&copy).is_none_or(|m| !m.starts_with(&missing) && !m.starts_with(&unknown))
+    })
+}
+
 fn table_of<'a>(value: &'a DeValue<'a>) -> Option<&'a DeTable<'a>> {
     match value {
         DeValue::Table(t) => Some(t),
@@ -408,25 +613,43 @@ fn table_of<'a>(value: &'a DeValue<'a>) -> Option<&'a DeTable<'a>> {
     }
 }
 
-/// The deepest key or array element whose key or value span holds `span`: its depth, field
-/// path and value. Descends everywhere, since a `[table]`'s span is only its header.
-fn field_at<'a>(
-    value: &'a DeValue<'a>,
+/// The path of the deepest key or array element whose key or value span holds `span`.
+/// Descends everywhere, since a `[table]`'s span is only its header.
+fn path_at(
+    value: &DeValue,
     span: &std::ops::Range<usize>,
-    field: &mut String,
-    depth: usize,
-    best: &mut Option<(usize, String, &'a DeValue<'a>)>,
+    steps: &mut Vec<PathKey>,
+    best: &mut Option<Vec<PathKey>>,
 ) {
     let holds = |s: std::ops::Range<usize>| s.start <= span.start && span.end <= s.end;
-    let _ = for_each_child(value, field, &mut |field, key_span, item| {
-        if (key_span.is_some_and(holds) || holds(item.span()))
-            && best.as_ref().is_none_or(|b| b.0 < depth + 1)
-        {
-            *best = Some((depth + 1, field.clone(), item.get_ref()));
+    let mut visit =
+        |step: PathKey, key_span: Option<std::ops::Range<usize>>, item: &toml::Spanned<DeValue>| {
+            steps.push(step);
+            if (key_span.is_some_and(holds) || holds(item.span()))
+                && best.as_ref().is_none_or(|b| b.len() < steps.len())
+            {
+                *best = Some(steps.clone());
+            }
+            path_at(item.get_ref(), span, steps, best);
+            steps.pop();
+        };
+    match value {
+        DeValue::Table(table) => {
+            for (key, item) in table.iter() {
+                visit(
+                    PathKey::Name(key.get_ref().to_string()),
+                    Some(key.span()),
+                    item,
+                );
+            }
         }
-        field_at(item.get_ref(), span, field, depth + 1, best);
-        Ok(())
-    });
+        DeValue::Array(items) => {
+            for (k, item) in items.iter().enumerate() {
+                visit(PathKey::At(k), None, item);
+            }
+        }
+        _ => {}
+    }
 }
 
 /// A visitor of one child of a table or array: its field path, its key's span (tables
@@ -639,6 +862,17 @@ impl Validator<'_> {
             ));
         }
         let poly: Vec<DVec2> = points.iter().map(|&p| DVec2::from(p)).collect();
+        if let Some(k) = poly
+            .iter()
+            .position(|p| p.abs().max_element() > WORLD_LIMIT)
+        {
+            return Err(self.invalid(
+                steps,
+                format!(
+                    "the coordinates are too large: point {k} is farther than {WORLD_LIMIT:e} from the origin, and the backends square world lengths in f32; scale the domain down"
+                ),
+            ));
+        }
         let (area, bbox) = (geometry::signed_area(&poly).abs(), bbox_area(&poly));
         if !area.is_finite() || !bbox.is_finite() {
             return Err(self.invalid(
@@ -706,16 +940,18 @@ impl Validator<'_> {
             return Err(self.invalid(
                 &res,
                 format!(
-                    "a {}×{} grid needs {} MiB, over the limit grid.max_memory_mb = {} MiB",
+                    "a {}×{} grid needs {}, over the limit grid.max_memory_mb = {} MiB",
                     grid.width,
                     grid.height,
-                    bytes.div_ceil(1 << 20),
+                    error::bytes(bytes),
                     g.max_memory_mb
                 ),
             ));
         }
-        self.density(&file.density)?;
-        self.cost(&file.cost)?;
+        self.lattice_precision(&boundary, &grid, &file.density)?;
+        let horizon = file.control.dt * f64::from(file.control.iterations);
+        self.density(&file.density, horizon)?;
+        self.cost(&file.cost, grid.cell_size)?;
         let at = |table: &'static str, field: &'static str| [Step::Key(table), Step::Key(field)];
         let image = match &file.density {
             Density::Image {
@@ -740,10 +976,23 @@ impl Validator<'_> {
             .map_err(|e| self.invalid_expression(&at("cost", "expr"), e))?;
         let problem = Problem::new(grid, boundary, obstacles, density, cost, file.metric.norm);
         if problem.cells_inside() == 0 {
-            return Err(self.invalid(
-                &res,
-                "no cell centre lies inside the domain; raise the resolution",
-            ));
+            let e = hi - lo;
+            let (long, short) = (e.x.max(e.y), e.x.min(e.y));
+            let message = if short * f64::from(MAX_RESOLUTION) < long {
+                format!(
+                    "no cell centre lies inside the domain: its bounding box is {} by {} (aspect ratio {}:1), and even at the largest resolution, {MAX_RESOLUTION}, a cell ({}) is wider than the short side; make the domain less elongated",
+                    number(e.x),
+                    number(e.y),
+                    number((long / short.max(f64::MIN_POSITIVE)).round()),
+                    number(long / f64::from(MAX_RESOLUTION))
+                )
+            } else {
+                format!(
+                    "no cell centre lies inside the domain: cells of {} miss it; raise the resolution (at most {MAX_RESOLUTION})",
+                    number(grid.cell_size)
+                )
+            };
+            return Err(self.invalid(&res, message));
         }
         if problem.density.program.is_some() {
             if let Some(bad) = problem.first_bad_density_cell(0.0) {
@@ -789,7 +1038,54 @@ impl Validator<'_> {
         Ok(())
     }
 
-    fn density(&self, density: &Density) -> Result<()> {
+    /// Lattice points must be distinct in `f64` world coordinates, and an expression
+    /// density, which sees world coordinates in `f32`, must tell neighbouring cells apart.
+    fn lattice_precision(&self, boundary: &[DVec2], grid: &Grid, density: &Density) -> Result<()> {
+        let at = [Step::Key("domain"), Step::Key("boundary")];
+        let far = boundary
+            .iter()
+            .map(|p| p.abs().max_element())
+            .fold(0.0, f64::max);
+        let step64 = far * f64::EPSILON;
+        if grid.unit() < 2.0 * step64 {
+            return Err(self.invalid(
+                &at,
+                format!(
+                    "the domain is too small for its distance from the origin: its lattice pitch ({}) is below the f64 precision of coordinates near {} ({}); move the domain nearer the origin or lower grid.resolution",
+                    number(grid.unit()),
+                    number(far),
+                    number(step64)
+                ),
+            ));
+        }
+        let step32 = far * f64::from(f32::EPSILON);
+        if matches!(density, Density::Expression { .. }) && grid.cell_size < 2.0 * step32 {
+            return Err(self.invalid(
+                &at,
+                format!(
+                    "density.expr sees world coordinates in f32, which near {} step by {}, too coarse for cells of {}; move the domain nearer the origin or lower grid.resolution",
+                    number(far),
+                    number(step32),
+                    number(grid.cell_size)
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// A world point (a density centre) within [`WORLD_LIMIT`].
+    fn world_point(&self, steps: &[Step], p: [f64; 2]) -> Result<()> {
+        if p[0].abs().max(p[1].abs()) > WORLD_LIMIT {
+            return Err(self.invalid(
+                steps,
+                format!("must lie within {WORLD_LIMIT:e} of the origin: the backends square world lengths in f32"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// φ's parameters; `horizon` is the last time, dt × iterations.
+    fn density(&self, density: &Density, horizon: f64) -> Result<()> {
         let at = |field: &'static str| [Step::Key("density"), Step::Key(field)];
         match density {
             Density::Uniform => {}
@@ -797,6 +1093,7 @@ impl Validator<'_> {
                 if components.is_empty() {
                     return Err(self.invalid(&at("components"), "needs at least one component"));
                 }
+                let mut total = 0.0f64;
                 for (k, c) in components.iter().enumerate() {
                     let at = |field| {
                         [
@@ -807,13 +1104,42 @@ impl Validator<'_> {
                         ]
                     };
                     if c.sigma <= 0.0 {
-                        return Err(self
-                            .invalid(&at("sigma"), format!("must be positive, got {}", c.sigma)));
+                        return Err(self.invalid(
+                            &at("sigma"),
+                            format!("must be positive, got {}", number(c.sigma)),
+                        ));
+                    }
+                    if c.sigma < SIGMA_MIN {
+                        return Err(self.invalid(
+                            &at("sigma"),
+                            format!(
+                                "must be at least {SIGMA_MIN:e} (1/(2 sigma²) is an f32), got {}",
+                                number(c.sigma)
+                            ),
+                        ));
                     }
                     if c.weight < 0.0 {
                         return Err(self.invalid(
                             &at("weight"),
-                            format!("must not be negative, got {}", c.weight),
+                            format!("must not be negative, got {}", number(c.weight)),
+                        ));
+                    }
+                    total += c.weight;
+                    if !total.is_finite() {
+                        return Err(self.invalid(
+                            &at("weight"),
+                            "the weights add up to more than an f64 holds; only their ratios matter, so scale them down",
+                        ));
+                    }
+                    self.world_point(&at("center"), c.center)?;
+                    let speed = c.velocity[0].abs().max(c.velocity[1].abs());
+                    if speed * horizon.max(1.0) > WORLD_LIMIT {
+                        return Err(self.invalid(
+                            &at("velocity"),
+                            format!(
+                                "moves the centre farther than {WORLD_LIMIT:e} by t = dt × iterations = {}; lower it",
+                                number(horizon)
+                            ),
                         ));
                     }
                 }
@@ -824,19 +1150,31 @@ impl Validator<'_> {
                     ));
                 }
             }
-            Density::Exponential { rate, .. } => {
+            Density::Exponential { rate, center } => {
                 if *rate < 0.0 {
-                    return Err(
-                        self.invalid(&at("rate"), format!("must not be negative, got {rate}"))
-                    );
+                    return Err(self.invalid(
+                        &at("rate"),
+                        format!("must not be negative, got {}", number(*rate)),
+                    ));
                 }
+                if *rate > RATE_LIMIT {
+                    return Err(self.invalid(
+                        &at("rate"),
+                        format!(
+                            "must be at most {RATE_LIMIT:e} (it is an f32 in the shaders), got {}",
+                            number(*rate)
+                        ),
+                    ));
+                }
+                self.world_point(&at("center"), *center)?;
             }
             Density::Expression { .. } => {}
             Density::Image { gamma, .. } => {
                 if *gamma <= 0.0 {
-                    return Err(
-                        self.invalid(&at("gamma"), format!("must be positive, got {gamma}"))
-                    );
+                    return Err(self.invalid(
+                        &at("gamma"),
+                        format!("must be positive, got {}", number(*gamma)),
+                    ));
                 }
             }
         }
@@ -848,7 +1186,7 @@ impl Validator<'_> {
         if f.lambda < 0.0 {
             return Err(self.invalid(
                 &top("lambda"),
-                format!("must not be negative, got {}", f.lambda),
+                format!("must not be negative, got {}", number(f.lambda)),
             ));
         }
         if f.pairs.is_empty() {
@@ -868,7 +1206,11 @@ impl Validator<'_> {
                 if v as usize >= vehicles {
                     return Err(self.invalid(
                         &at(field),
-                        format!("vehicle {v} does not exist: there are {vehicles} vehicles"),
+                        format!(
+                            "vehicle {v} does not exist: there {} {}",
+                            if vehicles == 1 { "is" } else { "are" },
+                            error::count(vehicles as u64, "vehicle", "vehicles")
+                        ),
                     ));
                 }
             }
@@ -887,25 +1229,47 @@ impl Validator<'_> {
             if p.distance < 0.0 {
                 return Err(self.invalid(
                     &at("distance"),
-                    format!("must not be negative, got {}", p.distance),
+                    format!("must not be negative, got {}", number(p.distance)),
+                ));
+            }
+            if p.distance > WORLD_LIMIT {
+                return Err(self.invalid(
+                    &at("distance"),
+                    format!(
+                        "must be at most {WORLD_LIMIT:e} (the backends square world lengths in f32), got {}",
+                        number(p.distance)
+                    ),
                 ));
             }
             if p.weight < 0.0 {
                 return Err(self.invalid(
                     &at("weight"),
-                    format!("must not be negative, got {}", p.weight),
+                    format!("must not be negative, got {}", number(p.weight)),
                 ));
             }
         }
         Ok(())
     }
 
-    fn cost(&self, cost: &Cost) -> Result<()> {
+    /// f's parameters for cell size `h`.
+    fn cost(&self, cost: &Cost, h: f64) -> Result<()> {
         match *cost {
             Cost::Exponential { scale } if scale <= 0.0 => Err(self.invalid(
                 &[Step::Key("cost"), Step::Key("scale")],
-                format!("must be positive, got {scale}"),
+                format!("must be positive, got {}", number(scale)),
             )),
+            Cost::Exponential { scale } if !(SCALE_RATIO.0..=SCALE_RATIO.1).contains(&(h / scale)) => {
+                Err(self.invalid(
+                    &[Step::Key("cost"), Step::Key("scale")],
+                    format!(
+                        "must be between {} and {} for cells of {} (cell size / scale is an f32 factor of the cost), got {}",
+                        number(h / SCALE_RATIO.1),
+                        number(h / SCALE_RATIO.0),
+                        number(h),
+                        number(scale)
+                    ),
+                ))
+            }
             Cost::Power { exponent } if exponent <= 0.0 => Err(self.invalid(
                 &[Step::Key("cost"), Step::Key("exponent")],
                 format!("must be positive, got {exponent}"),
@@ -917,20 +1281,45 @@ impl Validator<'_> {
     fn control(&self, c: &ControlSpec) -> Result<()> {
         let at = |field: &'static str| [Step::Key("control"), Step::Key(field)];
         if !(c.gain > 0.0 && c.gain < 2.0) {
-            return Err(self.invalid(&at("gain"), format!("must be in (0, 2), got {}", c.gain)));
+            return Err(self.invalid(
+                &at("gain"),
+                format!("must be in (0, 2), got {}", number(c.gain)),
+            ));
         }
         if c.dt <= 0.0 {
-            return Err(self.invalid(&at("dt"), format!("must be positive, got {}", c.dt)));
+            return Err(self.invalid(&at("dt"), format!("must be positive, got {}", number(c.dt))));
+        }
+        if !(DT_MIN..=TIME_LIMIT).contains(&c.dt) {
+            return Err(self.invalid(
+                &at("dt"),
+                format!(
+                    "must be between {DT_MIN:e} and {TIME_LIMIT:e} (t = iteration × dt is an f32 in the shaders), got {}",
+                    number(c.dt)
+                ),
+            ));
+        }
+        let horizon = c.dt * f64::from(c.iterations);
+        if horizon > TIME_LIMIT {
+            return Err(self.invalid(
+                &at("dt"),
+                format!(
+                    "dt × iterations = {} exceeds {TIME_LIMIT:e}: t = iteration × dt is an f32 in the shaders; lower dt or iterations",
+                    number(horizon)
+                ),
+            ));
         }
         if c.tolerance < 0.0 {
             return Err(self.invalid(
                 &at("tolerance"),
-                format!("must not be negative, got {}", c.tolerance),
+                format!("must not be negative, got {}", number(c.tolerance)),
             ));
         }
         if let Some(v) = c.max_speed {
             if v <= 0.0 {
-                return Err(self.invalid(&at("max_speed"), format!("must be positive, got {v}")));
+                return Err(self.invalid(
+                    &at("max_speed"),
+                    format!("must be positive, got {}", number(v)),
+                ));
             }
         }
         Ok(())
@@ -985,11 +1374,19 @@ impl Validator<'_> {
                             Placement::Inside => Ok(grid.snapped(p)),
                             Placement::Outside => Err(self.invalid(
                                 &steps,
-                                format!("vehicle {k} at ({}, {}) is outside the domain", p.x, p.y),
+                                format!(
+                                    "vehicle {k} at ({}, {}) is outside the domain",
+                                    number(p.x),
+                                    number(p.y)
+                                ),
                             )),
                             Placement::InObstacle(o) => Err(self.invalid(
                                 &steps,
-                                format!("vehicle {k} at ({}, {}) is inside obstacle {o}", p.x, p.y),
+                                format!(
+                                    "vehicle {k} at ({}, {}) is inside obstacle {o}",
+                                    number(p.x),
+                                    number(p.y)
+                                ),
                             )),
                         }
                     })
@@ -1005,8 +1402,8 @@ impl Validator<'_> {
                     return Err(self.invalid(
                         &at("count"),
                         format!(
-                            "{count} vehicles but only {} cells inside the domain; lower it or raise grid.resolution",
-                            problem.cells_inside()
+                            "{count} vehicles but only {} inside the domain; lower it or raise grid.resolution",
+                            error::count(problem.cells_inside(), "cell", "cells")
                         ),
                     ));
                 }
@@ -1038,7 +1435,7 @@ impl Validator<'_> {
                         if radius <= 0.0 {
                             return Err(self.invalid(
                                 &at("radius"),
-                                format!("must be positive, got {radius}"),
+                                format!("must be positive, got {}", number(radius)),
                             ));
                         }
                         if problem.locate(centre) != Placement::Inside {
@@ -1112,7 +1509,124 @@ pub enum Placement {
     InObstacle(usize),
 }
 
-/// Scenario as TOML, defaults filled in (for `covgrid check`).
+/// Scenario as TOML, defaults filled in (for `covgrid check` and a run's `scenario.toml`),
+/// laid out as a person writes it: top-level keys, then one `[table]` per section in the
+/// schema's order; a point `[x, y]` per line in lists of points, and inline tables for
+/// density components and formation pairs.
+///
+/// The values are written by `toml` (`toml::to_string`, which keeps the schema's order);
+/// its output is parsed back and re-laid out here, keys in their written order.
 pub fn to_toml(file: &ScenarioFile) -> String {
-    toml::to_string_pretty(file).unwrap_or_else(|e| format!("# cannot print: {e}\n"))
+    let text = match toml::to_string(file) {
+        Ok(text) => text,
+        Err(e) => return format!("# cannot print: {e}\n"),
+    };
+    let table = match DeTable::parse(&text) {
+        Ok(table) => table.into_inner(),
+        Err(e) => return format!("# cannot print: {e}\n"),
+    };
+    let mut out = String::new();
+    let entries = in_written_order(&table);
+    for (key, value) in entries
+        .iter()
+        .filter(|(_, v)| table_of(v.get_ref()).is_none())
+    {
+        write_entry(&mut out, &text, key, value, 0);
+    }
+    for (key, value) in &entries {
+        if let Some(section) = table_of(value.get_ref()) {
+            if !out.is_empty() {
+                out.push('\n');
+            }
+            out.push_str(&format!("[{key}]\n"));
+            for (key, value) in in_written_order(section) {
+                write_entry(&mut out, &text, key, value, 0);
+            }
+        }
+    }
+    out
+}
+
+type Entry<'t, 'a> = (&'t str, &'t toml::Spanned<DeValue<'a>>);
+
+/// A table's entries in the order `text` wrote them.
+fn in_written_order<'t, 'a>(table: &'t DeTable<'a>) -> Vec<Entry<'t, 'a>> {
+    let mut entries: Vec<_> = table.iter().collect();
+    entries.sort_by_key(|(k, _)| k.span().start);
+    entries
+        .into_iter()
+        .map(|(k, v)| (k.get_ref().as_ref(), v))
+        .collect()
+}
+
+/// `key = value` and a newline, at `indent` levels of four spaces.
+fn write_entry(
+    out: &mut String,
+    text: &str,
+    key: &str,
+    value: &toml::Spanned<DeValue>,
+    indent: usize,
+) {
+    out.push_str(&"    ".repeat(indent));
+    out.push_str(&toml_key(key));
+    out.push_str(" = ");
+    write_value(out, text, value, indent);
+    out.push('\n');
+}
+
+/// A list of lists or of tables one element per line; anything else inline.
+fn write_value(out: &mut String, text: &str, value: &toml::Spanned<DeValue>, indent: usize) {
+    match value.get_ref() {
+        DeValue::Array(items)
+            if !items.is_empty()
+                && items
+                    .iter()
+                    .all(|v| matches!(v.get_ref(), DeValue::Array(_) | DeValue::Table(_))) =>
+        {
+            out.push_str("[\n");
+            for item in items.iter() {
+                out.push_str(&"    ".repeat(indent + 1));
+                write_value(out, text, item, indent + 1);
+                out.push_str(",\n");
+            }
+            out.push_str(&"    ".repeat(indent));
+            out.push(']');
+        }
+        _ => out.push_str(&inline(text, value)),
+    }
+}
+
+/// A value on one line: scalars as `toml` wrote them, `[a, b]`, `{ k = v, ... }`.
+fn inline(text: &str, value: &toml::Spanned<DeValue>) -> String {
+    match value.get_ref() {
+        DeValue::Array(items) => {
+            let parts: Vec<String> = items.iter().map(|v| inline(text, v)).collect();
+            format!("[{}]", parts.join(", "))
+        }
+        DeValue::Table(t) => {
+            let parts: Vec<String> = in_written_order(t)
+                .into_iter()
+                .map(|(k, v)| format!("{} = {}", toml_key(k), inline(text, v)))
+                .collect();
+            if parts.is_empty() {
+                "{}".into()
+            } else {
+                format!("{{ {} }}", parts.join(", "))
+            }
+        }
+        _ => text[value.span()].to_string(),
+    }
+}
+
+/// A key, quoted where it is not a bare key.
+fn toml_key(key: &str) -> String {
+    if !key.is_empty()
+        && key
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+    {
+        key.to_string()
+    } else {
+        format!("{:?}", key)
+    }
 }
