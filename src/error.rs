@@ -101,7 +101,12 @@ fn clip_words(text: &str, out: &mut String) {
             out.push(' ');
         }
         first = false;
-        out.push_str(&clip(word));
+        // A word cut already (a field path) keeps its punctuation.
+        if word.contains('…') {
+            out.push_str(word);
+        } else {
+            out.push_str(&clip(word));
+        }
     }
 }
 

@@ -432,7 +432,7 @@ fn field_error(text: &str, path: &Path, tree: &DeValue, e: &toml::de::Error) -> 
         message: if field.is_empty() {
             message
         } else {
-            format!("{field}: {message}")
+            format!("{}: {message}", error::clip(&field))
         },
     }
 }
@@ -1047,7 +1047,7 @@ impl Validator<'_> {
             .map(|p| p.abs().max_element())
             .fold(0.0, f64::max);
         let step64 = far * f64::EPSILON;
-        if grid.unit() < 2.0 * step64 {
+        if grid.unit() < step64 {
             return Err(self.invalid(
                 &at,
                 format!(
@@ -1059,7 +1059,7 @@ impl Validator<'_> {
             ));
         }
         let step32 = far * f64::from(f32::EPSILON);
-        if matches!(density, Density::Expression { .. }) && grid.cell_size < 2.0 * step32 {
+        if matches!(density, Density::Expression { .. }) && grid.cell_size < step32 {
             return Err(self.invalid(
                 &at,
                 format!(

@@ -14,8 +14,8 @@ struct Case {
 
 impl Case {
     fn new(name: &str) -> Case {
-        let dir =
-            std::env::temp_dir().join(format!("covgrid-bad_input-{name}-{}", std::process::id()));
+        let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
+            .join(format!("bad_input-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).expect("create the test folder");
         Case { dir }
@@ -59,6 +59,12 @@ impl Case {
             "stderr does not name the file:\n{stderr}"
         );
         assert!(stderr.lines().count() <= 2, "error is not short:\n{stderr}");
+        let limit = 400 + file.display().to_string().len();
+        assert!(
+            stderr.chars().count() <= limit,
+            "error is over {limit} characters:\n{}",
+            stderr.chars().take(limit * 2).collect::<String>()
+        );
         assert!(
             !self.out().exists(),
             "the output folder was created:\n{stderr}"
@@ -68,24 +74,6 @@ impl Case {
             "stdout: {}",
             String::from_utf8_lossy(&output.stdout)
         );
-        stderr
-    }
-
-    /// Writes `text`, runs it, and checks the error reads `FILE:LINE:COL: FIELD: ...` and
-    /// contains `word`.
-    fn rejects_at(
-        &self,
-        text: &str,
-        line: usize,
-        column: usize,
-        field: &str,
-        word: &str,
-    ) -> String {
-        let file = self.scenario(text);
-        let stderr = self.rejects(&file);
-        let head = format!("{}:{line}:{column}: {field}: ", file.display());
-        assert!(stderr.contains(&head), "expected `{head}` in:\n{stderr}");
-        assert!(stderr.contains(word), "expected `{word}` in:\n{stderr}");
         stderr
     }
 }
@@ -104,6 +92,720 @@ fn square(extra: &str) -> String {
 }
 
 const VEHICLES: &str = "[vehicles]\npositions = [[0.25, 0.25], [0.75, 0.25], [0.5, 0.75]]\n";
+
+// --- the table of bad files -----------------------------------------------------------
+
+/// One bad file: its text, where the error points (`None`: no line and column), the field
+/// path (empty: none), fragments the message contains, and fragments it must not.
+struct Bad {
+    name: &'static str,
+    text: String,
+    at: Option<(usize, usize)>,
+    field: &'static str,
+    words: &'static [&'static str],
+    absent: &'static [&'static str],
+}
+
+fn bad(
+    name: &'static str,
+    text: impl Into<String>,
+    at: Option<(usize, usize)>,
+    field: &'static str,
+    words: &'static [&'static str],
+) -> Bad {
+    Bad {
+        name,
+        text: text.into(),
+        at,
+        field,
+        words,
+        absent: &[],
+    }
+}
+
+impl Bad {
+    fn without(mut self, absent: &'static [&'static str]) -> Bad {
+        self.absent = absent;
+        self
+    }
+}
+
+fn gaussian(sigma: &str, weight: &str) -> String {
+    square(&format!(
+        "[density]\nkind = \"gaussian\"\n[[density.components]]\ncenter = [0.5, 0.5]\nsigma = {sigma}\nweight = {weight}\n{VEHICLES}"
+    ))
+}
+
+fn exponential(center: &str, rate: &str) -> String {
+    square(&format!(
+        "[density]\nkind = \"exponential\"\ncenter = {center}\nrate = {rate}\n{VEHICLES}"
+    ))
+}
+
+fn control(lines: &str) -> String {
+    square(&format!("{VEHICLES}[control]\n{lines}\n"))
+}
+
+fn pair(lambda: &str, distance: &str, weight: &str) -> String {
+    square(&format!(
+        "{VEHICLES}[formation]\nlambda = {lambda}\npairs = [{{ i = 0, j = 1, distance = {distance}, weight = {weight} }}]\n"
+    ))
+}
+
+fn cases() -> Vec<Bad> {
+    let long_digits = format!("-1{}.0", "0".repeat(308));
+    let long_string = format!("\"{}\"", "a".repeat(1 << 20));
+    vec![
+        // TOML syntax.
+        bad(
+            "malformed",
+            "[domain]\nboundary [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]\n",
+            Some((2, 10)),
+            "",
+            &["expected `=`"],
+        ),
+        // Unknown and missing keys.
+        bad(
+            "unknown-top",
+            format!("colour = \"red\"\n{SQUARE}{VEHICLES}"),
+            Some((1, 1)),
+            "colour",
+            &["unknown field"],
+        ),
+        bad(
+            "unknown-grid",
+            square(&format!("[grid]\nresolutoin = 5\n{VEHICLES}")),
+            Some((4, 1)),
+            "grid.resolutoin",
+            // The message lists the known keys.
+            &["unknown field", "resolution"],
+        ),
+        // `[density]` is an internally tagged enum: serde loses the key's span, so the error
+        // is pointed at the key by looking it up in the table.
+        bad(
+            "unknown-density",
+            square(&format!("[density]\nkind = \"exponential\"\ncenter = [0.5, 0.5]\nrate = 1.0\ncentre = 2\n{VEHICLES}")),
+            Some((7, 1)),
+            "density.centre",
+            &["unknown field"],
+        ),
+        bad(
+            "unknown-kind",
+            square(&format!("[density]\nkind = \"gaussan\"\n{VEHICLES}")),
+            Some((4, 8)),
+            "density.kind",
+            &["unknown variant"],
+        ),
+        bad(
+            "missing-boundary",
+            format!("[domain]\nobstacles = []\n{VEHICLES}"),
+            Some((1, 1)),
+            "domain.boundary",
+            &["missing"],
+        ),
+        // A key missing from the document itself has no line to point at.
+        bad("missing-vehicles", SQUARE, None, "vehicles", &["missing"]),
+        bad(
+            "no-positions-no-count",
+            square("[vehicles]\nseed = 3\n"),
+            Some((3, 1)),
+            "vehicles",
+            &["missing", "positions", "count"],
+        ),
+        bad(
+            "positions-and-count",
+            square("[vehicles]\npositions = [[0.5, 0.5]]\ncount = 3\n"),
+            Some((5, 9)),
+            "vehicles.count",
+            &["not both"],
+        ),
+        // Finding 9: a missing λ belongs to [formation], not to the pair.
+        bad(
+            "missing-lambda",
+            square(&format!(
+                "{VEHICLES}[[formation.pairs]]\ni = 0\nj = 1\ndistance = 0.1\n"
+            )),
+            Some((5, 3)),
+            "formation.lambda",
+            &["missing key"],
+        ),
+        bad(
+            "missing-pair-key",
+            square(&format!(
+                "{VEHICLES}[formation]\nlambda = 1.0\n[[formation.pairs]]\ni = 0\n"
+            )),
+            Some((7, 1)),
+            "formation.pairs[0].j",
+            &["missing key"],
+        ),
+        // Polygons.
+        bad(
+            "boundary-two-points",
+            format!("[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0]]\n{VEHICLES}"),
+            Some((2, 12)),
+            "domain.boundary",
+            &["at least 3 points"],
+        ),
+        bad(
+            "obstacle-two-points",
+            square(&format!("obstacles = [[[0.2, 0.2], [0.4, 0.4]]]\n{VEHICLES}")),
+            Some((3, 14)),
+            "domain.obstacles[0]",
+            &["at least 3 points"],
+        ),
+        // Symmetric, so its signed area is zero too: the message must still say why.
+        bad(
+            "bow-tie-boundary",
+            format!("[domain]\nboundary = [[0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.0, 1.0]]\n{VEHICLES}"),
+            Some((2, 12)),
+            "domain.boundary",
+            &["intersects itself"],
+        ),
+        bad(
+            "bow-tie-obstacle",
+            square(&format!("obstacles = [[[0.1, 0.1], [0.2, 0.1], [0.2, 0.2], [0.1, 0.2]], [[0.4, 0.4], [0.6, 0.6], [0.6, 0.4], [0.4, 0.6]]]\n{VEHICLES}")),
+            Some((3, 64)),
+            "domain.obstacles[1]",
+            &["intersects itself"],
+        ),
+        bad(
+            "repeated-point",
+            format!("[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\n{VEHICLES}"),
+            Some((2, 12)),
+            "domain.boundary",
+            &["repeats"],
+        ),
+        bad(
+            "closed-ring",
+            format!("[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.0, 0.0]]\n{VEHICLES}"),
+            Some((2, 12)),
+            "domain.boundary",
+            &["the last point repeats the first"],
+        ),
+        bad(
+            "obstacle-outside",
+            square(&format!("obstacles = [[[2.0, 2.0], [3.0, 2.0], [3.0, 3.0]]]\n{VEHICLES}")),
+            Some((3, 14)),
+            "domain.obstacles[0]",
+            &["not inside the boundary"],
+        ),
+        bad(
+            "obstacle-straddling",
+            square(&format!("obstacles = [[[0.8, 0.4], [1.2, 0.4], [1.2, 0.6], [0.8, 0.6]]]\n{VEHICLES}")),
+            Some((3, 14)),
+            "domain.obstacles[0]",
+            &["not inside the boundary"],
+        ),
+        // Every vertex of the triangle is inside the notched square, but its top edge
+        // crosses the notch: only the edge test catches it.
+        bad(
+            "obstacle-crossing",
+            "[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.5, 0.5], [0.0, 1.0]]\nobstacles = [[[0.2, 0.7], [0.8, 0.7], [0.5, 0.3]]]\n[vehicles]\npositions = [[0.5, 0.1]]\n",
+            Some((3, 14)),
+            "domain.obstacles[0]",
+            &["not inside the boundary"],
+        ),
+        bad(
+            "collinear",
+            format!("[domain]\nboundary = [[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]\n{VEHICLES}"),
+            Some((2, 12)),
+            "domain.boundary",
+            &["zero area"],
+        ),
+        // Points on y = 0.3: the shoelace sum is not exactly zero in floating point.
+        bad(
+            "collinear-horizontal",
+            format!("[domain]\nboundary = [[0.1, 0.3], [0.7, 0.3], [2.3, 0.3], [1.1, 0.3]]\n{VEHICLES}"),
+            Some((2, 12)),
+            "domain.boundary",
+            &["zero area"],
+        ),
+        bad(
+            "huge-coordinates",
+            format!("[domain]\nboundary = [[-1e308, -1e308], [1e308, -1e308], [1e308, 1e308], [-1e308, 1e308]]\n{VEHICLES}"),
+            Some((2, 12)),
+            "domain.boundary",
+            &["too large"],
+        ),
+        // Finding 9: a unit square far from the origin is limited by f64 precision of the
+        // lattice, not by its area.
+        bad(
+            "far-from-origin",
+            "[domain]\nboundary = [[1e8, 1e8], [100000001.0, 1e8], [100000001.0, 100000001.0], [1e8, 100000001.0]]\n[grid]\nresolution = 16384\n[vehicles]\ncount = 1\n",
+            Some((2, 12)),
+            "domain.boundary",
+            &["f64 precision", "nearer the origin"],
+        )
+        .without(&["zero area"]),
+        bad(
+            "far-expression",
+            "[domain]\nboundary = [[1e8, 1e8], [100000001.0, 1e8], [100000001.0, 100000001.0], [1e8, 100000001.0]]\n[density]\nkind = \"expression\"\nexpr = \"x\"\n[vehicles]\ncount = 1\n",
+            Some((2, 12)),
+            "domain.boundary",
+            &["in f32", "nearer the origin"],
+        ),
+        // Grid.
+        bad(
+            "resolution-zero",
+            square(&format!("[grid]\nresolution = 0\n{VEHICLES}")),
+            Some((4, 14)),
+            "grid.resolution",
+            &["between 1 and 16384"],
+        ),
+        bad(
+            "resolution-memory",
+            square(&format!("[grid]\nresolution = 16384\nmax_memory_mb = 1\n{VEHICLES}")),
+            Some((4, 14)),
+            "grid.resolution",
+            // 16384² cells × 10 bytes = 2560 MiB.
+            &["grid.max_memory_mb", "16384×16384", "2560 MiB"],
+        ),
+        // Finding 9: 8×8 cells × 10 bytes is 640 bytes, not "1 MiB".
+        bad(
+            "memory-zero",
+            square(&format!("[grid]\nresolution = 8\nmax_memory_mb = 0\n{VEHICLES}")),
+            Some((4, 14)),
+            "grid.resolution",
+            &["needs 640 bytes"],
+        )
+        .without(&["1 MiB"]),
+        bad(
+            "resolution-max",
+            square(&format!("[grid]\nresolution = 16385\n{VEHICLES}")),
+            Some((4, 14)),
+            "grid.resolution",
+            &["between 1 and 16384"],
+        ),
+        bad(
+            "resolution-u32",
+            square(&format!("[grid]\nresolution = 5000000000\n{VEHICLES}")),
+            Some((4, 14)),
+            "grid.resolution",
+            &["invalid value"],
+        ),
+        bad(
+            "resolution-negative",
+            square(&format!("[grid]\nresolution = -4\n{VEHICLES}")),
+            Some((4, 14)),
+            "grid.resolution",
+            &["invalid value"],
+        ),
+        // Finding 9: no resolution helps a 1e6 × 1 strip; the message says what does.
+        bad(
+            "thin-strip",
+            "[domain]\nboundary = [[0.0, 0.0], [1e6, 0.0], [1e6, 1.0], [0.0, 1.0]]\n[vehicles]\ncount = 1\n",
+            None,
+            "grid.resolution",
+            &["aspect ratio 1000000:1", "less elongated"],
+        )
+        .without(&["raise"]),
+        // Vehicles.
+        bad(
+            "count-zero",
+            square("[vehicles]\ncount = 0\n"),
+            Some((4, 9)),
+            "vehicles.count",
+            &["at least 1"],
+        ),
+        // Would try to allocate 64 GB for the positions.
+        bad(
+            "count-huge",
+            square("[grid]\nresolution = 32\n[vehicles]\ncount = 4000000000\n"),
+            Some((6, 9)),
+            "vehicles.count",
+            &["cells inside the domain"],
+        ),
+        // Finding 9: one cell is "1 cell".
+        bad(
+            "count-one-cell",
+            square("[grid]\nresolution = 1\n[vehicles]\ncount = 2\n"),
+            Some((6, 9)),
+            "vehicles.count",
+            &["only 1 cell inside"],
+        ),
+        bad(
+            "vehicle-outside",
+            square("[vehicles]\npositions = [[0.25, 0.25], [0.75, 0.25], [1.5, 0.5]]\n"),
+            Some((4, 42)),
+            "vehicles.positions[2]",
+            &["vehicle 2 at (1.5, 0.5) is outside the domain"],
+        ),
+        // Finding 9: just beyond the closed domain's top-right corner.
+        bad(
+            "vehicle-past-the-corner",
+            square("[vehicles]\npositions = [[1.0, 1.0], [1.01, 1.0]]\n"),
+            Some((4, 26)),
+            "vehicles.positions[1]",
+            &["vehicle 1 at (1.01, 1) is outside the domain"],
+        ),
+        bad(
+            "vehicle-in-obstacle",
+            square("obstacles = [[[0.4, 0.4], [0.6, 0.4], [0.6, 0.6], [0.4, 0.6]]]\n[vehicles]\npositions = [[0.25, 0.25], [0.5, 0.5]]\n"),
+            Some((5, 28)),
+            "vehicles.positions[1]",
+            &["vehicle 1 at (0.5, 0.5) is inside obstacle 0"],
+        ),
+        bad(
+            "cluster-outside",
+            square("[vehicles]\ncount = 4\ninit = \"cluster\"\ncenter = [2.0, 2.0]\nradius = 0.1\n"),
+            Some((6, 10)),
+            "vehicles.center",
+            &["not in the domain"],
+        ),
+        // Density and cost parameters.
+        bad(
+            "sigma-zero",
+            gaussian("0.0", "1.0"),
+            Some((7, 9)),
+            "density.components[0].sigma",
+            &["must be positive"],
+        ),
+        bad(
+            "sigma-negative",
+            gaussian("-0.2", "1.0"),
+            Some((7, 9)),
+            "density.components[0].sigma",
+            &["must be positive"],
+        ),
+        bad(
+            "weight-negative",
+            gaussian("0.2", "-1.0"),
+            Some((8, 10)),
+            "density.components[0].weight",
+            &["must not be negative"],
+        ),
+        bad(
+            "sigma-nan",
+            gaussian("nan", "1.0"),
+            Some((7, 9)),
+            "density.components[0].sigma",
+            &["not a finite number"],
+        ),
+        bad(
+            "weights-zero",
+            gaussian("0.2", "0.0"),
+            Some((5, 1)),
+            "density.components",
+            &["weights are zero"],
+        ),
+        bad(
+            "sigma-tiny",
+            gaussian("1e-25", "1.0"),
+            Some((7, 9)),
+            "density.components[0].sigma",
+            &["at least 1e-19", "f32"],
+        ),
+        bad(
+            "weights-overflow",
+            square(&format!("[density]\nkind = \"gaussian\"\ncomponents = [{{ center = [0.5, 0.5], sigma = 0.1, weight = 1e308 }}, {{ center = [0.2, 0.5], sigma = 0.1, weight = 1e308 }}]\n{VEHICLES}")),
+            Some((5, 114)),
+            "density.components[1].weight",
+            &["add up", "scale them down"],
+        ),
+        bad(
+            "velocity-huge",
+            square(&format!("[density]\nkind = \"gaussian\"\ncomponents = [{{ center = [0.5, 0.5], sigma = 0.1, weight = 1.0, velocity = [1e20, 0.0] }}]\n{VEHICLES}")),
+            Some((5, 76)),
+            "density.components[0].velocity",
+            &["farther than 1e18"],
+        ),
+        bad(
+            "rate-negative",
+            exponential("[0.5, 0.5]", "-1.0"),
+            Some((6, 8)),
+            "density.rate",
+            &["must not be negative"],
+        ),
+        bad(
+            "rate-nan",
+            exponential("[0.5, 0.5]", "nan"),
+            Some((6, 8)),
+            "density.rate",
+            &["'nan' is not a finite number"],
+        ),
+        bad(
+            "rate-huge",
+            exponential("[0.5, 0.5]", "1e39"),
+            Some((6, 8)),
+            "density.rate",
+            &["at most 1e38", "f32"],
+        ),
+        bad(
+            "center-inf",
+            exponential("[inf, 0.5]", "1.0"),
+            Some((5, 11)),
+            "density.center[0]",
+            &["'inf' is not a finite number"],
+        ),
+        // Finding 9: the field inside a tagged table, not the table.
+        bad(
+            "center-short",
+            exponential("[0.5]", "1.0"),
+            Some((5, 10)),
+            "density.center",
+            &["invalid length 1"],
+        ),
+        bad(
+            "center-far",
+            exponential("[1e20, 0.5]", "1.0"),
+            Some((5, 10)),
+            "density.center",
+            &["within 1e18"],
+        ),
+        bad(
+            "component-sigma-string",
+            square(&format!("[density]\nkind = \"gaussian\"\ncomponents = [{{ center = [0.5, 0.5], sigma = \"wide\", weight = 1.0 }}]\n{VEHICLES}")),
+            Some((5, 46)),
+            "density.components[0].sigma",
+            &["invalid type: string \"wide\", expected f64"],
+        ),
+        bad(
+            "cost-scale",
+            square(&format!("[cost]\nkind = \"exponential\"\nscale = 0.0\n{VEHICLES}")),
+            Some((5, 9)),
+            "cost.scale",
+            &["must be positive"],
+        ),
+        bad(
+            "cost-scale-tiny",
+            square(&format!("[cost]\nkind = \"exponential\"\nscale = 1e-40\n{VEHICLES}")),
+            Some((5, 9)),
+            "cost.scale",
+            &["must be between", "f32"],
+        ),
+        bad(
+            "cost-exponent-string",
+            square(&format!("[cost]\nkind = \"power\"\nexponent = \"2\"\n{VEHICLES}")),
+            Some((5, 12)),
+            "cost.exponent",
+            &["invalid type"],
+        ),
+        // Finding 9: serde's Rust type names do not leak.
+        bad(
+            "domain-not-a-table",
+            format!("domain = 3\n{VEHICLES}"),
+            Some((1, 10)),
+            "domain",
+            &["expected a table"],
+        )
+        .without(&["struct", "DomainSpec"]),
+        bad(
+            "density-not-a-table",
+            format!("density = 3\n{SQUARE}{VEHICLES}"),
+            Some((1, 11)),
+            "density",
+            &["expected a table"],
+        )
+        .without(&["enum", "Density"]),
+        bad(
+            "pair-not-a-table",
+            square(&format!("{VEHICLES}[formation]\nlambda = 1.0\npairs = [3]\n")),
+            Some((7, 10)),
+            "formation.pairs[0]",
+            &["expected a table"],
+        )
+        .without(&["FormationPair"]),
+        // Non-finite numbers anywhere.
+        bad(
+            "gain-inf",
+            control("gain = inf"),
+            Some((6, 8)),
+            "control.gain",
+            &["'inf' is not a finite number"],
+        ),
+        bad(
+            "tolerance-inf",
+            control("tolerance = -inf"),
+            Some((6, 13)),
+            "control.tolerance",
+            &["'-inf' is not a finite number"],
+        ),
+        bad(
+            "gain-range",
+            control("gain = 2.5"),
+            Some((6, 8)),
+            "control.gain",
+            &["must be in (0, 2)"],
+        ),
+        bad(
+            "boundary-inf",
+            format!("[domain]\nboundary = [[0.0, 0.0], [1.0, inf], [1.0, 1.0], [0.0, 1.0]]\n{VEHICLES}"),
+            Some((2, 31)),
+            "domain.boundary[1][1]",
+            &["'inf' is not a finite number"],
+        ),
+        bad(
+            "position-nan",
+            square("[vehicles]\npositions = [[0.25, 0.25], [nan, 0.5]]\n"),
+            Some((4, 29)),
+            "vehicles.positions[1][0]",
+            &["'nan' is not a finite number"],
+        ),
+        bad(
+            "overflow",
+            control("dt = 1e400"),
+            Some((6, 6)),
+            "control.dt",
+            &["not a finite number"],
+        ),
+        // Range checks: t = iteration × dt is an f32.
+        bad(
+            "dt-huge",
+            control("dt = 1e38"),
+            Some((6, 6)),
+            "control.dt",
+            &["must be between", "f32"],
+        ),
+        bad(
+            "dt-times-iterations",
+            control("dt = 1e29\niterations = 200"),
+            Some((6, 6)),
+            "control.dt",
+            &["dt × iterations = 2e31", "lower dt or iterations"],
+        ),
+        // Finding 6: λ and τ of any size are enforced (the proximal step is robust), but a
+        // distance beyond what f32 squares is not representable.
+        bad(
+            "pair-distance-huge",
+            pair("1.0", "1e19", "1.0"),
+            Some((7, 37)),
+            "formation.pairs[0].distance",
+            &["at most 1e18"],
+        ),
+        bad(
+            "lambda-negative",
+            pair("-1.0", "0.1", "1.0"),
+            Some((6, 10)),
+            "formation.lambda",
+            &["must not be negative"],
+        ),
+        // Finding 9: echoed values are cut to 60 characters.
+        bad(
+            "sigma-308-digits",
+            gaussian(&long_digits, "1.0"),
+            Some((7, 9)),
+            "density.components[0].sigma",
+            &["must be positive, got -1e308"],
+        ),
+        bad(
+            "string-megabyte",
+            square(&format!("[grid]\nresolution = {long_string}\n{VEHICLES}")),
+            Some((4, 14)),
+            "grid.resolution",
+            &["invalid type", "aaaaaaaaaa…\""],
+        ),
+        bad(
+            "key-megabyte",
+            format!("{} = 1\n{SQUARE}{VEHICLES}", "k".repeat(1 << 20)),
+            Some((1, 1)),
+            "",
+            &["kkkkkkkkkk…: unknown field `k", "kkkkkkkkkk…`, expected one of"],
+        ),
+        // Wrong types.
+        bad(
+            "string-resolution",
+            square(&format!("[grid]\nresolution = \"big\"\n{VEHICLES}")),
+            Some((4, 14)),
+            "grid.resolution",
+            &["invalid type"],
+        ),
+        bad(
+            "string-point",
+            format!("[domain]\nboundary = [[0.0, 0.0], [1.0, \"a\"], [1.0, 1.0]]\n{VEHICLES}"),
+            Some((2, 31)),
+            "domain.boundary[1][1]",
+            &["invalid type"],
+        ),
+        bad(
+            "string-inline",
+            format!("vehicles = {{ count = \"three\" }}\n{SQUARE}"),
+            Some((1, 22)),
+            "vehicles.count",
+            &["invalid type"],
+        ),
+        bad(
+            "point-length",
+            format!("[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0, 2.0], [1.0, 1.0]]\n{VEHICLES}"),
+            Some((2, 25)),
+            "domain.boundary[1]",
+            &["a point has 2 coordinates, got 3"],
+        ),
+        bad(
+            "point-short",
+            square("[vehicles]\npositions = [[0.25, 0.25], [0.5]]\n"),
+            Some((4, 28)),
+            "vehicles.positions[1]",
+            &["invalid length 1"],
+        ),
+        bad(
+            "center-length",
+            square("[vehicles]\ncount = 4\ninit = \"cluster\"\ncenter = [0.5, 0.5, 0.5]\nradius = 0.1\n"),
+            Some((6, 10)),
+            "vehicles.center",
+            &["a point has 2 coordinates, got 3"],
+        ),
+    ]
+}
+
+#[test]
+fn bad_files_are_rejected_with_their_line_column_field_and_message() {
+    let mut failures = Vec::new();
+    for case in cases() {
+        let t = Case::new(case.name);
+        let file = t.scenario(&case.text);
+        let stderr = t.rejects(&file);
+        let mut head = file.display().to_string();
+        if let Some((line, column)) = case.at {
+            head.push_str(&format!(":{line}:{column}"));
+        }
+        head.push_str(": ");
+        if !case.field.is_empty() {
+            head.push_str(&format!("{}: ", case.field));
+        }
+        let mut problems = Vec::new();
+        if !stderr.contains(&head) {
+            problems.push(format!("expected `{head}`"));
+        }
+        problems.extend(
+            case.words
+                .iter()
+                .filter(|w| !stderr.contains(**w))
+                .map(|w| format!("expected `{w}`")),
+        );
+        problems.extend(
+            case.absent
+                .iter()
+                .filter(|w| stderr.contains(**w))
+                .map(|w| format!("unexpected `{w}`")),
+        );
+        if !problems.is_empty() {
+            failures.push(format!(
+                "{}: {}\n  {stderr}",
+                case.name,
+                problems.join(", ")
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// The table's comparison fails on a wrong expectation (a negative test of the loop's
+/// checks): the same file against a wrong line, field or fragment.
+#[test]
+fn the_table_check_fails_on_a_wrong_expectation() {
+    let t = Case::new("negative");
+    let file = t.scenario(&control("gain = 2.5"));
+    let stderr = t.rejects(&file);
+    let right = format!("{}:6:8: control.gain: ", file.display());
+    assert!(stderr.contains(&right), "{stderr}");
+    for wrong in [
+        format!("{}:5:8: control.gain: ", file.display()),
+        format!("{}:6:8: control.dt: ", file.display()),
+    ] {
+        assert!(!stderr.contains(&wrong), "{wrong} matched:\n{stderr}");
+    }
+    assert!(!stderr.contains("must be positive"), "{stderr}");
+}
 
 // --- unreadable files ---------------------------------------------------------------
 
@@ -137,18 +839,24 @@ fn read_error_names_its_cause_once() {
     );
 }
 
-// --- TOML syntax ----------------------------------------------------------------------
-
+/// Finding 9: the first byte that is not UTF-8 is located (line, column, byte offset).
 #[test]
-fn malformed_toml() {
-    let t = Case::new("malformed");
-    // Line 2 has a key without `=`.
-    let file = t.scenario("[domain]\nboundary [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]\n");
+fn invalid_utf8_names_its_position() {
+    let t = Case::new("utf8");
+    let file = t.dir.join("scenario.toml");
+    let mut bytes = SQUARE.as_bytes().to_vec();
+    bytes.extend_from_slice(b"name = \"caf\xc3\xa9 \xff\"\n");
+    std::fs::write(&file, &bytes).unwrap();
     let stderr = t.rejects(&file);
-    let head = format!("{}:2:10: ", file.display());
+    let offset = SQUARE.len() + "name = \"café ".len();
+    let head = format!(
+        "{}:3:14: invalid UTF-8 (byte 0xff at byte offset {offset})",
+        file.display()
+    );
     assert!(stderr.contains(&head), "expected `{head}` in:\n{stderr}");
-    assert!(stderr.contains("expected `=`"), "{stderr}");
 }
+
+// --- TOML syntax ----------------------------------------------------------------------
 
 #[test]
 fn unterminated_string() {
@@ -177,258 +885,12 @@ fn duplicate_table() {
     assert!(stderr.contains("duplicate"), "{stderr}");
 }
 
-// --- unknown and missing keys ---------------------------------------------------------
+// --- files that are valid -------------------------------------------------------------
 
-#[test]
-fn unknown_top_level_key() {
-    let t = Case::new("unknown-top");
-    let text = format!("colour = \"red\"\n{SQUARE}{VEHICLES}");
-    t.rejects_at(&text, 1, 1, "colour", "unknown field");
-}
-
-#[test]
-fn unknown_key_in_a_table() {
-    let t = Case::new("unknown-grid");
-    let text = square(&format!("[grid]\nresolutoin = 5\n{VEHICLES}"));
-    let stderr = t.rejects_at(&text, 4, 1, "grid.resolutoin", "unknown field");
-    assert!(
-        stderr.contains("resolution"),
-        "the message should list the known keys:\n{stderr}"
-    );
-}
-
-#[test]
-fn unknown_key_in_a_tagged_table() {
-    // `[density]` is an internally tagged enum: serde loses the key's span, so the error
-    // is pointed at the key by looking it up in the table.
-    let t = Case::new("unknown-density");
-    let text = square(&format!("[density]\nkind = \"exponential\"\ncenter = [0.5, 0.5]\nrate = 1.0\ncentre = 2\n{VEHICLES}"));
-    t.rejects_at(&text, 7, 1, "density.centre", "unknown field");
-}
-
-#[test]
-fn unknown_density_kind() {
-    let t = Case::new("unknown-kind");
-    let text = square(&format!("[density]\nkind = \"gaussan\"\n{VEHICLES}"));
-    t.rejects_at(&text, 4, 8, "density.kind", "unknown variant");
-}
-
-#[test]
-fn missing_boundary() {
-    let t = Case::new("missing-boundary");
-    let text = format!("[domain]\nobstacles = []\n{VEHICLES}");
-    t.rejects_at(&text, 1, 1, "domain.boundary", "missing");
-}
-
-#[test]
-fn missing_vehicles_table() {
-    let t = Case::new("missing-vehicles");
-    let file = t.scenario(SQUARE);
-    let stderr = t.rejects(&file);
-    // A key missing from the document itself has no line to point at.
-    let head = format!("{}: vehicles: ", file.display());
-    assert!(stderr.contains(&head), "expected `{head}` in:\n{stderr}");
-    assert!(stderr.contains("missing"), "{stderr}");
-}
-
-#[test]
-fn vehicles_with_neither_positions_nor_count() {
-    let t = Case::new("no-positions-no-count");
-    let text = square("[vehicles]\nseed = 3\n");
-    let stderr = t.rejects_at(&text, 3, 1, "vehicles", "missing");
-    assert!(
-        stderr.contains("positions") && stderr.contains("count"),
-        "{stderr}"
-    );
-}
-
-#[test]
-fn positions_and_count_together() {
-    let t = Case::new("positions-and-count");
-    let text = square("[vehicles]\npositions = [[0.5, 0.5]]\ncount = 3\n");
-    t.rejects_at(&text, 5, 9, "vehicles.count", "not both");
-}
-
-// --- polygons -------------------------------------------------------------------------
-
-#[test]
-fn boundary_with_two_points() {
-    let t = Case::new("boundary-two-points");
-    let text = format!("[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0]]\n{VEHICLES}");
-    t.rejects_at(&text, 2, 12, "domain.boundary", "at least 3 points");
-}
-
-#[test]
-fn obstacle_with_two_points() {
-    let t = Case::new("obstacle-two-points");
-    let text = square(&format!(
-        "obstacles = [[[0.2, 0.2], [0.4, 0.4]]]\n{VEHICLES}"
-    ));
-    t.rejects_at(&text, 3, 14, "domain.obstacles[0]", "at least 3 points");
-}
-
-#[test]
-fn bow_tie_boundary() {
-    // Symmetric, so its signed area is zero too: the message must still say why.
-    let t = Case::new("bow-tie-boundary");
-    let text = format!(
-        "[domain]\nboundary = [[0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.0, 1.0]]\n{VEHICLES}"
-    );
-    t.rejects_at(&text, 2, 12, "domain.boundary", "intersects itself");
-}
-
-#[test]
-fn bow_tie_obstacle() {
-    let t = Case::new("bow-tie-obstacle");
-    let text = square(&format!(
-        "obstacles = [[[0.1, 0.1], [0.2, 0.1], [0.2, 0.2], [0.1, 0.2]], [[0.4, 0.4], [0.6, 0.6], [0.6, 0.4], [0.4, 0.6]]]\n{VEHICLES}"
-    ));
-    t.rejects_at(&text, 3, 64, "domain.obstacles[1]", "intersects itself");
-}
-
-#[test]
-fn repeated_boundary_point() {
-    let t = Case::new("repeated-point");
-    let text = format!("[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\n{VEHICLES}");
-    t.rejects_at(&text, 2, 12, "domain.boundary", "repeats");
-}
-
-#[test]
-fn closed_boundary_repeats_its_first_point() {
-    let t = Case::new("closed-ring");
-    let text = format!("[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.0, 0.0]]\n{VEHICLES}");
-    t.rejects_at(
-        &text,
-        2,
-        12,
-        "domain.boundary",
-        "the last point repeats the first",
-    );
-}
-
-#[test]
-fn obstacle_fully_outside_the_boundary() {
-    let t = Case::new("obstacle-outside");
-    let text = square(&format!(
-        "obstacles = [[[2.0, 2.0], [3.0, 2.0], [3.0, 3.0]]]\n{VEHICLES}"
-    ));
-    t.rejects_at(
-        &text,
-        3,
-        14,
-        "domain.obstacles[0]",
-        "not inside the boundary",
-    );
-}
-
-#[test]
-fn obstacle_straddling_the_boundary() {
-    let t = Case::new("obstacle-straddling");
-    let text = square(&format!(
-        "obstacles = [[[0.8, 0.4], [1.2, 0.4], [1.2, 0.6], [0.8, 0.6]]]\n{VEHICLES}"
-    ));
-    t.rejects_at(
-        &text,
-        3,
-        14,
-        "domain.obstacles[0]",
-        "not inside the boundary",
-    );
-}
-
-#[test]
-fn obstacle_edge_crossing_a_notch() {
-    // Every vertex of the triangle is inside the notched square, but its top edge crosses
-    // the notch: only the edge test catches it.
-    let t = Case::new("obstacle-crossing");
-    let text = "[domain]\n\
-        boundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.5, 0.5], [0.0, 1.0]]\n\
-        obstacles = [[[0.2, 0.7], [0.8, 0.7], [0.5, 0.3]]]\n\
-        [vehicles]\npositions = [[0.5, 0.1]]\n";
-    t.rejects_at(
-        text,
-        3,
-        14,
-        "domain.obstacles[0]",
-        "not inside the boundary",
-    );
-}
-
-#[test]
-fn collinear_boundary() {
-    let t = Case::new("collinear");
-    let text = format!("[domain]\nboundary = [[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]\n{VEHICLES}");
-    t.rejects_at(&text, 2, 12, "domain.boundary", "zero area");
-}
-
-#[test]
-fn collinear_boundary_off_axis_values() {
-    // Points on y = 0.3: the shoelace sum is not exactly zero in floating point.
-    let t = Case::new("collinear-horizontal");
-    let text = format!(
-        "[domain]\nboundary = [[0.1, 0.3], [0.7, 0.3], [2.3, 0.3], [1.1, 0.3]]\n{VEHICLES}"
-    );
-    t.rejects_at(&text, 2, 12, "domain.boundary", "zero area");
-}
-
-#[test]
-fn boundary_coordinates_whose_area_overflows() {
-    let t = Case::new("huge-coordinates");
-    let text = format!("[domain]\nboundary = [[-1e308, -1e308], [1e308, -1e308], [1e308, 1e308], [-1e308, 1e308]]\n{VEHICLES}");
-    t.rejects_at(&text, 2, 12, "domain.boundary", "too large");
-}
-
-// --- grid -----------------------------------------------------------------------------
-
-#[test]
-fn resolution_zero() {
-    let t = Case::new("resolution-zero");
-    let text = square(&format!("[grid]\nresolution = 0\n{VEHICLES}"));
-    t.rejects_at(&text, 4, 14, "grid.resolution", "between 1 and 16384");
-}
-
-#[test]
-fn resolution_over_the_memory_limit() {
-    let t = Case::new("resolution-memory");
-    let text = square(&format!(
-        "[grid]\nresolution = 16384\nmax_memory_mb = 1\n{VEHICLES}"
-    ));
-    let stderr = t.rejects_at(&text, 4, 14, "grid.resolution", "grid.max_memory_mb");
-    let mib = (16384u64 * 16384 * covgrid::scenario::BYTES_PER_CELL) >> 20;
-    assert!(
-        stderr.contains("16384×16384") && stderr.contains(&format!("{mib} MiB")),
-        "{stderr}"
-    );
-}
-
-#[test]
-fn resolution_above_the_maximum() {
-    let t = Case::new("resolution-max");
-    let text = square(&format!("[grid]\nresolution = 16385\n{VEHICLES}"));
-    t.rejects_at(&text, 4, 14, "grid.resolution", "between 1 and 16384");
-}
-
-#[test]
-fn resolution_beyond_u32() {
-    let t = Case::new("resolution-u32");
-    let text = square(&format!("[grid]\nresolution = 5000000000\n{VEHICLES}"));
-    t.rejects_at(&text, 4, 14, "grid.resolution", "invalid value");
-}
-
-#[test]
-fn negative_resolution() {
-    let t = Case::new("resolution-negative");
-    let text = square(&format!("[grid]\nresolution = -4\n{VEHICLES}"));
-    t.rejects_at(&text, 4, 14, "grid.resolution", "invalid value");
-}
-
-#[test]
-fn huge_memory_limit_does_not_overflow() {
-    // `max_memory_mb` in bytes exceeds u64; it used to wrap to 0 and reject every grid.
-    let t = Case::new("memory-overflow");
-    let file = t.scenario(&square(&format!(
-        "[grid]\nresolution = 32\nmax_memory_mb = 17592186044416\n{VEHICLES}"
-    )));
+/// `covgrid check FILE` succeeds.
+fn accepts(name: &str, text: &str) {
+    let t = Case::new(name);
+    let file = t.scenario(text);
     let output = Command::new(env!("CARGO_BIN_EXE_covgrid"))
         .arg("check")
         .arg(&file)
@@ -437,304 +899,60 @@ fn huge_memory_limit_does_not_overflow() {
     assert_eq!(
         output.status.code(),
         Some(0),
-        "{}",
+        "{name}: {}",
         String::from_utf8_lossy(&output.stderr)
     );
 }
 
-// --- vehicles -------------------------------------------------------------------------
-
 #[test]
-fn count_zero() {
-    let t = Case::new("count-zero");
-    let text = square("[vehicles]\ncount = 0\n");
-    t.rejects_at(&text, 4, 9, "vehicles.count", "at least 1");
-}
-
-#[test]
-fn count_beyond_the_cells() {
-    // Used to abort trying to allocate 64 GB for the positions.
-    let t = Case::new("count-huge");
-    let text = square("[grid]\nresolution = 32\n[vehicles]\ncount = 4000000000\n");
-    t.rejects_at(&text, 6, 9, "vehicles.count", "cells inside the domain");
-}
-
-#[test]
-fn vehicle_outside_the_domain() {
-    let t = Case::new("vehicle-outside");
-    let text = square("[vehicles]\npositions = [[0.25, 0.25], [0.75, 0.25], [1.5, 0.5]]\n");
-    t.rejects_at(
-        &text,
-        4,
-        42,
-        "vehicles.positions[2]",
-        "vehicle 2 at (1.5, 0.5) is outside the domain",
+fn huge_memory_limit_does_not_overflow() {
+    // `max_memory_mb` in bytes exceeds u64: it must not wrap to 0 and reject every grid.
+    accepts(
+        "memory-overflow",
+        &square(&format!(
+            "[grid]\nresolution = 32\nmax_memory_mb = 17592186044416\n{VEHICLES}"
+        )),
     );
 }
 
+/// Finding 9: the domain is closed: vehicles on every edge and corner are inside it,
+/// obstacle edges included.
 #[test]
-fn vehicle_inside_an_obstacle() {
-    let t = Case::new("vehicle-in-obstacle");
-    let text = square(
-        "obstacles = [[[0.4, 0.4], [0.6, 0.4], [0.6, 0.6], [0.4, 0.6]]]\n[vehicles]\npositions = [[0.25, 0.25], [0.5, 0.5]]\n",
-    );
-    t.rejects_at(
-        &text,
-        5,
-        28,
-        "vehicles.positions[1]",
-        "vehicle 1 at (0.5, 0.5) is inside obstacle 0",
+fn vehicles_on_the_boundary_are_inside() {
+    accepts(
+        "on-the-boundary",
+        &square("obstacles = [[[0.4, 0.4], [0.6, 0.4], [0.6, 0.6], [0.4, 0.6]]]\n[vehicles]\npositions = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [1.0, 0.5], [0.5, 1.0], [0.5, 0.0], [0.0, 0.5], [0.4, 0.5], [0.6, 0.6]]\n"),
     );
 }
 
+/// Finding 9: a unit square far from the origin has its area; finding 6: a huge λ or pair
+/// weight is accepted (and enforced: `formation::tests`).
 #[test]
-fn cluster_center_outside_the_domain() {
-    let t = Case::new("cluster-outside");
-    let text =
-        square("[vehicles]\ncount = 4\ninit = \"cluster\"\ncenter = [2.0, 2.0]\nradius = 0.1\n");
-    t.rejects_at(&text, 6, 10, "vehicles.center", "not in the domain");
-}
-
-// --- density and cost parameters ------------------------------------------------------
-
-fn gaussian(sigma: &str, weight: &str) -> String {
-    square(&format!(
-        "[density]\nkind = \"gaussian\"\n[[density.components]]\ncenter = [0.5, 0.5]\nsigma = {sigma}\nweight = {weight}\n{VEHICLES}"
-    ))
-}
-
-#[test]
-fn gaussian_sigma_zero() {
-    let t = Case::new("sigma-zero");
-    t.rejects_at(
-        &gaussian("0.0", "1.0"),
-        7,
-        9,
-        "density.components[0].sigma",
-        "must be positive",
+fn far_domains_and_huge_formation_weights_are_accepted() {
+    accepts(
+        "far-square",
+        "[domain]\nboundary = [[1e8, 1e8], [100000001.0, 1e8], [100000001.0, 100000001.0], [1e8, 100000001.0]]\n[vehicles]\ncount = 3\n",
     );
+    accepts("huge-lambda", &pair("1e154", "0.2", "1.0"));
+    accepts("huge-pair-weight", &pair("1.0", "0.2", "1e300"));
 }
 
+/// Finding 6: a huge λ holds the formation (here at distance 0.2) in a real run, as hard
+/// as a large finite λ does, instead of being dropped like λ = 0.
 #[test]
-fn gaussian_sigma_negative() {
-    let t = Case::new("sigma-negative");
-    t.rejects_at(
-        &gaussian("-0.2", "1.0"),
-        7,
-        9,
-        "density.components[0].sigma",
-        "must be positive",
-    );
-}
-
-#[test]
-fn gaussian_weight_negative() {
-    let t = Case::new("weight-negative");
-    t.rejects_at(
-        &gaussian("0.2", "-1.0"),
-        8,
-        10,
-        "density.components[0].weight",
-        "must not be negative",
-    );
-}
-
-#[test]
-fn gaussian_sigma_nan() {
-    let t = Case::new("sigma-nan");
-    t.rejects_at(
-        &gaussian("nan", "1.0"),
-        7,
-        9,
-        "density.components[0].sigma",
-        "not a finite number",
-    );
-}
-
-#[test]
-fn gaussian_weights_all_zero() {
-    let t = Case::new("weights-zero");
-    t.rejects_at(
-        &gaussian("0.2", "0.0"),
-        5,
-        1,
-        "density.components",
-        "weights are zero",
-    );
-}
-
-fn exponential(center: &str, rate: &str) -> String {
-    square(&format!(
-        "[density]\nkind = \"exponential\"\ncenter = {center}\nrate = {rate}\n{VEHICLES}"
-    ))
-}
-
-#[test]
-fn exponential_rate_negative() {
-    let t = Case::new("rate-negative");
-    t.rejects_at(
-        &exponential("[0.5, 0.5]", "-1.0"),
-        6,
-        8,
-        "density.rate",
-        "must not be negative",
-    );
-}
-
-#[test]
-fn exponential_rate_nan() {
-    let t = Case::new("rate-nan");
-    t.rejects_at(
-        &exponential("[0.5, 0.5]", "nan"),
-        6,
-        8,
-        "density.rate",
-        "'nan' is not a finite number",
-    );
-}
-
-#[test]
-fn exponential_center_inf() {
-    let t = Case::new("center-inf");
-    t.rejects_at(
-        &exponential("[inf, 0.5]", "1.0"),
-        5,
-        11,
-        "density.center[0]",
-        "'inf' is not a finite number",
-    );
-}
-
-#[test]
-fn cost_scale_not_positive() {
-    let t = Case::new("cost-scale");
-    let text = square(&format!(
-        "[cost]\nkind = \"exponential\"\nscale = 0.0\n{VEHICLES}"
-    ));
-    t.rejects_at(&text, 5, 9, "cost.scale", "must be positive");
-}
-
-// --- non-finite numbers anywhere ------------------------------------------------------
-
-#[test]
-fn control_gain_inf() {
-    let t = Case::new("gain-inf");
-    let text = square(&format!("{VEHICLES}[control]\ngain = inf\n"));
-    t.rejects_at(&text, 6, 8, "control.gain", "'inf' is not a finite number");
-}
-
-#[test]
-fn control_tolerance_minus_inf() {
-    let t = Case::new("tolerance-inf");
-    let text = square(&format!("{VEHICLES}[control]\ntolerance = -inf\n"));
-    t.rejects_at(
-        &text,
-        6,
-        13,
-        "control.tolerance",
-        "'-inf' is not a finite number",
-    );
-}
-
-#[test]
-fn control_gain_out_of_range() {
-    let t = Case::new("gain-range");
-    let text = square(&format!("{VEHICLES}[control]\ngain = 2.5\n"));
-    t.rejects_at(&text, 6, 8, "control.gain", "must be in (0, 2)");
-}
-
-#[test]
-fn boundary_point_inf() {
-    let t = Case::new("boundary-inf");
-    let text = format!(
-        "[domain]\nboundary = [[0.0, 0.0], [1.0, inf], [1.0, 1.0], [0.0, 1.0]]\n{VEHICLES}"
-    );
-    t.rejects_at(
-        &text,
-        2,
-        31,
-        "domain.boundary[1][1]",
-        "'inf' is not a finite number",
-    );
-}
-
-#[test]
-fn vehicle_position_nan() {
-    let t = Case::new("position-nan");
-    let text = square("[vehicles]\npositions = [[0.25, 0.25], [nan, 0.5]]\n");
-    t.rejects_at(
-        &text,
-        4,
-        29,
-        "vehicles.positions[1][0]",
-        "'nan' is not a finite number",
-    );
-}
-
-#[test]
-fn float_that_overflows_to_inf() {
-    let t = Case::new("overflow");
-    let text = square(&format!("{VEHICLES}[control]\ndt = 1e400\n"));
-    t.rejects_at(&text, 6, 6, "control.dt", "not a finite number");
-}
-
-// --- wrong types ----------------------------------------------------------------------
-
-#[test]
-fn string_for_a_number() {
-    let t = Case::new("string-resolution");
-    let text = square(&format!("[grid]\nresolution = \"big\"\n{VEHICLES}"));
-    t.rejects_at(&text, 4, 14, "grid.resolution", "invalid type");
-}
-
-#[test]
-fn string_in_a_boundary_point() {
-    let t = Case::new("string-point");
-    let text = format!("[domain]\nboundary = [[0.0, 0.0], [1.0, \"a\"], [1.0, 1.0]]\n{VEHICLES}");
-    t.rejects_at(&text, 2, 31, "domain.boundary[1][1]", "invalid type");
-}
-
-#[test]
-fn string_in_an_inline_table() {
-    let t = Case::new("string-inline");
-    let text = format!("vehicles = {{ count = \"three\" }}\n{SQUARE}");
-    t.rejects_at(&text, 1, 22, "vehicles.count", "invalid type");
-}
-
-#[test]
-fn point_with_three_coordinates() {
-    let t = Case::new("point-length");
-    let text =
-        format!("[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0, 2.0], [1.0, 1.0]]\n{VEHICLES}");
-    t.rejects_at(
-        &text,
-        2,
-        25,
-        "domain.boundary[1]",
-        "a point has 2 coordinates, got 3",
-    );
-}
-
-#[test]
-fn point_with_one_coordinate() {
-    let t = Case::new("point-short");
-    let text = square("[vehicles]\npositions = [[0.25, 0.25], [0.5]]\n");
-    t.rejects_at(&text, 4, 28, "vehicles.positions[1]", "invalid length 1");
-}
-
-#[test]
-fn cluster_center_with_three_coordinates() {
-    let t = Case::new("center-length");
-    let text = square(
-        "[vehicles]\ncount = 4\ninit = \"cluster\"\ncenter = [0.5, 0.5, 0.5]\nradius = 0.1\n",
-    );
-    t.rejects_at(
-        &text,
-        6,
-        10,
-        "vehicles.center",
-        "a point has 2 coordinates, got 3",
-    );
+fn huge_lambda_holds_the_formation_in_a_run() {
+    let gap = |lambda: &str| {
+        let text = pair(lambda, "0.2", "1.0") + "[grid]\nresolution = 64\n";
+        let s = scenario::parse(&text, Path::new("formation.toml")).expect("valid");
+        let mut backend = covgrid::cpu::CpuBackend::new(&s.problem, s.positions.len());
+        let result = covgrid::simulation::simulate(&s, &mut backend, &mut ()).expect("runs");
+        let p = result.positions;
+        (p[0].distance(p[1]) - 0.2).abs()
+    };
+    let (none, stiff, huge) = (gap("0.0"), gap("1e6"), gap("1e154"));
+    assert!(huge < 1e-4, "λ = 1e154: |r − d| = {huge}");
+    assert!(stiff < 1e-4, "λ = 1e6: |r − d| = {stiff}");
+    assert!(none > 1e-2, "λ = 0 should not hold the formation: {none}");
 }
 
 // --- covgrid bench --------------------------------------------------------------------
@@ -765,6 +983,8 @@ fn bench_rejects_bad_numbers() {
     let crowded = ["--resolution", "8", "--vehicles", "100"];
     bench_rejects(&crowded, "covgrid bench: --vehicles: ");
     bench_rejects(&crowded, "raise --resolution");
+    // Finding 9: beyond u32, the option is named, not the generated scenario's field.
+    bench_rejects(&["--vehicles", "4294967296"], "covgrid bench: --vehicles: ");
 }
 
 // --- covgrid check --------------------------------------------------------------------
