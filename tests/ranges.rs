@@ -284,7 +284,11 @@ fn the_comparison_catches_sums_with_64_fraction_bits() {
     use covgrid::fixed::to_f64;
     use covgrid::shader_data::sum;
     let s = scenario(&four_vehicles(512, "kind = \"power\"\nexponent = 6.0"));
-    let lattice: Vec<_> = s.positions.iter().map(|&q| s.problem.grid.snap(q)).collect();
+    let lattice: Vec<_> = s
+        .positions
+        .iter()
+        .map(|&q| s.problem.grid.snap(q))
+        .collect();
     let mut params = s.problem.params(4);
     let mut owners = rasterize::rasterize(&params, &s.problem.edges, &s.problem.polygon_starts);
     assign::assign_brute_force(&params, &mut owners, &lattice);
@@ -311,5 +315,8 @@ fn the_comparison_catches_sums_with_64_fraction_bits() {
     params.fraction_bits = [64; 4];
     params.limit_bits = [127; 4];
     let wrapped = worst(&cost_of(&params));
-    assert!(wrapped > 1e-3, "the wrapped sums compare as close: {wrapped:e}");
+    assert!(
+        wrapped > 1e-3,
+        "the wrapped sums compare as close: {wrapped:e}"
+    );
 }
