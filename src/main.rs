@@ -198,6 +198,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Check { scenario } => {
             let s = scenario::load(&scenario)?;
+            if let Some(note) = covgrid::simulation::tolerance_note(&s) {
+                eprintln!("{note}");
+            }
             out!("{}", scenario::to_toml(&s.file));
             let g = &s.problem.grid;
             outln!(
@@ -224,6 +227,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         } => {
             set_threads(threads)?;
             let s = load(scenario.as_ref())?;
+            if let (Some(note), false) = (covgrid::simulation::tolerance_note(&s), quiet) {
+                eprintln!("{note}");
+            }
             let dir = out.unwrap_or_else(|| PathBuf::from("covgrid-out").join(&s.file.name));
             // An older run's summary must not outlive a new run that fails, even before it starts.
             covgrid::output::remove_stale_summary(&dir)?;

@@ -27,6 +27,8 @@ pub struct Summary {
     /// Backend evaluations: iterations + 1, plus over-relaxed steps taken back.
     pub evaluations: u32,
     pub converged: bool,
+    /// Why the run ended: `"tolerance"`, `"lattice"`, `"iterations"` or `"interrupted"`.
+    pub stopped: crate::simulation::Stopped,
     pub final_cost: f64,
     pub vehicles: Vec<VehicleSummary>,
     pub seconds: f64,
@@ -163,6 +165,7 @@ pub fn summarize(
         iterations: result.iterations,
         evaluations: result.evaluations,
         converged: result.converged,
+        stopped: result.stopped,
         final_cost: result.final_cost,
         vehicles: result
             .positions

@@ -13,6 +13,25 @@
 //!
 //! Iteration 0 is the initial state. The final state is evaluated once more, so the
 //! summary's masses and centroids belong to the final positions.
+//!
+//! # When a run stops ([`Stopped`])
+//! - `tolerance`: the largest step is below `control.tolerance`. Steps are lengths of
+//!   lattice vectors, so a tolerance at or below the pitch u = h/65536 means "no vehicle
+//!   moved".
+//! - `lattice`: positions stopped changing at the lattice's resolution. A law whose fixed
+//!   point lies between lattice points can step back and forth without end: an over-relaxed
+//!   step and the snap can make a 2-cycle of two-pitch steps with H equal to the last bit.
+//!   The loop keeps a hash of each iteration's lattice positions, with the positions, for
+//!   the last [`CYCLE_WINDOW`] iterations; positions whose hash matches one of those and
+//!   which are equal to it close a cycle, if every step since was at most [`LATTICE_STEPS`]
+//!   pitches. Longer cycles end too: [`CYCLE_WINDOW`] iterations of such small steps must
+//!   lower H by more than [`rounding`] (over a whole cycle H returns to its value, so some
+//!   window of the cycle does not). A cycle of larger steps is an oscillation, not
+//!   convergence, and runs on.
+//! - `iterations`: `control.iterations` ran out.
+//!
+//! `tolerance = 0` runs every iteration. A density that moves (φ depends on t) has no
+//! `lattice` stop: its positions can repeat while φ does not.
 
 use glam::DVec2;
 
@@ -46,6 +65,20 @@ impl Observer for () {
     }
 }
 
+/// Why a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Stopped {
+    /// The largest step fell below `control.tolerance`.
+    Tolerance,
+    /// `control.iterations` ran out.
+    Iterations,
+    /// Positions stopped changing at the lattice's resolution (a cycle).
+    Lattice,
+    /// SIGINT or SIGTERM.
+    Interrupted,
+}
+
 /// The outcome of a run.
 #[derive(Debug, Clone)]
 pub struct RunResult {
@@ -53,8 +86,10 @@ pub struct RunResult {
     pub iterations: u32,
     /// Backend evaluations (iterations + 1, plus each over-relaxed step taken back).
     pub evaluations: u32,
-    /// Whether the largest step fell below the tolerance.
+    /// Whether the run stopped at the tolerance or at the lattice's resolution.
     pub converged: bool,
+    /// Why it ended.
+    pub stopped: Stopped,
     pub final_cost: f64,
     pub positions: Vec<DVec2>,
     pub sums: Vec<VehicleSums>,
@@ -63,11 +98,13 @@ pub struct RunResult {
 /// Adaptive over-relaxation of Lloyd's step (`law = "relaxed-lloyd"`).
 ///
 /// Each step moves `p + ω·gain·(C − p)`. ω starts at 1 and grows by 0.05 per accepted step
-/// up to 1.6; a step that raises H is taken back and replaced by the plain Lloyd step
-/// (ω = 1, which never raises H beyond the discretization), and ω halves its excess over 1.
-/// Plain laws keep ω = 1 and never reject. The constants were chosen on the examples
-/// (docs/PERFORMANCE.md): larger ω makes the fast-decaying modes oscillate, and ω = 1.8
-/// fixed ended in a worse local minimum on paper-fig2.
+/// up to 1.6. An over-relaxed step (ω > 1) that does not lower H by more than [`rounding`]
+/// is taken back and replaced by the plain Lloyd step (ω = 1, which never raises H beyond
+/// the discretization), and ω halves its excess over 1: at the lattice's resolution an
+/// over-relaxed step and the snap can otherwise step back and forth with H unchanged. A
+/// plain step (ω = 1) is never taken back, and plain laws keep ω = 1. The constants were
+/// chosen on the examples (docs/PERFORMANCE.md): larger ω makes the fast-decaying modes
+/// oscillate, and ω = 1.8 fixed ended in a worse local minimum on paper-fig2.
 struct Relaxation {
     omega: f64,
     adaptive: bool,
@@ -85,19 +122,136 @@ impl Relaxation {
         }
     }
 
-    /// Whether a step that led from cost `before` to `after` is taken back (and adapts ω).
-    fn rejects(&mut self, after: f64, before: f64) -> bool {
+    /// Whether a step with the current ω that led from cost `before` to `after` is taken
+    /// back (and adapts ω); `slack` is what rounding alone can change H by.
+    fn rejects(&mut self, after: f64, before: f64, slack: f64) -> bool {
         if !self.adaptive {
             return false;
         }
-        if after <= before {
-            self.omega = (self.omega + 0.05).min(Self::MAX);
-            false
-        } else {
+        if self.omega > 1.0 && after >= before - slack {
             self.omega = (1.0 + (self.omega - 1.0) * 0.5).max(1.0);
             true
+        } else {
+            self.omega = (self.omega + 0.05).min(Self::MAX);
+            false
         }
     }
+}
+
+/// Iterations of lattice positions kept to recognise a cycle (module doc).
+pub const CYCLE_WINDOW: usize = 8;
+
+/// Steps of at most this many lattice pitches count as the lattice's resolution.
+pub const LATTICE_STEPS: f64 = 4.0;
+
+/// What snapping and rounding alone can change H by, for total mass `mass`, cost `cost`
+/// and `n` vehicles on a lattice of pitch `unit`: snapping each vehicle moves it at most
+/// `unit/√2`, which near its centroid changes the squared cost by at most `M·unit²/2` in
+/// all, and adding the `n` vehicles' costs in `f64` rounds by at most `n·2⁻⁵³·H`.
+pub fn rounding(mass: f64, cost: f64, n: usize, unit: f64) -> f64 {
+    mass * unit * unit / 2.0 + n as f64 * f64::EPSILON / 2.0 * cost.abs()
+}
+
+/// A deterministic hash of lattice positions (FNV-1a over the coordinates).
+fn lattice_hash(lattice: &[LatticePoint]) -> u64 {
+    lattice
+        .iter()
+        .flatten()
+        .fold(0xcbf2_9ce4_8422_2325, |h, &c| {
+            (h ^ u64::from(c as u32)).wrapping_mul(0x0000_0100_0000_01b3)
+        })
+}
+
+/// One remembered iteration.
+struct Seen {
+    iteration: usize,
+    hash: u64,
+    lattice: Vec<LatticePoint>,
+    cost: f64,
+    max_step: f64,
+}
+
+/// The last [`CYCLE_WINDOW`] iterations, to end a run that cycles on the lattice.
+struct CycleWatch {
+    /// A ring: entry `k % CYCLE_WINDOW` holds iteration k.
+    seen: Vec<Seen>,
+    /// Iterations recorded so far.
+    recorded: usize,
+    /// [`LATTICE_STEPS`] pitches.
+    small_step: f64,
+}
+
+impl CycleWatch {
+    fn new(unit: f64) -> Self {
+        CycleWatch {
+            seen: Vec::with_capacity(CYCLE_WINDOW),
+            recorded: 0,
+            small_step: LATTICE_STEPS * unit,
+        }
+    }
+
+    /// Records an iteration and says whether the run has stopped changing at the lattice's
+    /// resolution: its positions equal those of one of the last [`CYCLE_WINDOW`]
+    /// iterations and every step since then was small, or that many iterations of small
+    /// steps did not lower H by more than `slack`. Steps are small when at most
+    /// [`LATTICE_STEPS`] pitches; a cycle of larger steps is an oscillation and goes on.
+    fn record(&mut self, lattice: &[LatticePoint], cost: f64, max_step: f64, slack: f64) -> bool {
+        let hash = lattice_hash(lattice);
+        let small = max_step <= self.small_step;
+        // The earliest iteration from which every step up to this one was small.
+        let calm_since = self
+            .seen
+            .iter()
+            .filter(|s| s.max_step > self.small_step)
+            .map(|s| s.iteration)
+            .max()
+            .unwrap_or(0);
+        let repeats = small
+            && self
+                .seen
+                .iter()
+                .any(|s| s.iteration >= calm_since && s.hash == hash && s.lattice == lattice);
+        let slot = self.recorded % CYCLE_WINDOW;
+        // Once the ring is full, the slot about to be overwritten holds the iteration
+        // CYCLE_WINDOW ago.
+        let stalled = small
+            && self.recorded >= CYCLE_WINDOW
+            && calm_since <= self.seen[slot].iteration
+            && cost >= self.seen[slot].cost - slack;
+        if self.seen.len() < CYCLE_WINDOW {
+            self.seen.push(Seen {
+                iteration: self.recorded,
+                hash,
+                lattice: lattice.to_vec(),
+                cost,
+                max_step,
+            });
+        } else {
+            let s = &mut self.seen[slot];
+            s.iteration = self.recorded;
+            s.hash = hash;
+            s.lattice.copy_from_slice(lattice);
+            s.cost = cost;
+            s.max_step = max_step;
+        }
+        self.recorded += 1;
+        repeats || stalled
+    }
+}
+
+/// The `note:` line that `check` and `run` print for a positive `control.tolerance` at or
+/// below the lattice pitch: only a step of zero is shorter, so the tolerance means "stop
+/// when positions stop changing".
+pub fn tolerance_note(scenario: &Scenario) -> Option<String> {
+    let tolerance = scenario.file.control.tolerance;
+    let unit = scenario.problem.grid.unit();
+    (tolerance > 0.0 && tolerance <= unit).then(|| {
+        format!(
+            "note: control.tolerance = {tolerance:e} is at or below the lattice pitch h/65536 = {unit:.3e}; \
+             steps are multiples of h/65536, so the run stops when positions stop changing \
+             (no vehicle moves, or they cycle at the lattice's resolution)"
+        )
+    })
 }
 
 /// Runs `scenario` on `backend`, reporting each iteration to `observer`.
@@ -119,6 +273,10 @@ pub fn simulate(
         crate::backend::evaluate(backend, problem, lattice)
     };
     let total = |sums: &[VehicleSums]| sums.iter().map(|s| s.cost).sum::<f64>();
+    let slack = |sums: &[VehicleSums], cost: f64| {
+        let mass = sums.iter().map(|s| s.mass).sum::<f64>();
+        rounding(mass, cost, sums.len(), grid.unit())
+    };
     let mut sums = evaluate(backend, &lattice, 0)?;
     let mut cost = total(&sums);
     observer.iteration(
@@ -131,10 +289,15 @@ pub fn simulate(
         },
         backend,
     )?;
-    let mut converged = false;
+    let mut stopped = Stopped::Iterations;
     let mut iterations = 0;
     let mut evaluations = 1;
     let mut relaxation = Relaxation::for_law(control.law);
+    let mut cycles = (control.tolerance > 0.0 && problem.density.is_static()).then(|| {
+        let mut watch = CycleWatch::new(grid.unit());
+        watch.record(&lattice, cost, 0.0, 0.0);
+        watch
+    });
     while iterations < control.iterations {
         // One update with the current over-relaxation factor ω (1 for plain laws): the
         // law's targets (with the formation step), moved ω times as far, speed-limited.
@@ -158,8 +321,8 @@ pub fn simulate(
         let mut next_lattice: Vec<LatticePoint> = next.iter().map(|&p| grid.snap(p)).collect();
         let mut next_sums = evaluate(backend, &next_lattice, iterations + 1)?;
         evaluations += 1;
-        if relaxation.rejects(total(&next_sums), cost) {
-            // The over-relaxed step raised H: take the plain Lloyd step instead.
+        if relaxation.rejects(total(&next_sums), cost, slack(&sums, cost)) {
+            // The over-relaxed step did not lower H: take the plain Lloyd step instead.
             (next, max_step) = step(1.0);
             next_lattice = next.iter().map(|&p| grid.snap(p)).collect();
             next_sums = evaluate(backend, &next_lattice, iterations + 1)?;
@@ -179,16 +342,99 @@ pub fn simulate(
             backend,
         )?;
         if max_step < control.tolerance {
-            converged = true;
+            stopped = Stopped::Tolerance;
             break;
+        }
+        if let Some(watch) = &mut cycles {
+            if watch.record(&next_lattice, cost, max_step, slack(&sums, cost)) {
+                stopped = Stopped::Lattice;
+                break;
+            }
         }
     }
     Ok(RunResult {
         iterations,
         evaluations,
-        converged,
+        converged: matches!(stopped, Stopped::Tolerance | Stopped::Lattice),
+        stopped,
         final_cost: cost,
         positions,
         sums,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Feeds a walk of one vehicle on a lattice of pitch 1 (steps are the distances between
+    /// successive points) and returns the index of the first point that ends the run.
+    fn first_stop(points: &[[i32; 2]], costs: &[f64]) -> Option<usize> {
+        let mut watch = CycleWatch::new(1.0);
+        let mut last = points[0];
+        (0..points.len()).find(|&k| {
+            let p = points[k];
+            let step = f64::from(p[0] - last[0]).hypot(f64::from(p[1] - last[1]));
+            last = p;
+            watch.record(&[p], costs[k], step, 1e-12)
+        })
+    }
+
+    #[test]
+    fn a_short_cycle_of_small_steps_stops_at_its_first_repeat() {
+        let points = [[0, 0], [2, 0], [0, 0], [2, 0]];
+        assert_eq!(first_stop(&points, &[1.0; 4]), Some(2));
+    }
+
+    #[test]
+    fn a_cycle_longer_than_the_window_stops_within_one_period_after_it() {
+        // 12 points round a square of side 3, one pitch apart, H periodic with them.
+        let ring: Vec<[i32; 2]> = (0..3)
+            .map(|i| [i, 0])
+            .chain((0..3).map(|i| [3, i]))
+            .chain((0..3).map(|i| [3 - i, 3]))
+            .chain((0..3).map(|i| [0, 3 - i]))
+            .collect();
+        let points: Vec<[i32; 2]> = ring.iter().cycle().take(60).copied().collect();
+        let costs: Vec<f64> = (0..60)
+            .map(|k| 1.0 + 1e-3 * ((k % 12) as f64 - 6.0).abs())
+            .collect();
+        let stop = first_stop(&points, &costs).expect("the cycle ends the run");
+        assert!(stop <= ring.len() + CYCLE_WINDOW, "stopped at {stop}");
+    }
+
+    #[test]
+    fn small_steps_that_lower_h_go_on() {
+        let points: Vec<[i32; 2]> = (0..100).map(|i| [i, 0]).collect();
+        let costs: Vec<f64> = (0..100).map(|k| 1.0 - 1e-6 * k as f64).collect();
+        assert_eq!(first_stop(&points, &costs), None);
+    }
+
+    #[test]
+    fn an_oscillation_of_large_steps_goes_on() {
+        let points: Vec<[i32; 2]> = (0..100).map(|i| [10 * (i % 2), 0]).collect();
+        assert_eq!(first_stop(&points, &[1.0; 100]), None);
+    }
+
+    #[test]
+    fn a_repeat_reached_through_a_large_step_is_no_lattice_cycle() {
+        // 0 → 6 (a step of 6 pitches) → 3 → 0: back at the start, but not by small steps.
+        let points = [[0, 0], [6, 0], [3, 0], [0, 0]];
+        let costs = [1.0, 0.9, 0.8, 0.7];
+        assert_eq!(first_stop(&points, &costs), None);
+        // One more small step back to 3 closes a cycle of small steps (3 → 0 → 3).
+        let points = [[0, 0], [6, 0], [3, 0], [0, 0], [3, 0]];
+        assert_eq!(first_stop(&points, &[1.0, 0.9, 0.8, 0.7, 0.6]), Some(4));
+        // The same walk by small steps ends at the repeat.
+        let points = [[0, 0], [3, 0], [6, 0], [3, 0]];
+        assert_eq!(first_stop(&points, &costs), Some(3));
+    }
+
+    #[test]
+    fn the_hash_sees_every_coordinate() {
+        let a = lattice_hash(&[[1, 2], [3, 4]]);
+        assert_ne!(a, lattice_hash(&[[1, 2], [4, 3]]));
+        assert_ne!(a, lattice_hash(&[[3, 4], [1, 2]]));
+        assert_eq!(a, lattice_hash(&[[1, 2], [3, 4]]));
+    }
 }
