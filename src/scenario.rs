@@ -287,12 +287,15 @@ pub struct Scenario {
     pub positions: Vec<DVec2>,
 }
 
-/// Reads and validates a scenario file.
+/// Reads and validates a scenario file. Anything but a regular file (a folder, a FIFO, a
+/// device) is refused before it is opened, since reading it could block forever.
 pub fn load(path: &Path) -> Result<Scenario> {
-    let text = std::fs::read_to_string(path).map_err(|source| Error::Read {
+    let read_error = |source| Error::Read {
         path: path.to_path_buf(),
         source,
-    })?;
+    };
+    crate::density::regular_file(path).map_err(read_error)?;
+    let text = std::fs::read_to_string(path).map_err(read_error)?;
     parse(&text, path)
 }
 
@@ -303,16 +306,17 @@ pub fn parse(text: &str, path: &Path) -> Result<Scenario> {
     check_finite(text, path, &tree, &mut String::new(), 0)?;
     let mut file: ScenarioFile =
         toml::from_str(text).map_err(|e| field_error(text, path, &tree, &e))?;
-    if file.name.is_empty() {
-        file.name = path
-            .file_stem()
-            .map_or("scenario".into(), |s| s.to_string_lossy().into_owned());
-    }
     let v = Validator {
         text,
         path,
         tree: &tree,
     };
+    if file.name.is_empty() && tree.get("name").is_none() {
+        file.name = path
+            .file_stem()
+            .map_or("scenario".into(), |s| s.to_string_lossy().into_owned());
+    }
+    v.name(&file.name)?;
     v.points()?;
     let problem = v.problem(&file)?;
     v.control(&file.control)?;
@@ -738,7 +742,11 @@ impl Validator<'_> {
             .map_err(|e| self.invalid_expression(&at("density", "expr"), e))?;
         let cost = PackedCost::new(&file.cost)
             .map_err(|e| self.invalid_expression(&at("cost", "expr"), e))?;
-        let problem = Problem::new(grid, boundary, obstacles, density, cost, file.metric.norm);
+        if cost.program.is_some() {
+            self.cost_values(&grid, file.metric.norm, &cost)?;
+        }
+        let problem = Problem::new(grid, boundary, obstacles, density, cost, file.metric.norm)
+            .map_err(|e| self.invalid(&cost_field(&file.cost), e.to_string()))?;
         if problem.cells_inside() == 0 {
             return Err(self.invalid(
                 &res,
@@ -750,27 +758,25 @@ impl Validator<'_> {
                 return Err(self.invalid(&at("density", "expr"), bad.to_string()));
             }
         }
-        if problem.cost.program.is_some() {
-            self.cost_values(&problem)?;
-        }
         Ok(problem)
     }
 
-    /// An expression cost must give finite f and f' at every distance a cell can be from a
-    /// vehicle: checked with the backends' `f32` kernel at 4097 distances from 0 to the
+    /// An expression cost must give finite f and f', and f not negative, at every distance a
+    /// cell can be from a vehicle: checked with the backends' `f32` kernel at 4097 distances from 0 to the
     /// grid box's diameter in the scenario's norm.
-    fn cost_values(&self, problem: &Problem) -> Result<()> {
-        let g = &problem.grid;
+    fn cost_values(&self, g: &Grid, metric: Norm, cost: &PackedCost) -> Result<()> {
         let extent = DVec2::new(f64::from(g.width), f64::from(g.height));
-        let diameter = problem.metric.length(extent);
-        let (kind, a) = problem.cost.code(g.cell_size);
+        let diameter = metric.length(extent);
+        let (kind, a, b) = cost.code(g.cell_size);
         const SAMPLES: u32 = 4096;
         for k in 0..=SAMPLES {
             let dc = diameter * f64::from(k) / f64::from(SAMPLES);
-            let (kf, kg) = problem.cost.kernel(kind, a, (dc * dc) as f32);
+            let (kf, kg) = cost.kernel(kind, a, b, (dc * dc) as f32);
             let x = dc * g.cell_size;
             let bad = if !kf.is_finite() {
                 Some(format!("f(x) = {kf}"))
+            } else if kf < 0.0 {
+                Some(format!("f(x) = {kf:e} is negative"))
             } else if !kg.is_finite() {
                 Some("f'(x) is not finite".to_string())
             } else {
@@ -780,7 +786,7 @@ impl Validator<'_> {
                 return Err(self.invalid(
                     &[Step::Key("cost"), Step::Key("expr")],
                     format!(
-                        "{what} at x = {x}: the cost must be finite at every distance from 0 to {}",
+                        "{what} at x = {x}: the cost must be finite and not negative at every distance from 0 to {}",
                         diameter * g.cell_size
                     ),
                 ));
@@ -936,6 +942,26 @@ impl Validator<'_> {
         Ok(())
     }
 
+    /// `name` names the output folder `covgrid-out/<name>`: a plain file name (letters,
+    /// digits, '-', '_', '.'; not empty, not "." or ".."), so that it stays inside.
+    fn name(&self, name: &str) -> Result<()> {
+        let plain = |c: char| c.is_alphanumeric() || matches!(c, '-' | '_' | '.');
+        if name.is_empty() || name == "." || name == ".." || !name.chars().all(plain) {
+            let whose = if self.tree.get("name").is_some() {
+                ""
+            } else {
+                " (the file's stem; set `name`)"
+            };
+            return Err(self.invalid(
+                &[Step::Key("name")],
+                format!(
+                    "{name:?}{whose} is not a plain file name: letters, digits, '-', '_' and '.', not empty, \".\" or \"..\""
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     fn output(&self, o: &OutputSpec) -> Result<()> {
         if !FRAME_SIZE_RANGE.contains(&o.frame_size) {
             return Err(self.invalid(
@@ -1081,6 +1107,17 @@ impl Validator<'_> {
 }
 
 /// Whether all of `poly`'s points lie on one line (to a relative 1e-12).
+/// The field a range error of the cost names: the parameter that sets its size.
+fn cost_field(cost: &Cost) -> [Step<'static>; 2] {
+    let field = match cost {
+        Cost::Power { .. } => "exponent",
+        Cost::Exponential { .. } => "scale",
+        Cost::Expression { .. } => "expr",
+        Cost::Squared | Cost::Distance => "kind",
+    };
+    [Step::Key("cost"), Step::Key(field)]
+}
+
 fn collinear(poly: &[DVec2]) -> bool {
     let a = poly[0];
     let far = poly

@@ -32,6 +32,11 @@
 //!
 //! `tolerance = 0` runs every iteration. A density that moves (φ depends on t) has no
 //! `lattice` stop: its positions can repeat while φ does not.
+//!
+//! [`simulate_until`] also reads an interruption flag once per iteration, after the
+//! observer has recorded it: when set, the run ends there ([`Stopped::Interrupted`]).
+
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use glam::DVec2;
 
@@ -65,6 +70,22 @@ impl Observer for () {
     }
 }
 
+/// The outcome of a run.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// Iterations performed (updates applied).
+    pub iterations: u32,
+    /// Backend evaluations (iterations + 1, plus each over-relaxed step taken back).
+    pub evaluations: u32,
+    /// Whether the run stopped at the tolerance or at the lattice's resolution.
+    pub converged: bool,
+    /// Why the run ended.
+    pub stopped: Stopped,
+    pub final_cost: f64,
+    pub positions: Vec<DVec2>,
+    pub sums: Vec<VehicleSums>,
+}
+
 /// Why a run ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -77,22 +98,6 @@ pub enum Stopped {
     Lattice,
     /// SIGINT or SIGTERM.
     Interrupted,
-}
-
-/// The outcome of a run.
-#[derive(Debug, Clone)]
-pub struct RunResult {
-    /// Iterations performed (updates applied).
-    pub iterations: u32,
-    /// Backend evaluations (iterations + 1, plus each over-relaxed step taken back).
-    pub evaluations: u32,
-    /// Whether the run stopped at the tolerance or at the lattice's resolution.
-    pub converged: bool,
-    /// Why it ended.
-    pub stopped: Stopped,
-    pub final_cost: f64,
-    pub positions: Vec<DVec2>,
-    pub sums: Vec<VehicleSums>,
 }
 
 /// Adaptive over-relaxation of Lloyd's step (`law = "relaxed-lloyd"`).
@@ -260,6 +265,18 @@ pub fn simulate(
     backend: &mut dyn Backend,
     observer: &mut dyn Observer,
 ) -> Result<RunResult> {
+    simulate_until(scenario, backend, observer, &AtomicBool::new(false))
+}
+
+/// [`simulate`], ending early at the end of the first iteration (the initial state
+/// included) after which `interrupt` is set: the result then has `converged` false and
+/// [`Stopped::Interrupted`], and the observer has seen every iteration it counts.
+pub fn simulate_until(
+    scenario: &Scenario,
+    backend: &mut dyn Backend,
+    observer: &mut dyn Observer,
+    interrupt: &AtomicBool,
+) -> Result<RunResult> {
     let problem = &scenario.problem;
     let grid = &problem.grid;
     let control = &scenario.file.control;
@@ -298,7 +315,14 @@ pub fn simulate(
         watch.record(&lattice, cost, 0.0, 0.0);
         watch
     });
-    while iterations < control.iterations {
+    loop {
+        if interrupt.load(Ordering::Relaxed) {
+            stopped = Stopped::Interrupted;
+            break;
+        }
+        if iterations >= control.iterations {
+            break;
+        }
         // One update with the current over-relaxation factor ω (1 for plain laws): the
         // law's targets (with the formation step), moved ω times as far, speed-limited.
         let formation = scenario.file.formation.as_ref();
