@@ -209,6 +209,9 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
         }
         Command::Check { scenario } => {
             let s = scenario::load(&scenario)?;
+            if let Some(note) = covgrid::simulation::tolerance_note(&s) {
+                eprintln!("{note}");
+            }
             out!("{}", scenario::to_toml(&s.file));
             let g = &s.problem.grid;
             outln!(
@@ -240,6 +243,9 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             }
             set_threads(threads)?;
             let s = load(scenario.as_ref())?;
+            if let (Some(note), false) = (covgrid::simulation::tolerance_note(&s), quiet) {
+                eprintln!("{note}");
+            }
             let dir = out.unwrap_or_else(|| PathBuf::from("covgrid-out").join(&s.file.name));
             covgrid::output::remove_stale_summary(&dir)?;
             let (mut backend, notice) = backend::create(backend, &s.problem, s.positions.len())?;
