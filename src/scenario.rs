@@ -402,7 +402,7 @@ fn field_error(text: &str, path: &Path, tree: &DeValue, e: &toml::de::Error) -> 
     let mut message = plain_types(message);
     if let Some(key) = named("missing field `") {
         if let Some(owner) = missing_key_owner(tree, &steps, &key) {
-            steps.truncate(owner);
+            steps = owner;
             at = node_at(tree, &steps).and_then(|(_, s)| s).map(|s| s.start);
         }
         steps.push(PathKey::Name(key));
@@ -591,12 +591,12 @@ fn narrow(tree: &DeValue, steps: &mut Vec<PathKey>, base: &str) {
 /// Of the tables along `steps` (the document first), the deepest that accepts `key`: the
 /// length of its path. A table accepts the key when giving it one makes the error
 /// neither "missing" nor "unknown" for that key.
-fn missing_key_owner(tree: &DeValue, steps: &[PathKey], key: &str) -> Option<usize> {
+fn missing_key_owner(tree: &DeValue, steps: &[PathKey], key: &str) -> Option<Vec<PathKey>> {
     let missing = format!("missing field `{key}`");
     let unknown = format!("unknown field `{key}`");
-    (0..=steps.len()).rev().find(|&len| {
+    let accepts = |path: &[PathKey]| {
         let mut copy = tree.clone();
-        let Some(DeValue::Table(t)) = node_at_mut(&mut copy, &steps[..len]) else {
+        let Some(DeValue::Table(t)) = node_at_mut(&mut copy, path) else {
             return false;
         };
         if t.contains_key(key) {
@@ -607,7 +607,47 @@ fn missing_key_owner(tree: &DeValue, steps: &[PathKey], key: &str) -> Option<usi
             toml::Spanned::new(0..0, DeValue::Boolean(false)),
         );
         probe(&copy).is_none_or(|m| !m.starts_with(&missing) && !m.starts_with(&unknown))
+    };
+    // Tables below the error's table first (an internally tagged table's error points at
+    // the table, not at the element of its array that lacks the key), deepest first,
+    // then the tables along the path.
+    let mut below = Vec::new();
+    if let Some((node, _)) = node_at(tree, steps) {
+        sub_tables(node, &mut steps.to_vec(), &mut below);
+    }
+    below.sort_by_key(|path| std::cmp::Reverse(path.len()));
+    below.into_iter().find(|path| accepts(path)).or_else(|| {
+        (0..=steps.len())
+            .rev()
+            .find(|&len| accepts(&steps[..len]))
+            .map(|len| steps[..len].to_vec())
     })
+}
+
+/// The paths of the tables strictly inside `node` (at `path`), in document order, through
+/// nested tables and arrays.
+fn sub_tables(node: &DeValue, path: &mut Vec<PathKey>, out: &mut Vec<Vec<PathKey>>) {
+    let mut visit = |step: PathKey, child: &DeValue, out: &mut Vec<Vec<PathKey>>| {
+        path.push(step);
+        if matches!(child, DeValue::Table(_)) {
+            out.push(path.clone());
+        }
+        sub_tables(child, path, out);
+        path.pop();
+    };
+    match node {
+        DeValue::Table(t) => {
+            for (k, v) in t.iter() {
+                visit(PathKey::Name(k.get_ref().to_string()), v.get_ref(), out);
+            }
+        }
+        DeValue::Array(a) => {
+            for (i, v) in a.iter().enumerate() {
+                visit(PathKey::At(i), v.get_ref(), out);
+            }
+        }
+        _ => {}
+    }
 }
 
 fn table_of<'a>(value: &'a DeValue<'a>) -> Option<&'a DeTable<'a>> {

@@ -229,6 +229,16 @@ fn cases() -> Vec<Bad> {
             "formation.lambda",
             &["missing key"],
         ),
+        // A key missing inside an array element of an internally tagged table.
+        bad(
+            "missing-component-weight",
+            square(&format!(
+                "{VEHICLES}[density]\nkind = \"gaussian\"\n[[density.components]]\ncenter = [0.5, 0.5]\nsigma = 0.1\n"
+            )),
+            Some((7, 1)),
+            "density.components[0].weight",
+            &["missing key"],
+        ),
         bad(
             "missing-pair-key",
             square(&format!(
