@@ -254,7 +254,7 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             }
             let start = Instant::now();
             let mut writer = RunWriter::create(&dir)?;
-            writer.write_scenario(&s.file)?;
+            writer.write_scenario(&s)?;
             let mut render = RenderObserver::start(&s, &dir)?;
             let mut progress = Progress::new(s.file.control.iterations, quiet);
             let result = {

@@ -1,5 +1,5 @@
 //! Run outputs. `cost.csv`, `trajectory.csv` and `scenario.toml` (the resolved scenario,
-//! for `covgrid render`) are written under temporary names (`.cost.csv.partial`, ...) as
+//! for `covgrid render`, with a copy of an image density beside it) are written under temporary names (`.cost.csv.partial`, ...) as
 //! the run goes and renamed into place when it ends, finished or interrupted; then
 //! `summary.json` is written, atomically (a temporary file renamed into place). A run that
 //! fails removes its temporary files, so its folder never holds a result of a run that did
@@ -13,10 +13,14 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use crate::backend::Backend;
+use crate::density::Density;
 use crate::error::{Error, Result};
 use crate::neighbors::neighbors;
 use crate::scenario::{to_toml, Scenario, ScenarioFile};
 use crate::simulation::{IterationState, Observer, RunResult, Stopped};
+
+/// The file name (before its extension) of an image density's copy in a run folder.
+pub const DENSITY_IMAGE: &str = "density-image";
 
 /// `summary.json`.
 #[derive(Debug, Serialize)]
@@ -127,12 +131,29 @@ impl RunWriter {
 
     /// Writes `scenario.toml` (under its temporary name until the run ends): the resolved
     /// scenario, defaults filled in, so that `covgrid render` can rebuild the domain and
-    /// density of this run later.
-    pub fn write_scenario(&mut self, file: &ScenarioFile) -> Result<()> {
+    /// density of this run later. An image density's file is copied beside it
+    /// ([`DENSITY_IMAGE`], with the image's extension) and `scenario.toml` names the copy,
+    /// so the folder renders wherever it is moved.
+    pub fn write_scenario(&mut self, scenario: &Scenario) -> Result<()> {
+        let mut file: ScenarioFile = scenario.file.clone();
+        if let Density::Image { path, .. } = &mut file.density {
+            let source = match scenario.path.parent() {
+                Some(dir) => dir.join(&*path),
+                None => path.clone(),
+            };
+            let name = match source.extension().and_then(|e| e.to_str()) {
+                Some(ext) => format!("{DENSITY_IMAGE}.{}", ext.to_ascii_lowercase()),
+                None => DENSITY_IMAGE.to_string(),
+            };
+            let copy = partial(&self.dir, &name);
+            self.pending.push((copy.clone(), self.dir.join(&name)));
+            std::fs::copy(&source, &copy).map_err(write_error(&copy))?;
+            *path = PathBuf::from(name);
+        }
         let path = partial(&self.dir, "scenario.toml");
         self.pending
             .push((path.clone(), self.dir.join("scenario.toml")));
-        std::fs::write(&path, to_toml(file)).map_err(write_error(&path))
+        std::fs::write(&path, to_toml(&file)).map_err(write_error(&path))
     }
 
     /// Flushes the CSVs, renames the files into place and writes `summary.json`.

@@ -79,7 +79,7 @@ impl Observer for Both<'_> {
 fn run(s: &Scenario, dir: &Path) -> render::observer::RenderReport {
     let mut backend = CpuBackend::new(&s.problem, s.positions.len());
     let mut writer = RunWriter::create(dir).unwrap();
-    writer.write_scenario(&s.file).unwrap();
+    writer.write_scenario(s).unwrap();
     let mut pictures = RenderObserver::start(s, dir).unwrap();
     let result = simulate(s, &mut backend, &mut Both(&mut writer, &mut pictures)).unwrap();
     let report = pictures.finish(&mut backend).unwrap();
@@ -661,4 +661,52 @@ fn a_moving_density_is_drawn_where_it_is_at_the_frames_time() {
     };
     assert!((brightest(&start) - DVec2::new(0.5, 0.5)).length() < 0.05);
     assert!((brightest(&later) - DVec2::new(1.5, 0.5)).length() < 0.05);
+}
+
+#[test]
+fn an_image_density_run_renders_after_its_folder_moves() {
+    // The run folder keeps a copy of the image beside its scenario.toml, so `covgrid render`
+    // finds it wherever the folder goes (and whatever the working folder is).
+    let root = out_dir("image-moved");
+    let scenario = root.join("image.toml");
+    let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples");
+    std::fs::copy(example.join("map.png"), root.join("map.png")).unwrap();
+    let text = std::fs::read_to_string(example.join("image-density.toml")).unwrap();
+    std::fs::write(
+        &scenario,
+        format!("{text}\n").replace("resolution = 192", "resolution = 48"),
+    )
+    .unwrap();
+    let covgrid = || std::process::Command::new(env!("CARGO_BIN_EXE_covgrid"));
+    let first = root.join("first");
+    let out = covgrid()
+        .args(["run", "--backend", "cpu", "-q", "--out"])
+        .arg(&first)
+        .arg(&scenario)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(first.join("density-image.png").is_file());
+    let moved = root.join("elsewhere").join("moved");
+    std::fs::create_dir_all(moved.parent().unwrap()).unwrap();
+    std::fs::rename(&first, &moved).unwrap();
+    std::fs::remove_file(root.join("map.png")).unwrap();
+    let before = std::fs::read(moved.join("density.png")).unwrap();
+    std::fs::remove_file(moved.join("density.png")).unwrap();
+    let out = covgrid()
+        .current_dir(moved.parent().unwrap())
+        .arg("render")
+        .arg("moved")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(std::fs::read(moved.join("density.png")).unwrap(), before);
 }
