@@ -56,8 +56,10 @@ pub mod output;
 pub mod problem;
 pub mod render;
 pub mod rng;
+pub mod run_folder;
 pub mod scenario;
 pub mod shader_data;
 pub mod simulation;
+pub mod sweep;
 
 pub use error::{Error, Result};

@@ -5,16 +5,13 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
-use std::time::Instant;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 
 use covgrid::backend::{self, Backend, BackendChoice};
-use covgrid::output::RunWriter;
-use covgrid::render::RenderObserver;
 use covgrid::scenario::{self, Scenario};
-use covgrid::simulation::{simulate_until, IterationState, Observer, Stopped};
+use covgrid::simulation::{IterationState, Observer, Stopped};
 
 /// `print!` to stdout that ends the program quietly when stdout is closed (as in
 /// `covgrid bench | head -1`) instead of panicking.
@@ -102,6 +99,56 @@ enum Command {
         /// With --backend cpu: run the shaders' CPU twins instead of the fast path.
         #[arg(long)]
         cpu_twin: bool,
+    },
+    /// Run a sweep file's runs (axes of scenario keys over a base scenario) into
+    /// OUT/runs/<id>/ and gather them in OUT/results.csv; finished runs are skipped.
+    Sweep {
+        /// Sweep file (TOML).
+        sweep: PathBuf,
+        /// Output folder (default: covgrid-out/<sweep file stem>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Runs at once (default: enough to keep every core busy).
+        #[arg(long, value_parser = threads_parser())]
+        jobs: Option<usize>,
+        /// CPU threads per run (default: the cores divided among the jobs).
+        #[arg(long, value_parser = threads_parser())]
+        threads: Option<usize>,
+        /// Run only the runs i with i % N == K.
+        #[arg(long, value_name = "K/N", value_parser = covgrid::sweep::Shard::parse)]
+        shard: Option<covgrid::sweep::Shard>,
+        /// Print the runs (id and axis values) and exit.
+        #[arg(long)]
+        dry_run: bool,
+        #[arg(long, value_enum, default_value = "auto")]
+        backend: BackendChoice,
+        /// Write OUT/sweep.sbatch (a SLURM array job) and OUT/collect.sbatch instead of running.
+        #[arg(long)]
+        slurm: bool,
+        /// With --slurm: submit both with sbatch and print the job ids.
+        #[arg(long, requires = "slurm")]
+        submit: bool,
+        #[arg(long, requires = "slurm")]
+        partition: Option<String>,
+        /// With --slurm: the time limit of each task (sbatch --time).
+        #[arg(long, requires = "slurm")]
+        time: Option<String>,
+        #[arg(long, requires = "slurm", value_parser = clap::value_parser!(u32).range(1..=4096))]
+        cpus_per_task: Option<u32>,
+        #[arg(long, requires = "slurm", value_parser = clap::value_parser!(u32).range(1..=64))]
+        gpus: Option<u32>,
+        /// With --slurm: the most array tasks at once.
+        #[arg(long, requires = "slurm", value_parser = clap::value_parser!(u32).range(1..))]
+        max_parallel: Option<u32>,
+        /// Print nothing but errors.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Rebuild OUT/results.csv and OUT/sweep.png of a sweep from its run folders (after
+    /// shards finished elsewhere) and name the runs that are missing.
+    Collect {
+        /// The sweep's output folder.
+        out: PathBuf,
     },
     /// List the GPU adapters wgpu can see (honours WGPU_BACKEND) and their limits.
     Info,
@@ -229,6 +276,101 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             outln!("figures redrawn in {}", dir.display());
             Ok(0)
         }
+        Command::Sweep {
+            sweep,
+            out,
+            jobs,
+            threads,
+            shard,
+            dry_run,
+            backend,
+            slurm,
+            submit,
+            partition,
+            time,
+            cpus_per_task,
+            gpus,
+            max_parallel,
+            quiet,
+        } => {
+            let signals = Signals::install()?;
+            let plan = covgrid::sweep::load(&sweep)?;
+            if dry_run {
+                for r in &plan.runs {
+                    let values: Vec<String> = plan
+                        .axes
+                        .iter()
+                        .zip(&r.values)
+                        .map(|(a, v)| format!("{}={v}", a.key))
+                        .collect();
+                    outln!("{} {}", r.id, values.join(" "));
+                }
+                return Ok(0);
+            }
+            let stem = sweep
+                .file_stem()
+                .map_or("sweep".into(), |s| s.to_string_lossy());
+            let out = out.unwrap_or_else(|| PathBuf::from("covgrid-out").join(&*stem));
+            if slurm {
+                let options = covgrid::sweep::slurm::SlurmOptions {
+                    partition,
+                    time,
+                    cpus_per_task,
+                    gpus,
+                    max_parallel,
+                };
+                let scripts = covgrid::sweep::slurm::write_scripts(
+                    &sweep,
+                    &out,
+                    plan.runs.len(),
+                    backend,
+                    &options,
+                )?;
+                outln!(
+                    "{} ({} array tasks)",
+                    scripts.sweep.display(),
+                    scripts.tasks
+                );
+                outln!("{}", scripts.collect.display());
+                if submit {
+                    let (array, collect) = covgrid::sweep::slurm::submit(&scripts)?;
+                    outln!("submitted array job {array} and collect job {collect}");
+                }
+                return Ok(0);
+            }
+            let options = covgrid::sweep::SweepOptions {
+                out: out.clone(),
+                jobs,
+                threads,
+                shard,
+                backend,
+                quiet,
+            };
+            let report = covgrid::sweep::run(&plan, &options, &signals.interrupted)?;
+            if !quiet {
+                eprintln!(
+                    "{} of {} runs finished here, {} already done ({} at once, {} threads each)",
+                    report.ran, report.selected, report.skipped, report.jobs, report.threads
+                );
+                match &report.collected {
+                    Some(c) => report_collected(c),
+                    None => eprintln!(
+                        "shard done; `covgrid collect {}` builds results.csv once all shards are",
+                        out.display()
+                    ),
+                }
+            }
+            Ok(if report.interrupted {
+                signals.exit_status()
+            } else {
+                0
+            })
+        }
+        Command::Collect { out } => {
+            let c = covgrid::sweep::collect(&out)?;
+            report_collected(&c);
+            Ok(if c.missing.is_empty() { 0 } else { 1 })
+        }
         Command::Run {
             scenario,
             out,
@@ -252,21 +394,20 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             if let (Some(n), false) = (notice, quiet) {
                 eprintln!("{n}");
             }
-            let start = Instant::now();
-            let mut writer = RunWriter::create(&dir)?;
-            writer.write_scenario(&s.file)?;
-            let mut render = RenderObserver::start(&s, &dir)?;
             let mut progress = Progress::new(s.file.control.iterations, quiet);
-            let result = {
-                let mut pictures = Both(&mut progress, &mut render);
-                let mut all = Both(&mut writer, &mut pictures);
-                simulate_until(&s, backend.as_mut(), &mut all, &signals.interrupted)
-                    .map_err(|e| located_value_error(&s, e))?
-            };
+            let outcome = covgrid::run_folder::run_to_folder(
+                &s,
+                &dir,
+                backend.as_mut(),
+                &mut progress,
+                &signals.interrupted,
+            );
             progress.done();
-            let seconds = start.elapsed().as_secs_f64();
-            let pictures = render.finish(backend.as_mut())?;
-            let summary = writer.finish(&s, backend.as_mut(), &result, seconds)?;
+            let covgrid::run_folder::RunOutcome {
+                result,
+                summary,
+                pictures,
+            } = outcome?;
             if !quiet {
                 eprintln!(
                     "{}: {} iterations ({}), final cost {:.6e}, {:.2} s on {} ({} threads); outputs in {}",
@@ -300,7 +441,24 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
     }
 }
 
-/// SIGINT and SIGTERM during `covgrid run`: the first sets `interrupted`, which the
+/// The closing lines of a sweep or `collect`: the table, the plot and what is missing.
+fn report_collected(c: &covgrid::sweep::Collected) {
+    eprintln!("{}: {} of {} runs", c.csv.display(), c.rows, c.total);
+    if let Some(plot) = &c.plot {
+        eprintln!("plot: {}", plot.display());
+    }
+    if !c.interrupted.is_empty() {
+        eprintln!(
+            "interrupted (run again on resume): {}",
+            c.interrupted.join(" ")
+        );
+    }
+    if !c.missing.is_empty() {
+        eprintln!("missing {} runs: {}", c.missing.len(), c.missing.join(" "));
+    }
+}
+
+/// SIGINT and SIGTERM during `covgrid run` and `covgrid sweep`: the first sets `interrupted`, which the
 /// simulation reads at the end of each iteration, and the run ends there with all its
 /// outputs; a second one ends the process at once, with status 128 + its number.
 struct Signals {
@@ -334,48 +492,6 @@ impl Signals {
     }
 }
 
-/// A density or cost value that turns bad while running (negative, not finite, or past the
-/// range of the exact sums), as the same error a bad value at load time is: the scenario
-/// file, the field (`density.expr` / `cost.expr` for an expression, else the table) and its
-/// line and column. A cost error of a built-in cost comes from a density that grew.
-fn located_value_error(s: &Scenario, e: covgrid::Error) -> covgrid::Error {
-    let density: &[&str] = match s.file.density {
-        covgrid::density::Density::Expression { .. } => &["density", "expr"],
-        _ => &["density"],
-    };
-    let (keys, message) = match e {
-        covgrid::Error::Density(message) => (density, message),
-        covgrid::Error::Cost(message) => match s.file.cost {
-            covgrid::cost::Cost::Expression { .. } => (&["cost", "expr"][..], message),
-            _ => (density, message),
-        },
-        other => return other,
-    };
-    // The field's value's position in the file, read again (the built-in scenario has no
-    // file; a path that is no longer a regular file is not opened, as it could block).
-    let text = s
-        .path
-        .is_file()
-        .then(|| std::fs::read_to_string(&s.path).ok());
-    let location = text.flatten().and_then(|text| {
-        let table = toml::de::DeTable::parse(&text).ok()?;
-        let mut node = toml::de::DeValue::Table(table.into_inner());
-        let mut span = None;
-        for key in keys {
-            let next = node.get(*key)?.clone();
-            span = Some(next.span());
-            node = next.into_inner();
-        }
-        span.map(|span| covgrid::error::Location::from_offset(&text, span.start))
-    });
-    covgrid::Error::Invalid {
-        path: s.path.clone(),
-        field: keys.join("."),
-        location,
-        message,
-    }
-}
-
 fn set_threads(threads: Option<usize>) -> anyhow::Result<()> {
     if let Some(t) = threads {
         rayon::ThreadPoolBuilder::new()
@@ -384,16 +500,6 @@ fn set_threads(threads: Option<usize>) -> anyhow::Result<()> {
             .context("setting the thread count")?;
     }
     Ok(())
-}
-
-/// Two observers in turn.
-struct Both<'a, A: Observer, B: Observer>(&'a mut A, &'a mut B);
-
-impl<A: Observer, B: Observer> Observer for Both<'_, A, B> {
-    fn iteration(&mut self, s: &IterationState, b: &mut dyn Backend) -> covgrid::Result<()> {
-        self.0.iteration(s, b)?;
-        self.1.iteration(s, b)
-    }
 }
 
 /// A progress bar over `total` iterations drawn by `template` (indicatif's syntax).
