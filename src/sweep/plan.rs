@@ -178,6 +178,23 @@ pub fn parse(text: &str, path: &Path) -> Result<Sweep> {
     let (base, base_path) = match table.get("base") {
         Some(toml::Value::String(name)) => {
             let base_path = path.parent().unwrap_or(Path::new("")).join(name);
+            match std::fs::metadata(&base_path) {
+                Ok(m) if m.is_file() => {}
+                Ok(_) => {
+                    return Err(invalid(
+                        "base",
+                        value_at("base"),
+                        format!("{} is not a regular file", base_path.display()),
+                    ))
+                }
+                Err(e) => {
+                    return Err(invalid(
+                        "base",
+                        value_at("base"),
+                        format!("cannot read {}: {e}", base_path.display()),
+                    ))
+                }
+            }
             // The base's own errors, as the scenario loader reports them.
             scenario::load(&base_path)?;
             let base_text = read_text(&base_path)?;
