@@ -109,12 +109,13 @@ pub enum BackendChoice {
 }
 
 /// A backend for `problem` with `vehicles` vehicles, and a notice for the user when
-/// `auto` had to choose.
+/// `auto` had to choose. The backend is `Send`, so a caller may step it on any thread (the
+/// Python binding releases the GIL while it runs).
 pub fn create(
     choice: BackendChoice,
     problem: &Problem,
     vehicles: usize,
-) -> Result<(Box<dyn Backend>, Option<String>)> {
+) -> Result<(Box<dyn Backend + Send>, Option<String>)> {
     match choice {
         BackendChoice::Cpu => Ok((Box::new(CpuBackend::new(problem, vehicles)), None)),
         BackendChoice::Gpu => Ok((

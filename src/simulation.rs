@@ -110,8 +110,9 @@ pub enum Stopped {
 /// plain step (ω = 1) is never taken back, and plain laws keep ω = 1. The constants were
 /// chosen on the examples (docs/PERFORMANCE.md): larger ω makes the fast-decaying modes
 /// oscillate, and ω = 1.8 fixed ended in a worse local minimum on paper-fig2.
-struct Relaxation {
-    omega: f64,
+pub struct Relaxation {
+    /// The current factor ω (1 for plain laws).
+    pub omega: f64,
     adaptive: bool,
 }
 
@@ -119,7 +120,8 @@ impl Relaxation {
     const START: f64 = 1.0;
     const MAX: f64 = 1.6;
 
-    fn for_law(law: Law) -> Self {
+    /// ω = 1, adaptive for `law = "relaxed-lloyd"` only.
+    pub fn for_law(law: Law) -> Self {
         let adaptive = law == Law::RelaxedLloyd;
         Relaxation {
             omega: if adaptive { Self::START } else { 1.0 },
@@ -129,7 +131,7 @@ impl Relaxation {
 
     /// Whether a step with the current ω that led from cost `before` to `after` is taken
     /// back (and adapts ω); `slack` is what rounding alone can change H by.
-    fn rejects(&mut self, after: f64, before: f64, slack: f64) -> bool {
+    pub fn rejects(&mut self, after: f64, before: f64, slack: f64) -> bool {
         if !self.adaptive {
             return false;
         }
