@@ -26,6 +26,8 @@ from ._covgrid import (  # noqa: E402
     ScenarioError,
     Simulation,
     __version__,
+    bench,
+    bench_scenario,
     run,
 )
 
@@ -37,5 +39,7 @@ __all__ = [
     "ScenarioError",
     "Simulation",
     "__version__",
+    "bench",
+    "bench_scenario",
     "run",
 ]

@@ -1191,6 +1191,33 @@ impl Simulation {
         })
     }
 
+    /// Whether each point of an `(m, 2)` array lies in the closed domain (inside the
+    /// boundary, outside every obstacle, edges included), decided on the lattice as
+    /// positions are: a `(m,)` bool array. Lets a controller keep moves valid.
+    fn inside<'py>(
+        &self,
+        py: Python<'py>,
+        points: PyArrayLike2<'_, f64, AllowTypeChange>,
+    ) -> PyResult<Bound<'py, PyArray1<bool>>> {
+        if points.shape()[1] != 2 {
+            return Err(PyValueError::new_err(format!(
+                "points: expected an array of shape (m, 2), got shape {:?}",
+                points.shape()
+            )));
+        }
+        let flat = flat_points(&points);
+        drop(points);
+        let inside = self.with(py, |s| {
+            flat.chunks_exact(2)
+                .map(|c| {
+                    let p = DVec2::new(c[0], c[1]);
+                    p.is_finite() && s.scenario.problem.locate(p) == Placement::Inside
+                })
+                .collect::<Vec<bool>>()
+        });
+        Ok(Array1::from(inside).into_pyarray(py))
+    }
+
     /// Iterations performed (0 at the start).
     #[getter]
     fn iteration(&self, py: Python<'_>) -> u32 {
@@ -1327,6 +1354,54 @@ fn run(
     }
 }
 
+/// `covgrid bench`'s measurement (the library's loop, in this build): a dict with
+/// `ms_per_iteration_median`, `ms_per_iteration_min`, `adapter`, `resolution`, `vehicles`,
+/// `iterations`. For python/benchmarks, which compares stepping from Python with it.
+#[pyfunction]
+#[pyo3(signature = (resolution = 1024, vehicles = 1000, iterations = 20, warmup = 3, backend = "cpu"))]
+#[pyo3(name = "bench")]
+fn bench_run<'py>(
+    py: Python<'py>,
+    resolution: u32,
+    vehicles: usize,
+    iterations: u32,
+    warmup: u32,
+    backend: &str,
+) -> PyResult<Bound<'py, PyDict>> {
+    let choice = backend_choice(backend)?;
+    let r = py
+        .detach(|| {
+            covgrid::bench::run(
+                resolution,
+                vehicles,
+                iterations,
+                warmup,
+                choice,
+                false,
+                &mut |_| {},
+            )
+        })
+        .map_err(to_py)?;
+    let d = PyDict::new(py);
+    d.set_item("resolution", r.resolution)?;
+    d.set_item("vehicles", r.vehicles)?;
+    d.set_item("iterations", r.iterations)?;
+    d.set_item("adapter", r.adapter)?;
+    d.set_item("ms_per_iteration_median", r.ms_per_iteration_median)?;
+    d.set_item("ms_per_iteration_min", r.ms_per_iteration_min)?;
+    Ok(d)
+}
+
+/// The scenario `covgrid bench` times: the unit square at `resolution`, a four-component
+/// Gaussian mixture, `vehicles` random vehicles (seed 1), Lloyd's law, tolerance 0.
+#[pyfunction]
+fn bench_scenario(py: Python<'_>, resolution: u32, vehicles: usize) -> PyResult<Scenario> {
+    let inner = py
+        .detach(|| covgrid::bench::bench_scenario(resolution, vehicles))
+        .map_err(to_py)?;
+    Ok(Scenario { inner })
+}
+
 /// The extension module; `covgrid/__init__.py` re-exports it.
 #[pymodule]
 fn _covgrid(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -1336,6 +1411,8 @@ fn _covgrid(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Evaluation>()?;
     m.add_class::<Run>()?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
+    m.add_function(wrap_pyfunction!(bench_run, m)?)?;
+    m.add_function(wrap_pyfunction!(bench_scenario, m)?)?;
     m.add("ScenarioError", py.get_type::<ScenarioError>())?;
     m.add("NoAdapterError", py.get_type::<NoAdapterError>())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

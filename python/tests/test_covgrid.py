@@ -294,6 +294,7 @@ def test_positions_outside_the_domain_are_refused_with_the_vehicle_named():
         sim.positions = before[:-1]
     np.testing.assert_array_equal(sim.positions, before)
     assert sim.iteration == 0
+    assert sim.inside(np.array([(-5.0, 0.5), bad[1], before[0]])).tolist() == [False, False, True]
     # A valid move is snapped and evaluated at once.
     moved = before + 1e-7
     sim.positions = moved
