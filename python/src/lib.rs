@@ -523,15 +523,13 @@ impl Run {
     }
 }
 
-/// Records every state a run reports, and stops the run at a pending Python signal
-/// (Ctrl-C): the run then ends as interrupted, and the signal's exception is raised when
-/// the results are in place.
+/// Records every state a run reports; `signal` is the exception of a Python signal
+/// ([`Watch`]) that ended the run.
 #[derive(Default)]
 struct Recorder {
     costs: Vec<f64>,
     steps: Vec<f64>,
     positions: Vec<Vec<DVec2>>,
-    interrupt: AtomicBool,
     signal: Option<PyErr>,
 }
 
@@ -540,12 +538,6 @@ impl Observer for Recorder {
         self.costs.push(s.cost);
         self.steps.push(s.max_step);
         self.positions.push(s.positions.to_vec());
-        if self.signal.is_none() {
-            if let Err(e) = Python::attach(|py| py.check_signals()) {
-                self.signal = Some(e);
-                self.interrupt.store(true, Ordering::Relaxed);
-            }
-        }
         Ok(())
     }
 }
@@ -1291,14 +1283,20 @@ impl Simulation {
     }
 }
 
-/// The recorder and the interrupt it sets on a pending signal.
+/// A recorder that also stops the run at a pending Python signal (Ctrl-C), checked once
+/// per iteration with the GIL taken for that moment: the run then ends as interrupted at
+/// the end of the iteration, and the signal's exception is raised once the results are in
+/// place.
 struct Watch<'a>(&'a mut Recorder, &'a AtomicBool);
 
 impl Observer for Watch<'_> {
     fn iteration(&mut self, s: &IterationState, b: &mut dyn Backend) -> covgrid::Result<()> {
         self.0.iteration(s, b)?;
-        if self.0.interrupt.load(Ordering::Relaxed) {
-            self.1.store(true, Ordering::Relaxed);
+        if self.0.signal.is_none() {
+            if let Err(e) = Python::attach(|py| py.check_signals()) {
+                self.0.signal = Some(e);
+                self.1.store(true, Ordering::Relaxed);
+            }
         }
         Ok(())
     }

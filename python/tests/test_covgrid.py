@@ -456,3 +456,24 @@ def test_the_gpu_backend_gives_the_cpu_numbers():
     np.testing.assert_allclose(a.centroid, b.centroid, rtol=0, atol=1e-6)
     ra, rb = gpu.run(10), cpu_sim.run(10)
     np.testing.assert_allclose(ra.trajectory, rb.trajectory, rtol=0, atol=1e-5)
+
+
+# --- Ctrl-C ---------------------------------------------------------------------------------
+
+
+def test_ctrl_c_ends_a_run_with_its_outputs_and_raises_keyboard_interrupt(scratch):
+    # In a child process that sends itself SIGINT while covgrid.run is in a run far longer
+    # than the delay; the run ends at the end of an iteration with its files written.
+    code = f"""
+import json, os, pathlib, signal, threading, covgrid
+s = covgrid.bench_scenario(128, 20).replace({{"control.iterations": 1000000}})
+threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+try:
+    covgrid.run(s, out={str(scratch)!r}, backend="cpu")
+except KeyboardInterrupt:
+    summary = json.loads(pathlib.Path({str(scratch)!r}, "summary.json").read_text())
+    print("interrupted", summary["stopped"], 0 < summary["iterations"] < 1000000)
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["interrupted", "interrupted", "True"]
