@@ -101,7 +101,7 @@ class Simulation:
     def __len__(self) -> int: ...
 
 def run(
-    scenario: Union[Scenario, PathLike],
+    scenario: Optional[Union[Scenario, PathLike]] = None,
     out: Optional[PathLike] = None,
     backend: BackendName = "auto",
     threads: Optional[int] = None,

@@ -1302,14 +1302,15 @@ impl Observer for Watch<'_> {
     }
 }
 
-/// Runs a scenario as `covgrid run` does and writes its output folder (default
-/// `covgrid-out/<name>`): the same files, frames and animation included, and the same
-/// numbers. Returns the run's cost, trajectory and stop reason.
+/// Runs a scenario (a `Scenario`, a path, or None for the built-in seed Fig. 2 scenario)
+/// as `covgrid run` does and writes its output folder (default `covgrid-out/<name>`): the
+/// same files, frames and animation included, and the same numbers. Returns the run's
+/// cost, trajectory and stop reason.
 #[pyfunction]
-#[pyo3(signature = (scenario, out = None, backend = "auto", threads = None))]
+#[pyo3(signature = (scenario = None, out = None, backend = "auto", threads = None))]
 fn run(
     py: Python<'_>,
-    scenario: &Bound<'_, PyAny>,
+    scenario: Option<&Bound<'_, PyAny>>,
     out: Option<PathBuf>,
     backend: &str,
     threads: Option<usize>,
@@ -1320,7 +1321,10 @@ fn run(
     if let Some(dir) = &out {
         covgrid::output::remove_stale_summary(dir).map_err(to_py)?;
     }
-    let s = scenario_arg(py, scenario)?;
+    let s = match scenario {
+        Some(v) => scenario_arg(py, v)?,
+        None => scenario::default_scenario(),
+    };
     let dir = out.unwrap_or_else(|| PathBuf::from("covgrid-out").join(&s.file.name));
     let (result, rec) = py.detach(|| -> PyResult<_> {
         in_pool(pool.as_ref(), || -> covgrid::Result<_> {

@@ -477,3 +477,14 @@ except KeyboardInterrupt:
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == ["interrupted", "interrupted", "True"]
+
+
+def test_the_custom_controller_example_lowers_the_cost(scratch):
+    example = REPO / "python" / "examples" / "custom_controller.py"
+    done = subprocess.run(
+        [sys.executable, str(example), "--iterations", "15", "--out", str(scratch / "plot.png")],
+        capture_output=True, text=True, cwd=scratch,
+    )
+    assert done.returncode == 0, done.stderr
+    first, last = done.stdout.split("H ")[1].split()[0], done.stdout.split("-> ")[1].split()[0]
+    assert float(last) < float(first)
