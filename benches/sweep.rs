@@ -37,7 +37,9 @@ frame_size = 64
 "#;
 
 fn scratch(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_TARGET_TMPDIR")).join("sweep-bench").join(name)
+    Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join("sweep-bench")
+        .join(name)
 }
 
 fn fresh(dir: &Path) {
