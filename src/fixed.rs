@@ -79,11 +79,9 @@ impl Scale {
         }
         // |sum| < cells · 2^limit ≤ 2^(count_bits + limit); times 2^fraction < 2^127.
         let count_bits = 64 - cells.max(1).leading_zeros() as i32;
-        let needed = if bound > 0.0 {
-            (bound.log2().floor() as i32 + 1).max(-126)
-        } else {
-            -126
-        };
+        // Bits for magnitudes below `bound`: floor(log2) + 1, at least f32's smallest
+        // normal exponent (a bound of 0 has log2 = −∞, which saturates to i32::MIN).
+        let needed = (bound.log2().floor() as i32).saturating_add(1).max(-126);
         if needed > 128 {
             return None;
         }
@@ -244,6 +242,8 @@ mod tests {
         assert_eq!(Scale::for_bound(f64::INFINITY, 4), None);
         assert_eq!(Scale::for_bound(3e38, 4).map(|s| s.limit_bits), Some(128));
         assert_eq!(Scale::for_bound(1e39, 4), None);
+        // Nothing to hold: the most fraction bits.
+        assert_eq!(Scale::for_bound(0.0, 4).map(|s| s.fraction_bits), Some(64));
     }
 
     #[test]
