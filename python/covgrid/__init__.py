@@ -7,7 +7,9 @@ A thin Python layer over the Rust library (the extension module ``covgrid._covgr
 - ``Simulation(scenario, backend="auto", threads=None)`` with ``step()``, ``run()``,
   ``evaluate()``, ``positions``, ``owners()``, ``density()``, ``neighbors()``, ``save()``,
   ``render_frame()``;
-- ``run(scenario_or_path, out=None, backend="auto")``, which mirrors ``covgrid run``;
+- ``run(scenario_or_path, out=None, backend="auto")``, which mirrors ``covgrid run``, and
+  ``sweep(path, out=None, jobs=None, threads=None, shard=None)``, which mirrors
+  ``covgrid sweep``;
 - ``ScenarioError`` (a ``ValueError``) and ``NoAdapterError`` (a ``RuntimeError``).
 """
 
@@ -29,6 +31,7 @@ from ._covgrid import (  # noqa: E402
     bench,
     bench_scenario,
     run,
+    sweep,
 )
 
 __all__ = [
@@ -42,4 +45,5 @@ __all__ = [
     "bench",
     "bench_scenario",
     "run",
+    "sweep",
 ]

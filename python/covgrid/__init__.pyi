@@ -107,6 +107,15 @@ def run(
     threads: Optional[int] = None,
 ) -> Run: ...
 
+def sweep(
+    sweep: PathLike,
+    out: Optional[PathLike] = None,
+    jobs: Optional[int] = None,
+    threads: Optional[int] = None,
+    shard: Optional[str] = None,
+    backend: BackendName = "auto",
+) -> dict[str, Any]: ...
+
 def bench(
     resolution: int = 1024,
     vehicles: int = 1000,

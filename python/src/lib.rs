@@ -1353,6 +1353,64 @@ fn run(
     }
 }
 
+/// Runs a sweep file as `covgrid sweep` does (`--out`, default `covgrid-out/<file stem>`;
+/// `jobs`, `threads` and `shard` = "K/N" as the options are), resuming what `out` already
+/// holds, and returns a dict: `total`, `selected`, `skipped`, `ran`, `interrupted`, and
+/// `results` (the path of `results.csv`, None for one shard of several) with `missing`
+/// (ids of runs without a finished folder).
+#[pyfunction]
+#[pyo3(signature = (sweep, out = None, jobs = None, threads = None, shard = None, backend = "auto"))]
+#[pyo3(name = "sweep")]
+fn sweep_run<'py>(
+    py: Python<'py>,
+    sweep: PathBuf,
+    out: Option<PathBuf>,
+    jobs: Option<usize>,
+    threads: Option<usize>,
+    shard: Option<&str>,
+    backend: &str,
+) -> PyResult<Bound<'py, PyDict>> {
+    let choice = backend_choice(backend)?;
+    let shard = shard
+        .map(covgrid::sweep::Shard::parse)
+        .transpose()
+        .map_err(|e| PyValueError::new_err(format!("shard: {e}")))?;
+    if let Some(t) = threads.filter(|t| !(1..=1024).contains(t)) {
+        return Err(PyValueError::new_err(format!(
+            "threads: must be 1 to 1024, got {t}"
+        )));
+    }
+    let plan = covgrid::sweep::load(&sweep).map_err(to_py)?;
+    let stem = sweep
+        .file_stem()
+        .map_or("sweep".into(), |s| s.to_string_lossy().into_owned());
+    let options = covgrid::sweep::SweepOptions {
+        out: out.unwrap_or_else(|| PathBuf::from("covgrid-out").join(stem)),
+        jobs,
+        threads,
+        shard,
+        backend: choice,
+        quiet: true,
+    };
+    let interrupt = AtomicBool::new(false);
+    let report = py
+        .detach(|| covgrid::sweep::run(&plan, &options, &interrupt))
+        .map_err(to_py)?;
+    let d = PyDict::new(py);
+    d.set_item("total", report.total)?;
+    d.set_item("selected", report.selected)?;
+    d.set_item("skipped", report.skipped)?;
+    d.set_item("ran", report.ran)?;
+    d.set_item("interrupted", report.interrupted)?;
+    let (results, missing) = match &report.collected {
+        Some(c) => (Some(c.csv.display().to_string()), c.missing.clone()),
+        None => (None, Vec::new()),
+    };
+    d.set_item("results", results)?;
+    d.set_item("missing", missing)?;
+    Ok(d)
+}
+
 /// `covgrid bench`'s measurement (the library's loop, in this build): a dict with
 /// `ms_per_iteration_median`, `ms_per_iteration_min`, `adapter`, `resolution`, `vehicles`,
 /// `iterations`. For python/benchmarks, which compares stepping from Python with it.
@@ -1410,6 +1468,7 @@ fn _covgrid(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Evaluation>()?;
     m.add_class::<Run>()?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep_run, m)?)?;
     m.add_function(wrap_pyfunction!(bench_run, m)?)?;
     m.add_function(wrap_pyfunction!(bench_scenario, m)?)?;
     m.add("ScenarioError", py.get_type::<ScenarioError>())?;

@@ -4,6 +4,7 @@ numpy brute force, errors, dtypes and shapes, threads."""
 import csv
 import json
 import os
+import pathlib
 import subprocess
 import sys
 import threading
@@ -488,3 +489,46 @@ def test_the_custom_controller_example_lowers_the_cost(scratch):
     assert done.returncode == 0, done.stderr
     first, last = done.stdout.split("H ")[1].split()[0], done.stdout.split("-> ")[1].split()[0]
     assert float(last) < float(first)
+
+
+SWEEP = """
+combine = "product"
+[base]
+name = "tiny"
+[base.domain]
+boundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
+[base.grid]
+resolution = 32
+[base.vehicles]
+count = 3
+[base.control]
+iterations = 4
+[base.output]
+frame_size = 64
+[axes]
+"vehicles.count" = [2, 3]
+"vehicles.seed" = [1, 2]
+"""
+
+
+def without_seconds(path):
+    rows = list(csv.DictReader(path.open()))
+    for r in rows:
+        r.pop("seconds")
+    return rows
+
+
+def test_sweep_gives_the_cli_results_table(scratch, cli):
+    sweep = scratch / "tiny.toml"
+    sweep.write_text(SWEEP)
+    cli("sweep", sweep, "--out", scratch / "cli", "--jobs", "2", "--backend", "cpu", "-q")
+    report = covgrid.sweep(sweep, out=scratch / "py", jobs=1, backend="cpu")
+    assert (report["total"], report["ran"], report["skipped"], report["missing"]) == (4, 4, 0, [])
+    got = without_seconds(pathlib.Path(report["results"]))
+    expected = without_seconds(scratch / "cli" / "results.csv")
+    assert len(got) == 4 and got == expected
+    # Run again: everything is finished already, nothing runs.
+    again = covgrid.sweep(sweep, out=scratch / "py", backend="cpu")
+    assert (again["ran"], again["skipped"]) == (0, 4)
+    with pytest.raises(ValueError, match="shard"):
+        covgrid.sweep(sweep, out=scratch / "py", shard="3/2")
