@@ -57,10 +57,10 @@ pub trait Backend {
     /// Bytes the backend holds from one iteration to the next for `cells` cells and
     /// `vehicles` vehicles: the part that grows with the grid, and the part that grows
     /// with the vehicles. By default the budget both backends are sized within
-    /// ([`crate::scenario::BYTES_PER_CELL`], [`BYTES_PER_VEHICLE`]).
+    /// ([`crate::cpu::BYTES_PER_CELL`], [`BYTES_PER_VEHICLE`]).
     fn state_bytes(&self, cells: usize, vehicles: usize) -> (u64, u64) {
         (
-            cells as u64 * crate::scenario::BYTES_PER_CELL,
+            cells as u64 * crate::cpu::BYTES_PER_CELL,
             (vehicles * BYTES_PER_VEHICLE) as u64,
         )
     }

@@ -31,9 +31,76 @@
 
 use glam::DVec2;
 
+use serde::{Deserialize, Serialize};
+
 use crate::backend::VehicleSums;
 use crate::formation::Formation;
-use crate::scenario::{ControlSpec, Law};
+
+/// The control law.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Law {
+    /// `p ← p + gain · (C − p)`.
+    Lloyd,
+    /// `p ← p − dt · ∇H` (explicit Euler of the gradient flow).
+    Gradient,
+    /// Lloyd with adaptive over-relaxation: `p ← p + ω · gain · (C − p)`, ω in [1, 1.6]
+    /// (see `simulation::Relaxation`); fewer iterations to the same fixed points.
+    #[serde(rename = "relaxed-lloyd")]
+    RelaxedLloyd,
+}
+
+/// `[control]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControlSpec {
+    #[serde(default = "default_law")]
+    pub law: Law,
+    /// Lloyd gain, in (0, 2); 1 jumps to the centroid.
+    #[serde(default = "default_gain")]
+    pub gain: f64,
+    /// Gradient step, > 0.
+    #[serde(default = "default_dt")]
+    pub dt: f64,
+    /// Most iterations to run.
+    #[serde(default = "default_iterations")]
+    pub iterations: u32,
+    /// Stop when the largest step is below this (world units); 0 never stops early.
+    #[serde(default = "default_tolerance")]
+    pub tolerance: f64,
+    /// Longest step a vehicle may take per iteration (world units); none by default.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_speed: Option<f64>,
+}
+
+fn default_law() -> Law {
+    Law::Lloyd
+}
+fn default_gain() -> f64 {
+    1.0
+}
+fn default_dt() -> f64 {
+    0.1
+}
+fn default_iterations() -> u32 {
+    200
+}
+fn default_tolerance() -> f64 {
+    1e-6
+}
+
+impl Default for ControlSpec {
+    fn default() -> Self {
+        ControlSpec {
+            law: default_law(),
+            gain: default_gain(),
+            dt: default_dt(),
+            iterations: default_iterations(),
+            tolerance: default_tolerance(),
+            max_speed: None,
+        }
+    }
+}
 
 /// The floor of a vehicle's mass in the Lloyd metric, as a fraction of the mean.
 pub const FORMATION_MASS_FLOOR: f64 = 1e-3;

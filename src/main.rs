@@ -261,7 +261,7 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
                 let mut pictures = Both(&mut progress, &mut render);
                 let mut all = Both(&mut writer, &mut pictures);
                 simulate_until(&s, backend.as_mut(), &mut all, &signals.interrupted)
-                    .map_err(|e| located_value_error(&s, e))?
+                    .map_err(|e| scenario::located_value_error(&s, e))?
             };
             progress.done();
             let seconds = start.elapsed().as_secs_f64();
@@ -331,48 +331,6 @@ impl Signals {
     /// SIGTERM).
     fn exit_status(&self) -> u8 {
         (128 + self.which.load(Ordering::SeqCst)).min(255) as u8
-    }
-}
-
-/// A density or cost value that turns bad while running (negative, not finite, or past the
-/// range of the exact sums), as the same error a bad value at load time is: the scenario
-/// file, the field (`density.expr` / `cost.expr` for an expression, else the table) and its
-/// line and column. A cost error of a built-in cost comes from a density that grew.
-fn located_value_error(s: &Scenario, e: covgrid::Error) -> covgrid::Error {
-    let density: &[&str] = match s.file.density {
-        covgrid::density::Density::Expression { .. } => &["density", "expr"],
-        _ => &["density"],
-    };
-    let (keys, message) = match e {
-        covgrid::Error::Density(message) => (density, message),
-        covgrid::Error::Cost(message) => match s.file.cost {
-            covgrid::cost::Cost::Expression { .. } => (&["cost", "expr"][..], message),
-            _ => (density, message),
-        },
-        other => return other,
-    };
-    // The field's value's position in the file, read again (the built-in scenario has no
-    // file; a path that is no longer a regular file is not opened, as it could block).
-    let text = s
-        .path
-        .is_file()
-        .then(|| std::fs::read_to_string(&s.path).ok());
-    let location = text.flatten().and_then(|text| {
-        let table = toml::de::DeTable::parse(&text).ok()?;
-        let mut node = toml::de::DeValue::Table(table.into_inner());
-        let mut span = None;
-        for key in keys {
-            let next = node.get(*key)?.clone();
-            span = Some(next.span());
-            node = next.into_inner();
-        }
-        span.map(|span| covgrid::error::Location::from_offset(&text, span.start))
-    });
-    covgrid::Error::Invalid {
-        path: s.path.clone(),
-        field: keys.join("."),
-        location,
-        message,
     }
 }
 

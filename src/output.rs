@@ -24,7 +24,7 @@ pub struct Summary {
     pub scenario: String,
     pub backend: String,
     pub grid: GridSummary,
-    pub law: crate::scenario::Law,
+    pub law: crate::control::Law,
     pub iterations: u32,
     /// Backend evaluations: iterations + 1, plus over-relaxed steps taken back.
     pub evaluations: u32,

@@ -11,8 +11,16 @@ use crate::density::{density_at, density_is_bad, PackedDensity};
 use crate::fixed::{to_f64, Quantity, Scale, QUANTITY_COUNT, QUANTITY_OF_SUM};
 use crate::grid::{Grid, LatticePoint};
 use crate::metric::Norm;
-use crate::scenario::Placement;
 use crate::shader_data::{sum, Edge, Params, OUTSIDE};
+
+/// Where a point falls relative to the domain (decided on the lattice, as the grid is).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Placement {
+    Inside,
+    Outside,
+    /// Inside obstacle `k` (0-based).
+    InObstacle(usize),
+}
 
 /// A resolved problem: everything an iteration needs except the vehicles.
 #[derive(Debug, Clone)]

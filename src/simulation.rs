@@ -41,9 +41,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use glam::DVec2;
 
 use crate::backend::{Backend, VehicleSums};
+use crate::control::Law;
 use crate::control::{limit_speed, next_positions};
 use crate::grid::LatticePoint;
-use crate::scenario::{Law, Scenario};
+use crate::scenario::Scenario;
 use crate::Result;
 
 /// What the loop reports after each evaluation.

@@ -23,6 +23,12 @@ use crate::problem::Problem;
 use crate::shader_data::OUTSIDE;
 use crate::Result;
 
+/// Bytes of grid state per cell, the larger of the backends, rounded up: the owner grid
+/// (`u32`) and, on the CPU fast path, φ per cell (`f32`) and its moments per 16 cells
+/// (1.5 bytes a cell); the GPU keeps only the owner grid. `[grid] max_memory_mb` is
+/// checked against it.
+pub const BYTES_PER_CELL: u64 = 10;
+
 /// How the CPU backend evaluates an iteration.
 pub enum Strategy {
     /// The twins of the shaders, cell by cell.

@@ -17,7 +17,7 @@ use image::{Delay, RgbaImage};
 
 use super::{decode_png, encode_error};
 use crate::error::{Error, Result};
-use crate::scenario::Animation;
+use crate::render::options::Animation;
 
 /// How long each frame shows, milliseconds.
 pub const FRAME_MS: u16 = 100;

@@ -20,7 +20,7 @@ use super::palette;
 use super::view::View;
 use crate::density::Density;
 use crate::problem::Problem;
-use crate::scenario::ColormapScale;
+use crate::render::options::ColormapScale;
 use crate::shader_data::OUTSIDE;
 
 /// Pixel of no inside cell.

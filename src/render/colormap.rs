@@ -8,7 +8,7 @@
 //! smallest and largest φ for the log scale (for peaked densities, whose tails a linear
 //! scale paints all alike).
 
-use crate::scenario::ColormapScale;
+use crate::render::options::ColormapScale;
 
 /// Viridis at t = 0, 1/9, …, 1 (sRGB).
 pub const VIRIDIS: [[u8; 3]; 10] = [

@@ -19,7 +19,7 @@ use tiny_skia::Pixmap;
 use super::frame::{FrameRenderer, Snapshot};
 use super::plot::cost_plot;
 use super::{colormap, draw, font, palette, write_png};
-use crate::scenario::ColormapScale;
+use crate::render::options::ColormapScale;
 use crate::Result;
 
 /// What a run did: each vehicle's trajectory and the cost per iteration.

@@ -28,6 +28,7 @@ pub mod figures;
 pub mod font;
 pub mod frame;
 pub mod observer;
+pub mod options;
 pub mod palette;
 pub mod plot;
 pub mod rundir;

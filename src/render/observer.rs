@@ -25,7 +25,8 @@ use super::{animation, frame_path, write_png};
 use crate::backend::Backend;
 use crate::error::{Error, Result};
 use crate::problem::Problem;
-use crate::scenario::{OutputSpec, Scenario};
+use crate::render::options::OutputSpec;
+use crate::scenario::Scenario;
 use crate::simulation::{IterationState, Observer};
 
 /// Messages the worker can hold before the solver waits.
@@ -182,8 +183,8 @@ fn clear_old_outputs(dir: &Path, frames: bool) -> Result<()> {
         }
     };
     for kind in [
-        crate::scenario::Animation::Gif,
-        crate::scenario::Animation::Apng,
+        crate::render::options::Animation::Gif,
+        crate::render::options::Animation::Apng,
     ] {
         if let Some(path) = animation::path(dir, kind) {
             remove(&path)?;

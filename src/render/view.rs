@@ -11,7 +11,7 @@
 use glam::DVec2;
 
 use crate::grid::Grid;
-use crate::scenario::FRAME_SIZE_RANGE;
+use crate::render::options::FRAME_SIZE_RANGE;
 
 /// How world coordinates map to the pixels of a picture.
 #[derive(Debug, Clone, Copy, PartialEq)]

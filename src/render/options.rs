@@ -1,0 +1,66 @@
+//! The `[output]` table of a scenario: what a run draws (frames, their size, the colour
+//! scale, the animation). Part of the scenario's schema, owned here by what reads it.
+
+use serde::{Deserialize, Serialize};
+
+/// `[output]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSpec {
+    /// Write a PNG frame every this many iterations; 0 writes none.
+    #[serde(default)]
+    pub frames_every: u32,
+    /// Pixels along the longer side of frames and figures (16 to 8192); the shorter side
+    /// follows the domain's aspect.
+    #[serde(default = "default_frame_size")]
+    pub frame_size: u32,
+    /// How the density maps to the heat map's colours.
+    #[serde(default)]
+    pub colormap_scale: ColormapScale,
+    /// An animation of the frames, written when the run ends.
+    #[serde(default)]
+    pub animation: Animation,
+}
+
+/// Smallest and largest `[output] frame_size`.
+pub const FRAME_SIZE_RANGE: std::ops::RangeInclusive<u32> = 16..=8192;
+
+fn default_frame_size() -> u32 {
+    800
+}
+
+impl Default for OutputSpec {
+    fn default() -> Self {
+        OutputSpec {
+            frames_every: 0,
+            frame_size: default_frame_size(),
+            colormap_scale: ColormapScale::default(),
+            animation: Animation::default(),
+        }
+    }
+}
+
+/// `[output] colormap_scale`: how φ maps to a colour.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ColormapScale {
+    /// Colour position `φ / max φ`.
+    #[default]
+    Linear,
+    /// Colour position linear in `log φ` between the smallest and largest φ in the domain
+    /// (for peaked densities).
+    Log,
+}
+
+/// `[output] animation`: the animation written from the frames.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Animation {
+    /// None.
+    #[default]
+    None,
+    /// `animation.gif`.
+    Gif,
+    /// `animation.png` (animated PNG).
+    Apng,
+}

@@ -1,0 +1,452 @@
+//! Where in the file an error is: a TOML span turned into a field path
+//! (`vehicles.positions[3]`) and a line and column, for serde's errors ([`field_error`])
+//! and for the validation's ([`Validator::invalid`]).
+
+use std::path::Path;
+
+use serde::Deserialize;
+use toml::de::{DeTable, DeValue};
+
+use crate::error::{self, Error, Location, Result};
+
+use super::schema::ScenarioFile;
+
+pub(super) fn toml_error(text: &str, path: &Path, e: &toml::de::Error) -> Error {
+    Error::Parse {
+        path: path.to_path_buf(),
+        location: e.span().map(|s| Location::from_offset(text, s.start)),
+        message: e.message().trim().to_string(),
+    }
+}
+
+/// A deserialization error (unknown, missing or mistyped key) with the field it is about,
+/// found from the error's span in the spanned tree: `grid.resolution: invalid type: ...`.
+///
+/// Inside internally tagged tables (`[density]`, `[cost]`) serde loses the spans and the
+/// error points at the table; the field is then found by deserializing modified copies of
+/// the tree ([`probe`]): the key whose removal changes the error is the one it is about. A
+/// missing key is reported on the deepest table that accepts it.
+pub(super) fn field_error(text: &str, path: &Path, tree: &DeValue, e: &toml::de::Error) -> Error {
+    let message = e.message().trim();
+    let named = |prefix: &str| {
+        message
+            .strip_prefix(prefix)
+            .and_then(|rest| rest.split('`').next())
+            .map(str::to_string)
+    };
+    let span = e.span().filter(|s| !(s.start == 0 && s.end == 0));
+    let (mut steps, mut at) = match &span {
+        Some(span) => {
+            let mut best = None;
+            path_at(tree, span, &mut Vec::new(), &mut best);
+            (best.unwrap_or_default(), Some(span.start))
+        }
+        // An empty span at the start: the document itself (e.g. a missing top-level table).
+        None => (Vec::new(), None),
+    };
+    let mut message = plain_types(message);
+    if let Some(key) = named("missing field `") {
+        if let Some(owner) = missing_key_owner(tree, &steps, &key) {
+            steps.truncate(owner);
+            at = node_at(tree, &steps).and_then(|(_, s)| s).map(|s| s.start);
+        }
+        steps.push(PathKey::Name(key));
+        message = "missing key".into();
+    } else if let Some(key) = named("unknown field `") {
+        // Errors inside internally tagged tables (`[density]`, `[cost]`) point at the table;
+        // point at the unknown key itself (other errors already point at the key).
+        let on_key = matches!(steps.last(), Some(PathKey::Name(k)) if *k == key);
+        if let Some((k, _)) = node_at(tree, &steps)
+            .filter(|_| !on_key)
+            .and_then(|(n, _)| table_of(n))
+            .and_then(|t| t.get_key_value(key.as_str()))
+        {
+            at = Some(k.span().start);
+            steps.push(PathKey::Name(key));
+        }
+    } else if node_at(tree, &steps).is_some_and(|(n, _)| table_of(n).is_some()) {
+        // A value error reported on a whole table: find the key it is about.
+        if let Some(base) = probe(tree) {
+            let before = steps.len();
+            narrow(tree, &mut steps, &base);
+            if steps.len() > before {
+                at = node_at(tree, &steps).and_then(|(_, s)| s).map(|s| s.start);
+            }
+        }
+    }
+    let field = field_name(&steps);
+    Error::Parse {
+        path: path.to_path_buf(),
+        location: at.map(|offset| Location::from_offset(text, offset)),
+        message: if field.is_empty() {
+            message
+        } else {
+            format!("{}: {message}", error::clip(&field))
+        },
+    }
+}
+
+/// serde's names of the schema's Rust types replaced by what a file writes:
+/// `expected struct DomainSpec` reads `expected a table`.
+fn plain_types(message: &str) -> String {
+    let mut out = message.to_string();
+    for (rust, plain) in [
+        ("internally tagged enum ", "a table"),
+        ("struct ", "a table"),
+        ("enum ", "a string"),
+    ] {
+        while let Some(start) = out.find(&format!("expected {rust}")) {
+            let name_start = start + "expected ".len() + rust.len();
+            let name_end = out[name_start..]
+                .find(|c: char| !c.is_alphanumeric() && c != '_')
+                .map_or(out.len(), |k| name_start + k);
+            if name_end == name_start {
+                break;
+            }
+            out.replace_range(start..name_end, &format!("expected {plain}"));
+        }
+    }
+    out
+}
+
+/// One step of an owned field path.
+#[derive(Debug, Clone, PartialEq)]
+enum PathKey {
+    Name(String),
+    At(usize),
+}
+
+fn field_name(steps: &[PathKey]) -> String {
+    let mut field = String::new();
+    for step in steps {
+        match step {
+            PathKey::Name(k) => {
+                if !field.is_empty() {
+                    field.push('.');
+                }
+                field.push_str(k);
+            }
+            PathKey::At(i) => field.push_str(&format!("[{i}]")),
+        }
+    }
+    field
+}
+
+/// The node at `steps` and its span (none for the document itself).
+fn node_at<'t, 'a>(
+    tree: &'t DeValue<'a>,
+    steps: &[PathKey],
+) -> Option<(&'t DeValue<'a>, Option<std::ops::Range<usize>>)> {
+    let mut node = tree;
+    let mut span = None;
+    for step in steps {
+        let child = match step {
+            PathKey::Name(k) => node.get(k.as_str()),
+            PathKey::At(i) => node.get(*i),
+        }?;
+        span = Some(child.span());
+        node = child.get_ref();
+    }
+    Some((node, span))
+}
+
+fn node_at_mut<'t, 'a>(
+    tree: &'t mut DeValue<'a>,
+    steps: &[PathKey],
+) -> Option<&'t mut DeValue<'a>> {
+    let mut node = tree;
+    for step in steps {
+        node = match (node, step) {
+            (DeValue::Table(t), PathKey::Name(k)) => t.get_mut(k.as_str())?.get_mut(),
+            (DeValue::Array(a), PathKey::At(i)) => a.get_mut(*i)?.get_mut(),
+            _ => return None,
+        };
+    }
+    Some(node)
+}
+
+/// The message of the error deserializing a scenario from `tree`, if any.
+fn probe(tree: &DeValue) -> Option<String> {
+    let value = toml::Spanned::new(0..0, tree.clone());
+    ScenarioFile::deserialize(toml::de::ValueDeserializer::from(value))
+        .err()
+        .map(|e| e.message().trim().to_string())
+}
+
+/// Extends `steps` (a table) by the key, and on through nested tables and arrays of
+/// tables, that the error `base` is about: in a table the key whose removal changes the
+/// error; in an array of tables or arrays the element that alone gives the same error.
+fn narrow(tree: &DeValue, steps: &mut Vec<PathKey>, base: &str) {
+    loop {
+        let Some((node, _)) = node_at(tree, steps) else {
+            return;
+        };
+        let found = match node {
+            DeValue::Table(t) => t
+                .iter()
+                .map(|(k, _)| k.get_ref().to_string())
+                // The tag is read first: removing it always changes the error.
+                .filter(|k| k != "kind")
+                .find(|k| {
+                    let mut copy = tree.clone();
+                    if let Some(DeValue::Table(t)) = node_at_mut(&mut copy, steps) {
+                        t.remove(k.as_str());
+                    }
+                    probe(&copy).as_deref() != Some(base)
+                })
+                .map(PathKey::Name),
+            DeValue::Array(items) if items.len() > 1 => (0..items.len())
+                .filter(|&k| matches!(items[k].get_ref(), DeValue::Table(_) | DeValue::Array(_)))
+                .find(|&k| {
+                    let mut copy = tree.clone();
+                    if let Some(DeValue::Array(a)) = node_at_mut(&mut copy, steps) {
+                        let mut alone = toml::de::DeArray::new();
+                        alone.push(a[k].clone());
+                        *a = alone;
+                    }
+                    probe(&copy).as_deref() == Some(base)
+                })
+                .map(PathKey::At),
+            DeValue::Array(items)
+                if items.len() == 1 && matches!(items[0].get_ref(), DeValue::Table(_)) =>
+            {
+                Some(PathKey::At(0))
+            }
+            _ => None,
+        };
+        let Some(next) = found else {
+            return;
+        };
+        steps.push(next);
+        // Stop at a value that is not a container of tables or arrays: its own error
+        // (`[0.5]` has the wrong length) is about all of it.
+        let descend = node_at(tree, steps).is_some_and(|(n, _)| match n {
+            DeValue::Table(_) => true,
+            DeValue::Array(a) => a
+                .iter()
+                .any(|v| matches!(v.get_ref(), DeValue::Table(_) | DeValue::Array(_))),
+            _ => false,
+        });
+        if !descend {
+            return;
+        }
+    }
+}
+
+/// Of the tables along `steps` (the document first), the deepest that accepts `key`: the
+/// length of its path. A table accepts the key when giving it one makes the error
+/// neither "missing" nor "unknown" for that key.
+fn missing_key_owner(tree: &DeValue, steps: &[PathKey], key: &str) -> Option<usize> {
+    let missing = format!("missing field `{key}`");
+    let unknown = format!("unknown field `{key}`");
+    (0..=steps.len()).rev().find(|&len| {
+        let mut copy = tree.clone();
+        let Some(DeValue::Table(t)) = node_at_mut(&mut copy, &steps[..len]) else {
+            return false;
+        };
+        if t.contains_key(key) {
+            return false;
+        }
+        t.insert(
+            toml::Spanned::new(0..0, std::borrow::Cow::Owned(key.to_string())),
+            toml::Spanned::new(0..0, DeValue::Boolean(false)),
+        );
+        probe(&copy).is_none_or(|m| !m.starts_with(&missing) && !m.starts_with(&unknown))
+    })
+}
+
+pub(super) fn table_of<'a>(value: &'a DeValue<'a>) -> Option<&'a DeTable<'a>> {
+    match value {
+        DeValue::Table(t) => Some(t),
+        _ => None,
+    }
+}
+
+/// The path of the deepest key or array element whose key or value span holds `span`.
+/// Descends everywhere, since a `[table]`'s span is only its header.
+fn path_at(
+    value: &DeValue,
+    span: &std::ops::Range<usize>,
+    steps: &mut Vec<PathKey>,
+    best: &mut Option<Vec<PathKey>>,
+) {
+    let holds = |s: std::ops::Range<usize>| s.start <= span.start && span.end <= s.end;
+    let mut visit =
+        |step: PathKey, key_span: Option<std::ops::Range<usize>>, item: &toml::Spanned<DeValue>| {
+            steps.push(step);
+            if (key_span.is_some_and(holds) || holds(item.span()))
+                && best.as_ref().is_none_or(|b| b.len() < steps.len())
+            {
+                *best = Some(steps.clone());
+            }
+            path_at(item.get_ref(), span, steps, best);
+            steps.pop();
+        };
+    match value {
+        DeValue::Table(table) => {
+            for (key, item) in table.iter() {
+                visit(
+                    PathKey::Name(key.get_ref().to_string()),
+                    Some(key.span()),
+                    item,
+                );
+            }
+        }
+        DeValue::Array(items) => {
+            for (k, item) in items.iter().enumerate() {
+                visit(PathKey::At(k), None, item);
+            }
+        }
+        _ => {}
+    }
+}
+
+/// A visitor of one child of a table or array: its field path, its key's span (tables
+/// only), and the child.
+type ChildVisitor<'v, 'a> = dyn FnMut(&mut String, Option<std::ops::Range<usize>>, &'a toml::Spanned<DeValue<'a>>) -> Result<()>
+    + 'v;
+
+/// Calls `visit` on each child of a table or array, with `field` extended by the child's
+/// key (`grid.resolution`) or index (`boundary[3]`) for the call, and the key's span.
+fn for_each_child<'a>(
+    value: &'a DeValue<'a>,
+    field: &mut String,
+    visit: &mut ChildVisitor<'_, 'a>,
+) -> Result<()> {
+    let mut step = |field: &mut String, name: &str, key_span, item| {
+        let len = field.len();
+        field.push_str(name);
+        let result = visit(field, key_span, item);
+        field.truncate(len);
+        result
+    };
+    match value {
+        DeValue::Table(table) => {
+            for (key, item) in table.iter() {
+                let dot = if field.is_empty() { "" } else { "." };
+                step(
+                    field,
+                    &format!("{dot}{}", key.get_ref()),
+                    Some(key.span()),
+                    item,
+                )?;
+            }
+        }
+        DeValue::Array(items) => {
+            for (k, item) in items.iter().enumerate() {
+                step(field, &format!("[{k}]"), None, item)?;
+            }
+        }
+        _ => {}
+    }
+    Ok(())
+}
+
+pub(super) fn check_finite(
+    text: &str,
+    path: &Path,
+    value: &DeValue,
+    field: &mut String,
+    at: usize,
+) -> Result<()> {
+    match value {
+        DeValue::Float(f) => {
+            let parsed: f64 = f.as_str().replace('_', "").parse().unwrap_or(f64::NAN);
+            if !parsed.is_finite() {
+                return Err(Error::Invalid {
+                    path: path.to_path_buf(),
+                    field: field.clone(),
+                    location: Some(Location::from_offset(text, at)),
+                    message: format!("'{}' is not a finite number", f.as_str()),
+                });
+            }
+        }
+        _ => for_each_child(value, field, &mut |field, _, item| {
+            check_finite(text, path, item.get_ref(), field, item.span().start)
+        })?,
+    }
+    Ok(())
+}
+
+/// One step of a field path: a table key or an array index.
+#[derive(Clone, Copy)]
+pub(super) enum Step<'a> {
+    Key(&'a str),
+    Index(usize),
+}
+
+/// The scenario text being validated, its path and its spanned tree: what an error needs
+/// to name its field and position.
+pub(super) struct Validator<'a> {
+    pub(super) text: &'a str,
+    pub(super) path: &'a Path,
+    pub(super) tree: &'a DeValue<'a>,
+}
+
+impl Validator<'_> {
+    /// An `Invalid` error for the field at `steps`, located at the deepest part of it that
+    /// the file spells out.
+    pub(super) fn invalid(&self, steps: &[Step], message: impl Into<String>) -> Error {
+        let (field, span) = self.lookup(steps);
+        Error::Invalid {
+            path: self.path.to_path_buf(),
+            field,
+            location: span.map(|s| Location::from_offset(self.text, s.start)),
+            message: message.into(),
+        }
+    }
+
+    /// An `Invalid` error for an expression error `e` in the string at `steps`, located at
+    /// the offending character when the string is written without escapes.
+    pub(super) fn invalid_expression(&self, steps: &[Step], e: Error) -> Error {
+        let (field, span) = self.lookup(steps);
+        let Error::Expression { offset, .. } = e else {
+            return self.invalid(steps, e.to_string());
+        };
+        let location = span.map(|s| {
+            let raw = &self.text[s.clone()];
+            let plain = raw.len() >= 2
+                && (raw.starts_with('"') || raw.starts_with('\''))
+                && !raw.starts_with("\"\"\"")
+                && !raw.starts_with("\'\'\'")
+                && !raw.contains('\\');
+            Location::from_offset(
+                self.text,
+                if plain { s.start + 1 + offset } else { s.start },
+            )
+        });
+        Error::Invalid {
+            path: self.path.to_path_buf(),
+            field,
+            location,
+            message: e.to_string(),
+        }
+    }
+
+    /// The field path of `steps` and the span of the deepest part of it the file spells out.
+    pub(super) fn lookup(&self, steps: &[Step]) -> (String, Option<std::ops::Range<usize>>) {
+        let mut field = String::new();
+        let mut node = Some(self.tree);
+        let mut location = None;
+        for step in steps {
+            let next = match *step {
+                Step::Key(k) => {
+                    if !field.is_empty() {
+                        field.push('.');
+                    }
+                    field.push_str(k);
+                    node.and_then(|n| n.get(k))
+                }
+                Step::Index(i) => {
+                    field.push_str(&format!("[{i}]"));
+                    node.and_then(|n| n.get(i))
+                }
+            };
+            if let Some(n) = next {
+                location = Some(n.span());
+            }
+            node = next.map(|n| n.get_ref());
+        }
+        (field, location)
+    }
+}
