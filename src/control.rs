@@ -33,8 +33,8 @@ use glam::DVec2;
 
 use serde::{Deserialize, Serialize};
 
-use crate::backend::VehicleSums;
 use crate::formation::Formation;
+use crate::problem::VehicleSums;
 
 /// The control law.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

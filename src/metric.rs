@@ -104,7 +104,7 @@ impl LatticeNorm for L2 {
         dx * dx + dy * dy
     }
     fn radius(key: u64) -> i64 {
-        crate::cpu::assign::ceil_sqrt(key)
+        ceil_sqrt(key)
     }
 }
 
@@ -130,6 +130,18 @@ impl LatticeNorm for Linf {
 pub fn key<N: LatticeNorm>(a: [i32; 2], b: [i32; 2]) -> u64 {
     let d = |k: usize| (i64::from(a[k]) - i64::from(b[k])).unsigned_abs();
     N::key(d(0), d(1))
+}
+
+/// Smallest integer whose square is at least `d2`.
+pub fn ceil_sqrt(d2: u64) -> i64 {
+    let mut r = (d2 as f64).sqrt() as i64;
+    while (r as u64) * (r as u64) < d2 {
+        r += 1;
+    }
+    while r > 0 && ((r - 1) as u64) * ((r - 1) as u64) >= d2 {
+        r -= 1;
+    }
+    r
 }
 
 #[cfg(test)]

@@ -4,14 +4,35 @@
 use glam::DVec2;
 use rayon::prelude::*;
 
-use crate::backend::{FixedSums, VehicleSums};
 use crate::cost::PackedCost;
 use crate::cpu::rasterize;
 use crate::density::{density_at, density_is_bad, PackedDensity};
 use crate::fixed::{to_f64, Quantity, Scale, QUANTITY_COUNT, QUANTITY_OF_SUM};
 use crate::grid::{Grid, LatticePoint};
 use crate::metric::Norm;
-use crate::shader_data::{sum, Edge, Params, OUTSIDE};
+use crate::shader_data::{sum, Edge, Params, OUTSIDE, SUM_COUNT, TILE};
+
+/// One vehicle's exact sums, as a backend returns them (see `shader_data::sum`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FixedSums {
+    pub sums: [u128; SUM_COUNT],
+    pub cells: u32,
+}
+
+/// One vehicle's results in world units.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct VehicleSums {
+    /// M_i = Σ φ h² over its cells.
+    pub mass: f64,
+    /// C_i = S_i / M_i, or the vehicle's own position when M_i = 0.
+    pub centroid: DVec2,
+    /// H_i = Σ f(d) φ h².
+    pub cost: f64,
+    /// ∇_i H.
+    pub gradient: DVec2,
+    /// Number of cells owned.
+    pub cells: u32,
+}
 
 /// Where a point falls relative to the domain (decided on the lattice, as the grid is).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -214,7 +235,7 @@ impl Problem {
             width: self.grid.width,
             height: self.grid.height,
             vehicle_count: n,
-            tiles_x: self.grid.width.div_ceil(crate::cpu::assign::TILE),
+            tiles_x: self.grid.width.div_ceil(TILE),
             density_kind: self.density.spec.code(),
             term_count: self.density.terms.len() as u32,
             cost_kind,
@@ -262,61 +283,6 @@ impl Problem {
             value: f64::from(density_at(&params, &self.density, i, j)) * self.density.bound,
             time,
         }
-    }
-
-    /// Why counted cell `k` (row-major) could not be summed for vehicles at `positions` at
-    /// `time` (a cell the backends reported, `values_fit`): its owner's values, said in
-    /// the user's terms. A density error when φ itself is to blame, else a cost error.
-    pub fn unfit_cell(&self, k: u32, positions: &[LatticePoint], time: f64) -> crate::Error {
-        use crate::metric::{Linf, L1, L2};
-        let width = self.grid.width;
-        let (i, j) = (k % width, k / width);
-        let centre = [Grid::centre_lattice(i), Grid::centre_lattice(j)];
-        let all: Vec<u32> = (0..positions.len() as u32).collect();
-        let owner = match self.metric {
-            Norm::L2 => crate::cpu::assign::nearest::<L2>(&all, positions, centre),
-            Norm::L1 => crate::cpu::assign::nearest::<L1>(&all, positions, centre),
-            Norm::Linf => crate::cpu::assign::nearest::<Linf>(&all, positions, centre),
-        };
-        let mut params = self.params(positions.len() as u32);
-        params.time = time as f32;
-        let p = positions[owner as usize];
-        let values = crate::cpu::reduce::cell_values(&params, self, p, i, j);
-        let q = self.grid.cell_centre(i, j);
-        let offset = self.grid.to_world(p) - q;
-        let x = self.metric.length(offset);
-        let at = format!(
-            "cell ({i}, {j}), centre ({}, {}), vehicle {owner} at distance x = {x}, t = {time}",
-            q.x, q.y
-        );
-        let density = self.scales[Quantity::Mass as usize];
-        if !crate::fixed::fits(values[0], density.limit_bits) {
-            return crate::Error::Density(format!(
-                "the density reaches {:.6e} at {at}, over 2^{} times the bound it was scaled by ({:e}), which the exact sums cannot hold; rescale the density",
-                f64::from(values[0]) * self.density.bound,
-                density.limit_bits,
-                self.density.bound
-            ));
-        }
-        let f = self.cost.value(x);
-        let fp = self.cost.derivative(x);
-        let message = if !(f.is_finite() && fp.is_finite())
-            || crate::cpu::reduce::is_negative(values[crate::shader_data::sum::COST])
-        {
-            format!("f(x) = {f:e}, f'(x) = {fp:e} at {at}: the cost must be finite and not negative at every distance")
-        } else {
-            let quantity = (0..values.len())
-                .find(|&s| {
-                    !crate::fixed::fits(values[s], self.scales[QUANTITY_OF_SUM[s]].limit_bits)
-                })
-                .map_or(Quantity::Cost, |s| Quantity::ALL[QUANTITY_OF_SUM[s]]);
-            let scale = self.scales[quantity as usize];
-            format!(
-                "φ·f = {:e}, φ·f' = {:e} (cell units) at {at}: past the 2^{} per cell the exact sums were sized for from φ's and f's bounds over the grid; the density grew past its bound or the cost past its samples",
-                values[3], values[4].hypot(values[5]), scale.limit_bits
-            )
-        };
-        crate::Error::Cost(message)
     }
 
     /// The error for vehicle `v`'s sums passing their scales' range on the CPU's fast path

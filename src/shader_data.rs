@@ -1,8 +1,9 @@
 //! Plain-old-data structs shared by the CPU twins and the WGSL shaders.
 //!
 //! Every struct here is `#[repr(C)]`, explicitly padded, and mirrored field for field in
-//! `shaders/common.wgsl`. Keep the two in sync: the layout test in `gpu::pipelines` checks
-//! the sizes against naga's layout of the WGSL declarations.
+//! `shaders/common.wgsl`. Keep the two in sync: the naga test (`tests/shader_validation.rs`)
+//! checks the sizes of `Params`, `Edge` and `DensityTerm` against naga's layout of the WGSL
+//! declarations.
 
 use bytemuck::{Pod, Zeroable};
 
@@ -10,6 +11,11 @@ use bytemuck::{Pod, Zeroable};
 pub const OUTSIDE: u32 = u32::MAX;
 /// Owner of an inside cell before assignment.
 pub const UNASSIGNED: u32 = u32::MAX - 1;
+
+/// Tile side of the assign stage, in cells (the GPU's workgroup is `TILE × TILE`).
+pub const TILE: u32 = 8;
+/// Cells per reduce invocation: the GPU's reduce walks a strip of `STRIP` cells of a row.
+pub const STRIP: u32 = 16;
 
 /// Number of fixed-point sums kept per vehicle (see [`Accumulator`]).
 pub const SUM_COUNT: usize = 6;

@@ -40,10 +40,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use glam::DVec2;
 
-use crate::backend::{Backend, VehicleSums};
+use crate::backend::Backend;
 use crate::control::Law;
 use crate::control::{limit_speed, next_positions};
 use crate::grid::LatticePoint;
+use crate::problem::VehicleSums;
 use crate::scenario::Scenario;
 use crate::Result;
 

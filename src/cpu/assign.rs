@@ -25,10 +25,8 @@ use rayon::prelude::*;
 use crate::buckets::Buckets;
 use crate::grid::{Grid, LatticePoint};
 use crate::metric::{self, key, LatticeNorm, L1, L2};
+use crate::shader_data::TILE;
 use crate::shader_data::{Params, OUTSIDE};
-
-/// Tile side, in cells (the GPU's workgroup is `TILE × TILE`).
-pub const TILE: u32 = 8;
 
 /// Step 1: a vehicle near `target` (the nearest in the first non-empty ring of buckets).
 pub fn seed<N: LatticeNorm>(
@@ -73,18 +71,6 @@ pub fn key_to_rect<N: LatticeNorm>(p: LatticePoint, lo: LatticePoint, hi: Lattic
             .max(0) as u64
     };
     N::key(gap(0), gap(1))
-}
-
-/// Smallest integer whose square is at least `d2`.
-pub fn ceil_sqrt(d2: u64) -> i64 {
-    let mut r = (d2 as f64).sqrt() as i64;
-    while (r as u64) * (r as u64) < d2 {
-        r += 1;
-    }
-    while r > 0 && ((r - 1) as u64) * ((r - 1) as u64) >= d2 {
-        r -= 1;
-    }
-    r
 }
 
 /// Steps 1–3: the vehicles that can own a cell whose centre lies in `[lo, hi]`.

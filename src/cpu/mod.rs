@@ -16,9 +16,10 @@ pub mod sweep;
 
 use std::time::Instant;
 
-use crate::backend::{Backend, FixedSums};
+use crate::backend::interface::Backend;
 use crate::buckets::Buckets;
 use crate::grid::LatticePoint;
+use crate::problem::FixedSums;
 use crate::problem::Problem;
 use crate::shader_data::OUTSIDE;
 use crate::Result;
@@ -128,7 +129,12 @@ impl Backend for CpuBackend {
                     (Some(k), _) => Err(crate::Error::Density(
                         self.problem.bad_cell(k, self.time).to_string(),
                     )),
-                    (None, Some(k)) => Err(self.problem.unfit_cell(k, positions, self.time)),
+                    (None, Some(k)) => Err(crate::cpu::reduce::unfit_cell(
+                        &self.problem,
+                        k,
+                        positions,
+                        self.time,
+                    )),
                     (None, None) => Ok(reduced.sums),
                 }
             }

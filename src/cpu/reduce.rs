@@ -18,11 +18,11 @@ use std::sync::atomic::{AtomicU32, Ordering};
 
 use rayon::prelude::*;
 
-use crate::backend::FixedSums;
 use crate::density::{density_at, density_is_bad};
-use crate::fixed::{fits, to_fixed, AtomicFixed, QUANTITY_OF_SUM};
+use crate::fixed::{fits, to_fixed, AtomicFixed, Quantity, QUANTITY_OF_SUM};
 use crate::grid::{Grid, LatticePoint, SUBCELL};
-use crate::metric;
+use crate::metric::{self, Norm};
+use crate::problem::FixedSums;
 use crate::problem::Problem;
 use crate::shader_data::{Params, OUTSIDE, SUM_COUNT};
 
@@ -194,4 +194,64 @@ pub fn reduce(
         first_bad_cell: lowest(bad),
         first_unfit_cell: lowest(unfit),
     }
+}
+
+/// Why counted cell `k` (row-major) could not be summed for vehicles at `positions` at
+/// `time` (a cell the backends reported, `values_fit`): its owner's values, said in
+/// the user's terms. A density error when φ itself is to blame, else a cost error.
+pub fn unfit_cell(
+    problem: &Problem,
+    k: u32,
+    positions: &[LatticePoint],
+    time: f64,
+) -> crate::Error {
+    use crate::metric::{Linf, L1, L2};
+    let width = problem.grid.width;
+    let (i, j) = (k % width, k / width);
+    let centre = [Grid::centre_lattice(i), Grid::centre_lattice(j)];
+    let all: Vec<u32> = (0..positions.len() as u32).collect();
+    let owner = match problem.metric {
+        Norm::L2 => crate::cpu::assign::nearest::<L2>(&all, positions, centre),
+        Norm::L1 => crate::cpu::assign::nearest::<L1>(&all, positions, centre),
+        Norm::Linf => crate::cpu::assign::nearest::<Linf>(&all, positions, centre),
+    };
+    let mut params = problem.params(positions.len() as u32);
+    params.time = time as f32;
+    let p = positions[owner as usize];
+    let values = cell_values(&params, problem, p, i, j);
+    let q = problem.grid.cell_centre(i, j);
+    let offset = problem.grid.to_world(p) - q;
+    let x = problem.metric.length(offset);
+    let at = format!(
+        "cell ({i}, {j}), centre ({}, {}), vehicle {owner} at distance x = {x}, t = {time}",
+        q.x, q.y
+    );
+    let density = problem.scales[Quantity::Mass as usize];
+    if !crate::fixed::fits(values[0], density.limit_bits) {
+        return crate::Error::Density(format!(
+            "the density reaches {:.6e} at {at}, over 2^{} times the bound it was scaled by ({:e}), which the exact sums cannot hold; rescale the density",
+            f64::from(values[0]) * problem.density.bound,
+            density.limit_bits,
+            problem.density.bound
+        ));
+    }
+    let f = problem.cost.value(x);
+    let fp = problem.cost.derivative(x);
+    let message = if !(f.is_finite() && fp.is_finite())
+        || is_negative(values[crate::shader_data::sum::COST])
+    {
+        format!("f(x) = {f:e}, f'(x) = {fp:e} at {at}: the cost must be finite and not negative at every distance")
+    } else {
+        let quantity = (0..values.len())
+            .find(|&s| {
+                !crate::fixed::fits(values[s], problem.scales[QUANTITY_OF_SUM[s]].limit_bits)
+            })
+            .map_or(Quantity::Cost, |s| Quantity::ALL[QUANTITY_OF_SUM[s]]);
+        let scale = problem.scales[quantity as usize];
+        format!(
+            "φ·f = {:e}, φ·f' = {:e} (cell units) at {at}: past the 2^{} per cell the exact sums were sized for from φ's and f's bounds over the grid; the density grew past its bound or the cost past its samples",
+            values[3], values[4].hypot(values[5]), scale.limit_bits
+        )
+    };
+    crate::Error::Cost(message)
 }

@@ -39,11 +39,11 @@ use std::sync::Mutex;
 
 use rayon::prelude::*;
 
-use crate::backend::FixedSums;
 use crate::cpu::sweep::{best_per_px, merge_ranks, Line, RowCandidates, Site};
 use crate::density::{density_at, PackedDensity};
 use crate::fixed::{to_fixed_f64, QUANTITY_OF_SUM};
 use crate::grid::{Grid, LatticePoint, SUBCELL};
+use crate::problem::FixedSums;
 use crate::shader_data::{sum, Params, OUTSIDE, SUM_COUNT};
 
 /// Rows per band: the unit of parallel work and of the fixed summation order.

@@ -35,11 +35,12 @@
 mod eval;
 pub mod parse;
 mod program;
+mod real;
 mod wgsl;
 
-pub use eval::{pow, powi, sign, Real};
 pub use parse::{parse, Func, MAX_DEPTH};
 pub use program::{Op, Program, Slot, LOG10_E, MAX_INTEGER_POWER, MAX_OPS};
+pub use real::{pow, powi, sign, Real};
 pub use wgsl::literal;
 
 use crate::Result;

@@ -26,8 +26,11 @@
 
 use std::ops::Range;
 
-use super::program::MAX_OPS;
 use crate::{Error, Result};
+
+/// Most operations a program may hold (values and derivative together); the parser counts
+/// them as it reads, so a longer expression is refused before it is compiled.
+pub const MAX_OPS: usize = 4096;
 
 /// Byte range of a node in the source.
 pub type Span = Range<usize>;

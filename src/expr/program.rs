@@ -11,7 +11,9 @@
 
 use std::collections::HashMap;
 
+pub use super::parse::MAX_OPS;
 use super::parse::{error, excerpt, number, BinOp, Func, Node, NodeKind, Span};
+use super::real::{pow, powi, sign, Real};
 use crate::Result;
 
 /// Index of an operation's result.
@@ -19,8 +21,6 @@ pub type Slot = u32;
 
 /// Largest integer exponent turned into multiplications.
 pub const MAX_INTEGER_POWER: i32 = 16;
-/// Most operations a program may hold (values and derivative together).
-pub const MAX_OPS: usize = 4096;
 
 /// `log10(e)`, the factor that turns `ln` into `log10`.
 pub const LOG10_E: f64 = std::f64::consts::LOG10_E;
@@ -38,7 +38,7 @@ pub enum Op {
     Div(Slot, Slot),
     /// `a^n` by `|n| − 1` multiplications, left to right (then `1 / ·` for n < 0).
     PowI(Slot, i32),
-    /// `a^b`; see `eval::pow` for a ≤ 0.
+    /// `a^b`; see `real::pow` for a ≤ 0.
     Pow(Slot, Slot),
     Exp(Slot),
     Ln(Slot),
@@ -182,7 +182,7 @@ impl Builder<'_> {
     fn push(&mut self, op: Op, span: &Span) -> Result<Slot> {
         let ins = op.inputs();
         let op = if !ins.is_empty() && ins.iter().all(|&s| self.constant_of(s).is_some()) {
-            let v = super::eval::apply(&op, |s| self.constant_of(s).unwrap_or(0.0));
+            let v = apply(&op, |s| self.constant_of(s).unwrap_or(0.0));
             if !v.is_finite() {
                 let quoted = excerpt(&self.source[span.clone()]);
                 let message = if self.ops.len() >= self.derivative_from {
@@ -600,5 +600,39 @@ impl Program {
     /// Whether some output depends on variable `k`.
     pub fn depends_on(&self, k: usize) -> bool {
         self.depends.get(k).copied().unwrap_or(false)
+    }
+}
+
+/// The result of `op`, given its operands' values through `v` (variables are not
+/// operations with operands: the caller supplies them).
+pub fn apply<R: Real>(op: &Op, v: impl Fn(Slot) -> R) -> R {
+    match *op {
+        Op::Const(c) => R::of(c),
+        Op::Var(_) => unreachable!("variables are supplied by the caller"),
+        Op::Neg(a) => -v(a),
+        Op::Add(a, b) => v(a) + v(b),
+        Op::Sub(a, b) => v(a) - v(b),
+        Op::Mul(a, b) => v(a) * v(b),
+        Op::Div(a, b) => v(a) / v(b),
+        Op::PowI(a, n) => powi(v(a), n),
+        Op::Pow(a, b) => pow(v(a), v(b)),
+        Op::Exp(a) => v(a).exp(),
+        Op::Ln(a) => v(a).ln(),
+        Op::Sqrt(a) => v(a).sqrt(),
+        Op::Abs(a) => v(a).abs(),
+        Op::Sign(a) => sign(v(a)),
+        Op::Sin(a) => v(a).sin(),
+        Op::Cos(a) => v(a).cos(),
+        Op::Tan(a) => v(a).tan(),
+        Op::Atan2(a, b) => v(a).atan2(v(b)),
+        Op::Min(a, b) => v(a).min(v(b)),
+        Op::Max(a, b) => v(a).max(v(b)),
+        Op::SelectLe(a, b, t, f) => {
+            if v(a) <= v(b) {
+                v(t)
+            } else {
+                v(f)
+            }
+        }
     }
 }

@@ -29,15 +29,20 @@ use std::time::Duration;
 
 use wgpu::util::DeviceExt;
 
-use crate::backend::{Backend, FixedSums};
+use crate::backend::interface::Backend;
 use crate::buckets::Buckets;
 use crate::grid::LatticePoint;
+use crate::problem::FixedSums;
 use crate::problem::Problem;
 use crate::shader_data::{Accumulator, Params, ACCUMULATOR_WORDS, OUTSIDE};
 use crate::{Error, Result};
 
 pub use device::{adapter_report, choose_adapter, Gpu};
-use pipelines::{Pipeline, ShaderConfig, ASSIGN, RASTERIZE, REDUCE, REDUCE_STRIP};
+use pipelines::{Pipeline, ShaderConfig, ASSIGN, RASTERIZE, REDUCE};
+
+/// Bytes the GPU backend holds per vehicle across iterations: the lattice position (8),
+/// the bucket list entry and start (8), and the accumulator (100).
+pub const BYTES_PER_VEHICLE: usize = 8 + 8 + std::mem::size_of::<Accumulator>();
 
 /// How long one submission may take before the device counts as hung.
 const SUBMISSION_TIMEOUT: Duration = Duration::from_secs(300);
@@ -144,9 +149,9 @@ impl GpuBackend {
                 binding_limit >> 20
             )));
         }
-        let tiles_y = problem.grid.height.div_ceil(crate::cpu::assign::TILE);
+        let tiles_y = problem.grid.height.div_ceil(crate::shader_data::TILE);
         let max_groups = limits.max_compute_workgroups_per_dimension;
-        if problem.grid.width.div_ceil(crate::cpu::assign::TILE) > max_groups
+        if problem.grid.width.div_ceil(crate::shader_data::TILE) > max_groups
             || tiles_y > max_groups
             || problem.grid.height > max_groups
         {
@@ -420,7 +425,7 @@ impl Backend for GpuBackend {
             pass.set_bind_group(0, &self.assign.1, &[]);
             pass.dispatch_workgroups(
                 params.tiles_x,
-                params.height.div_ceil(crate::cpu::assign::TILE),
+                params.height.div_ceil(crate::shader_data::TILE),
                 1,
             );
         }
@@ -431,7 +436,7 @@ impl Backend for GpuBackend {
             });
             pass.set_pipeline(&self.reduce.0.pipeline);
             pass.set_bind_group(0, &self.reduce.1, &[]);
-            let strips = params.width.div_ceil(REDUCE_STRIP);
+            let strips = params.width.div_ceil(crate::shader_data::STRIP);
             pass.dispatch_workgroups(
                 strips.div_ceil(pipelines::REDUCE.workgroup[0]),
                 params.height,
@@ -464,7 +469,12 @@ impl Backend for GpuBackend {
         let unfit = words[self.n * ACCUMULATOR_WORDS + 1];
         if unfit != 0 {
             let k = self.cells as u32 - unfit;
-            return Err(self.problem.unfit_cell(k, positions, self.time));
+            return Err(crate::cpu::reduce::unfit_cell(
+                &self.problem,
+                k,
+                positions,
+                self.time,
+            ));
         }
         Ok(words[..self.n * ACCUMULATOR_WORDS]
             .chunks_exact(ACCUMULATOR_WORDS)
@@ -480,6 +490,11 @@ impl Backend for GpuBackend {
 
     fn stage_times(&self) -> Vec<(&'static str, f64)> {
         self.stage_times.clone()
+    }
+
+    /// The owner grid (4 bytes per cell) and [`BYTES_PER_VEHICLE`] per vehicle.
+    fn state_bytes(&self, cells: usize, vehicles: usize) -> (u64, u64) {
+        (cells as u64 * 4, (vehicles * BYTES_PER_VEHICLE) as u64)
     }
 
     fn owners(&mut self) -> Result<Vec<u32>> {

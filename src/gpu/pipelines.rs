@@ -75,9 +75,6 @@ pub const REDUCE: Stage = Stage {
 /// Every stage, in the order an iteration runs them.
 pub const STAGES: [Stage; 3] = [RASTERIZE, ASSIGN, REDUCE];
 
-/// Cells per reduce invocation (keep in sync with `STRIP` in reduce.wgsl).
-pub const REDUCE_STRIP: u32 = 16;
-
 /// The problem-specific code spliced into the stages: `(block name, WGSL)`.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct ShaderConfig {

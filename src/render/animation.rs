@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use image::codecs::gif::{GifEncoder, Repeat};
 use image::{Delay, RgbaImage};
 
-use super::{decode_png, encode_error};
+use super::files::{decode_png, encode_error};
 use crate::error::{Error, Result};
 use crate::render::options::Animation;
 

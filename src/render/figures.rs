@@ -16,9 +16,10 @@ use std::path::Path;
 use glam::DVec2;
 use tiny_skia::Pixmap;
 
+use super::files::write_png;
 use super::frame::{FrameRenderer, Snapshot};
 use super::plot::cost_plot;
-use super::{colormap, draw, font, palette, write_png};
+use super::{colormap, draw, font, palette};
 use crate::render::options::ColormapScale;
 use crate::Result;
 

@@ -18,10 +18,11 @@ use std::thread::JoinHandle;
 
 use glam::DVec2;
 
+use super::animation;
 use super::backdrop::Backdrop;
 use super::figures::{self, History};
+use super::files::{frame_path, write_png};
 use super::frame::{FrameRenderer, Snapshot};
-use super::{animation, frame_path, write_png};
 use crate::backend::Backend;
 use crate::error::{Error, Result};
 use crate::problem::Problem;

@@ -5,11 +5,11 @@
 use std::path::Path;
 
 use serde::Deserialize;
-use toml::de::{DeTable, DeValue};
+use toml::de::DeValue;
 
 use crate::error::{self, Error, Location, Result};
 
-use super::schema::ScenarioFile;
+use super::schema::{table_of, ScenarioFile};
 
 pub(super) fn toml_error(text: &str, path: &Path, e: &toml::de::Error) -> Error {
     Error::Parse {
@@ -253,13 +253,6 @@ fn missing_key_owner(tree: &DeValue, steps: &[PathKey], key: &str) -> Option<usi
         );
         probe(&copy).is_none_or(|m| !m.starts_with(&missing) && !m.starts_with(&unknown))
     })
-}
-
-pub(super) fn table_of<'a>(value: &'a DeValue<'a>) -> Option<&'a DeTable<'a>> {
-    match value {
-        DeValue::Table(t) => Some(t),
-        _ => None,
-    }
 }
 
 /// The path of the deepest key or array element whose key or value span holds `span`.

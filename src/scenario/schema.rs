@@ -12,8 +12,6 @@ use crate::formation::Formation;
 use crate::metric::Norm;
 use crate::render::options::OutputSpec;
 
-use super::locate::table_of;
-
 /// A scenario file as written, with defaults filled in.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -240,5 +238,13 @@ fn toml_key(key: &str) -> String {
         key.to_string()
     } else {
         format!("{:?}", key)
+    }
+}
+
+/// The table `value` is, if it is one.
+pub(super) fn table_of<'a>(value: &'a DeValue<'a>) -> Option<&'a DeTable<'a>> {
+    match value {
+        DeValue::Table(t) => Some(t),
+        _ => None,
     }
 }

@@ -1,0 +1,64 @@
+//! The interface every backend implements, and the evaluation of one iteration's results
+//! in world units from it.
+//!
+//! A backend owns the grid state for one run (buffers made once), and per iteration takes
+//! the vehicles' lattice positions and returns each vehicle's exact fixed-point sums. The
+//! owner grid is fetched only when asked for (frames, Voronoi neighbours at the end).
+
+use rayon::prelude::*;
+
+use crate::grid::LatticePoint;
+use crate::problem::{FixedSums, Problem, VehicleSums};
+use crate::Result;
+
+/// A way to evaluate iterations.
+pub trait Backend {
+    /// What runs the work, e.g. `cpu (2 threads)` or `gpu: llvmpipe (Vulkan)`.
+    fn name(&self) -> String;
+    /// Cells whose centre is in the domain.
+    fn cells_inside(&self) -> u64;
+    /// Sets the time t of later evaluations (for a time-varying density; 0 until set).
+    fn set_time(&mut self, time: f64);
+    /// Assign every inside cell to its nearest vehicle and reduce the per-vehicle sums.
+    /// Fails with [`crate::Error::Density`] when the density is negative or not finite on a
+    /// counted cell.
+    fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedSums>>;
+    /// The owner grid of the last `evaluate` (row-major, `OUTSIDE` outside the domain).
+    fn owners(&mut self) -> Result<Vec<u32>>;
+    /// Milliseconds each stage took in the last `evaluate`, where the backend can tell
+    /// (the GPU needs timestamp queries).
+    fn stage_times(&self) -> Vec<(&'static str, f64)> {
+        Vec::new()
+    }
+    /// Bytes the backend holds from one iteration to the next for `cells` cells and
+    /// `vehicles` vehicles: the part that grows with the grid, and the part that grows
+    /// with the vehicles.
+    fn state_bytes(&self, cells: usize, vehicles: usize) -> (u64, u64);
+}
+
+/// Evaluates `lattice` on `backend`: each vehicle's results in world units. They are
+/// finite by construction (`Problem::scales`); a result that is not is an error, never a
+/// reported number.
+pub fn evaluate(
+    backend: &mut dyn Backend,
+    problem: &Problem,
+    lattice: &[LatticePoint],
+) -> Result<Vec<VehicleSums>> {
+    let fixed = backend.evaluate(lattice)?;
+    // Each vehicle on its own: in parallel, and the same whatever the thread count.
+    let sums: Vec<VehicleSums> = fixed
+        .par_iter()
+        .zip(lattice)
+        .map(|(f, &p)| problem.vehicle_sums(f, p))
+        .collect();
+    let finite = |s: &VehicleSums| {
+        s.mass.is_finite() && s.cost.is_finite() && s.centroid.is_finite() && s.gradient.is_finite()
+    };
+    match sums.iter().position(|s| !finite(s)) {
+        None => Ok(sums),
+        Some(v) => Err(crate::Error::NotFinite(format!(
+            "vehicle {v}: {:?}",
+            sums[v]
+        ))),
+    }
+}

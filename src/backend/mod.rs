@@ -1,0 +1,50 @@
+//! Backend selection: the CPU or the GPU backend for a problem (`create`), behind the
+//! [`Backend`] interface (`interface.rs`).
+
+pub mod interface;
+
+pub use crate::problem::{FixedSums, VehicleSums};
+pub use interface::{evaluate, Backend};
+
+use crate::cpu::CpuBackend;
+use crate::problem::Problem;
+use crate::Result;
+
+/// Which backend to use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BackendChoice {
+    /// The GPU when an adapter exists, else the CPU.
+    Auto,
+    /// The pure-Rust CPU backend.
+    Cpu,
+    /// The WGSL compute backend (error if there is no adapter).
+    Gpu,
+}
+
+/// A backend for `problem` with `vehicles` vehicles, and a notice for the user when
+/// `auto` had to choose.
+pub fn create(
+    choice: BackendChoice,
+    problem: &Problem,
+    vehicles: usize,
+) -> Result<(Box<dyn Backend>, Option<String>)> {
+    match choice {
+        BackendChoice::Cpu => Ok((Box::new(CpuBackend::new(problem, vehicles)), None)),
+        BackendChoice::Gpu => Ok((
+            Box::new(crate::gpu::GpuBackend::new(problem, vehicles, false)?),
+            None,
+        )),
+        BackendChoice::Auto => match crate::gpu::GpuBackend::new(problem, vehicles, true) {
+            Ok(gpu) => {
+                let notice = format!("backend auto: using {}", gpu.name());
+                Ok((Box::new(gpu), Some(notice)))
+            }
+            Err(crate::Error::NoAdapter(why)) => {
+                let cpu = CpuBackend::new(problem, vehicles);
+                let notice = format!("backend auto: no GPU adapter ({why}); using {}", cpu.name());
+                Ok((Box::new(cpu), Some(notice)))
+            }
+            Err(e) => Err(e),
+        },
+    }
+}

@@ -1,0 +1,92 @@
+//! The PNG files of a run: frame names, encoding and decoding.
+
+use std::io::{BufReader, Cursor};
+use std::path::{Path, PathBuf};
+
+use tiny_skia::Pixmap;
+
+use crate::error::{Error, Result};
+
+/// The file of frame `iteration` in `dir`: `dir/frames/frame_NNNNN.png`.
+pub fn frame_path(dir: &Path, iteration: u32) -> PathBuf {
+    dir.join("frames").join(format!("frame_{iteration:05}.png"))
+}
+
+/// An opaque pixmap as a PNG (8-bit RGB; the alpha channel is dropped).
+pub fn encode_png(pixmap: &Pixmap) -> Result<Vec<u8>, png::EncodingError> {
+    let rgb: Vec<u8> = pixmap
+        .data()
+        .chunks_exact(4)
+        .flat_map(|c| [c[0], c[1], c[2]])
+        .collect();
+    let mut bytes = Vec::new();
+    let mut encoder = png::Encoder::new(&mut bytes, pixmap.width(), pixmap.height());
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder.set_compression(png::Compression::Fast);
+    let mut writer = encoder.write_header()?;
+    writer.write_image_data(&rgb)?;
+    writer.finish()?;
+    Ok(bytes)
+}
+
+/// Writes `pixmap` as a PNG file.
+pub fn write_png(path: &Path, pixmap: &Pixmap) -> Result<()> {
+    let bytes = encode_png(pixmap).map_err(encode_error(path))?;
+    std::fs::write(path, bytes).map_err(|source| Error::Write {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Reads an 8-bit RGB or RGBA PNG file as `(width, height, RGB bytes)`.
+pub fn decode_png(path: &Path) -> Result<(u32, u32, Vec<u8>)> {
+    let bytes = std::fs::read(path).map_err(|source| Error::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    decode_png_bytes(&bytes).map_err(|message| Error::Corrupt {
+        path: path.to_path_buf(),
+        line: None,
+        message,
+    })
+}
+
+/// Decodes an 8-bit RGB or RGBA PNG as `(width, height, RGB bytes)`.
+pub fn decode_png_bytes(bytes: &[u8]) -> Result<(u32, u32, Vec<u8>), String> {
+    let decoder = png::Decoder::new(BufReader::new(Cursor::new(bytes)));
+    let mut reader = decoder
+        .read_info()
+        .map_err(|e| format!("not a readable PNG: {e}"))?;
+    let size = reader.output_buffer_size().ok_or("the PNG is too large")?;
+    let mut buf = vec![0; size];
+    let info = reader
+        .next_frame(&mut buf)
+        .map_err(|e| format!("not a readable PNG: {e}"))?;
+    buf.truncate(info.buffer_size());
+    if info.bit_depth != png::BitDepth::Eight {
+        return Err(format!(
+            "expected 8-bit channels, found {:?}",
+            info.bit_depth
+        ));
+    }
+    let rgb = match info.color_type {
+        png::ColorType::Rgb => buf,
+        png::ColorType::Rgba => buf
+            .chunks_exact(4)
+            .flat_map(|c| [c[0], c[1], c[2]])
+            .collect(),
+        other => return Err(format!("expected an RGB or RGBA PNG, found {other:?}")),
+    };
+    Ok((info.width, info.height, rgb))
+}
+
+/// Maps an encoder's error to a write error on `path`.
+pub(super) fn encode_error<E: std::error::Error + Send + Sync + 'static>(
+    path: &Path,
+) -> impl Fn(E) -> Error + '_ {
+    move |e| Error::Write {
+        path: path.to_path_buf(),
+        source: std::io::Error::other(e),
+    }
+}
