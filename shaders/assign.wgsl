@@ -1,7 +1,8 @@
 // assign.wgsl: stage 2, each inside cell gets its nearest vehicle, ties to the lowest
 // index. Twin: src/cpu/assign.rs (the algorithm is described there). One workgroup per
-// 8x8 tile: invocation 0 finds the seed vehicle and the bound, all 64 gather the
-// candidates into workgroup memory, then each picks its cell's owner among them.
+// TILE×TILE tile (the workgroup is TILE×TILE, from the prelude): invocation 0 finds the
+// seed vehicle and the bound, all gather the candidates into workgroup memory, then each
+// picks its cell's owner among them.
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> positions: array<vec2<i32>>;
@@ -9,7 +10,6 @@
 @group(0) @binding(3) var<storage, read> bucket_vehicles: array<u32>;
 @group(0) @binding(4) var<storage, read_write> owners: array<u32>;
 
-const TILE: u32 = 8u;
 const CAPACITY: u32 = 256u;
 
 var<workgroup> candidates: array<u32, CAPACITY>;
@@ -110,7 +110,7 @@ fn key_radius(key: vec2<u32>) -> u32 {
     return sqrt_upper(key);
 }
 
-@compute @workgroup_size(8, 8, 1)
+@compute @workgroup_size(WORKGROUP_X, WORKGROUP_Y, 1)
 fn assign(
     @builtin(workgroup_id) tile: vec3<u32>,
     @builtin(local_invocation_id) local: vec3<u32>,

@@ -8,6 +8,14 @@
 // - the norms' comparison keys (twin in src/metric.rs);
 // - the density and cost kernels (twins in src/density.rs and src/cost.rs), with a
 //   `generated(...)` block that src/gpu/pipelines.rs replaces by an expression's WGSL.
+//
+// The constants shared with Rust (cell markers, SUBCELL, TILE, STRIP, SUM_COUNT,
+// ACCUMULATOR_WORDS, QUANTITY_OF_SUM, the METRIC_*, DENSITY_* and COST_* kind codes, and
+// the stage's WORKGROUP_X, WORKGROUP_Y) are written from their Rust values into the
+// prelude block (gpu::pipelines::prelude); they have no other definition.
+
+// generated(prelude)
+// end generated(prelude)
 
 struct Params {
     width: u32,
@@ -44,10 +52,6 @@ struct Edge {
     a: vec2<i32>,
     b: vec2<i32>,
 }
-
-const OUTSIDE: u32 = 0xffffffffu;
-const UNASSIGNED: u32 = 0xfffffffeu;
-const SUBCELL: i32 = 65536;
 
 // Lattice coordinate of the centre of cell column (or row) i. Twin: Grid::centre_lattice.
 fn centre_lattice(i: u32) -> i32 {
@@ -104,9 +108,6 @@ fn mul_signed(a: i32, b: i32) -> vec2<u32> {
 }
 
 // ---- norms (twin: src/metric.rs) ----
-
-const METRIC_L1: u32 = 1u;
-const METRIC_LINF: u32 = 2u;
 
 // The norm's exact comparison key of absolute differences dx, dy (< 2^30): dx² + dy² for
 // L2, dx + dy for L1, max(dx, dy) for L∞. Twin: LatticeNorm::key.
@@ -195,11 +196,6 @@ fn value_fits(v: f32, limit_bits: i32) -> bool {
 
 // ---- density (twin: density::density_at) ----
 
-const DENSITY_GAUSSIAN: u32 = 1u;
-const DENSITY_EXPONENTIAL: u32 = 2u;
-const DENSITY_EXPRESSION: u32 = 3u;
-const DENSITY_IMAGE: u32 = 4u;
-
 // ---- expressions (twin: src/expr/eval.rs) ----
 
 // a^b as the expression language defines it. Twin: expr::pow.
@@ -220,11 +216,6 @@ fn expr_pow(a: f32, b: f32) -> f32 {
 }
 
 // ---- cost (twin: cost::cost_kernel) ----
-
-const COST_DISTANCE: u32 = 1u;
-const COST_EXPONENTIAL: u32 = 2u;
-const COST_POWER: u32 = 3u;
-const COST_EXPRESSION: u32 = 4u;
 
 // (f(x), f'(x)) of an expression cost at world distance x. Replaced at pipeline creation
 // by the cost's tape (src/expr/wgsl.rs, spliced by gpu::pipelines); this stand-in is x².

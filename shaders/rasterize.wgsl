@@ -31,7 +31,7 @@ fn inside(k: u32, x: i32, y: i32) -> bool {
     return odd;
 }
 
-@compute @workgroup_size(8, 8, 1)
+@compute @workgroup_size(WORKGROUP_X, WORKGROUP_Y, 1)
 fn rasterize(@builtin(global_invocation_id) id: vec3<u32>) {
     if (id.x >= params.width || id.y >= params.height) {
         return;

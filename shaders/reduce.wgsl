@@ -14,13 +14,9 @@
 @group(0) @binding(4) var<storage, read_write> accumulators: array<atomic<u32>>;
 @group(0) @binding(5) var<storage, read> density_samples: array<f32>;
 
-const STRIP: u32 = 16u;
-const SUM_COUNT: u32 = 6u;
-// The fixed::Quantity of each sum (mass, moments, cost, gradient). Twin: fixed::QUANTITY_OF_SUM.
-const QUANTITY_OF_SUM: array<u32, 6> = array<u32, 6>(0u, 1u, 1u, 2u, 3u, 3u);
-// u32 words per vehicle: SUM_COUNT sums of 4 words, then the cell count.
-// Keep in sync with shader_data::Accumulator.
-const ACCUMULATOR_WORDS: u32 = 25u;
+// From the prelude: STRIP; SUM_COUNT; QUANTITY_OF_SUM, the fixed::Quantity of each sum
+// (mass, moments, cost, gradient); ACCUMULATOR_WORDS, the u32 words per vehicle
+// (shader_data::Accumulator: SUM_COUNT sums of 4 words, then the cell count).
 
 // φ(x, y, t) of an expression density, already divided by its bound. Replaced at pipeline
 // creation by the density's tape (src/expr/wgsl.rs, spliced by gpu::pipelines).
@@ -181,7 +177,7 @@ fn flush(run: ptr<function, Run>) {
     (*run).cells = 0u;
 }
 
-@compute @workgroup_size(64, 1, 1)
+@compute @workgroup_size(WORKGROUP_X, WORKGROUP_Y, 1)
 fn reduce(@builtin(global_invocation_id) id: vec3<u32>) {
     let j = id.y;
     let start = id.x * STRIP;

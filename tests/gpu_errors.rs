@@ -53,7 +53,8 @@ fn a_shader_error_is_an_error_naming_the_stage() {
         source: "@compute @workgroup_size(1) fn broken() { let x: u32 = 1.5; }",
         bindings: &[Binding::Params],
         workgroup: [1, 1],
-        cpu_twin: "none",
+        cells_per_invocation: [1, 1],
+        blocks: &[],
     };
     match Pipeline::build(&gpu.device, &broken, &ShaderConfig::default()) {
         Err(Error::Gpu(message)) => assert!(message.contains("broken"), "{message}"),

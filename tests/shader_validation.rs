@@ -1,9 +1,10 @@
 //! Every WGSL stage parses and validates with naga (no GPU needed), as written and with the
-//! code generated for expression densities and costs and image densities spliced in, and
-//! the shared structs have the same sizes in WGSL as in `shader_data.rs`. All failures are
-//! reported at once.
+//! code generated for expression densities and costs and image densities spliced in; each
+//! stage's bindings have the kinds and element sizes of the stage table; the shared structs
+//! have the same sizes in WGSL as in `shader_data.rs`; the generated prelude carries the
+//! Rust values; and a missing generated block is an error. All failures are reported at once.
 
-use covgrid::gpu::pipelines::{ShaderConfig, STAGES};
+use covgrid::gpu::pipelines::{prelude, Binding, ShaderConfig, Stage, REDUCE, STAGES};
 use covgrid::shader_data::{DensityTerm, Edge, Params};
 
 fn module(wgsl: &str) -> Result<naga::Module, String> {
@@ -22,7 +23,7 @@ fn every_stage_validates_with_naga() {
     let failures: Vec<String> = STAGES
         .iter()
         .filter_map(|stage| {
-            module(&stage.wgsl(&ShaderConfig::default()))
+            module(&stage.wgsl(&ShaderConfig::default()).unwrap())
                 .err()
                 .map(|e| format!("{}:\n{e}", stage.name))
         })
@@ -38,7 +39,7 @@ fn every_stage_validates_with_naga() {
 #[test]
 fn every_stage_has_its_entry_point_and_bindings() {
     for stage in STAGES {
-        let m = module(&stage.wgsl(&ShaderConfig::default())).unwrap();
+        let m = module(&stage.wgsl(&ShaderConfig::default()).unwrap()).unwrap();
         let entry = m.entry_points.iter().find(|e| e.name == stage.name);
         let entry =
             entry.unwrap_or_else(|| panic!("{}: no entry point named after the stage", stage.name));
@@ -57,9 +58,164 @@ fn every_stage_has_its_entry_point_and_bindings() {
     }
 }
 
+/// How `m`'s bindings differ from `stage`'s table: each binding's address space and access
+/// (uniform, read-only or read-write storage) and size (the uniform's struct, the storage
+/// array's element stride).
+fn binding_mismatches(stage: &Stage, m: &naga::Module) -> Vec<String> {
+    let mut found = Vec::new();
+    for (_, var) in m.global_variables.iter() {
+        let Some(binding) = &var.binding else {
+            continue;
+        };
+        let inner = &m.types[var.ty].inner;
+        let kind = match var.space {
+            naga::AddressSpace::Uniform => Some(Binding::Params),
+            naga::AddressSpace::Storage { access } => {
+                let stride = match inner {
+                    naga::TypeInner::Array { stride, .. } => *stride,
+                    _ => 0,
+                };
+                if access.contains(naga::StorageAccess::STORE) {
+                    Some(Binding::ReadWrite(stride))
+                } else {
+                    Some(Binding::Read(stride))
+                }
+            }
+            _ => None,
+        };
+        let expected = stage.bindings.get(binding.binding as usize);
+        let name = var.name.as_deref().unwrap_or("?");
+        if binding.group != 0 || expected.is_none() {
+            found.push(format!(
+                "{}: {name} at group {} binding {} is not in the table",
+                stage.name, binding.group, binding.binding
+            ));
+            continue;
+        }
+        if kind.as_ref() != expected {
+            found.push(format!(
+                "{}: {name} (binding {}) is {kind:?} in WGSL, {expected:?} in the table",
+                stage.name, binding.binding
+            ));
+        }
+        if kind == Some(Binding::Params) {
+            let size = inner.size(m.to_ctx()) as usize;
+            if size != std::mem::size_of::<Params>() {
+                found.push(format!(
+                    "{}: {name} holds {size} bytes, Params {}",
+                    stage.name,
+                    std::mem::size_of::<Params>()
+                ));
+            }
+        }
+    }
+    let bound = m
+        .global_variables
+        .iter()
+        .filter(|(_, v)| v.binding.is_some())
+        .count();
+    if bound != stage.bindings.len() {
+        found.push(format!(
+            "{}: {bound} bindings in WGSL, {} in the table",
+            stage.name,
+            stage.bindings.len()
+        ));
+    }
+    found
+}
+
+#[test]
+fn every_binding_has_the_kind_and_size_of_the_stage_table() {
+    let failures: Vec<String> = STAGES
+        .iter()
+        .flat_map(|stage| {
+            let m = module(&stage.wgsl(&ShaderConfig::default()).unwrap()).unwrap();
+            binding_mismatches(stage, &m)
+        })
+        .collect();
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn a_binding_unlike_the_table_is_found() {
+    let m = module(&REDUCE.wgsl(&ShaderConfig::default()).unwrap()).unwrap();
+    // positions (binding 1) as 4-byte elements, owners (binding 3) as read-write.
+    let mut bindings = REDUCE.bindings.to_vec();
+    bindings[1] = Binding::Read(4);
+    bindings[3] = Binding::ReadWrite(4);
+    let wrong = Stage {
+        bindings: Box::leak(bindings.into_boxed_slice()),
+        ..REDUCE
+    };
+    let found = binding_mismatches(&wrong, &m);
+    assert_eq!(found.len(), 2, "{found:?}");
+    assert!(found[0].contains("positions"), "{found:?}");
+    assert!(found[1].contains("owners"), "{found:?}");
+    let fewer = Stage {
+        bindings: &REDUCE.bindings[..5],
+        ..REDUCE
+    };
+    assert!(!binding_mismatches(&fewer, &m).is_empty());
+}
+
+#[test]
+fn the_prelude_carries_the_rust_values() {
+    use covgrid::shader_data::{ACCUMULATOR_WORDS, OUTSIDE, STRIP, SUM_COUNT, TILE};
+    for stage in STAGES {
+        let m = module(&stage.wgsl(&ShaderConfig::default()).unwrap()).unwrap();
+        let value = |name: &str| -> u64 {
+            let (_, c) = m
+                .constants
+                .iter()
+                .find(|(_, c)| c.name.as_deref() == Some(name))
+                .unwrap_or_else(|| panic!("{}: no constant {name}", stage.name));
+            match m.global_expressions[c.init] {
+                naga::Expression::Literal(naga::Literal::U32(v)) => u64::from(v),
+                naga::Expression::Literal(naga::Literal::I32(v)) => v as u64,
+                ref e => panic!("{name}: {e:?}"),
+            }
+        };
+        assert_eq!(value("TILE"), u64::from(TILE));
+        assert_eq!(value("STRIP"), u64::from(STRIP));
+        assert_eq!(value("SUM_COUNT"), SUM_COUNT as u64);
+        assert_eq!(value("ACCUMULATOR_WORDS"), ACCUMULATOR_WORDS as u64);
+        assert_eq!(value("OUTSIDE"), u64::from(OUTSIDE));
+        assert_eq!(value("SUBCELL"), covgrid::grid::SUBCELL as u64);
+        assert_eq!(value("METRIC_LINF"), u64::from(covgrid::metric::kind::LINF));
+        assert_eq!(
+            value("DENSITY_IMAGE"),
+            u64::from(covgrid::density::kind::IMAGE)
+        );
+        assert_eq!(
+            value("COST_EXPRESSION"),
+            u64::from(covgrid::cost::kind::EXPRESSION)
+        );
+        assert_eq!(value("WORKGROUP_X"), u64::from(stage.workgroup[0]));
+        assert_eq!(value("WORKGROUP_Y"), u64::from(stage.workgroup[1]));
+        assert!(prelude(&stage).contains("const QUANTITY_OF_SUM"));
+    }
+}
+
+#[test]
+fn a_missing_generated_block_is_an_error() {
+    // A stage that declares a block its source lacks.
+    let lacking = Stage {
+        blocks: &["cost_expr", "density_expr"],
+        ..STAGES[0]
+    };
+    let e = lacking.wgsl(&ShaderConfig::default()).unwrap_err();
+    assert!(e.to_string().contains("generated(density_expr)"), "{e}");
+    // A config block that no stage has.
+    let config = ShaderConfig {
+        blocks: vec![("densty_expr", "fn f() {}".into())],
+    };
+    let e = REDUCE.wgsl(&config).unwrap_err();
+    assert!(e.to_string().contains("densty_expr"), "{e}");
+}
+
 #[test]
 fn shared_structs_have_the_same_size_in_wgsl_and_rust() {
-    let m = module(&STAGES[0].wgsl(&ShaderConfig::default())).unwrap();
+    let m = module(&STAGES[0].wgsl(&ShaderConfig::default()).unwrap()).unwrap();
     let size_of = |name: &str| {
         m.types
             .iter()
@@ -123,11 +279,12 @@ fn generated_sources_validate_with_naga() {
         let config = ShaderConfig::for_problem(&s.problem);
         assert!(!config.blocks.is_empty(), "{density}: nothing generated");
         for stage in STAGES {
-            let source = stage.wgsl(&config);
+            let source = stage.wgsl(&config).unwrap();
             // The splice happened: each block's code is in the stage that has its block.
             for (name, code) in &config.blocks {
                 if stage
                     .wgsl(&ShaderConfig::default())
+                    .unwrap()
                     .contains(&format!("// generated({name})"))
                 {
                     assert!(

@@ -149,11 +149,11 @@ impl GpuBackend {
                 binding_limit >> 20
             )));
         }
-        let tiles_y = problem.grid.height.div_ceil(crate::shader_data::TILE);
         let max_groups = limits.max_compute_workgroups_per_dimension;
-        if problem.grid.width.div_ceil(crate::shader_data::TILE) > max_groups
-            || tiles_y > max_groups
-            || problem.grid.height > max_groups
+        let (width, height) = (problem.grid.width, problem.grid.height);
+        if pipelines::STAGES
+            .iter()
+            .any(|s| s.groups(width, height).iter().any(|&g| g > max_groups))
         {
             return Err(Error::TooLarge(format!(
                 "the {}×{} grid needs more than {max_groups} workgroups along one dimension on {}",
@@ -267,11 +267,8 @@ impl GpuBackend {
             });
             pass.set_pipeline(&rasterize.pipeline);
             pass.set_bind_group(0, &rasterize_group, &[]);
-            pass.dispatch_workgroups(
-                problem.grid.width.div_ceil(8),
-                problem.grid.height.div_ceil(8),
-                1,
-            );
+            let [x, y, z] = RASTERIZE.groups(problem.grid.width, problem.grid.height);
+            pass.dispatch_workgroups(x, y, z);
         }
         let mut backend = GpuBackend {
             timestamps: None,
@@ -423,11 +420,8 @@ impl Backend for GpuBackend {
             });
             pass.set_pipeline(&self.assign.0.pipeline);
             pass.set_bind_group(0, &self.assign.1, &[]);
-            pass.dispatch_workgroups(
-                params.tiles_x,
-                params.height.div_ceil(crate::shader_data::TILE),
-                1,
-            );
+            let [x, y, z] = ASSIGN.groups(params.width, params.height);
+            pass.dispatch_workgroups(x, y, z);
         }
         {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
@@ -436,12 +430,8 @@ impl Backend for GpuBackend {
             });
             pass.set_pipeline(&self.reduce.0.pipeline);
             pass.set_bind_group(0, &self.reduce.1, &[]);
-            let strips = params.width.div_ceil(crate::shader_data::STRIP);
-            pass.dispatch_workgroups(
-                strips.div_ceil(pipelines::REDUCE.workgroup[0]),
-                params.height,
-                1,
-            );
+            let [x, y, z] = REDUCE.groups(params.width, params.height);
+            pass.dispatch_workgroups(x, y, z);
         }
         encoder.copy_buffer_to_buffer(&b.accumulators, 0, &b.accumulators_readback, 0, None);
         if let Some(t) = &self.timestamps {

@@ -1,25 +1,29 @@
-//! The stage table: each WGSL stage with its bindings, workgroup size and CPU twin, and
-//! the compute pipelines built from it once per run.
+//! The stage table: each WGSL stage with its bindings, workgroup size, dispatch size and
+//! generated blocks, and the compute pipelines built from it once per run.
 //!
 //! A stage's source is `common.wgsl` followed by the stage's file, with each
-//! `// generated(NAME)` … `// end generated(NAME)` block replaced by the problem's code for
-//! it ([`ShaderConfig`]): an expression density's or cost's tape as WGSL (`expr::wgsl`),
-//! an image's shape as constants. Without a replacement a block keeps its stand-in, so
-//! every stage also validates on its own.
+//! `// generated(NAME)` … `// end generated(NAME)` block replaced: `prelude` (in
+//! `common.wgsl`) by the constants WGSL shares with Rust, written from their Rust values
+//! ([`prelude`]), and the stage's other blocks by the problem's code for them
+//! ([`ShaderConfig`]): an expression density's or cost's tape as WGSL (`expr::wgsl`), an
+//! image's shape as constants. A block the config does not name keeps its stand-in, so
+//! every stage also validates without a problem; a block a stage declares but its source
+//! lacks, or a config block no stage declares, is an error.
 
 use crate::expr::{self, literal};
 use crate::problem::Problem;
-use crate::shader_data::Params;
+use crate::shader_data::{Params, ACCUMULATOR_WORDS, OUTSIDE, STRIP, SUM_COUNT, TILE, UNASSIGNED};
+use crate::{Error, Result};
 
 /// How a stage sees one binding.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Binding {
     /// `var<uniform>` holding [`Params`].
     Params,
-    /// `var<storage, read>`.
-    Read,
-    /// `var<storage, read_write>`.
-    ReadWrite,
+    /// `var<storage, read>`: an array of elements of this many bytes.
+    Read(u32),
+    /// `var<storage, read_write>`: an array of elements of this many bytes.
+    ReadWrite(u32),
 }
 
 /// One compute stage.
@@ -31,10 +35,13 @@ pub struct Stage {
     pub source: &'static str,
     /// Bindings of group 0, in binding order.
     pub bindings: &'static [Binding],
-    /// Invocations per workgroup along x and y.
+    /// Invocations per workgroup along x and y (`WORKGROUP_X`, `WORKGROUP_Y` in the
+    /// stage's prelude).
     pub workgroup: [u32; 2],
-    /// The CPU twin, for readers.
-    pub cpu_twin: &'static str,
+    /// Cells one invocation covers along x and y.
+    pub cells_per_invocation: [u32; 2],
+    /// The `generated(NAME)` blocks of the stage's source and common.wgsl, besides `prelude`.
+    pub blocks: &'static [&'static str],
 }
 
 /// Declarations shared by every stage.
@@ -42,38 +49,112 @@ pub const COMMON: &str = include_str!("../../shaders/common.wgsl");
 
 use Binding::{Params as P, Read as R, ReadWrite as W};
 
+/// Bytes of one owner, one `atomic<u32>` accumulator word, one `f32` texel.
+const WORD: u32 = 4;
+/// Bytes of a lattice position (`vec2<i32>`).
+const POINT: u32 = 8;
+const EDGE: u32 = std::mem::size_of::<crate::shader_data::Edge>() as u32;
+const TERM: u32 = std::mem::size_of::<crate::shader_data::DensityTerm>() as u32;
+
 /// Stage 1: inside/outside per cell (once per run).
 pub const RASTERIZE: Stage = Stage {
     name: "rasterize",
     source: include_str!("../../shaders/rasterize.wgsl"),
     // params, edges, polygon_starts, owners
-    bindings: &[P, R, R, W],
+    bindings: &[P, R(EDGE), R(WORD), W(WORD)],
     workgroup: [8, 8],
-    cpu_twin: "src/cpu/rasterize.rs",
+    cells_per_invocation: [1, 1],
+    blocks: &["cost_expr"],
 };
 
-/// Stage 2: nearest vehicle per cell.
+/// Stage 2: nearest vehicle per cell, one workgroup per `TILE × TILE` tile.
 pub const ASSIGN: Stage = Stage {
     name: "assign",
     source: include_str!("../../shaders/assign.wgsl"),
     // params, positions, bucket_starts, bucket_vehicles, owners
-    bindings: &[P, R, R, R, W],
-    workgroup: [8, 8],
-    cpu_twin: "src/cpu/assign.rs",
+    bindings: &[P, R(POINT), R(WORD), R(WORD), W(WORD)],
+    workgroup: [TILE, TILE],
+    cells_per_invocation: [1, 1],
+    blocks: &["cost_expr"],
 };
 
-/// Stage 3: per-vehicle sums.
+/// Stage 3: per-vehicle sums, one invocation per strip of `STRIP` cells of a row.
 pub const REDUCE: Stage = Stage {
     name: "reduce",
     source: include_str!("../../shaders/reduce.wgsl"),
     // params, positions, density_terms, owners, accumulators, density_samples
-    bindings: &[P, R, R, R, W, R],
+    bindings: &[P, R(POINT), R(TERM), R(WORD), W(WORD), R(WORD)],
     workgroup: [64, 1],
-    cpu_twin: "src/cpu/reduce.rs",
+    cells_per_invocation: [STRIP, 1],
+    blocks: &["cost_expr", "density_expr", "density_image_shape"],
 };
 
 /// Every stage, in the order an iteration runs them.
 pub const STAGES: [Stage; 3] = [RASTERIZE, ASSIGN, REDUCE];
+
+impl Stage {
+    /// Workgroups to dispatch over a `width × height` grid.
+    pub fn groups(&self, width: u32, height: u32) -> [u32; 3] {
+        let along = |cells: u32, k: usize| {
+            cells
+                .div_ceil(self.cells_per_invocation[k])
+                .div_ceil(self.workgroup[k])
+        };
+        [along(width, 0), along(height, 1), 1]
+    }
+}
+
+/// The constants WGSL shares with Rust, from their Rust values: the cell markers, the
+/// lattice, the stages' tiles and strips, the accumulator's layout, the kind codes, and
+/// `stage`'s workgroup size.
+pub fn prelude(stage: &Stage) -> String {
+    let quantities: Vec<String> = crate::fixed::QUANTITY_OF_SUM
+        .iter()
+        .map(|q| format!("{q}u"))
+        .collect();
+    let mut out = String::new();
+    let mut constant = |name: &str, ty: &str, value: String| {
+        out.push_str(&format!("const {name}: {ty} = {value};\n"));
+    };
+    let u = |v: u32| format!("{v}u");
+    constant("OUTSIDE", "u32", u(OUTSIDE));
+    constant("UNASSIGNED", "u32", u(UNASSIGNED));
+    constant("SUBCELL", "i32", crate::grid::SUBCELL.to_string());
+    constant("TILE", "u32", u(TILE));
+    constant("STRIP", "u32", u(STRIP));
+    constant("SUM_COUNT", "u32", u(SUM_COUNT as u32));
+    constant("ACCUMULATOR_WORDS", "u32", u(ACCUMULATOR_WORDS as u32));
+    constant(
+        "QUANTITY_OF_SUM",
+        &format!("array<u32, {SUM_COUNT}>"),
+        format!("array<u32, {SUM_COUNT}>({})", quantities.join(", ")),
+    );
+    {
+        use crate::metric::kind;
+        constant("METRIC_L2", "u32", u(kind::L2));
+        constant("METRIC_L1", "u32", u(kind::L1));
+        constant("METRIC_LINF", "u32", u(kind::LINF));
+    }
+    {
+        use crate::density::kind;
+        constant("DENSITY_UNIFORM", "u32", u(kind::UNIFORM));
+        constant("DENSITY_GAUSSIAN", "u32", u(kind::GAUSSIAN));
+        constant("DENSITY_EXPONENTIAL", "u32", u(kind::EXPONENTIAL));
+        constant("DENSITY_EXPRESSION", "u32", u(kind::EXPRESSION));
+        constant("DENSITY_IMAGE", "u32", u(kind::IMAGE));
+    }
+    {
+        use crate::cost::kind;
+        constant("COST_SQUARED", "u32", u(kind::SQUARED));
+        constant("COST_DISTANCE", "u32", u(kind::DISTANCE));
+        constant("COST_EXPONENTIAL", "u32", u(kind::EXPONENTIAL));
+        constant("COST_POWER", "u32", u(kind::POWER));
+        constant("COST_EXPRESSION", "u32", u(kind::EXPRESSION));
+    }
+    constant("WORKGROUP_X", "u32", u(stage.workgroup[0]));
+    constant("WORKGROUP_Y", "u32", u(stage.workgroup[1]));
+    out
+}
 
 /// The problem-specific code spliced into the stages: `(block name, WGSL)`.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -110,25 +191,51 @@ impl ShaderConfig {
     }
 }
 
-/// `source` with the body of every `generated(NAME)` block that `config` names replaced.
-fn splice(source: &str, config: &ShaderConfig) -> String {
+/// `source` with the body of each of `blocks` replaced by its code (`None`: the stand-in
+/// stays); a block whose markers are missing is an error.
+fn splice(stage: &str, source: &str, blocks: &[(&str, Option<&str>)]) -> Result<String> {
     let mut out = source.to_string();
-    for (name, code) in &config.blocks {
+    for (name, code) in blocks {
         let begin = format!("// generated({name})\n");
         let end = format!("// end generated({name})");
-        if let (Some(b), Some(e)) = (out.find(&begin), out.find(&end)) {
-            let body = b + begin.len();
-            assert!(body <= e, "generated({name}): end before begin");
+        let (Some(b), Some(e)) = (out.find(&begin), out.find(&end)) else {
+            return Err(Error::Gpu(format!(
+                "the {stage} stage has no generated({name}) block"
+            )));
+        };
+        let body = b + begin.len();
+        if body > e {
+            return Err(Error::Gpu(format!(
+                "the {stage} stage's generated({name}) block ends before it begins"
+            )));
+        }
+        if let Some(code) = code {
             out.replace_range(body..e, code);
         }
     }
-    out
+    Ok(out)
 }
 
 impl Stage {
-    /// The full WGSL source: common declarations, then the stage, with `config`'s blocks.
-    pub fn wgsl(&self, config: &ShaderConfig) -> String {
-        splice(&format!("{COMMON}\n{}", self.source), config)
+    /// The full WGSL source: common declarations, then the stage, with the prelude and
+    /// `config`'s blocks spliced in.
+    pub fn wgsl(&self, config: &ShaderConfig) -> Result<String> {
+        if let Some((name, _)) = config
+            .blocks
+            .iter()
+            .find(|(name, _)| !STAGES.iter().any(|s| s.blocks.contains(name)))
+        {
+            return Err(Error::Gpu(format!(
+                "no stage has a generated({name}) block"
+            )));
+        }
+        let prelude = prelude(self);
+        let mut blocks = vec![("prelude", Some(prelude.as_str()))];
+        for name in self.blocks {
+            let code = config.blocks.iter().find(|(n, _)| n == name);
+            blocks.push((name, code.map(|(_, code)| code.as_str())));
+        }
+        splice(self.name, &format!("{COMMON}\n{}", self.source), &blocks)
     }
 }
 
@@ -140,7 +247,7 @@ pub struct Pipeline {
 
 impl Pipeline {
     /// Compiles `stage` on `device`, with `config`'s generated code.
-    pub fn new(device: &wgpu::Device, stage: &Stage, config: &ShaderConfig) -> Pipeline {
+    pub fn new(device: &wgpu::Device, stage: &Stage, config: &ShaderConfig) -> Result<Pipeline> {
         let label = |what: &str| format!("{}::{what}", stage.name);
         let entries: Vec<wgpu::BindGroupLayoutEntry> = stage
             .bindings
@@ -157,9 +264,9 @@ impl Pipeline {
                             std::mem::size_of::<Params>() as u64
                         ),
                     },
-                    Binding::Read | Binding::ReadWrite => wgpu::BindingType::Buffer {
+                    Binding::Read(_) | Binding::ReadWrite(_) => wgpu::BindingType::Buffer {
                         ty: wgpu::BufferBindingType::Storage {
-                            read_only: *b == Binding::Read,
+                            read_only: matches!(b, Binding::Read(_)),
                         },
                         has_dynamic_offset: false,
                         min_binding_size: None,
@@ -179,7 +286,7 @@ impl Pipeline {
         });
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some(&label("shader")),
-            source: wgpu::ShaderSource::Wgsl(stage.wgsl(config).into()),
+            source: wgpu::ShaderSource::Wgsl(stage.wgsl(config)?.into()),
         });
         let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
             label: Some(&label("pipeline")),
@@ -189,24 +296,20 @@ impl Pipeline {
             compilation_options: Default::default(),
             cache: None,
         });
-        Pipeline { layout, pipeline }
+        Ok(Pipeline { layout, pipeline })
     }
 
     /// Compiles `stage` like [`Pipeline::new`], turning a shader or validation error into
     /// an error that names the stage instead of a panic or a silently broken pipeline.
-    pub fn build(
-        device: &wgpu::Device,
-        stage: &Stage,
-        config: &ShaderConfig,
-    ) -> crate::Result<Pipeline> {
+    pub fn build(device: &wgpu::Device, stage: &Stage, config: &ShaderConfig) -> Result<Pipeline> {
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let pipeline = Pipeline::new(device, stage, config);
         match pollster::block_on(scope.pop()) {
-            Some(e) => Err(crate::Error::Gpu(format!(
+            Some(e) => Err(Error::Gpu(format!(
                 "building the {} stage: {e}",
                 stage.name
             ))),
-            None => Ok(pipeline),
+            None => pipeline,
         }
     }
 
