@@ -101,7 +101,9 @@ impl ErrorSink {
     }
 }
 
-/// A device and queue with their errors captured instead of panicking.
+/// A device and queue with their errors captured instead of panicking. A clone shares the
+/// device, the queue and the error list.
+#[derive(Clone)]
 pub struct Gpu {
     pub adapter: wgpu::Adapter,
     pub device: wgpu::Device,

@@ -350,7 +350,9 @@ impl GpuBackend {
                 timeout: Some(SUBMISSION_TIMEOUT),
             })
             .map_err(|e| Error::Gpu(format!("waiting for a read-back: {e}")))?;
-        match receiver.try_recv() {
+        // On a device shared by several backends another thread's poll may be the one that
+        // runs this callback, after this poll has returned: wait for it, within the limit.
+        match receiver.recv_timeout(SUBMISSION_TIMEOUT) {
             Ok(Ok(())) => {}
             Ok(Err(e)) => return Err(Error::Gpu(format!("mapping {}: {e}", "a read-back buffer"))),
             Err(_) => return Err(Error::Gpu("a read-back never completed".into())),

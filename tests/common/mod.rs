@@ -3,12 +3,14 @@
 //! path is what it would use. The GPU backend runs when wgpu finds an
 //! adapter (lavapipe counts); without one the case prints `SKIPPED <test>: <reason>` on
 //! the real stderr (past the test harness's capture, so it shows in `cargo test` output),
-//! and with `COVGRID_REQUIRE_GPU=1` it fails instead.
+//! and with `COVGRID_REQUIRE_GPU=1` it fails instead. The cases of one test binary share
+//! one GPU device ([`shared_gpu`]); each has its own backend and buffers.
 
 #![allow(dead_code)]
 
 use std::io::Write;
 use std::path::Path;
+use std::sync::OnceLock;
 
 use covgrid::backend::Backend;
 use covgrid::cpu::CpuBackend;
@@ -40,12 +42,24 @@ pub fn skip(test: &str, reason: &str) {
     let _ = writeln!(std::io::stderr(), "SKIPPED {test}: {reason}");
 }
 
-/// A GPU backend for `problem`, or `None` after reporting the skip.
+/// The test binary's one GPU device, opened by the first case that asks (opening a device
+/// costs more than most cases), or why there is none.
+pub fn shared_gpu() -> Result<Gpu, String> {
+    static GPU: OnceLock<Result<Gpu, String>> = OnceLock::new();
+    GPU.get_or_init(|| {
+        choose_adapter(false)
+            .and_then(Gpu::open)
+            .map_err(|e| e.to_string())
+    })
+    .clone()
+}
+
+/// A GPU backend for `problem` on the shared device, or `None` after reporting the skip.
 pub fn gpu_backend(test: &str, problem: &Problem, vehicles: usize) -> Option<GpuBackend> {
-    let gpu = match choose_adapter(false).and_then(Gpu::open) {
+    let gpu = match shared_gpu() {
         Ok(gpu) => gpu,
         Err(e) => {
-            skip(test, &e.to_string());
+            skip(test, &e);
             return None;
         }
     };
