@@ -13,11 +13,11 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Through
 use covgrid::backend::Backend;
 use covgrid::bench::bench_scenario;
 use covgrid::buckets::Buckets;
-use covgrid::control::next_position;
 use covgrid::cpu::sweep::RowCandidates;
 use covgrid::cpu::{assign, rasterize, reduce, spans, CpuBackend};
 use covgrid::grid::LatticePoint;
 use covgrid::scenario::Scenario;
+use covgrid::simulation::update;
 
 fn sizes() -> Vec<(u32, usize)> {
     let quick = std::env::var("COVGRID_BENCH_QUICK").is_ok();
@@ -37,13 +37,11 @@ fn sizes() -> Vec<(u32, usize)> {
 }
 
 /// One iteration: evaluate, then move every vehicle (as `simulate` does).
-fn iterate(s: &Scenario, backend: &mut dyn Backend, positions: &mut [glam::DVec2]) {
+fn iterate(s: &Scenario, backend: &mut dyn Backend, positions: &mut Vec<glam::DVec2>) {
     let grid = &s.problem.grid;
     let lattice: Vec<LatticePoint> = positions.iter().map(|&p| grid.snap(p)).collect();
-    let sums = covgrid::backend::evaluate(backend, &s.problem, &lattice).expect("evaluate");
-    for (p, v) in positions.iter_mut().zip(&sums) {
-        *p = grid.snapped(next_position(&s.file.control, *p, v));
-    }
+    let sums = covgrid::backend::cell_integrals(backend, &s.problem, &lattice).expect("evaluate");
+    *positions = update(s, positions, &sums).0;
 }
 
 fn iteration(c: &mut Criterion) {

@@ -132,10 +132,8 @@ pub fn run(
     for k in 0..warmup.saturating_add(iterations) {
         let lattice: Vec<_> = positions.iter().map(|&p| grid.snap(p)).collect();
         let start = Instant::now();
-        let sums = backend::evaluate(backend.as_mut(), &s.problem, &lattice)?;
-        for (p, v) in positions.iter_mut().zip(&sums) {
-            *p = grid.snapped(crate::control::next_position(&s.file.control, *p, v));
-        }
+        let sums = backend::cell_integrals(backend.as_mut(), &s.problem, &lattice)?;
+        positions = crate::simulation::update(&s, &positions, &sums).0;
         let ms = start.elapsed().as_secs_f64() * 1e3;
         if k >= warmup {
             times.push(ms);

@@ -34,7 +34,7 @@ use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
 use crate::formation::Formation;
-use crate::problem::VehicleSums;
+use crate::problem::CellIntegrals;
 
 /// The control law.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -109,7 +109,7 @@ pub const FORMATION_MASS_FLOOR: f64 = 1e-3;
 ///
 /// Lloyd: `p + gain (C − p)`; gradient: `p − dt ∇H`. A vehicle whose cell holds no mass
 /// has `C = p` and zero gradient, so it stays.
-pub fn next_position(control: &ControlSpec, p: DVec2, s: &VehicleSums) -> DVec2 {
+pub fn next_position(control: &ControlSpec, p: DVec2, s: &CellIntegrals) -> DVec2 {
     let next = match control.law {
         Law::Lloyd | Law::RelaxedLloyd => p + control.gain * (s.centroid - p),
         Law::Gradient => p - control.dt * s.gradient,
@@ -131,7 +131,7 @@ pub fn next_positions(
     control: &ControlSpec,
     formation: Option<&Formation>,
     positions: &[DVec2],
-    sums: &[VehicleSums],
+    sums: &[CellIntegrals],
 ) -> Vec<DVec2> {
     let explicit: Vec<DVec2> = positions
         .iter()

@@ -20,18 +20,6 @@ pub fn signed_area(poly: &[DVec2]) -> f64 {
         / 2.0
 }
 
-/// Centroid of a simple polygon (seed IV-B), about the first vertex as [`signed_area`].
-pub fn centroid(poly: &[DVec2]) -> DVec2 {
-    let o = poly[0];
-    let n = poly.len();
-    let mut c = DVec2::ZERO;
-    for k in 0..n {
-        let (a, b) = (poly[k] - o, poly[(k + 1) % n] - o);
-        c += (a + b) * a.perp_dot(b);
-    }
-    o + c / (6.0 * signed_area(poly))
-}
-
 /// Whether lattice point `p` lies on the closed segment `ab` (exact integer arithmetic).
 pub fn on_lattice_segment(a: [i32; 2], b: [i32; 2], p: [i32; 2]) -> bool {
     let d = |u: [i32; 2], v: [i32; 2]| {
@@ -150,9 +138,8 @@ mod tests {
     }
 
     #[test]
-    fn area_and_centroid_of_a_square() {
+    fn area_of_a_square() {
         assert_eq!(signed_area(&square()), 1.0);
-        assert_eq!(centroid(&square()), DVec2::splat(0.5));
     }
 
     #[test]
@@ -174,7 +161,6 @@ mod tests {
     fn area_far_from_the_origin_is_exact() {
         let far: Vec<DVec2> = square().iter().map(|&p| p + 1e8).collect();
         assert_eq!(signed_area(&far), 1.0);
-        assert_eq!(centroid(&far), DVec2::splat(1e8 + 0.5));
     }
 
     #[test]

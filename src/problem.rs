@@ -12,16 +12,18 @@ use crate::grid::{Grid, LatticePoint};
 use crate::metric::Norm;
 use crate::shader_data::{sum, Edge, Params, OUTSIDE, SUM_COUNT, TILE};
 
-/// One vehicle's exact sums, as a backend returns them (see `shader_data::sum`).
+/// The exact fixed-point sums over one vehicle's cells, as a backend returns them: one per
+/// `shader_data::sum` (in that quantity's `Scale`), and the cell count.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct FixedSums {
+pub struct FixedCellSums {
     pub sums: [u128; SUM_COUNT],
     pub cells: u32,
 }
 
-/// One vehicle's results in world units.
+/// The integrals over one vehicle's cell in world units, from its [`FixedCellSums`]
+/// ([`Problem::integrals`]).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct VehicleSums {
+pub struct CellIntegrals {
     /// M_i = Σ φ h² over its cells.
     pub mass: f64,
     /// C_i = S_i / M_i, or the vehicle's own position when M_i = 0.
@@ -325,8 +327,9 @@ impl Problem {
         }
     }
 
-    /// World-unit results of one vehicle at lattice point `p` from its fixed-point sums.
-    pub fn vehicle_sums(&self, fixed: &FixedSums, p: LatticePoint) -> VehicleSums {
+    /// The integrals over the cell of the vehicle at lattice point `p`, in world units, from
+    /// its fixed-point sums.
+    pub fn integrals(&self, fixed: &FixedCellSums, p: LatticePoint) -> CellIntegrals {
         let h = self.grid.cell_size;
         let area = h * h * self.density.bound;
         let (f_scale, g_scale) = self.cost.scales(h);
@@ -338,7 +341,7 @@ impl Problem {
         } else {
             position
         };
-        VehicleSums {
+        CellIntegrals {
             mass: mass * area,
             centroid,
             cost: s(sum::COST) * f_scale * area,

@@ -5,7 +5,7 @@
 //!    positions at time t = k·dt (`Backend::set_time`, `Backend::evaluate`; on the GPU only
 //!    the per-vehicle sums come back).
 //! 2. The sums become world-unit masses, centroids, costs and gradients
-//!    (`Problem::vehicle_sums`), and the total cost H is their sum.
+//!    (`Problem::integrals`), and the total cost H is their sum.
 //! 3. The observer records iteration k (cost, largest step, positions).
 //! 4. Each vehicle moves by the control law (with the formation penalty, `control.rs`),
 //!    limited to `max_speed`, then is clamped to the grid's box and snapped to the lattice;
@@ -44,7 +44,7 @@ use crate::backend::Backend;
 use crate::control::Law;
 use crate::control::{limit_speed, next_positions};
 use crate::grid::LatticePoint;
-use crate::problem::VehicleSums;
+use crate::problem::CellIntegrals;
 use crate::scenario::Scenario;
 use crate::Result;
 
@@ -53,7 +53,7 @@ pub struct IterationState<'a> {
     /// 0 for the initial state.
     pub iteration: u32,
     pub positions: &'a [DVec2],
-    pub sums: &'a [VehicleSums],
+    pub sums: &'a [CellIntegrals],
     /// Total cost H.
     pub cost: f64,
     /// Largest step that led to this state (0 at iteration 0).
@@ -85,7 +85,7 @@ pub struct RunResult {
     pub stopped: Stopped,
     pub final_cost: f64,
     pub positions: Vec<DVec2>,
-    pub sums: Vec<VehicleSums>,
+    pub sums: Vec<CellIntegrals>,
 }
 
 /// Why a run ended.
@@ -261,6 +261,53 @@ pub fn tolerance_note(scenario: &Scenario) -> Option<String> {
     })
 }
 
+/// The control law's next position of every vehicle from its cell's sums, with the
+/// formation's step when the scenario has one: where [`step`] moves the vehicles towards.
+pub fn targets(scenario: &Scenario, positions: &[DVec2], sums: &[CellIntegrals]) -> Vec<DVec2> {
+    let formation = scenario.file.formation.as_ref();
+    next_positions(&scenario.file.control, formation, positions, sums)
+}
+
+/// Every vehicle moved `omega` times as far as towards its target (the over-relaxation
+/// factor; 1 for the plain laws), speed-limited, clamped to the grid's box and snapped to
+/// the lattice: the next positions and the longest step.
+pub fn step(
+    scenario: &Scenario,
+    positions: &[DVec2],
+    targets: &[DVec2],
+    omega: f64,
+) -> (Vec<DVec2>, f64) {
+    let grid = &scenario.problem.grid;
+    let max_speed = scenario.file.control.max_speed;
+    let mut max_step = 0.0f64;
+    let next: Vec<DVec2> = positions
+        .iter()
+        .zip(targets)
+        .map(|(&p, &t)| {
+            let target = p + omega * (t - p);
+            let q = grid.snapped(limit_speed(max_speed, p, target, grid.unit()));
+            max_step = max_step.max((q - p).length());
+            q
+        })
+        .collect();
+    (next, max_step)
+}
+
+/// One plain update of every vehicle, as an iteration of [`simulate`] without
+/// over-relaxation makes it: [`step`] towards the [`targets`] with ω = 1.
+pub fn update(
+    scenario: &Scenario,
+    positions: &[DVec2],
+    sums: &[CellIntegrals],
+) -> (Vec<DVec2>, f64) {
+    step(
+        scenario,
+        positions,
+        &targets(scenario, positions, sums),
+        1.0,
+    )
+}
+
 /// Runs `scenario` on `backend`, reporting each iteration to `observer`.
 pub fn simulate(
     scenario: &Scenario,
@@ -287,12 +334,12 @@ pub fn simulate_until(
     let evaluate = |backend: &mut dyn Backend,
                     lattice: &[LatticePoint],
                     iteration: u32|
-     -> Result<Vec<VehicleSums>> {
+     -> Result<Vec<CellIntegrals>> {
         backend.set_time(f64::from(iteration) * control.dt);
-        crate::backend::evaluate(backend, problem, lattice)
+        crate::backend::cell_integrals(backend, problem, lattice)
     };
-    let total = |sums: &[VehicleSums]| sums.iter().map(|s| s.cost).sum::<f64>();
-    let slack = |sums: &[VehicleSums], cost: f64| {
+    let total = |sums: &[CellIntegrals]| sums.iter().map(|s| s.cost).sum::<f64>();
+    let slack = |sums: &[CellIntegrals], cost: f64| {
         let mass = sums.iter().map(|s| s.mass).sum::<f64>();
         rounding(mass, cost, sums.len(), grid.unit())
     };
@@ -325,24 +372,9 @@ pub fn simulate_until(
         if iterations >= control.iterations {
             break;
         }
-        // One update with the current over-relaxation factor ω (1 for plain laws): the
-        // law's targets (with the formation step), moved ω times as far, speed-limited.
-        let formation = scenario.file.formation.as_ref();
-        let targets = next_positions(control, formation, &positions, &sums);
-        let step = |omega: f64| -> (Vec<DVec2>, f64) {
-            let mut max_step = 0.0f64;
-            let next: Vec<DVec2> = positions
-                .iter()
-                .zip(&targets)
-                .map(|(&p, &t)| {
-                    let target = p + omega * (t - p);
-                    let q = grid.snapped(limit_speed(control.max_speed, p, target, grid.unit()));
-                    max_step = max_step.max((q - p).length());
-                    q
-                })
-                .collect();
-            (next, max_step)
-        };
+        // One update with the current over-relaxation factor ω (1 for plain laws).
+        let targets = targets(scenario, &positions, &sums);
+        let step = |omega: f64| step(scenario, &positions, &targets, omega);
         let (mut next, mut max_step) = step(relaxation.omega);
         let mut next_lattice: Vec<LatticePoint> = next.iter().map(|&p| grid.snap(p)).collect();
         let mut next_sums = evaluate(backend, &next_lattice, iterations + 1)?;

@@ -5,7 +5,7 @@
 
 mod common;
 
-use covgrid::backend::{Backend, VehicleSums};
+use covgrid::backend::{Backend, CellIntegrals};
 use covgrid::cpu::CpuBackend;
 use covgrid::grid::{Grid, LatticePoint, SUBCELL};
 use covgrid::rng::SplitMix64;
@@ -242,9 +242,10 @@ fn large_vehicle_counts_and_crowds_assign_exactly() {
     );
 }
 
-/// The newer densities: static and time-varying expressions, an image, moving Gaussians
+/// Densities beyond the built-in static kinds: static and time-varying expressions, an
+/// image, moving Gaussians
 /// (`IMAGE` stands for a generated PNG's path).
-const NEW_DENSITIES: [&str; 5] = [
+const VARIED_DENSITIES: [&str; 5] = [
     "kind = \"expression\"\nexpr = \"1.5 + sin(3 * (x - X0.0)) * cos(2 * (y - Y0.0)) + exp(-((x - X0.4)^2 + (y - Y0.5)^2) / 0.05)\"",
     "kind = \"expression\"\nexpr = \"2 + sin(4 * (x - X0.0) + t) * cos(3 * (y - Y0.0) - 2 * t) + 0.3 * abs(x - X0.5) ^ 1.5\"",
     "kind = \"image\"\npath = \"IMAGE\"\ngamma = 1.5",
@@ -262,13 +263,13 @@ const NORMS: [&str; 3] = ["l2", "l1", "linf"];
 /// Case `k` of the newer kinds (each density under each norm, costs and domains
 /// cycling), its image written to `image`, and the time to evaluate it at.
 fn new_case(k: usize, n: u32, resolution: u32, image: &str) -> (Scenario, f64) {
-    let (d, m) = (k % NEW_DENSITIES.len(), k / NEW_DENSITIES.len() % 3);
+    let (d, m) = (k % VARIED_DENSITIES.len(), k / VARIED_DENSITIES.len() % 3);
     let domain = (d + 2 * m) % 3;
     let path = common::write_gray16(image, 37, 23, |c, r| {
         0.6 + 0.35 * (f64::from(c) / 5.0).sin() * (f64::from(r) / 4.0).cos()
     });
     let density =
-        place(NEW_DENSITIES[d], ORIGINS[domain]).replace("IMAGE", &path.display().to_string());
+        place(VARIED_DENSITIES[d], ORIGINS[domain]).replace("IMAGE", &path.display().to_string());
     let s = scenario(&format!(
         "[domain]\n{}\n[grid]\nresolution = {resolution}\n[density]\n{density}\n[cost]\n{}\n[metric]\nnorm = \"{}\"\n[vehicles]\ncount = {n}\nseed = {}\n",
         DOMAINS[domain],
@@ -358,7 +359,7 @@ fn comparators_fail_on_results_that_differ() {
     let base = sums_at(&s, &mut cpu, &lattice);
     let d = size(&s);
     assert!(compare_sums(&base, &base, d, 1e-6).is_ok());
-    let perturbed: [fn(&mut VehicleSums); 5] = [
+    let perturbed: [fn(&mut CellIntegrals); 5] = [
         |v| v.mass *= 1.0 + 1e-5,
         |v| v.cost *= 1.0 - 1e-5,
         |v| v.centroid.x += 1e-4,

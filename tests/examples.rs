@@ -21,7 +21,7 @@ fn every_example_loads_and_runs() {
         let mut s = covgrid::scenario::load(&path).unwrap_or_else(|e| panic!("{e}"));
         let g = &s.problem.grid;
         let size = f64::from(g.width.max(g.height)) * g.cell_size;
-        let mut first: Option<Vec<covgrid::backend::VehicleSums>> = None;
+        let mut first: Option<Vec<covgrid::backend::CellIntegrals>> = None;
         for iterations in [0, 3] {
             s.file.control.iterations = iterations;
             on_every_backend(

@@ -177,7 +177,7 @@ fn initial_state(s: &Scenario, size: u32) -> (FrameRenderer, Snapshot) {
         .iter()
         .map(|&p| s.problem.grid.snap(p))
         .collect();
-    let centroids = covgrid::backend::evaluate(&mut backend, &s.problem, &lattice)
+    let centroids = covgrid::backend::cell_integrals(&mut backend, &s.problem, &lattice)
         .unwrap()
         .iter()
         .map(|v| v.centroid)

@@ -67,7 +67,7 @@ fn one_backend_follows_the_time_against_the_reference() {
         .map(|&p| s.problem.grid.snap(p))
         .collect();
     on_every_backend("one_backend_follows_the_time", &s.problem, 40, |kind, b| {
-        let mut previous: Option<Vec<covgrid::backend::VehicleSums>> = None;
+        let mut previous: Option<Vec<covgrid::backend::CellIntegrals>> = None;
         for t in [0.0, 0.3, 1.1, 2.0, 0.3] {
             b.set_time(t);
             let got = sums_at(&s, b, &lattice);

@@ -8,7 +8,7 @@
 use rayon::prelude::*;
 
 use crate::grid::LatticePoint;
-use crate::problem::{FixedSums, Problem, VehicleSums};
+use crate::problem::{CellIntegrals, FixedCellSums, Problem};
 use crate::Result;
 
 /// A way to evaluate iterations.
@@ -22,7 +22,7 @@ pub trait Backend {
     /// Assign every inside cell to its nearest vehicle and reduce the per-vehicle sums.
     /// Fails with [`crate::Error::Density`] when the density is negative or not finite on a
     /// counted cell.
-    fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedSums>>;
+    fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedCellSums>>;
     /// The owner grid of the last `evaluate` (row-major, `OUTSIDE` outside the domain).
     fn owners(&mut self) -> Result<Vec<u32>>;
     /// Milliseconds each stage took in the last `evaluate`, where the backend can tell
@@ -36,22 +36,22 @@ pub trait Backend {
     fn state_bytes(&self, cells: usize, vehicles: usize) -> (u64, u64);
 }
 
-/// Evaluates `lattice` on `backend`: each vehicle's results in world units. They are
+/// Evaluates `lattice` on `backend`: the integrals over each vehicle's cell in world units. They are
 /// finite by construction (`Problem::scales`); a result that is not is an error, never a
 /// reported number.
-pub fn evaluate(
+pub fn cell_integrals(
     backend: &mut dyn Backend,
     problem: &Problem,
     lattice: &[LatticePoint],
-) -> Result<Vec<VehicleSums>> {
+) -> Result<Vec<CellIntegrals>> {
     let fixed = backend.evaluate(lattice)?;
     // Each vehicle on its own: in parallel, and the same whatever the thread count.
-    let sums: Vec<VehicleSums> = fixed
+    let sums: Vec<CellIntegrals> = fixed
         .par_iter()
         .zip(lattice)
-        .map(|(f, &p)| problem.vehicle_sums(f, p))
+        .map(|(f, &p)| problem.integrals(f, p))
         .collect();
-    let finite = |s: &VehicleSums| {
+    let finite = |s: &CellIntegrals| {
         s.mass.is_finite() && s.cost.is_finite() && s.centroid.is_finite() && s.gradient.is_finite()
     };
     match sums.iter().position(|s| !finite(s)) {

@@ -3,8 +3,8 @@
 
 pub mod interface;
 
-pub use crate::problem::{FixedSums, VehicleSums};
-pub use interface::{evaluate, Backend};
+pub use crate::problem::{CellIntegrals, FixedCellSums};
+pub use interface::{cell_integrals, Backend};
 
 use crate::cpu::CpuBackend;
 use crate::problem::Problem;

@@ -19,7 +19,7 @@ use std::time::Instant;
 use crate::backend::interface::Backend;
 use crate::buckets::Buckets;
 use crate::grid::LatticePoint;
-use crate::problem::FixedSums;
+use crate::problem::FixedCellSums;
 use crate::problem::Problem;
 use crate::shader_data::OUTSIDE;
 use crate::Result;
@@ -36,7 +36,7 @@ pub enum Strategy {
     Twin,
     /// Row envelopes and per-run moments (`spans.rs`, `sweep.rs`): squared cost, L2
     /// metric, static density.
-    Spans(Box<spans::FastPath>),
+    FastPath(Box<spans::FastPath>),
 }
 
 /// The CPU backend: owns the owner grid (and, on the fast path, the density per cell).
@@ -61,7 +61,7 @@ impl CpuBackend {
         if spans::applies(problem) {
             let params = problem.params(vehicles as u32);
             let fast = spans::FastPath::new(&params, &problem.density, &backend.owners);
-            backend.strategy = Strategy::Spans(Box::new(fast));
+            backend.strategy = Strategy::FastPath(Box::new(fast));
         }
         backend
     }
@@ -93,7 +93,7 @@ impl Backend for CpuBackend {
     fn name(&self) -> String {
         let how = match self.strategy {
             Strategy::Twin => "twin",
-            Strategy::Spans(_) => "spans",
+            Strategy::FastPath(_) => "spans",
         };
         // No thread count: results, and so summaries, do not depend on it.
         format!("cpu ({how})")
@@ -107,7 +107,7 @@ impl Backend for CpuBackend {
         self.time = time;
     }
 
-    fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedSums>> {
+    fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedCellSums>> {
         let start = Instant::now();
         let mut params = self.problem.params(positions.len() as u32);
         params.time = self.time as f32;
@@ -138,7 +138,7 @@ impl Backend for CpuBackend {
                     (None, None) => Ok(reduced.sums),
                 }
             }
-            Strategy::Spans(fast) => {
+            Strategy::FastPath(fast) => {
                 let sums =
                     spans::assign_reduce_squared(&params, &mut self.owners, positions, fast, false)
                         .map_err(|v| self.problem.sums_out_of_range(v))?;
@@ -156,7 +156,7 @@ impl Backend for CpuBackend {
     }
 
     fn owners(&mut self) -> Result<Vec<u32>> {
-        if let (Strategy::Spans(fast), true) = (&mut self.strategy, self.owners_stale) {
+        if let (Strategy::FastPath(fast), true) = (&mut self.strategy, self.owners_stale) {
             // The last iteration again, now writing the owners (its sums are the same).
             let positions = &self.last_positions;
             let params = self.problem.params(positions.len() as u32);
@@ -176,7 +176,7 @@ impl Backend for CpuBackend {
         match &self.strategy {
             // The twins rebuild their buckets and sums each iteration.
             Strategy::Twin => (owners, 0),
-            Strategy::Spans(fast) => {
+            Strategy::FastPath(fast) => {
                 let (grid, vehicles) = fast.state_bytes();
                 let positions = (self.last_positions.capacity() * size_of::<LatticePoint>()) as u64;
                 (owners + grid, vehicles + positions)

@@ -22,7 +22,7 @@ use crate::density::{density_at, density_is_bad};
 use crate::fixed::{fits, to_fixed, AtomicFixed, Quantity, QUANTITY_OF_SUM};
 use crate::grid::{Grid, LatticePoint, SUBCELL};
 use crate::metric::{self, Norm};
-use crate::problem::FixedSums;
+use crate::problem::FixedCellSums;
 use crate::problem::Problem;
 use crate::shader_data::{Params, OUTSIDE, SUM_COUNT};
 
@@ -107,7 +107,7 @@ impl Run {
 /// What one reduction gives.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Reduced {
-    pub sums: Vec<FixedSums>,
+    pub sums: Vec<FixedCellSums>,
     /// The lowest index (row-major) of a counted cell whose density is negative or not
     /// finite.
     pub first_bad_cell: Option<u32>,
@@ -186,7 +186,7 @@ pub fn reduce(
         sums: sums
             .iter()
             .zip(&cells)
-            .map(|(s, c)| FixedSums {
+            .map(|(s, c)| FixedCellSums {
                 sums: std::array::from_fn(|k| s[k].get()),
                 cells: c.load(Ordering::Relaxed),
             })

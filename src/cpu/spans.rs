@@ -43,7 +43,7 @@ use crate::cpu::sweep::{best_per_px, merge_ranks, Line, RowCandidates, Site};
 use crate::density::{density_at, PackedDensity};
 use crate::fixed::{to_fixed_f64, QUANTITY_OF_SUM};
 use crate::grid::{Grid, LatticePoint, SUBCELL};
-use crate::problem::FixedSums;
+use crate::problem::FixedCellSums;
 use crate::shader_data::{sum, Params, OUTSIDE, SUM_COUNT};
 
 /// Rows per band: the unit of parallel work and of the fixed summation order.
@@ -378,7 +378,7 @@ pub fn assign_reduce_squared(
     positions: &[LatticePoint],
     fast: &mut FastPath,
     write_owners: bool,
-) -> Result<Vec<FixedSums>, u32> {
+) -> Result<Vec<FixedCellSums>, u32> {
     let width = params.width;
     let start = std::time::Instant::now();
     fast.candidates.build(positions, width, params.height);
@@ -461,7 +461,7 @@ pub fn assign_reduce_squared(
                 }
                 *f = to_fixed_f64(v, bits);
             }
-            Some(FixedSums { sums: fixed, cells })
+            Some(FixedCellSums { sums: fixed, cells })
         })
         .collect::<Vec<_>>()
         .into_iter()

@@ -32,7 +32,7 @@ use wgpu::util::DeviceExt;
 use crate::backend::interface::Backend;
 use crate::buckets::Buckets;
 use crate::grid::LatticePoint;
-use crate::problem::FixedSums;
+use crate::problem::FixedCellSums;
 use crate::problem::Problem;
 use crate::shader_data::{Accumulator, Params, ACCUMULATOR_WORDS, OUTSIDE};
 use crate::{Error, Result};
@@ -380,7 +380,7 @@ impl Backend for GpuBackend {
         self.time = time;
     }
 
-    fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedSums>> {
+    fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedCellSums>> {
         assert_eq!(
             positions.len(),
             self.n,
@@ -472,7 +472,7 @@ impl Backend for GpuBackend {
             .chunks_exact(ACCUMULATOR_WORDS)
             .map(|w| {
                 let a: Accumulator = bytemuck::pod_read_unaligned(bytemuck::cast_slice(w));
-                FixedSums {
+                FixedCellSums {
                     sums: std::array::from_fn(|k| a.sum(k)),
                     cells: a.cells,
                 }

@@ -161,7 +161,7 @@ fn snapshot(
 ) -> Result<Snapshot> {
     let problem = &scenario.problem;
     let lattice: Vec<LatticePoint> = positions.iter().map(|&p| problem.grid.snap(p)).collect();
-    let centroids = crate::backend::evaluate(backend, problem, &lattice)?
+    let centroids = crate::backend::cell_integrals(backend, problem, &lattice)?
         .iter()
         .map(|v| v.centroid)
         .collect();

@@ -14,12 +14,12 @@ use crate::grid::{Grid, MAX_RESOLUTION};
 use crate::metric::Norm;
 use crate::problem::Problem;
 
-use super::locate::{Step, Validator};
+use super::locate::{FieldStep, Validator};
 use super::schema::ScenarioFile;
 use super::validate::WORLD_LIMIT;
 
 impl Validator<'_> {
-    fn polygon(&self, points: &[[f64; 2]], steps: &[Step]) -> Result<Vec<DVec2>> {
+    fn polygon(&self, points: &[[f64; 2]], steps: &[FieldStep]) -> Result<Vec<DVec2>> {
         if points.len() < 3 {
             return Err(self.invalid(
                 steps,
@@ -77,10 +77,17 @@ impl Validator<'_> {
 
     pub(super) fn problem(&self, file: &ScenarioFile) -> Result<Problem> {
         let d = &file.domain;
-        let boundary = self.polygon(&d.boundary, &[Step::Key("domain"), Step::Key("boundary")])?;
+        let boundary = self.polygon(
+            &d.boundary,
+            &[FieldStep::Key("domain"), FieldStep::Key("boundary")],
+        )?;
         let mut obstacles = Vec::new();
         for (k, o) in d.obstacles.iter().enumerate() {
-            let steps = [Step::Key("domain"), Step::Key("obstacles"), Step::Index(k)];
+            let steps = [
+                FieldStep::Key("domain"),
+                FieldStep::Key("obstacles"),
+                FieldStep::Index(k),
+            ];
             let poly = self.polygon(o, &steps)?;
             if !geometry::polygon_inside(&poly, &boundary) {
                 return Err(self.invalid(&steps, "the obstacle is not inside the boundary"));
@@ -88,7 +95,7 @@ impl Validator<'_> {
             obstacles.push(poly);
         }
         let g = &file.grid;
-        let res = [Step::Key("grid"), Step::Key("resolution")];
+        let res = [FieldStep::Key("grid"), FieldStep::Key("resolution")];
         if g.resolution == 0 || g.resolution > MAX_RESOLUTION {
             return Err(self.invalid(
                 &res,
@@ -117,7 +124,9 @@ impl Validator<'_> {
         let horizon = file.control.dt * f64::from(file.control.iterations);
         self.density(&file.density, horizon)?;
         self.cost(&file.cost, grid.cell_size)?;
-        let at = |table: &'static str, field: &'static str| [Step::Key(table), Step::Key(field)];
+        let at = |table: &'static str, field: &'static str| {
+            [FieldStep::Key(table), FieldStep::Key(field)]
+        };
         let image = match &file.density {
             Density::Image {
                 path,
@@ -194,7 +203,7 @@ impl Validator<'_> {
             };
             if let Some(what) = bad {
                 return Err(self.invalid(
-                    &[Step::Key("cost"), Step::Key("expr")],
+                    &[FieldStep::Key("cost"), FieldStep::Key("expr")],
                     format!(
                         "{what} at x = {x}: the cost must be finite and not negative at every distance from 0 to {}",
                         diameter * g.cell_size
@@ -208,7 +217,7 @@ impl Validator<'_> {
     /// Lattice points must be distinct in `f64` world coordinates, and an expression
     /// density, which sees world coordinates in `f32`, must tell neighbouring cells apart.
     fn lattice_precision(&self, boundary: &[DVec2], grid: &Grid, density: &Density) -> Result<()> {
-        let at = [Step::Key("domain"), Step::Key("boundary")];
+        let at = [FieldStep::Key("domain"), FieldStep::Key("boundary")];
         let far = boundary
             .iter()
             .map(|p| p.abs().max_element())
@@ -242,14 +251,14 @@ impl Validator<'_> {
 }
 
 /// The field a range error of the cost names: the parameter that sets its size.
-fn cost_field(cost: &Cost) -> [Step<'static>; 2] {
+fn cost_field(cost: &Cost) -> [FieldStep<'static>; 2] {
     let field = match cost {
         Cost::Power { .. } => "exponent",
         Cost::Exponential { .. } => "scale",
         Cost::Expression { .. } => "expr",
         Cost::Squared | Cost::Distance => "kind",
     };
-    [Step::Key("cost"), Step::Key(field)]
+    [FieldStep::Key("cost"), FieldStep::Key(field)]
 }
 
 /// Whether all of `poly`'s points lie on one line (to a relative 1e-12).

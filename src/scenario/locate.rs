@@ -363,7 +363,7 @@ pub(super) fn check_finite(
 
 /// One step of a field path: a table key or an array index.
 #[derive(Clone, Copy)]
-pub(super) enum Step<'a> {
+pub(super) enum FieldStep<'a> {
     Key(&'a str),
     Index(usize),
 }
@@ -379,7 +379,7 @@ pub(super) struct Validator<'a> {
 impl Validator<'_> {
     /// An `Invalid` error for the field at `steps`, located at the deepest part of it that
     /// the file spells out.
-    pub(super) fn invalid(&self, steps: &[Step], message: impl Into<String>) -> Error {
+    pub(super) fn invalid(&self, steps: &[FieldStep], message: impl Into<String>) -> Error {
         let (field, span) = self.lookup(steps);
         Error::Invalid {
             path: self.path.to_path_buf(),
@@ -391,7 +391,7 @@ impl Validator<'_> {
 
     /// An `Invalid` error for an expression error `e` in the string at `steps`, located at
     /// the offending character when the string is written without escapes.
-    pub(super) fn invalid_expression(&self, steps: &[Step], e: Error) -> Error {
+    pub(super) fn invalid_expression(&self, steps: &[FieldStep], e: Error) -> Error {
         let (field, span) = self.lookup(steps);
         let Error::Expression { offset, .. } = e else {
             return self.invalid(steps, e.to_string());
@@ -417,20 +417,20 @@ impl Validator<'_> {
     }
 
     /// The field path of `steps` and the span of the deepest part of it the file spells out.
-    pub(super) fn lookup(&self, steps: &[Step]) -> (String, Option<std::ops::Range<usize>>) {
+    pub(super) fn lookup(&self, steps: &[FieldStep]) -> (String, Option<std::ops::Range<usize>>) {
         let mut field = String::new();
         let mut node = Some(self.tree);
         let mut location = None;
         for step in steps {
             let next = match *step {
-                Step::Key(k) => {
+                FieldStep::Key(k) => {
                     if !field.is_empty() {
                         field.push('.');
                     }
                     field.push_str(k);
                     node.and_then(|n| n.get(k))
                 }
-                Step::Index(i) => {
+                FieldStep::Index(i) => {
                     field.push_str(&format!("[{i}]"));
                     node.and_then(|n| n.get(i))
                 }

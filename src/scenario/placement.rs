@@ -9,19 +9,19 @@ use crate::geometry;
 use crate::problem::{Placement, Problem};
 use crate::rng::SplitMix64;
 
-use super::locate::{Step, Validator};
+use super::locate::{FieldStep, Validator};
 use super::schema::{Init, VehicleSpec};
 
 impl Validator<'_> {
     pub(super) fn vehicles(&self, spec: &VehicleSpec, problem: &Problem) -> Result<Vec<DVec2>> {
-        let at = |field: &'static str| [Step::Key("vehicles"), Step::Key(field)];
+        let at = |field: &'static str| [FieldStep::Key("vehicles"), FieldStep::Key(field)];
         let grid = &problem.grid;
         match (&spec.positions, spec.count) {
             (Some(_), Some(_)) => {
                 Err(self.invalid(&at("count"), "give either positions or count, not both"))
             }
             (None, None) => Err(self.invalid(
-                &[Step::Key("vehicles")],
+                &[FieldStep::Key("vehicles")],
                 "missing key: give positions or count",
             )),
             (Some(list), None) => {
@@ -38,9 +38,9 @@ impl Validator<'_> {
                     .enumerate()
                     .map(|(k, &p)| {
                         let steps = [
-                            Step::Key("vehicles"),
-                            Step::Key("positions"),
-                            Step::Index(k),
+                            FieldStep::Key("vehicles"),
+                            FieldStep::Key("positions"),
+                            FieldStep::Index(k),
                         ];
                         let p = DVec2::from(p);
                         match problem.locate(p) {

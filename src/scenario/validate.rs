@@ -10,7 +10,7 @@ use crate::formation::Formation;
 use crate::render::options::{OutputSpec, FRAME_SIZE_RANGE};
 use toml::de::DeValue;
 
-use super::locate::{Step, Validator};
+use super::locate::{FieldStep, Validator};
 
 /// Largest world coordinate, centre, distance or displacement accepted: the backends
 /// square world lengths in `f32` (up to about 3.4e38), so lengths stay below 1e18.
@@ -51,7 +51,7 @@ impl Validator<'_> {
         &self,
         node: &DeValue,
         pattern: &[&'s str],
-        steps: &mut Vec<Step<'s>>,
+        steps: &mut Vec<FieldStep<'s>>,
     ) -> Result<()> {
         match pattern.split_first() {
             None => match node {
@@ -64,7 +64,7 @@ impl Validator<'_> {
             Some((&"*", rest)) => {
                 if let DeValue::Array(items) = node {
                     for (k, item) in items.iter().enumerate() {
-                        steps.push(Step::Index(k));
+                        steps.push(FieldStep::Index(k));
                         self.points_at(item.get_ref(), rest, steps)?;
                         steps.pop();
                     }
@@ -73,7 +73,7 @@ impl Validator<'_> {
             }
             Some((key, rest)) => {
                 if let Some(child) = node.get(*key) {
-                    steps.push(Step::Key(key));
+                    steps.push(FieldStep::Key(key));
                     self.points_at(child.get_ref(), rest, steps)?;
                     steps.pop();
                 }
@@ -83,7 +83,7 @@ impl Validator<'_> {
     }
 
     /// A world point (a density centre) within [`WORLD_LIMIT`].
-    fn world_point(&self, steps: &[Step], p: [f64; 2]) -> Result<()> {
+    fn world_point(&self, steps: &[FieldStep], p: [f64; 2]) -> Result<()> {
         if p[0].abs().max(p[1].abs()) > WORLD_LIMIT {
             return Err(self.invalid(
                 steps,
@@ -95,7 +95,7 @@ impl Validator<'_> {
 
     /// φ's parameters; `horizon` is the last time, dt × iterations.
     pub(super) fn density(&self, density: &Density, horizon: f64) -> Result<()> {
-        let at = |field: &'static str| [Step::Key("density"), Step::Key(field)];
+        let at = |field: &'static str| [FieldStep::Key("density"), FieldStep::Key(field)];
         match density {
             Density::Uniform => {}
             Density::Gaussian { components } => {
@@ -106,10 +106,10 @@ impl Validator<'_> {
                 for (k, c) in components.iter().enumerate() {
                     let at = |field| {
                         [
-                            Step::Key("density"),
-                            Step::Key("components"),
-                            Step::Index(k),
-                            Step::Key(field),
+                            FieldStep::Key("density"),
+                            FieldStep::Key("components"),
+                            FieldStep::Index(k),
+                            FieldStep::Key(field),
                         ]
                     };
                     if c.sigma <= 0.0 {
@@ -191,7 +191,7 @@ impl Validator<'_> {
     }
 
     pub(super) fn formation(&self, f: &Formation, vehicles: usize) -> Result<()> {
-        let top = |field: &'static str| [Step::Key("formation"), Step::Key(field)];
+        let top = |field: &'static str| [FieldStep::Key("formation"), FieldStep::Key(field)];
         if f.lambda < 0.0 {
             return Err(self.invalid(
                 &top("lambda"),
@@ -205,10 +205,10 @@ impl Validator<'_> {
         for (k, p) in f.pairs.iter().enumerate() {
             let at = |field: &'static str| {
                 [
-                    Step::Key("formation"),
-                    Step::Key("pairs"),
-                    Step::Index(k),
-                    Step::Key(field),
+                    FieldStep::Key("formation"),
+                    FieldStep::Key("pairs"),
+                    FieldStep::Index(k),
+                    FieldStep::Key(field),
                 ]
             };
             for (field, v) in [("i", p.i), ("j", p.j)] {
@@ -264,12 +264,12 @@ impl Validator<'_> {
     pub(super) fn cost(&self, cost: &Cost, h: f64) -> Result<()> {
         match *cost {
             Cost::Exponential { scale } if scale <= 0.0 => Err(self.invalid(
-                &[Step::Key("cost"), Step::Key("scale")],
+                &[FieldStep::Key("cost"), FieldStep::Key("scale")],
                 format!("must be positive, got {}", number(scale)),
             )),
             Cost::Exponential { scale } if !(SCALE_RATIO.0..=SCALE_RATIO.1).contains(&(h / scale)) => {
                 Err(self.invalid(
-                    &[Step::Key("cost"), Step::Key("scale")],
+                    &[FieldStep::Key("cost"), FieldStep::Key("scale")],
                     format!(
                         "must be between {} and {} for cells of {} (cell size / scale is an f32 factor of the cost), got {}",
                         number(h / SCALE_RATIO.1),
@@ -280,7 +280,7 @@ impl Validator<'_> {
                 ))
             }
             Cost::Power { exponent } if exponent <= 0.0 => Err(self.invalid(
-                &[Step::Key("cost"), Step::Key("exponent")],
+                &[FieldStep::Key("cost"), FieldStep::Key("exponent")],
                 format!("must be positive, got {exponent}"),
             )),
             _ => Ok(()),
@@ -288,7 +288,7 @@ impl Validator<'_> {
     }
 
     pub(super) fn control(&self, c: &ControlSpec) -> Result<()> {
-        let at = |field: &'static str| [Step::Key("control"), Step::Key(field)];
+        let at = |field: &'static str| [FieldStep::Key("control"), FieldStep::Key(field)];
         if !(c.gain > 0.0 && c.gain < 2.0) {
             return Err(self.invalid(
                 &at("gain"),
@@ -345,7 +345,7 @@ impl Validator<'_> {
                 " (the file's stem; set `name`)"
             };
             return Err(self.invalid(
-                &[Step::Key("name")],
+                &[FieldStep::Key("name")],
                 format!(
                     "{name:?}{whose} is not a plain file name: letters, digits, '-', '_' and '.', not empty, \".\" or \"..\""
                 ),
@@ -357,7 +357,7 @@ impl Validator<'_> {
     pub(super) fn output(&self, o: &OutputSpec) -> Result<()> {
         if !FRAME_SIZE_RANGE.contains(&o.frame_size) {
             return Err(self.invalid(
-                &[Step::Key("output"), Step::Key("frame_size")],
+                &[FieldStep::Key("output"), FieldStep::Key("frame_size")],
                 format!(
                     "must be between {} and {} pixels, got {}",
                     FRAME_SIZE_RANGE.start(),

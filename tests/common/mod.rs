@@ -118,7 +118,7 @@ pub fn unit_square(resolution: u32, positions: &[[f64; 2]], extra: &str) -> Scen
 pub fn reference(
     problem: &Problem,
     positions: &[glam::DVec2],
-) -> (Vec<u32>, Vec<covgrid::backend::VehicleSums>) {
+) -> (Vec<u32>, Vec<covgrid::backend::CellIntegrals>) {
     reference_at(problem, positions, 0.0)
 }
 
@@ -129,7 +129,7 @@ pub fn reference_at(
     problem: &Problem,
     positions: &[glam::DVec2],
     time: f64,
-) -> (Vec<u32>, Vec<covgrid::backend::VehicleSums>) {
+) -> (Vec<u32>, Vec<covgrid::backend::CellIntegrals>) {
     use covgrid::cpu::{assign, rasterize};
     use covgrid::grid::Grid;
     use glam::DVec2;
@@ -170,7 +170,7 @@ pub fn reference_at(
         cells[o] += 1;
     }
     let sums = (0..positions.len())
-        .map(|v| covgrid::backend::VehicleSums {
+        .map(|v| covgrid::backend::CellIntegrals {
             mass: mass[v],
             centroid: if mass[v] > 0.0 {
                 moment[v] / mass[v]
@@ -193,15 +193,15 @@ pub fn reference_at(
 /// relative: gradients cancel to near zero at a fixed point, where elementwise relative
 /// error means nothing).
 pub fn compare_sums(
-    a: &[covgrid::backend::VehicleSums],
-    b: &[covgrid::backend::VehicleSums],
+    a: &[covgrid::backend::CellIntegrals],
+    b: &[covgrid::backend::CellIntegrals],
     domain_size: f64,
     tol: f64,
 ) -> Result<(), String> {
     if a.len() != b.len() {
         return Err(format!("{} vehicles against {}", a.len(), b.len()));
     }
-    let largest = |f: &dyn Fn(&covgrid::backend::VehicleSums) -> f64| {
+    let largest = |f: &dyn Fn(&covgrid::backend::CellIntegrals) -> f64| {
         a.iter().chain(b).map(f).fold(0.0f64, f64::max)
     };
     let max_mass = largest(&|v| v.mass.abs());
@@ -286,15 +286,15 @@ pub fn sums_at(
     s: &Scenario,
     backend: &mut dyn Backend,
     lattice: &[covgrid::grid::LatticePoint],
-) -> Vec<covgrid::backend::VehicleSums> {
-    covgrid::backend::evaluate(backend, &s.problem, lattice).expect("evaluate")
+) -> Vec<covgrid::backend::CellIntegrals> {
+    covgrid::backend::cell_integrals(backend, &s.problem, lattice).expect("evaluate")
 }
 
 /// Per-vehicle sums of `s` on `backend` with its vehicles where the scenario starts them.
 pub fn sums_at_start(
     s: &Scenario,
     backend: &mut dyn Backend,
-) -> Vec<covgrid::backend::VehicleSums> {
+) -> Vec<covgrid::backend::CellIntegrals> {
     let lattice: Vec<_> = s
         .positions
         .iter()
