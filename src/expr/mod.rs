@@ -4,7 +4,7 @@
 //! # How it works
 //! 1. `parse.rs` tokenizes and parses the text into an AST whose nodes carry byte spans,
 //!    so every error names its column (`unknown function 'expp' at column 5`).
-//! 2. `program.rs` lowers the AST to a *tape*: straight-line primitive operations with
+//! 2. `lower.rs` lowers the AST to a *tape* (`program.rs`): straight-line primitive operations with
 //!    constants folded in `f64` and shared subexpressions computed once. For a cost, the
 //!    derivative f' is appended by forward-mode differentiation, as more primitives; the
 //!    user never writes it.
@@ -33,6 +33,7 @@
 //! Messages quote at most [`parse::MAX_QUOTE`] characters of the input.
 
 mod eval;
+mod lower;
 pub mod parse;
 mod program;
 mod real;
