@@ -13,7 +13,8 @@ use covgrid::scenario::Scenario;
 use glam::DVec2;
 
 use common::{
-    compare_owners, compare_sums, gpu_backend, reference, reference_at, scenario, sums_at,
+    compare_owners, compare_sums, gpu_backend, reference, reference_at, reference_owners, scenario,
+    sums_at,
 };
 
 const DOMAINS: [&str; 3] = [
@@ -125,6 +126,35 @@ fn matches_reference(test: &str, k: usize, s: &Scenario, lattice: &[LatticePoint
 
 /// The owner grid a backend hands out is that of its latest evaluation, whether or not it
 /// was asked for in between (the CPU fast path writes it only when asked).
+#[test]
+fn the_reference_owners_agree_with_the_crates_brute_force() {
+    // The reference's inside test and nearest-vehicle search are its own; the crate's
+    // rasterize and brute-force assign must give the same owners on every domain and norm
+    // with awkward positions, and swapping two vehicles must show as a difference.
+    use covgrid::cpu::{assign, rasterize};
+    let mut rng = SplitMix64::new(11);
+    for k in 0..9 {
+        let norm = ["l2", "l1", "linf"][k / 3];
+        let n = [3, 17, 60][k % 3];
+        let s = scenario(&format!(
+            "[domain]\n{}\n[grid]\nresolution = 40\n[metric]\nnorm = \"{norm}\"\n[vehicles]\ncount = {n}\nseed = {}\n",
+            DOMAINS[k % 3],
+            k + 1
+        ));
+        let lattice = awkward(&s, &mut rng);
+        let p = &s.problem;
+        let params = p.params(n);
+        let mut owners = rasterize::rasterize(&params, &p.edges, &p.polygon_starts);
+        assign::assign_brute_force(&params, &mut owners, &lattice);
+        assert_eq!(reference_owners(p, &lattice), owners, "case {k} ({norm})");
+        let mut swapped = lattice.clone();
+        swapped.swap(0, 1);
+        if swapped != lattice && owners.iter().any(|&o| o <= 1) {
+            assert_ne!(reference_owners(p, &swapped), owners, "case {k} swapped");
+        }
+    }
+}
+
 #[test]
 fn owners_follow_the_latest_evaluation() {
     let mut rng = SplitMix64::new(5);
@@ -260,9 +290,9 @@ const NEW_COSTS: [&str; 4] = [
 ];
 const NORMS: [&str; 3] = ["l2", "l1", "linf"];
 
-/// Case `k` of the newer kinds (each density under each norm, costs and domains
+/// Case `k` of the varied kinds (each density under each norm, costs and domains
 /// cycling), its image written to `image`, and the time to evaluate it at.
-fn new_case(k: usize, n: u32, resolution: u32, image: &str) -> (Scenario, f64) {
+fn varied_case(k: usize, n: u32, resolution: u32, image: &str) -> (Scenario, f64) {
     let (d, m) = (k % VARIED_DENSITIES.len(), k / VARIED_DENSITIES.len() % 3);
     let domain = (d + 2 * m) % 3;
     let path = common::write_gray16(image, 37, 23, |c, r| {
@@ -286,11 +316,11 @@ fn new_case(k: usize, n: u32, resolution: u32, image: &str) -> (Scenario, f64) {
 }
 
 #[test]
-fn new_kinds_match_the_reference_definitions_on_every_backend() {
+fn varied_kinds_match_the_reference_definitions_on_every_backend() {
     let mut rng = SplitMix64::new(17);
     for k in 0..15 {
         let n = [1, 3, 17, 60][k % 4];
-        let (s, time) = new_case(k, n, 48 + (k as u32 % 3) * 8, "reference.png");
+        let (s, time) = varied_case(k, n, 48 + (k as u32 % 3) * 8, "reference.png");
         let lattice = awkward(&s, &mut rng);
         matches_reference(
             "new_kinds_match_the_reference_definitions",
@@ -303,14 +333,14 @@ fn new_kinds_match_the_reference_definitions_on_every_backend() {
 }
 
 #[test]
-fn gpu_equals_cpu_for_the_new_kinds() {
+fn gpu_equals_cpu_for_the_varied_kinds() {
     let mut rng = SplitMix64::new(23);
     for k in 0..15 {
         let n = [2, 9, 150, 1000][k % 4];
-        let (s, time) = new_case(k, n, 96 + (k as u32 % 4) * 40, "gpu-cpu.png");
+        let (s, time) = varied_case(k, n, 96 + (k as u32 % 4) * 40, "gpu-cpu.png");
         let lattice = awkward(&s, &mut rng);
         let Some(mut gpu) = gpu_backend(
-            "gpu_equals_cpu_for_the_new_kinds",
+            "gpu_equals_cpu_for_the_varied_kinds",
             &s.problem,
             lattice.len(),
         ) else {

@@ -122,6 +122,74 @@ pub fn reference(
     reference_at(problem, positions, 0.0)
 }
 
+/// Whether lattice point `(x, y)` is inside the polygon of `edges`, by the reference's own
+/// even-odd rule (not the crate's `cpu::rasterize`): the ray from the point towards +x
+/// crosses an edge when the edge's ends lie on either side of the row, half-open (one end's
+/// y above the point's, the other's not), and the edge meets the row strictly right of the
+/// point, which is the sign of an exact 128-bit product.
+fn reference_inside(edges: &[covgrid::shader_data::Edge], x: i32, y: i32) -> bool {
+    let mut odd = false;
+    for e in edges {
+        let ([ax, ay], [bx, by]) = (e.a.map(i128::from), e.b.map(i128::from));
+        let (x, y) = (i128::from(x), i128::from(y));
+        if (ay > y) == (by > y) {
+            continue;
+        }
+        // The edge meets the row at ax + (y - ay)(bx - ax)/(by - ay); right of x when this
+        // numerator has the sign of by - ay.
+        let numerator = (ax - x) * (by - ay) + (y - ay) * (bx - ax);
+        if numerator.signum() == (by - ay).signum() && numerator != 0 {
+            odd = !odd;
+        }
+    }
+    odd
+}
+
+/// The owner of every cell by the reference's own brute force (not the crate's
+/// `metric::key` or `cpu::assign`): `OUTSIDE` unless the cell's centre is inside the
+/// boundary and outside every obstacle, else the vehicle at the smallest exact distance in
+/// the problem's norm (squared for L2), ties to the lowest index.
+pub fn reference_owners(problem: &Problem, lattice: &[[i32; 2]]) -> Vec<u32> {
+    use covgrid::grid::Grid;
+    use covgrid::metric::Norm;
+    use rayon::prelude::*;
+    let grid = &problem.grid;
+    let polygon = |k: usize| {
+        &problem.edges[problem.polygon_starts[k] as usize..problem.polygon_starts[k + 1] as usize]
+    };
+    let polygons = problem.polygon_starts.len() - 1;
+    let distance = |dx: i128, dy: i128| match problem.metric {
+        Norm::L2 => dx * dx + dy * dy,
+        Norm::L1 => dx.abs() + dy.abs(),
+        Norm::Linf => dx.abs().max(dy.abs()),
+    };
+    (0..grid.height)
+        .into_par_iter()
+        .flat_map_iter(|j| {
+            let y = Grid::centre_lattice(j);
+            (0..grid.width).map(move |i| {
+                let x = Grid::centre_lattice(i);
+                let inside = reference_inside(polygon(0), x, y)
+                    && (1..polygons).all(|k| !reference_inside(polygon(k), x, y));
+                if !inside {
+                    return covgrid::shader_data::OUTSIDE;
+                }
+                let mut best = (i128::MAX, 0u32);
+                for (v, p) in lattice.iter().enumerate() {
+                    let d = distance(
+                        i128::from(p[0]) - i128::from(x),
+                        i128::from(p[1]) - i128::from(y),
+                    );
+                    if d < best.0 {
+                        best = (d, v as u32);
+                    }
+                }
+                best.1
+            })
+        })
+        .collect()
+}
+
 /// [`reference`] at time `time`. Distances and ∂d/∂p come from the exact lattice offsets
 /// (so L∞ ties are ties), φ from `PackedDensity::value`, f and f' from `PackedCost`. Slow;
 /// for small test grids.
@@ -130,14 +198,11 @@ pub fn reference_at(
     positions: &[glam::DVec2],
     time: f64,
 ) -> (Vec<u32>, Vec<covgrid::backend::CellIntegrals>) {
-    use covgrid::cpu::{assign, rasterize};
     use covgrid::grid::Grid;
     use glam::DVec2;
     let grid = &problem.grid;
     let lattice: Vec<_> = positions.iter().map(|&p| grid.snap(p)).collect();
-    let params = problem.params(positions.len() as u32);
-    let mut owners = rasterize::rasterize(&params, &problem.edges, &problem.polygon_starts);
-    assign::assign_brute_force(&params, &mut owners, &lattice);
+    let owners = reference_owners(problem, &lattice);
     let h2 = grid.cell_size * grid.cell_size;
     let unit = grid.unit();
     let mut mass = vec![0.0; positions.len()];
