@@ -31,9 +31,76 @@
 
 use glam::DVec2;
 
-use crate::backend::VehicleSums;
+use serde::{Deserialize, Serialize};
+
 use crate::formation::Formation;
-use crate::scenario::{ControlSpec, Law};
+use crate::problem::CellIntegrals;
+
+/// The control law.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Law {
+    /// `p ← p + gain · (C − p)`.
+    Lloyd,
+    /// `p ← p − dt · ∇H` (explicit Euler of the gradient flow).
+    Gradient,
+    /// Lloyd with adaptive over-relaxation: `p ← p + ω · gain · (C − p)`, ω in [1, 1.6]
+    /// (see `simulation::Relaxation`); fewer iterations to the same fixed points.
+    #[serde(rename = "relaxed-lloyd")]
+    RelaxedLloyd,
+}
+
+/// `[control]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControlSpec {
+    #[serde(default = "default_law")]
+    pub law: Law,
+    /// Lloyd gain, in (0, 2); 1 jumps to the centroid.
+    #[serde(default = "default_gain")]
+    pub gain: f64,
+    /// Gradient step, > 0.
+    #[serde(default = "default_dt")]
+    pub dt: f64,
+    /// Most iterations to run.
+    #[serde(default = "default_iterations")]
+    pub iterations: u32,
+    /// Stop when the largest step is below this (world units); 0 never stops early.
+    #[serde(default = "default_tolerance")]
+    pub tolerance: f64,
+    /// Longest step a vehicle may take per iteration (world units); none by default.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_speed: Option<f64>,
+}
+
+fn default_law() -> Law {
+    Law::Lloyd
+}
+fn default_gain() -> f64 {
+    1.0
+}
+fn default_dt() -> f64 {
+    0.1
+}
+fn default_iterations() -> u32 {
+    200
+}
+fn default_tolerance() -> f64 {
+    1e-6
+}
+
+impl Default for ControlSpec {
+    fn default() -> Self {
+        ControlSpec {
+            law: default_law(),
+            gain: default_gain(),
+            dt: default_dt(),
+            iterations: default_iterations(),
+            tolerance: default_tolerance(),
+            max_speed: None,
+        }
+    }
+}
 
 /// The floor of a vehicle's mass in the Lloyd metric, as a fraction of the mean.
 pub const FORMATION_MASS_FLOOR: f64 = 1e-3;
@@ -42,7 +109,7 @@ pub const FORMATION_MASS_FLOOR: f64 = 1e-3;
 ///
 /// Lloyd: `p + gain (C − p)`; gradient: `p − dt ∇H`. A vehicle whose cell holds no mass
 /// has `C = p` and zero gradient, so it stays.
-pub fn next_position(control: &ControlSpec, p: DVec2, s: &VehicleSums) -> DVec2 {
+pub fn next_position(control: &ControlSpec, p: DVec2, s: &CellIntegrals) -> DVec2 {
     let next = match control.law {
         Law::Lloyd | Law::RelaxedLloyd => p + control.gain * (s.centroid - p),
         Law::Gradient => p - control.dt * s.gradient,
@@ -64,7 +131,7 @@ pub fn next_positions(
     control: &ControlSpec,
     formation: Option<&Formation>,
     positions: &[DVec2],
-    sums: &[VehicleSums],
+    sums: &[CellIntegrals],
 ) -> Vec<DVec2> {
     let explicit: Vec<DVec2> = positions
         .iter()

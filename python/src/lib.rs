@@ -30,7 +30,7 @@ use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyRuntimeError, PyTypeErr
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 
-use covgrid::backend::{self, Backend, BackendChoice, FixedSums, VehicleSums};
+use covgrid::backend::{self, Backend, BackendChoice, CellIntegrals, FixedCellSums};
 use covgrid::grid::LatticePoint;
 use covgrid::output::RunWriter;
 use covgrid::render::{Backdrop, FrameRenderer, Snapshot};
@@ -465,9 +465,9 @@ impl Evaluation {
     }
 }
 
-fn evaluation(py: Python<'_>, sums: &[VehicleSums]) -> Evaluation {
+fn evaluation(py: Python<'_>, sums: &[CellIntegrals]) -> Evaluation {
     let n = sums.len();
-    let pairs = |f: &dyn Fn(&VehicleSums) -> DVec2| {
+    let pairs = |f: &dyn Fn(&CellIntegrals) -> DVec2| {
         let flat: Vec<f64> = sums.iter().flat_map(|s| f(s).to_array()).collect();
         Array2::from_shape_vec((n, 2), flat)
             .expect("n x 2")
@@ -585,7 +585,7 @@ impl<A: Observer, B: Observer> Observer for Both<'_, A, B> {
     }
 }
 
-fn total(sums: &[VehicleSums]) -> f64 {
+fn total(sums: &[CellIntegrals]) -> f64 {
     sums.iter().map(|s| s.cost).sum::<f64>()
 }
 
@@ -624,7 +624,7 @@ impl Backend for Shifted<'_> {
         };
         self.inner.set_time(t)
     }
-    fn evaluate(&mut self, positions: &[LatticePoint]) -> covgrid::Result<Vec<FixedSums>> {
+    fn evaluate(&mut self, positions: &[LatticePoint]) -> covgrid::Result<Vec<FixedCellSums>> {
         self.inner.evaluate(positions)
     }
     fn owners(&mut self) -> covgrid::Result<Vec<u32>> {
@@ -644,7 +644,7 @@ struct State {
     pool: Option<rayon::ThreadPool>,
     /// Current positions, on the lattice, and their results.
     positions: Vec<DVec2>,
-    sums: Vec<VehicleSums>,
+    sums: Vec<CellIntegrals>,
     iteration: u32,
     evaluations: u32,
     relaxation: Relaxation,
@@ -661,7 +661,7 @@ impl State {
     }
 
     /// The results of `positions` at iteration `iteration`'s time.
-    fn evaluate_at(&mut self, positions: &[DVec2], iteration: u32) -> PyResult<Vec<VehicleSums>> {
+    fn evaluate_at(&mut self, positions: &[DVec2], iteration: u32) -> PyResult<Vec<CellIntegrals>> {
         let grid = self.scenario.problem.grid;
         let lattice: Vec<LatticePoint> = positions.iter().map(|&p| grid.snap(p)).collect();
         let problem = &self.scenario.problem;
@@ -669,7 +669,7 @@ impl State {
         let backend = self.backend.as_mut();
         in_pool(self.pool.as_ref(), || {
             backend.set_time(f64::from(iteration) * dt);
-            backend::evaluate(backend, problem, &lattice)
+            backend::cell_integrals(backend, problem, &lattice)
         })
         .map_err(to_py)
     }

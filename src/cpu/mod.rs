@@ -16,12 +16,19 @@ pub mod sweep;
 
 use std::time::Instant;
 
-use crate::backend::{Backend, FixedSums};
+use crate::backend::interface::Backend;
 use crate::buckets::Buckets;
 use crate::grid::LatticePoint;
+use crate::problem::FixedCellSums;
 use crate::problem::Problem;
 use crate::shader_data::OUTSIDE;
 use crate::Result;
+
+/// Bytes of grid state per cell, the larger of the backends, rounded up: the owner grid
+/// (`u32`) and, on the CPU fast path, φ per cell (`f32`) and its moments per 16 cells
+/// (1.5 bytes a cell); the GPU keeps only the owner grid. `[grid] max_memory_mb` is
+/// checked against it.
+pub const BYTES_PER_CELL: u64 = 10;
 
 /// How the CPU backend evaluates an iteration.
 pub enum Strategy {
@@ -29,7 +36,7 @@ pub enum Strategy {
     Twin,
     /// Row envelopes and per-run moments (`spans.rs`, `sweep.rs`): squared cost, L2
     /// metric, static density.
-    Spans(Box<spans::FastPath>),
+    FastPath(Box<spans::FastPath>),
 }
 
 /// The CPU backend: owns the owner grid (and, on the fast path, the density per cell).
@@ -54,7 +61,7 @@ impl CpuBackend {
         if spans::applies(problem) {
             let params = problem.params(vehicles as u32);
             let fast = spans::FastPath::new(&params, &problem.density, &backend.owners);
-            backend.strategy = Strategy::Spans(Box::new(fast));
+            backend.strategy = Strategy::FastPath(Box::new(fast));
         }
         backend
     }
@@ -86,7 +93,7 @@ impl Backend for CpuBackend {
     fn name(&self) -> String {
         let how = match self.strategy {
             Strategy::Twin => "twin",
-            Strategy::Spans(_) => "spans",
+            Strategy::FastPath(_) => "spans",
         };
         // No thread count: results, and so summaries, do not depend on it.
         format!("cpu ({how})")
@@ -100,7 +107,7 @@ impl Backend for CpuBackend {
         self.time = time;
     }
 
-    fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedSums>> {
+    fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedCellSums>> {
         let start = Instant::now();
         let mut params = self.problem.params(positions.len() as u32);
         params.time = self.time as f32;
@@ -122,11 +129,16 @@ impl Backend for CpuBackend {
                     (Some(k), _) => Err(crate::Error::Density(
                         self.problem.bad_cell(k, self.time).to_string(),
                     )),
-                    (None, Some(k)) => Err(self.problem.unfit_cell(k, positions, self.time)),
+                    (None, Some(k)) => Err(crate::cpu::reduce::unfit_cell(
+                        &self.problem,
+                        k,
+                        positions,
+                        self.time,
+                    )),
                     (None, None) => Ok(reduced.sums),
                 }
             }
-            Strategy::Spans(fast) => {
+            Strategy::FastPath(fast) => {
                 let sums =
                     spans::assign_reduce_squared(&params, &mut self.owners, positions, fast, false)
                         .map_err(|v| self.problem.sums_out_of_range(v))?;
@@ -144,7 +156,7 @@ impl Backend for CpuBackend {
     }
 
     fn owners(&mut self) -> Result<Vec<u32>> {
-        if let (Strategy::Spans(fast), true) = (&mut self.strategy, self.owners_stale) {
+        if let (Strategy::FastPath(fast), true) = (&mut self.strategy, self.owners_stale) {
             // The last iteration again, now writing the owners (its sums are the same).
             let positions = &self.last_positions;
             let params = self.problem.params(positions.len() as u32);
@@ -164,7 +176,7 @@ impl Backend for CpuBackend {
         match &self.strategy {
             // The twins rebuild their buckets and sums each iteration.
             Strategy::Twin => (owners, 0),
-            Strategy::Spans(fast) => {
+            Strategy::FastPath(fast) => {
                 let (grid, vehicles) = fast.state_bytes();
                 let positions = (self.last_positions.capacity() * size_of::<LatticePoint>()) as u64;
                 (owners + grid, vehicles + positions)

@@ -29,15 +29,20 @@ use std::time::Duration;
 
 use wgpu::util::DeviceExt;
 
-use crate::backend::{Backend, FixedSums};
+use crate::backend::interface::Backend;
 use crate::buckets::Buckets;
 use crate::grid::LatticePoint;
+use crate::problem::FixedCellSums;
 use crate::problem::Problem;
 use crate::shader_data::{Accumulator, Params, ACCUMULATOR_WORDS, OUTSIDE};
 use crate::{Error, Result};
 
 pub use device::{adapter_report, choose_adapter, Gpu};
-use pipelines::{Pipeline, ShaderConfig, ASSIGN, RASTERIZE, REDUCE, REDUCE_STRIP};
+use pipelines::{Pipeline, ShaderConfig, ASSIGN, RASTERIZE, REDUCE};
+
+/// Bytes the GPU backend holds per vehicle across iterations: the lattice position (8),
+/// the bucket list entry and start (8), and the accumulator (100).
+pub const BYTES_PER_VEHICLE: usize = 8 + 8 + std::mem::size_of::<Accumulator>();
 
 /// How long one submission may take before the device counts as hung.
 const SUBMISSION_TIMEOUT: Duration = Duration::from_secs(300);
@@ -144,11 +149,11 @@ impl GpuBackend {
                 binding_limit >> 20
             )));
         }
-        let tiles_y = problem.grid.height.div_ceil(crate::cpu::assign::TILE);
         let max_groups = limits.max_compute_workgroups_per_dimension;
-        if problem.grid.width.div_ceil(crate::cpu::assign::TILE) > max_groups
-            || tiles_y > max_groups
-            || problem.grid.height > max_groups
+        let (width, height) = (problem.grid.width, problem.grid.height);
+        if pipelines::STAGES
+            .iter()
+            .any(|s| s.groups(width, height).iter().any(|&g| g > max_groups))
         {
             return Err(Error::TooLarge(format!(
                 "the {}×{} grid needs more than {max_groups} workgroups along one dimension on {}",
@@ -262,11 +267,8 @@ impl GpuBackend {
             });
             pass.set_pipeline(&rasterize.pipeline);
             pass.set_bind_group(0, &rasterize_group, &[]);
-            pass.dispatch_workgroups(
-                problem.grid.width.div_ceil(8),
-                problem.grid.height.div_ceil(8),
-                1,
-            );
+            let [x, y, z] = RASTERIZE.groups(problem.grid.width, problem.grid.height);
+            pass.dispatch_workgroups(x, y, z);
         }
         let mut backend = GpuBackend {
             timestamps: None,
@@ -348,7 +350,9 @@ impl GpuBackend {
                 timeout: Some(SUBMISSION_TIMEOUT),
             })
             .map_err(|e| Error::Gpu(format!("waiting for a read-back: {e}")))?;
-        match receiver.try_recv() {
+        // On a device shared by several backends another thread's poll may be the one that
+        // runs this callback, after this poll has returned: wait for it, within the limit.
+        match receiver.recv_timeout(SUBMISSION_TIMEOUT) {
             Ok(Ok(())) => {}
             Ok(Err(e)) => return Err(Error::Gpu(format!("mapping {}: {e}", "a read-back buffer"))),
             Err(_) => return Err(Error::Gpu("a read-back never completed".into())),
@@ -376,7 +380,7 @@ impl Backend for GpuBackend {
         self.time = time;
     }
 
-    fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedSums>> {
+    fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedCellSums>> {
         assert_eq!(
             positions.len(),
             self.n,
@@ -418,11 +422,8 @@ impl Backend for GpuBackend {
             });
             pass.set_pipeline(&self.assign.0.pipeline);
             pass.set_bind_group(0, &self.assign.1, &[]);
-            pass.dispatch_workgroups(
-                params.tiles_x,
-                params.height.div_ceil(crate::cpu::assign::TILE),
-                1,
-            );
+            let [x, y, z] = ASSIGN.groups(params.width, params.height);
+            pass.dispatch_workgroups(x, y, z);
         }
         {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
@@ -431,12 +432,8 @@ impl Backend for GpuBackend {
             });
             pass.set_pipeline(&self.reduce.0.pipeline);
             pass.set_bind_group(0, &self.reduce.1, &[]);
-            let strips = params.width.div_ceil(REDUCE_STRIP);
-            pass.dispatch_workgroups(
-                strips.div_ceil(pipelines::REDUCE.workgroup[0]),
-                params.height,
-                1,
-            );
+            let [x, y, z] = REDUCE.groups(params.width, params.height);
+            pass.dispatch_workgroups(x, y, z);
         }
         encoder.copy_buffer_to_buffer(&b.accumulators, 0, &b.accumulators_readback, 0, None);
         if let Some(t) = &self.timestamps {
@@ -464,13 +461,18 @@ impl Backend for GpuBackend {
         let unfit = words[self.n * ACCUMULATOR_WORDS + 1];
         if unfit != 0 {
             let k = self.cells as u32 - unfit;
-            return Err(self.problem.unfit_cell(k, positions, self.time));
+            return Err(crate::cpu::reduce::unfit_cell(
+                &self.problem,
+                k,
+                positions,
+                self.time,
+            ));
         }
         Ok(words[..self.n * ACCUMULATOR_WORDS]
             .chunks_exact(ACCUMULATOR_WORDS)
             .map(|w| {
                 let a: Accumulator = bytemuck::pod_read_unaligned(bytemuck::cast_slice(w));
-                FixedSums {
+                FixedCellSums {
                     sums: std::array::from_fn(|k| a.sum(k)),
                     cells: a.cells,
                 }
@@ -480,6 +482,11 @@ impl Backend for GpuBackend {
 
     fn stage_times(&self) -> Vec<(&'static str, f64)> {
         self.stage_times.clone()
+    }
+
+    /// The owner grid (4 bytes per cell) and [`BYTES_PER_VEHICLE`] per vehicle.
+    fn state_bytes(&self, cells: usize, vehicles: usize) -> (u64, u64) {
+        (cells as u64 * 4, (vehicles * BYTES_PER_VEHICLE) as u64)
     }
 
     fn owners(&mut self) -> Result<Vec<u32>> {

@@ -18,14 +18,16 @@ use std::thread::JoinHandle;
 
 use glam::DVec2;
 
+use super::animation;
 use super::backdrop::Backdrop;
 use super::figures::{self, History};
+use super::files::{frame_path, write_png};
 use super::frame::{FrameRenderer, Snapshot};
-use super::{animation, frame_path, write_png};
 use crate::backend::Backend;
 use crate::error::{Error, Result};
 use crate::problem::Problem;
-use crate::scenario::{OutputSpec, Scenario};
+use crate::render::options::OutputSpec;
+use crate::scenario::Scenario;
 use crate::simulation::{IterationState, Observer};
 
 /// Messages the worker can hold before the solver waits.
@@ -182,8 +184,8 @@ fn clear_old_outputs(dir: &Path, frames: bool) -> Result<()> {
         }
     };
     for kind in [
-        crate::scenario::Animation::Gif,
-        crate::scenario::Animation::Apng,
+        crate::render::options::Animation::Gif,
+        crate::render::options::Animation::Apng,
     ] {
         if let Some(path) = animation::path(dir, kind) {
             remove(&path)?;

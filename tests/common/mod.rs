@@ -3,12 +3,14 @@
 //! path is what it would use. The GPU backend runs when wgpu finds an
 //! adapter (lavapipe counts); without one the case prints `SKIPPED <test>: <reason>` on
 //! the real stderr (past the test harness's capture, so it shows in `cargo test` output),
-//! and with `COVGRID_REQUIRE_GPU=1` it fails instead.
+//! and with `COVGRID_REQUIRE_GPU=1` it fails instead. The cases of one test binary share
+//! one GPU device ([`shared_gpu`]); each has its own backend and buffers.
 
 #![allow(dead_code)]
 
 use std::io::Write;
 use std::path::Path;
+use std::sync::OnceLock;
 
 use covgrid::backend::Backend;
 use covgrid::cpu::CpuBackend;
@@ -40,12 +42,24 @@ pub fn skip(test: &str, reason: &str) {
     let _ = writeln!(std::io::stderr(), "SKIPPED {test}: {reason}");
 }
 
-/// A GPU backend for `problem`, or `None` after reporting the skip.
+/// The test binary's one GPU device, opened by the first case that asks (opening a device
+/// costs more than most cases), or why there is none.
+pub fn shared_gpu() -> Result<Gpu, String> {
+    static GPU: OnceLock<Result<Gpu, String>> = OnceLock::new();
+    GPU.get_or_init(|| {
+        choose_adapter(false)
+            .and_then(Gpu::open)
+            .map_err(|e| e.to_string())
+    })
+    .clone()
+}
+
+/// A GPU backend for `problem` on the shared device, or `None` after reporting the skip.
 pub fn gpu_backend(test: &str, problem: &Problem, vehicles: usize) -> Option<GpuBackend> {
-    let gpu = match choose_adapter(false).and_then(Gpu::open) {
+    let gpu = match shared_gpu() {
         Ok(gpu) => gpu,
         Err(e) => {
-            skip(test, &e.to_string());
+            skip(test, &e);
             return None;
         }
     };
@@ -104,8 +118,76 @@ pub fn unit_square(resolution: u32, positions: &[[f64; 2]], extra: &str) -> Scen
 pub fn reference(
     problem: &Problem,
     positions: &[glam::DVec2],
-) -> (Vec<u32>, Vec<covgrid::backend::VehicleSums>) {
+) -> (Vec<u32>, Vec<covgrid::backend::CellIntegrals>) {
     reference_at(problem, positions, 0.0)
+}
+
+/// Whether lattice point `(x, y)` is inside the polygon of `edges`, by the reference's own
+/// even-odd rule (not the crate's `cpu::rasterize`): the ray from the point towards +x
+/// crosses an edge when the edge's ends lie on either side of the row, half-open (one end's
+/// y above the point's, the other's not), and the edge meets the row strictly right of the
+/// point, which is the sign of an exact 128-bit product.
+fn reference_inside(edges: &[covgrid::shader_data::Edge], x: i32, y: i32) -> bool {
+    let mut odd = false;
+    for e in edges {
+        let ([ax, ay], [bx, by]) = (e.a.map(i128::from), e.b.map(i128::from));
+        let (x, y) = (i128::from(x), i128::from(y));
+        if (ay > y) == (by > y) {
+            continue;
+        }
+        // The edge meets the row at ax + (y - ay)(bx - ax)/(by - ay); right of x when this
+        // numerator has the sign of by - ay.
+        let numerator = (ax - x) * (by - ay) + (y - ay) * (bx - ax);
+        if numerator.signum() == (by - ay).signum() && numerator != 0 {
+            odd = !odd;
+        }
+    }
+    odd
+}
+
+/// The owner of every cell by the reference's own brute force (not the crate's
+/// `metric::key` or `cpu::assign`): `OUTSIDE` unless the cell's centre is inside the
+/// boundary and outside every obstacle, else the vehicle at the smallest exact distance in
+/// the problem's norm (squared for L2), ties to the lowest index.
+pub fn reference_owners(problem: &Problem, lattice: &[[i32; 2]]) -> Vec<u32> {
+    use covgrid::grid::Grid;
+    use covgrid::metric::Norm;
+    use rayon::prelude::*;
+    let grid = &problem.grid;
+    let polygon = |k: usize| {
+        &problem.edges[problem.polygon_starts[k] as usize..problem.polygon_starts[k + 1] as usize]
+    };
+    let polygons = problem.polygon_starts.len() - 1;
+    let distance = |dx: i128, dy: i128| match problem.metric {
+        Norm::L2 => dx * dx + dy * dy,
+        Norm::L1 => dx.abs() + dy.abs(),
+        Norm::Linf => dx.abs().max(dy.abs()),
+    };
+    (0..grid.height)
+        .into_par_iter()
+        .flat_map_iter(|j| {
+            let y = Grid::centre_lattice(j);
+            (0..grid.width).map(move |i| {
+                let x = Grid::centre_lattice(i);
+                let inside = reference_inside(polygon(0), x, y)
+                    && (1..polygons).all(|k| !reference_inside(polygon(k), x, y));
+                if !inside {
+                    return covgrid::shader_data::OUTSIDE;
+                }
+                let mut best = (i128::MAX, 0u32);
+                for (v, p) in lattice.iter().enumerate() {
+                    let d = distance(
+                        i128::from(p[0]) - i128::from(x),
+                        i128::from(p[1]) - i128::from(y),
+                    );
+                    if d < best.0 {
+                        best = (d, v as u32);
+                    }
+                }
+                best.1
+            })
+        })
+        .collect()
 }
 
 /// [`reference`] at time `time`. Distances and ∂d/∂p come from the exact lattice offsets
@@ -115,15 +197,12 @@ pub fn reference_at(
     problem: &Problem,
     positions: &[glam::DVec2],
     time: f64,
-) -> (Vec<u32>, Vec<covgrid::backend::VehicleSums>) {
-    use covgrid::cpu::{assign, rasterize};
+) -> (Vec<u32>, Vec<covgrid::backend::CellIntegrals>) {
     use covgrid::grid::Grid;
     use glam::DVec2;
     let grid = &problem.grid;
     let lattice: Vec<_> = positions.iter().map(|&p| grid.snap(p)).collect();
-    let params = problem.params(positions.len() as u32);
-    let mut owners = rasterize::rasterize(&params, &problem.edges, &problem.polygon_starts);
-    assign::assign_brute_force(&params, &mut owners, &lattice);
+    let owners = reference_owners(problem, &lattice);
     let h2 = grid.cell_size * grid.cell_size;
     let unit = grid.unit();
     let mut mass = vec![0.0; positions.len()];
@@ -156,7 +235,7 @@ pub fn reference_at(
         cells[o] += 1;
     }
     let sums = (0..positions.len())
-        .map(|v| covgrid::backend::VehicleSums {
+        .map(|v| covgrid::backend::CellIntegrals {
             mass: mass[v],
             centroid: if mass[v] > 0.0 {
                 moment[v] / mass[v]
@@ -179,15 +258,15 @@ pub fn reference_at(
 /// relative: gradients cancel to near zero at a fixed point, where elementwise relative
 /// error means nothing).
 pub fn compare_sums(
-    a: &[covgrid::backend::VehicleSums],
-    b: &[covgrid::backend::VehicleSums],
+    a: &[covgrid::backend::CellIntegrals],
+    b: &[covgrid::backend::CellIntegrals],
     domain_size: f64,
     tol: f64,
 ) -> Result<(), String> {
     if a.len() != b.len() {
         return Err(format!("{} vehicles against {}", a.len(), b.len()));
     }
-    let largest = |f: &dyn Fn(&covgrid::backend::VehicleSums) -> f64| {
+    let largest = |f: &dyn Fn(&covgrid::backend::CellIntegrals) -> f64| {
         a.iter().chain(b).map(f).fold(0.0f64, f64::max)
     };
     let max_mass = largest(&|v| v.mass.abs());
@@ -272,15 +351,15 @@ pub fn sums_at(
     s: &Scenario,
     backend: &mut dyn Backend,
     lattice: &[covgrid::grid::LatticePoint],
-) -> Vec<covgrid::backend::VehicleSums> {
-    covgrid::backend::evaluate(backend, &s.problem, lattice).expect("evaluate")
+) -> Vec<covgrid::backend::CellIntegrals> {
+    covgrid::backend::cell_integrals(backend, &s.problem, lattice).expect("evaluate")
 }
 
 /// Per-vehicle sums of `s` on `backend` with its vehicles where the scenario starts them.
 pub fn sums_at_start(
     s: &Scenario,
     backend: &mut dyn Backend,
-) -> Vec<covgrid::backend::VehicleSums> {
+) -> Vec<covgrid::backend::CellIntegrals> {
     let lattice: Vec<_> = s
         .positions
         .iter()
