@@ -7,7 +7,7 @@ use std::sync::mpsc;
 
 use super::plan::{Run, Sweep};
 use super::results::{self, Collected, Plan};
-use super::Shard;
+use super::shard::Shard;
 use crate::backend::{self, BackendChoice};
 use crate::error::{Error, Result};
 use crate::simulation::Stopped;
