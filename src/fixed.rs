@@ -257,6 +257,9 @@ mod tests {
     #[test]
     fn fraction_bits_scale_the_integer() {
         assert_eq!(to_fixed(3.0, 0), 3);
+        // The largest shift that still fits: 2^126 is exact, not saturated.
+        assert_eq!(to_fixed(2f32.powi(126), 0), 1u128 << 126);
+        assert_eq!(to_fixed(2f32.powi(127), 0), SATURATED);
         assert_eq!(to_fixed(3.0, -1), 1);
         assert_eq!(to_fixed(-6.0, -1), 3u128.wrapping_neg());
         assert_eq!(
