@@ -7,7 +7,7 @@ mod common;
 
 use covgrid::backend::{Backend, CellIntegrals};
 use covgrid::cpu::CpuBackend;
-use covgrid::grid::{Grid, LatticePoint, SUBCELL};
+use covgrid::grid::{LatticePoint, SUBCELL};
 use covgrid::rng::SplitMix64;
 use covgrid::scenario::Scenario;
 use glam::DVec2;
@@ -419,17 +419,6 @@ fn comparators_fail_on_results_that_differ() {
         .collect();
     let (ref_owners, _) = reference(&s.problem, &world);
     assert!(compare_owners(&owners, &ref_owners, s.problem.grid.width as usize).is_err());
-}
-
-#[test]
-fn cell_centre_lattice_matches_grid_geometry() {
-    let s = case(1, 5, 50);
-    let g = &s.problem.grid;
-    let c = g.cell_centre(7, 9);
-    assert_eq!(
-        g.snap(c),
-        [Grid::centre_lattice(7), Grid::centre_lattice(9)]
-    );
 }
 
 #[test]

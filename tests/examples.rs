@@ -19,6 +19,14 @@ fn every_example_loads_and_runs() {
     assert!(names.len() >= 8, "examples: {names:?}");
     for path in names {
         let mut s = covgrid::scenario::load(&path).unwrap_or_else(|e| panic!("{e}"));
+        // The seed's figures and the obstacle example have 16 vehicles, as the README says.
+        let stem = path
+            .file_stem()
+            .and_then(|n| n.to_str())
+            .unwrap_or_default();
+        if ["paper-fig2", "paper-fig3", "obstacles"].contains(&stem) {
+            assert_eq!(s.positions.len(), 16, "{stem}");
+        }
         let g = &s.problem.grid;
         let size = f64::from(g.width.max(g.height)) * g.cell_size;
         let mut first: Option<Vec<covgrid::backend::CellIntegrals>> = None;

@@ -601,17 +601,6 @@ fn output_keys_are_validated() {
 }
 
 #[test]
-fn the_examples_are_valid() {
-    for name in ["paper-fig2", "paper-fig3", "obstacles"] {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("examples")
-            .join(format!("{name}.toml"));
-        let s = scenario::load(&path).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(s.positions.len(), 16, "{name}");
-    }
-}
-
-#[test]
 fn the_final_figure_draws_a_moving_density_at_the_last_iterations_time() {
     // One bump moving from (0.5, 0.5) to (1.5, 0.5) over ten iterations of dt = 1.
     let s = parse(
