@@ -229,6 +229,21 @@ fn cases() -> Vec<Bad> {
             "formation.lambda",
             &["missing key"],
         ),
+        // Keys beside a kind that takes none are unknown keys too (serde ignores them).
+        bad(
+            "uniform-with-a-key",
+            square(&format!("{VEHICLES}[density]\nkind = \"uniform\"\nsigma = 0.1\n")),
+            Some((7, 1)),
+            "density.sigma",
+            &["unknown key", "takes no other keys"],
+        ),
+        bad(
+            "squared-with-an-exponent",
+            square(&format!("{VEHICLES}[cost]\nkind = \"squared\"\nexponent = 3.0\n")),
+            Some((7, 1)),
+            "cost.exponent",
+            &["unknown key", "kind = \"squared\""],
+        ),
         // A key missing inside an array element of an internally tagged table.
         bad(
             "missing-component-weight",

@@ -104,6 +104,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Scenario> {
             .map_or("scenario".into(), |s| s.to_string_lossy().into_owned());
     }
     v.name(&file.name)?;
+    v.no_keys_beside_a_plain_kind(&file.density, &file.cost)?;
     v.points()?;
     v.control(&file.control)?;
     let problem = v.problem(&file)?;

@@ -354,6 +354,48 @@ impl Validator<'_> {
         Ok(())
     }
 
+    /// Keys beside `kind` in a `[density]` or `[cost]` table whose kind takes none
+    /// (`uniform`; `squared`, `distance`): serde ignores them in an internally tagged
+    /// enum's unit variants, so they are refused here, as every unknown key is.
+    pub(super) fn no_keys_beside_a_plain_kind(&self, density: &Density, cost: &Cost) -> Result<()> {
+        let plain = [
+            (
+                "density",
+                matches!(density, Density::Uniform).then_some("uniform"),
+            ),
+            (
+                "cost",
+                match cost {
+                    Cost::Squared => Some("squared"),
+                    Cost::Distance => Some("distance"),
+                    _ => None,
+                },
+            ),
+        ];
+        for (table, kind) in plain {
+            let (Some(kind), Some(node)) = (kind, self.tree.get(table)) else {
+                continue;
+            };
+            let DeValue::Table(t) = node.get_ref() else {
+                continue;
+            };
+            if let Some((key, _)) = t.iter().find(|(k, _)| k.get_ref() != "kind") {
+                return Err(error::Error::Parse {
+                    path: self.path.to_path_buf(),
+                    location: Some(crate::error::Location::from_offset(
+                        self.text,
+                        key.span().start,
+                    )),
+                    message: format!(
+                        "{table}.{}: unknown key: kind = \"{kind}\" takes no other keys",
+                        error::clip(key.get_ref())
+                    ),
+                });
+            }
+        }
+        Ok(())
+    }
+
     pub(super) fn output(&self, o: &OutputSpec) -> Result<()> {
         if !FRAME_SIZE_RANGE.contains(&o.frame_size) {
             return Err(self.invalid(
