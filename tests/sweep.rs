@@ -187,7 +187,19 @@ fn bad_sweeps_name_the_file_axis_value_and_run() {
     let dir = scratch("bad");
     let axes = "[axes]\n\"vehicles.count\" = [3, 6]\n";
     // (sweep text, fragments the message must hold)
+    let thousand = (1..=1000)
+        .map(|k| k.to_string())
+        .collect::<Vec<_>>()
+        .join(", ");
     let cases: Vec<(String, Vec<&str>)> = vec![
+        // A million runs are refused before any is resolved (each would be validated).
+        (
+            format!(
+                "{}\n[axes]\n\"vehicles.seed\" = [{thousand}]\n\"control.iterations\" = [{thousand}]\n",
+                base(5, "")
+            ),
+            vec!["axes", "1000000 runs, more than 100000", "split"],
+        ),
         (
             format!("{}\n[axes]\n\"vehicles.count\" = [3, 0]\n", base(5, "")),
             vec![

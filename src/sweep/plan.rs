@@ -264,6 +264,22 @@ pub fn parse(text: &str, path: &Path) -> Result<Sweep> {
     let axes: Vec<Axis> = order.iter().map(|&i| axes[i].clone()).collect();
     let spans: Vec<Vec<usize>> = order.iter().map(|&i| spans[i].1.clone()).collect();
 
+    if let Combine::Product = combine {
+        let total = axes
+            .iter()
+            .try_fold(1usize, |n, a| n.checked_mul(a.values.len()))
+            .filter(|&n| n <= MAX_RUNS);
+        if total.is_none() {
+            let count = axes.iter().map(|a| a.values.len() as f64).product::<f64>();
+            return Err(invalid(
+                "axes",
+                None,
+                format!(
+                    "the product of the axes has {count:.0} runs, more than {MAX_RUNS}: split the sweep into several files"
+                ),
+            ));
+        }
+    }
     let combos: Vec<Vec<usize>> = match combine {
         Combine::Product => {
             let mut combos = vec![Vec::new()];
@@ -298,6 +314,15 @@ pub fn parse(text: &str, path: &Path) -> Result<Sweep> {
         }
     };
     let total = combos.len();
+    if total > MAX_RUNS {
+        return Err(invalid(
+            "axes",
+            None,
+            format!(
+                "the sweep has {total} runs, more than {MAX_RUNS}: split it into several files"
+            ),
+        ));
+    }
     let mut runs = Vec::with_capacity(total);
     for (index, combo) in combos.iter().enumerate() {
         let describe = || {
@@ -378,6 +403,10 @@ pub fn parse(text: &str, path: &Path) -> Result<Sweep> {
         runs,
     })
 }
+
+/// The most runs a sweep may have: each is resolved and validated before any starts, and
+/// each gets a folder.
+pub const MAX_RUNS: usize = 100_000;
 
 /// The field path of axis `key` in messages: `axes."vehicles.count"`.
 fn axis_field(key: &str) -> String {
