@@ -24,7 +24,8 @@ struct Record {
 
 impl Observer for Record {
     fn iteration(&mut self, s: &IterationState, _: &mut dyn Backend) -> covgrid::Result<()> {
-        self.history.push(s.iteration, s.cost, s.positions);
+        self.history
+            .push(s.iteration, s.cost, s.max_step, s.positions);
         self.centroids = s.sums.iter().map(|v| v.centroid).collect();
         Ok(())
     }

@@ -583,15 +583,20 @@ fn output_keys_are_validated() {
         "frame_sise = 100",
         "colormap_scale = \"cubic\"",
         "animation = \"mp4\"",
+        "cost_scale = \"cubic\"",
     ] {
         assert!(matches!(err(bad), Error::Parse { .. }), "{bad}");
     }
     let ok = parse(&scenario_text(
         UNIFORM,
         1,
-        "frame_size = 16\ncolormap_scale = \"log\"\nanimation = \"apng\"",
+        "frame_size = 16\ncolormap_scale = \"log\"\nanimation = \"apng\"\ncost_scale = \"linear\"",
     ));
     assert_eq!(ok.file.output.frame_size, 16);
+    assert_eq!(
+        ok.file.output.cost_scale,
+        render::options::CostScale::Linear
+    );
     let defaults = parse(&scenario_text(UNIFORM, 1, ""));
     assert_eq!(defaults.file.output, scenario::OutputSpec::default());
     assert_eq!(defaults.file.output.frame_size, 800);
@@ -698,4 +703,60 @@ fn an_image_density_run_renders_after_its_folder_moves() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert_eq!(std::fs::read(moved.join("density.png")).unwrap(), before);
+}
+
+/// Every iteration's (iteration, H) and largest step.
+#[derive(Default)]
+struct Costs(Vec<(u32, f64)>, Vec<f64>);
+
+impl Observer for Costs {
+    fn iteration(&mut self, s: &IterationState, _: &mut dyn Backend) -> covgrid::Result<()> {
+        self.0.push((s.iteration, s.cost));
+        self.1.push(s.max_step);
+        Ok(())
+    }
+}
+
+fn costs_of(s: &Scenario) -> Costs {
+    let mut backend = CpuBackend::new(&s.problem, s.positions.len());
+    let mut costs = Costs::default();
+    simulate(s, &mut backend, &mut costs).unwrap();
+    costs
+}
+
+#[test]
+fn the_cost_plot_takes_a_log_axis_for_paper_fig2_and_a_linear_one_for_a_flat_curve() {
+    use covgrid::render::options::CostScale;
+    use covgrid::render::plot::{cost_axis, cost_plot, Axis};
+    let fig2 =
+        scenario::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/paper-fig2.toml"))
+            .unwrap();
+    let Costs(costs, steps) = costs_of(&fig2);
+    let (first, last) = (costs[0].1, costs[costs.len() - 1].1);
+    eprintln!(
+        "paper-fig2: H {first} -> {last}, {} iterations",
+        costs.len()
+    );
+    assert_eq!(cost_axis(&costs, CostScale::Auto), Axis::Log);
+    assert_eq!(cost_axis(&costs, CostScale::Linear), Axis::Linear);
+    // The four vehicles of the small scenario start near their cells' centroids: H
+    // hardly moves.
+    let flat = costs_of(&parse(&scenario_text(UNIFORM, 10, "")));
+    let (lo, hi) = flat.0.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), c| {
+        (lo.min(c.1), hi.max(c.1))
+    });
+    assert!(hi < 2.0 * lo, "{lo} .. {hi}");
+    assert_eq!(cost_axis(&flat.0, CostScale::Auto), Axis::Linear);
+    assert_eq!(cost_axis(&flat.0, CostScale::Log), Axis::Log);
+    // The override changes the picture; the same input draws the same pixels.
+    let draw = |scale| cost_plot(&costs, &steps, 400, scale).data().to_vec();
+    assert_eq!(draw(CostScale::Auto), draw(CostScale::Log));
+    assert_ne!(draw(CostScale::Auto), draw(CostScale::Linear));
+    let dir = out_dir("cost-plot");
+    for (name, scale) in [
+        ("log.png", CostScale::Log),
+        ("linear.png", CostScale::Linear),
+    ] {
+        render::write_png(&dir.join(name), &cost_plot(&costs, &steps, 800, scale)).unwrap();
+    }
 }

@@ -7,7 +7,7 @@
 //! positions as small black discs and final ones as larger red discs. `initial.png` and
 //! `final.png` are frames of the first and last iteration without trajectories (Fig. 2's
 //! bottom row). `density.png` is the heat map inside the domain with the density's centres
-//! circled and a colour bar with its end values, and `cost.png` is [`cost_plot`]. The same
+//! circled and a colour bar with its end values, and `cost.png` is [`cost_plot`] (the cost and the largest step per iteration). The same
 //! [`History`] and [`Snapshot`]s give the same bytes, whether they come from a live run or
 //! from `covgrid render` reading one back.
 
@@ -20,7 +20,7 @@ use super::files::write_png;
 use super::frame::{FrameRenderer, Snapshot};
 use super::plot::cost_plot;
 use super::{colormap, draw, font, palette};
-use crate::render::options::ColormapScale;
+use crate::render::options::{ColormapScale, CostScale};
 use crate::Result;
 
 /// What a run did: each vehicle's trajectory and the cost per iteration.
@@ -30,11 +30,13 @@ pub struct History {
     pub trails: Vec<Vec<DVec2>>,
     /// (iteration, H) for every iteration so far.
     pub costs: Vec<(u32, f64)>,
+    /// The largest step that led to each iteration (0 at iteration 0).
+    pub max_steps: Vec<f64>,
 }
 
 impl History {
     /// Appends one iteration.
-    pub fn push(&mut self, iteration: u32, cost: f64, positions: &[DVec2]) {
+    pub fn push(&mut self, iteration: u32, cost: f64, max_step: f64, positions: &[DVec2]) {
         if self.trails.len() < positions.len() {
             self.trails.resize(positions.len(), Vec::new());
         }
@@ -42,6 +44,7 @@ impl History {
             trail.push(p);
         }
         self.costs.push((iteration, cost));
+        self.max_steps.push(max_step);
     }
 }
 
@@ -165,9 +168,10 @@ fn legend(pixmap: &mut Pixmap, renderer: &FrameRenderer) {
 
 /// Writes the five figures into `dir`. `renderer` draws φ at t = 0 (paths, initial,
 /// density); `last_renderer` draws it at the last iteration's time (final), which differs
-/// only for a density that moves.
+/// only for a density that moves. `cost_scale` is `[output] cost_scale`.
 pub fn write_all(
     dir: &Path,
+    cost_scale: CostScale,
     renderer: &FrameRenderer,
     last_renderer: &FrameRenderer,
     history: &History,
@@ -180,7 +184,7 @@ pub fn write_all(
         paths(renderer, history),
         renderer.render(initial, &[], &initial.caption("initial", renderer.view())),
         last_renderer.render(last, &[], &last.caption("final", view)),
-        cost_plot(&history.costs, size),
+        cost_plot(&history.costs, &history.max_steps, size, cost_scale),
         density(renderer),
     ];
     for (name, pixmap) in FIGURES.iter().zip(&figures) {

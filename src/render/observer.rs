@@ -37,6 +37,7 @@ const QUEUE: usize = 2;
 struct Step {
     iteration: u32,
     cost: f64,
+    max_step: f64,
     positions: Vec<DVec2>,
     centroids: Vec<DVec2>,
 }
@@ -156,6 +157,7 @@ impl Observer for RenderObserver {
         self.steps.push(Step {
             iteration: s.iteration,
             cost: s.cost,
+            max_step: s.max_step,
             positions: s.positions.to_vec(),
             centroids: s.sums.iter().map(|v| v.centroid).collect(),
         });
@@ -229,7 +231,7 @@ impl Worker {
     fn handle(&mut self, message: Message) -> Result<bool> {
         for step in message.steps {
             self.history
-                .push(step.iteration, step.cost, &step.positions);
+                .push(step.iteration, step.cost, step.max_step, &step.positions);
             self.latest = Some(step);
         }
         match message.job {
@@ -265,7 +267,15 @@ impl Worker {
                 };
                 let moved = self.moved(&last);
                 let at_end = moved.as_ref().unwrap_or(renderer);
-                figures::write_all(&self.dir, renderer, at_end, &self.history, initial, &last)?;
+                figures::write_all(
+                    &self.dir,
+                    self.output.cost_scale,
+                    renderer,
+                    at_end,
+                    &self.history,
+                    initial,
+                    &last,
+                )?;
                 self.report.animation =
                     animation::write(&self.dir, self.output.animation, &self.report.frames)?;
                 Ok(true)

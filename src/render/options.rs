@@ -1,5 +1,5 @@
 //! The `[output]` table of a scenario: what a run draws (frames, their size, the colour
-//! scale, the animation). Part of the scenario's schema, owned here by what reads it.
+//! scale, the animation, the cost plot's axis). Part of the scenario's schema, owned here by what reads it.
 
 use serde::{Deserialize, Serialize};
 
@@ -20,6 +20,9 @@ pub struct OutputSpec {
     /// An animation of the frames, written when the run ends.
     #[serde(default)]
     pub animation: Animation,
+    /// The y-axis of `cost.png`'s cost panel.
+    #[serde(default)]
+    pub cost_scale: CostScale,
 }
 
 /// Smallest and largest `[output] frame_size`.
@@ -36,6 +39,7 @@ impl Default for OutputSpec {
             frame_size: default_frame_size(),
             colormap_scale: ColormapScale::default(),
             animation: Animation::default(),
+            cost_scale: CostScale::default(),
         }
     }
 }
@@ -63,4 +67,18 @@ pub enum Animation {
     Gif,
     /// `animation.png` (animated PNG).
     Apng,
+}
+
+/// `[output] cost_scale`: the y-axis of the cost panel of `cost.png`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CostScale {
+    /// Logarithmic when every cost is positive and the largest is more than 10 times the
+    /// smallest (H spans more than one decade), linear otherwise.
+    #[default]
+    Auto,
+    /// Linear.
+    Linear,
+    /// Logarithmic; linear all the same when some cost is zero or negative.
+    Log,
 }

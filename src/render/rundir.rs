@@ -88,13 +88,14 @@ fn field<T: std::str::FromStr>(path: &Path, line: usize, name: &str, text: &str)
     })
 }
 
-/// `cost.csv` as (iteration, H), checked to count up from 0.
-fn read_costs(path: &Path) -> Result<Vec<(u32, f64)>> {
+/// `cost.csv` as (iteration, H, largest step), checked to count up from 0.
+fn read_costs(path: &Path) -> Result<Vec<(u32, f64, f64)>> {
     let text = read_text(path)?;
     let mut costs = Vec::new();
     for (line, f) in csv_rows(path, &text, "iteration,cost,max_step")? {
         let iteration: u32 = field(path, line, "iteration", f[0])?;
         let cost: f64 = field(path, line, "cost", f[1])?;
+        let max_step: f64 = field(path, line, "max_step", f[2])?;
         if iteration as usize != costs.len() {
             return Err(corrupt(
                 path,
@@ -102,7 +103,7 @@ fn read_costs(path: &Path) -> Result<Vec<(u32, f64)>> {
                 format!("expected iteration {}, found {iteration}", costs.len()),
             ));
         }
-        costs.push((iteration, cost));
+        costs.push((iteration, cost, max_step));
     }
     Ok(costs)
 }
@@ -217,8 +218,8 @@ pub fn redraw(dir: &Path) -> Result<()> {
         ));
     }
     let mut history = History::default();
-    for (&(k, cost), positions) in costs.iter().zip(&iterations) {
-        history.push(k, cost, positions);
+    for (&(k, cost, max_step), positions) in costs.iter().zip(&iterations) {
+        history.push(k, cost, max_step, positions);
     }
     let mut backend = CpuBackend::new(&scenario.problem, scenario.positions.len());
     let (first, last) = (costs[0], costs[costs.len() - 1]);
@@ -248,6 +249,7 @@ pub fn redraw(dir: &Path) -> Result<()> {
         .then(|| renderer_at(&last.owners, f64::from(last.iteration) * dt));
     figures::write_all(
         dir,
+        output.cost_scale,
         &renderer,
         at_end.as_ref().unwrap_or(&renderer),
         &history,
