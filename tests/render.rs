@@ -760,3 +760,57 @@ fn the_cost_plot_takes_a_log_axis_for_paper_fig2_and_a_linear_one_for_a_flat_cur
         render::write_png(&dir.join(name), &cost_plot(&costs, &steps, 800, scale)).unwrap();
     }
 }
+
+/// Whether `rgb`'s picture holds `scale`'s colour bar at `corner`: the bar's colour under
+/// every tick, and a dark tick mark below it.
+fn has_colour_bar(
+    picture: &(u32, u32, Vec<u8>),
+    view: &View,
+    scale: &colormap::HeatScale,
+    corner: render::colorbar::Corner,
+) -> bool {
+    let (x, y, w, h) = render::colorbar::bar_rect(view, corner);
+    let at = |px: u32, py: u32| -> [u8; 3] {
+        let k = ((py * picture.0 + px) * 3) as usize;
+        [picture.2[k], picture.2[k + 1], picture.2[k + 2]]
+    };
+    let ticks = render::colorbar::bar_ticks(scale);
+    !ticks.is_empty()
+        && ticks.iter().all(|t| {
+            let cx = x + (t.position * f64::from(w - 1)).round() as u32;
+            let (bar, want) = (at(cx, y + h / 2), scale.colour(t.value));
+            (0..3).all(|c| bar[c].abs_diff(want[c]) <= 3) && at(cx, y + h) == palette::INK
+        })
+}
+
+#[test]
+fn density_png_and_frames_with_colorbar_true_show_the_colour_bar() {
+    use render::colorbar::Corner;
+    let with = parse(&scenario_text(
+        GAUSSIAN,
+        2,
+        "frames_every = 2\nframe_size = 400\ncolorbar = true",
+    ));
+    let without = parse(&scenario_text(
+        GAUSSIAN,
+        2,
+        "frames_every = 2\nframe_size = 400",
+    ));
+    assert!(with.file.output.colorbar && !without.file.output.colorbar);
+    let (a, b) = (out_dir("colorbar-on"), out_dir("colorbar-off"));
+    run(&with, &a);
+    run(&without, &b);
+    let (renderer, _) = initial_state(&with, 400);
+    let (view, scale) = (renderer.view(), renderer.backdrop().heat_scale());
+    for dir in [&a, &b] {
+        let density = decode(&dir.join("density.png"));
+        assert!(has_colour_bar(&density, view, scale, Corner::TopLeft));
+        assert!(!has_colour_bar(&density, view, scale, Corner::TopRight));
+    }
+    let frame = |dir: &Path| decode(&dir.join("frames/frame_00002.png"));
+    assert!(has_colour_bar(&frame(&a), view, scale, Corner::TopRight));
+    assert!(!has_colour_bar(&frame(&b), view, scale, Corner::TopRight));
+    // The summary's Voronoi figures stay without one.
+    let last = decode(&a.join("final.png"));
+    assert!(!has_colour_bar(&last, view, scale, Corner::TopRight));
+}

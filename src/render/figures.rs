@@ -7,7 +7,7 @@
 //! positions as small black discs and final ones as larger red discs. `initial.png` and
 //! `final.png` are frames of the first and last iteration without trajectories (Fig. 2's
 //! bottom row). `density.png` is the heat map inside the domain with the density's centres
-//! circled and a colour bar with its end values, and `cost.png` is [`cost_plot`] (the cost and the largest step per iteration). The same
+//! circled and a colour bar with ticks ([`colorbar`]), and `cost.png` is [`cost_plot`] (the cost and the largest step per iteration). The same
 //! [`History`] and [`Snapshot`]s give the same bytes, whether they come from a live run or
 //! from `covgrid render` reading one back.
 
@@ -19,8 +19,8 @@ use tiny_skia::Pixmap;
 use super::files::write_png;
 use super::frame::{FrameRenderer, Snapshot};
 use super::plot::cost_plot;
-use super::{colormap, draw, font, palette};
-use crate::render::options::{ColormapScale, CostScale};
+use super::{colorbar, draw, palette};
+use crate::render::options::CostScale;
 use crate::Result;
 
 /// What a run did: each vehicle's trajectory and the cost per iteration.
@@ -111,59 +111,13 @@ pub fn density(renderer: &FrameRenderer) -> Pixmap {
         palette::INK,
         2.0 * view.ui(),
     );
-    legend(&mut pixmap, renderer);
+    colorbar::draw_bar(
+        &mut pixmap,
+        view,
+        backdrop.heat_scale(),
+        colorbar::Corner::TopLeft,
+    );
     pixmap
-}
-
-/// The colour bar of the heat map with its end values, in a light box at the top left.
-fn legend(pixmap: &mut Pixmap, renderer: &FrameRenderer) {
-    let view = renderer.view();
-    let scale = renderer.backdrop().heat_scale();
-    let (lo, hi) = scale.range();
-    let title = match scale.kind() {
-        ColormapScale::Linear => "density",
-        ColormapScale::Log => "density (log scale)",
-    };
-    let (lo, hi) = (format!("{lo:.2e}"), format!("{hi:.2e}"));
-    let s = view.font_scale();
-    let (pad, th) = (3 * s, font::text_height(s));
-    let bar = 40 * s;
-    let row = font::text_width(&lo, s) + bar + font::text_width(&hi, s) + 2 * pad;
-    let (x, y) = (view.margin as u32 + pad, view.margin as u32 + pad);
-    let inner = row.max(font::text_width(title, s));
-    draw::rect_px(
-        pixmap,
-        (x - pad) as f32,
-        (y - pad) as f32,
-        (x + inner + pad) as f32,
-        (y + 2 * th + 3 * pad) as f32,
-        palette::BACKGROUND,
-        0.85,
-    );
-    font::draw_text(pixmap, x as i32, y as i32, s, title, palette::INK);
-    let y2 = y + th + 2 * pad;
-    font::draw_text(pixmap, x as i32, y2 as i32, s, &lo, palette::INK);
-    let bx = x + font::text_width(&lo, s) + pad;
-    let (w, h) = (pixmap.width(), pixmap.height());
-    let data = pixmap.data_mut();
-    for c in 0..bar {
-        let rgb = colormap::sample(f64::from(c) / f64::from(bar - 1));
-        for py in y2..(y2 + th).min(h) {
-            let px = bx + c;
-            if px < w {
-                let k = (py * w + px) as usize * 4;
-                data[k..k + 4].copy_from_slice(&[rgb[0], rgb[1], rgb[2], 255]);
-            }
-        }
-    }
-    font::draw_text(
-        pixmap,
-        (bx + bar + pad) as i32,
-        y2 as i32,
-        s,
-        &hi,
-        palette::INK,
-    );
 }
 
 /// Writes the five figures into `dir`. `renderer` draws φ at t = 0 (paths, initial,

@@ -22,6 +22,7 @@
 
 pub mod animation;
 pub mod backdrop;
+pub mod colorbar;
 pub mod colormap;
 pub mod draw;
 pub mod figures;

@@ -20,6 +20,7 @@ use glam::DVec2;
 
 use super::animation;
 use super::backdrop::Backdrop;
+use super::colorbar;
 use super::figures::{self, History};
 use super::files::{frame_path, write_png};
 use super::frame::{FrameRenderer, Snapshot};
@@ -324,11 +325,19 @@ impl Worker {
         };
         let moved = self.moved(snapshot);
         let renderer = moved.as_ref().unwrap_or(renderer);
-        let pixmap = renderer.render(
+        let mut pixmap = renderer.render(
             snapshot,
             &self.history.trails,
             &snapshot.caption("", renderer.view()),
         );
+        if self.output.colorbar {
+            colorbar::draw_bar(
+                &mut pixmap,
+                renderer.view(),
+                renderer.backdrop().heat_scale(),
+                colorbar::Corner::TopRight,
+            );
+        }
         let path = frame_path(&self.dir, snapshot.iteration);
         write_png(&path, &pixmap)?;
         self.report.frames.push(path);

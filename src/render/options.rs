@@ -1,5 +1,5 @@
 //! The `[output]` table of a scenario: what a run draws (frames, their size, the colour
-//! scale, the animation, the cost plot's axis). Part of the scenario's schema, owned here by what reads it.
+//! scale, the animation, the frames' colour bar, the cost plot's axis). Part of the scenario's schema, owned here by what reads it.
 
 use serde::{Deserialize, Serialize};
 
@@ -20,6 +20,10 @@ pub struct OutputSpec {
     /// An animation of the frames, written when the run ends.
     #[serde(default)]
     pub animation: Animation,
+    /// Draw the density's colour bar, with ticks, on the frames too (`density.png` always
+    /// has one).
+    #[serde(default)]
+    pub colorbar: bool,
     /// The y-axis of `cost.png`'s cost panel.
     #[serde(default)]
     pub cost_scale: CostScale,
@@ -39,6 +43,7 @@ impl Default for OutputSpec {
             frame_size: default_frame_size(),
             colormap_scale: ColormapScale::default(),
             animation: Animation::default(),
+            colorbar: false,
             cost_scale: CostScale::default(),
         }
     }
