@@ -77,7 +77,7 @@ pub fn bar_rect(view: &View, corner: Corner) -> (u32, u32, u32, u32) {
 /// The bar's length: 60 glyph widths at the font's scale, at most half the picture.
 fn bar_width(view: &View) -> u32 {
     let s = view.font_scale();
-    (60 * s * font::ADVANCE / 2).min(view.width / 2).max(2)
+    (font::text_width("0", s) * 30).min(view.width / 2).max(2)
 }
 
 /// Draws the colour bar of `scale` (titled "density", or "density (log scale)") into

@@ -8,7 +8,7 @@
 //! dark boundary pixel when the pixel to its right or below belongs to another vehicle
 //! (lines `ui` pixels wide). Then come the precomputed static layer, and tiny-skia's
 //! anti-aliased vectors: trajectories, density centres, centroid crosses, vehicle dots;
-//! last the caption in the bitmap font on a light box in the top-left corner.
+//! last the caption in the embedded font on a light box in the top-left corner.
 
 use glam::DVec2;
 use tiny_skia::Pixmap;
@@ -163,7 +163,7 @@ fn caption_room(view: &View) -> u32 {
     (view.width as i32 - 2 * (view.margin as i32 + caption_pad(view))).max(0) as u32
 }
 
-/// `text` in the bitmap font on a light box in the top-left corner.
+/// `text` in the embedded font on a light box in the top-left corner.
 pub fn caption_box(pixmap: &mut Pixmap, view: &View, text: &str) {
     let s = view.font_scale();
     let pad = caption_pad(view);

@@ -9,7 +9,7 @@
 //! - A frame ([`FrameRenderer`]) is then one pass that recolours pixels by their cell's
 //!   owner (heat map ⊕ the vehicle's tint, dark where owners change), the static layer
 //!   composited on top, and the few moving vectors: trajectories, centroid crosses,
-//!   vehicle dots, and a caption in an embedded bitmap [`font`].
+//!   vehicle dots, and a caption in an embedded sans-serif [`font`] (DejaVu Sans).
 //! - During a run, [`RenderObserver`] hands each due owner grid to a worker thread over a
 //!   bounded channel, so the solver never waits on drawing or PNG encoding (only, when
 //!   frames come faster than they can be drawn, on the channel's two free slots).

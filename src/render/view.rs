@@ -82,7 +82,7 @@ impl View {
         (self.width.max(self.height) as f32 / 800.0).sqrt()
     }
 
-    /// Integer scale of the bitmap font: 2 at 800 pixels, at least 1.
+    /// Integer scale of the text ([`super::font`]): 2 at 800 pixels, at least 1.
     pub fn font_scale(&self) -> u32 {
         (self.width.max(self.height) as f32 / 400.0)
             .round()
