@@ -20,6 +20,7 @@ use glam::DVec2;
 
 use super::animation;
 use super::backdrop::Backdrop;
+use super::colorbar;
 use super::figures::{self, History};
 use super::files::{frame_path, write_png};
 use super::frame::{FrameRenderer, Snapshot};
@@ -37,6 +38,7 @@ const QUEUE: usize = 2;
 struct Step {
     iteration: u32,
     cost: f64,
+    max_step: f64,
     positions: Vec<DVec2>,
     centroids: Vec<DVec2>,
 }
@@ -156,6 +158,7 @@ impl Observer for RenderObserver {
         self.steps.push(Step {
             iteration: s.iteration,
             cost: s.cost,
+            max_step: s.max_step,
             positions: s.positions.to_vec(),
             centroids: s.sums.iter().map(|v| v.centroid).collect(),
         });
@@ -229,7 +232,7 @@ impl Worker {
     fn handle(&mut self, message: Message) -> Result<bool> {
         for step in message.steps {
             self.history
-                .push(step.iteration, step.cost, &step.positions);
+                .push(step.iteration, step.cost, step.max_step, &step.positions);
             self.latest = Some(step);
         }
         match message.job {
@@ -265,7 +268,15 @@ impl Worker {
                 };
                 let moved = self.moved(&last);
                 let at_end = moved.as_ref().unwrap_or(renderer);
-                figures::write_all(&self.dir, renderer, at_end, &self.history, initial, &last)?;
+                figures::write_all(
+                    &self.dir,
+                    self.output.cost_scale,
+                    renderer,
+                    at_end,
+                    &self.history,
+                    initial,
+                    &last,
+                )?;
                 self.report.animation =
                     animation::write(&self.dir, self.output.animation, &self.report.frames)?;
                 Ok(true)
@@ -314,11 +325,19 @@ impl Worker {
         };
         let moved = self.moved(snapshot);
         let renderer = moved.as_ref().unwrap_or(renderer);
-        let pixmap = renderer.render(
+        let mut pixmap = renderer.render(
             snapshot,
             &self.history.trails,
             &snapshot.caption("", renderer.view()),
         );
+        if self.output.colorbar {
+            colorbar::draw_bar(
+                &mut pixmap,
+                renderer.view(),
+                renderer.backdrop().heat_scale(),
+                colorbar::Corner::TopRight,
+            );
+        }
         let path = frame_path(&self.dir, snapshot.iteration);
         write_png(&path, &pixmap)?;
         self.report.frames.push(path);
