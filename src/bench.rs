@@ -4,12 +4,18 @@
 //! `vehicles` placed uniformly at random (seed 1). After `warmup` iterations, `iterations`
 //! Lloyd iterations are timed one by one (each ends with the per-vehicle sums on the CPU,
 //! so GPU times include the read-back); the report gives the median and per-stage medians.
+//!
+//! With `--backend gpu` a software adapter (lavapipe) is refused unless `allow_software`
+//! (`--allow-software`) or `WGPU_ADAPTER_NAME` names it, so that a machine without its GPU
+//! driver does not silently benchmark a CPU rasterizer; the report names the adapter, its
+//! driver and device type, and what one iteration moves between the CPU and the device
+//! (`gpu::Traffic`: round trips, maps, bytes up and down).
 
 use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::backend::{self, BackendChoice};
+use crate::backend::{self, Backend, BackendChoice};
 use crate::scenario::{self, Scenario};
 use crate::Result;
 
@@ -32,6 +38,39 @@ pub struct BenchReport {
     pub peak_rss_mib: Option<f64>,
     pub bytes_per_cell: f64,
     pub bytes_per_vehicle: f64,
+    /// The GPU adapter (`--backend gpu` only, else null).
+    pub gpu: Option<GpuInfo>,
+    /// What one timed iteration moved between the CPU and the device, averaged over the
+    /// timed iterations (`--backend gpu` only, else null).
+    pub transfers_per_iteration: Option<Transfers>,
+}
+
+/// The adapter a GPU benchmark ran on.
+#[derive(Debug, Clone, Serialize)]
+pub struct GpuInfo {
+    pub name: String,
+    /// `Vulkan`, `Metal`, ...
+    pub backend: String,
+    /// `DiscreteGpu`, `IntegratedGpu`, `VirtualGpu`, `Cpu` (software), `Other`.
+    pub device_type: String,
+    /// Whether it is a software adapter (device type `Cpu` or `Other`).
+    pub software: bool,
+    /// The driver's name and version string as the adapter reports them.
+    pub driver: String,
+    pub driver_info: String,
+    pub vendor: u32,
+    pub device: u32,
+}
+
+/// Per-iteration means of [`crate::gpu::Traffic`] over the timed iterations.
+#[derive(Debug, Clone, Serialize)]
+pub struct Transfers {
+    /// Blocking waits on the device: submissions waited on plus buffers mapped.
+    pub round_trips: f64,
+    pub submissions_waited: f64,
+    pub maps: f64,
+    pub bytes_uploaded: f64,
+    pub bytes_downloaded: f64,
 }
 
 /// The benchmark scenario.
@@ -79,6 +118,8 @@ pub fn peak_rss_mib() -> Option<f64> {
 
 /// Runs the benchmark (`cpu_twin`: the CPU backend runs its shader twins, not its fast path),
 /// calling `progress` with the number of iterations done, warm-up included, after each.
+/// `--backend gpu` takes any adapter here, software ones included (as the Python
+/// package's `bench` does); `covgrid bench` calls [`run_checked`].
 pub fn run(
     resolution: u32,
     vehicles: usize,
@@ -86,6 +127,24 @@ pub fn run(
     warmup: u32,
     choice: BackendChoice,
     cpu_twin: bool,
+    progress: &mut dyn FnMut(u32),
+) -> Result<BenchReport> {
+    run_checked(
+        resolution, vehicles, iterations, warmup, choice, cpu_twin, true, progress,
+    )
+}
+
+/// [`run`], with `--backend gpu` refusing a software adapter (exit 3) unless
+/// `allow_software` or `WGPU_ADAPTER_NAME` names one.
+#[allow(clippy::too_many_arguments)]
+pub fn run_checked(
+    resolution: u32,
+    vehicles: usize,
+    iterations: u32,
+    warmup: u32,
+    choice: BackendChoice,
+    cpu_twin: bool,
+    allow_software: bool,
     progress: &mut dyn FnMut(u32),
 ) -> Result<BenchReport> {
     let option = |field: &str, message: String| crate::Error::Invalid {
@@ -115,32 +174,77 @@ pub fn run(
         e => e,
     })?;
     let grid = s.problem.grid;
-    let mut backend: Box<dyn crate::backend::Backend> = match choice {
+    let total = warmup.saturating_add(iterations);
+    let mut lp = Loop {
+        s: &s,
+        warmup,
+        positions: s.positions.clone(),
+        times: Vec::new(),
+        stages: Vec::new(),
+        progress,
+    };
+    let (gpu, transfers, name, state) = match choice {
         // The GPU backend with its passes timed by timestamp queries where it can.
         BackendChoice::Gpu => {
-            let mut gpu = crate::gpu::GpuBackend::new(&s.problem, vehicles, false)?;
+            let mut gpu = crate::gpu::GpuBackend::new(&s.problem, vehicles, !allow_software)
+                .map_err(|e| match e {
+                    crate::Error::NoAdapter(why) if !allow_software => crate::Error::NoAdapter(
+                        format!("{why} (a software adapter is slower than the CPU backend; --allow-software or WGPU_ADAPTER_NAME=<name> benchmarks it anyway)"),
+                    ),
+                    e => e,
+                })?;
             gpu.enable_timestamps();
-            Box::new(gpu)
+            let info = gpu.adapter_info();
+            let mut traffic = Vec::new();
+            for k in 0..total {
+                let before = gpu.traffic();
+                lp.step(&mut gpu, k)?;
+                traffic.push(gpu.traffic().since(&before));
+            }
+            let mean = |f: fn(&crate::gpu::Traffic) -> u64| {
+                traffic
+                    .iter()
+                    .skip(warmup as usize)
+                    .map(|t| f(t) as f64)
+                    .sum::<f64>()
+                    / f64::from(iterations)
+            };
+            let transfers = Transfers {
+                round_trips: mean(crate::gpu::Traffic::round_trips),
+                submissions_waited: mean(|t| t.submissions_waited),
+                maps: mean(|t| t.maps),
+                bytes_uploaded: mean(|t| t.bytes_uploaded),
+                bytes_downloaded: mean(|t| t.bytes_downloaded),
+            };
+            let gpu_info = GpuInfo {
+                name: info.name.clone(),
+                backend: format!("{:?}", info.backend),
+                device_type: format!("{:?}", info.device_type),
+                software: !crate::gpu::device::is_hardware(&info),
+                driver: info.driver.clone(),
+                driver_info: info.driver_info.clone(),
+                vendor: info.vendor,
+                device: info.device,
+            };
+            let state = gpu.state_bytes(grid.cells(), vehicles);
+            (Some(gpu_info), Some(transfers), gpu.name(), state)
         }
-        // The shaders' CPU twins instead of the CPU backend's fast path.
-        BackendChoice::Cpu if cpu_twin => Box::new(crate::cpu::CpuBackend::twin(&s.problem)),
-        _ => backend::create(choice, &s.problem, vehicles)?.0,
+        _ => {
+            let mut backend: Box<dyn Backend> = match choice {
+                // The shaders' CPU twins instead of the CPU backend's fast path.
+                BackendChoice::Cpu if cpu_twin => {
+                    Box::new(crate::cpu::CpuBackend::twin(&s.problem))
+                }
+                _ => backend::create(choice, &s.problem, vehicles)?.0,
+            };
+            for k in 0..total {
+                lp.step(backend.as_mut(), k)?;
+            }
+            let state = backend.state_bytes(grid.cells(), vehicles);
+            (None, None, backend.name(), state)
+        }
     };
-    let mut positions = s.positions.clone();
-    let mut times = Vec::new();
-    let mut stages: Vec<Vec<(&'static str, f64)>> = Vec::new();
-    for k in 0..warmup.saturating_add(iterations) {
-        let lattice: Vec<_> = positions.iter().map(|&p| grid.snap(p)).collect();
-        let start = Instant::now();
-        let sums = backend::cell_integrals(backend.as_mut(), &s.problem, &lattice)?;
-        positions = crate::simulation::update(&s, &positions, &sums).0;
-        let ms = start.elapsed().as_secs_f64() * 1e3;
-        if k >= warmup {
-            times.push(ms);
-            stages.push(backend.stage_times());
-        }
-        progress(k + 1);
-    }
+    let (times, stages) = (lp.times, lp.stages);
     let names: Vec<&'static str> = stages
         .first()
         .map(|s| s.iter().map(|(n, _)| *n).collect())
@@ -155,9 +259,8 @@ pub fn run(
             )
         })
         .collect();
-    let name = backend.name();
     let med = median(times.clone());
-    let (grid_bytes, vehicle_bytes) = backend.state_bytes(grid.cells(), vehicles);
+    let (grid_bytes, vehicle_bytes) = state;
     Ok(BenchReport {
         resolution,
         vehicles,
@@ -176,5 +279,37 @@ pub fn run(
         peak_rss_mib: peak_rss_mib(),
         bytes_per_cell: grid_bytes as f64 / grid.cells() as f64,
         bytes_per_vehicle: vehicle_bytes as f64 / vehicles.max(1) as f64,
+        gpu,
+        transfers_per_iteration: transfers,
     })
+}
+
+/// The timed loop, one iteration at a time, shared by the GPU backend (whose traffic is
+/// counted around each iteration) and the others.
+struct Loop<'a> {
+    s: &'a Scenario,
+    warmup: u32,
+    positions: Vec<glam::DVec2>,
+    times: Vec<f64>,
+    stages: Vec<Vec<(&'static str, f64)>>,
+    progress: &'a mut dyn FnMut(u32),
+}
+
+impl Loop<'_> {
+    /// Iteration `k` (warm-up ones first): evaluate, update, and time it when `k` is past
+    /// the warm-up.
+    fn step(&mut self, backend: &mut dyn Backend, k: u32) -> Result<()> {
+        let grid = self.s.problem.grid;
+        let lattice: Vec<_> = self.positions.iter().map(|&p| grid.snap(p)).collect();
+        let start = Instant::now();
+        let sums = backend::cell_integrals(backend, &self.s.problem, &lattice)?;
+        self.positions = crate::simulation::update(self.s, &self.positions, &sums).0;
+        let ms = start.elapsed().as_secs_f64() * 1e3;
+        if k >= self.warmup {
+            self.times.push(ms);
+            self.stages.push(backend.stage_times());
+        }
+        (self.progress)(k + 1);
+        Ok(())
+    }
 }

@@ -99,6 +99,10 @@ enum Command {
         /// With --backend cpu: run the shaders' CPU twins instead of the fast path.
         #[arg(long)]
         cpu_twin: bool,
+        /// With --backend gpu: accept a software adapter such as lavapipe (otherwise only a
+        /// real GPU, or the adapter WGPU_ADAPTER_NAME names).
+        #[arg(long)]
+        allow_software: bool,
     },
     /// Run a sweep file's runs (axes of scenario keys over a base scenario) into
     /// OUT/runs/<id>/ and gather them in OUT/results.csv; finished runs are skipped.
@@ -206,16 +210,18 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             threads,
             json,
             cpu_twin,
+            allow_software,
         } => {
             set_threads(threads)?;
             let mut progress = BenchProgress::new(warmup.saturating_add(iterations));
-            let r = covgrid::bench::run(
+            let r = covgrid::bench::run_checked(
                 resolution,
                 vehicles,
                 iterations,
                 warmup,
                 backend,
                 cpu_twin,
+                allow_software,
                 &mut |done| progress.update(done),
             );
             progress.done();
@@ -229,6 +235,15 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
                 );
                 for (stage, ms) in &r.stages_ms_median {
                     outln!("  {stage:>8}: {ms:.3} ms");
+                }
+                if let Some(g) = &r.gpu {
+                    outln!("  driver: {} {}", g.driver, g.driver_info);
+                }
+                if let Some(t) = &r.transfers_per_iteration {
+                    outln!(
+                        "  per iteration: {} round trips ({} submissions waited on, {} maps), {} bytes up, {} bytes down",
+                        t.round_trips, t.submissions_waited, t.maps, t.bytes_uploaded, t.bytes_downloaded
+                    );
                 }
                 if let Some(m) = r.peak_rss_mib {
                     outln!("  peak memory: {m:.1} MiB resident");

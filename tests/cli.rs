@@ -369,6 +369,130 @@ fn bench_prints_one_json_report() {
     assert!(median > 0.0 && median.is_finite(), "{r}");
     let stages = r["stages_ms_median"].as_array().expect("stages");
     assert!(!stages.is_empty(), "{r}");
+    assert!(r["gpu"].is_null(), "a CPU bench names a GPU: {r}");
+    assert!(r["transfers_per_iteration"].is_null(), "{r}");
+}
+
+/// `covgrid bench --backend gpu` at 64² with 8 vehicles, with `extra` options and env.
+fn gpu_bench(extra: &[&str], env: &[(&str, &str)]) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_covgrid"));
+    c.args([
+        "bench",
+        "--backend",
+        "gpu",
+        "--resolution",
+        "64",
+        "--vehicles",
+        "8",
+    ])
+    .args(["--iterations", "3", "--warmup", "1", "--json"])
+    .args(extra);
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    run(c)
+}
+
+/// The adapter `--backend gpu` would take, or `None` after reporting the skip.
+fn any_adapter(test: &str) -> Option<wgpu::AdapterInfo> {
+    match covgrid::gpu::choose_adapter(false) {
+        Ok(a) => Some(a.get_info()),
+        Err(e) => {
+            common::skip(test, &e.to_string());
+            None
+        }
+    }
+}
+
+/// The JSON report of a successful GPU bench, with the adapter and the per-iteration
+/// traffic checked against what one iteration of the backend does.
+fn check_gpu_report(o: &Output, adapter: &wgpu::AdapterInfo) -> Value {
+    assert!(o.status.success(), "{}", stderr(o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(stdout.lines().count(), 1, "one JSON line:\n{stdout}");
+    let r: Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(r["backend"], "gpu", "{r}");
+    let g = &r["gpu"];
+    assert_eq!(g["name"], adapter.name.as_str(), "{r}");
+    assert_eq!(g["driver"], adapter.driver.as_str(), "{r}");
+    assert_eq!(g["driver_info"], adapter.driver_info.as_str(), "{r}");
+    assert_eq!(
+        g["software"],
+        !covgrid::gpu::device::is_hardware(adapter),
+        "{r}"
+    );
+    let t = &r["transfers_per_iteration"];
+    let n = |k: &str| t[k].as_f64().unwrap_or_else(|| panic!("{k} in {r}"));
+    assert!(n("submissions_waited") >= 1.0, "{r}");
+    assert_eq!(n("round_trips"), n("submissions_waited") + n("maps"), "{r}");
+    // At least the positions (8 bytes each) go up and the sums (100 bytes each) come down.
+    assert!(n("bytes_uploaded") >= 8.0 * 8.0, "{r}");
+    assert!(n("bytes_downloaded") >= 8.0 * 100.0, "{r}");
+    r
+}
+
+#[test]
+fn gpu_bench_refuses_a_software_adapter_unless_asked() {
+    let test = "gpu_bench_refuses_a_software_adapter_unless_asked";
+    let Some(adapter) = any_adapter(test) else {
+        return;
+    };
+    let o = gpu_bench(&[], &[]);
+    if covgrid::gpu::device::is_hardware(&adapter) {
+        // A real GPU is there: plain `bench --backend gpu` takes it.
+        check_gpu_report(&o, &adapter);
+    } else {
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(3), "{err}");
+        assert!(err.contains("software"), "{err}");
+        assert!(err.contains("--allow-software"), "{err}");
+        assert!(o.stdout.is_empty(), "a refused bench printed a report");
+    }
+}
+
+#[test]
+fn gpu_bench_with_allow_software_names_the_adapter_and_counts_transfers() {
+    let test = "gpu_bench_with_allow_software_names_the_adapter_and_counts_transfers";
+    let Some(adapter) = any_adapter(test) else {
+        return;
+    };
+    let r = check_gpu_report(&gpu_bench(&["--allow-software"], &[]), &adapter);
+    // The text form says the same.
+    let mut c = Command::new(env!("CARGO_BIN_EXE_covgrid"));
+    c.args([
+        "bench",
+        "--backend",
+        "gpu",
+        "--resolution",
+        "64",
+        "--vehicles",
+        "8",
+    ])
+    .args(["--iterations", "1", "--warmup", "0", "--allow-software"]);
+    let o = run(c);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains(&format!("driver: {}", adapter.driver)),
+        "{text}"
+    );
+    let rt = r["transfers_per_iteration"]["round_trips"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        text.contains(&format!("per iteration: {rt} round trips")),
+        "{text}"
+    );
+}
+
+#[test]
+fn gpu_bench_takes_the_adapter_wgpu_adapter_name_names() {
+    let test = "gpu_bench_takes_the_adapter_wgpu_adapter_name_names";
+    let Some(adapter) = any_adapter(test) else {
+        return;
+    };
+    let o = gpu_bench(&[], &[("WGPU_ADAPTER_NAME", &adapter.name)]);
+    check_gpu_report(&o, &adapter);
 }
 
 /// Mesa's display probe, as wgpu starts, made libwayland print "error: XDG_RUNTIME_DIR is

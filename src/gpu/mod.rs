@@ -44,6 +44,38 @@ use pipelines::{Pipeline, ShaderConfig, ASSIGN, RASTERIZE, REDUCE};
 /// the bucket list entry and start (8), and the accumulator (100).
 pub const BYTES_PER_VEHICLE: usize = 8 + 8 + std::mem::size_of::<Accumulator>();
 
+/// What the backend has moved between the CPU and the device since it was made: blocking
+/// waits on the device (a submission waited on, a buffer mapped), and bytes written to
+/// the device and read back. `covgrid bench` reports the difference per iteration.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Traffic {
+    /// Submissions waited on (`device.poll` until a submission is done).
+    pub submissions_waited: u64,
+    /// Buffers mapped for reading and waited on.
+    pub maps: u64,
+    /// Bytes passed to `queue.write_buffer`.
+    pub bytes_uploaded: u64,
+    /// Bytes of mapped buffers read back.
+    pub bytes_downloaded: u64,
+}
+
+impl Traffic {
+    /// Blocking waits on the device: submissions waited on plus maps.
+    pub fn round_trips(&self) -> u64 {
+        self.submissions_waited + self.maps
+    }
+
+    /// `self − earlier`, counter by counter.
+    pub fn since(&self, earlier: &Traffic) -> Traffic {
+        Traffic {
+            submissions_waited: self.submissions_waited - earlier.submissions_waited,
+            maps: self.maps - earlier.maps,
+            bytes_uploaded: self.bytes_uploaded - earlier.bytes_uploaded,
+            bytes_downloaded: self.bytes_downloaded - earlier.bytes_downloaded,
+        }
+    }
+}
+
 /// How long one submission may take before the device counts as hung.
 const SUBMISSION_TIMEOUT: Duration = Duration::from_secs(300);
 
@@ -63,6 +95,8 @@ pub struct GpuBackend {
     reduce: (Pipeline, wgpu::BindGroup),
     timestamps: Option<Timestamps>,
     stage_times: Vec<(&'static str, f64)>,
+    /// Counted by `submit`, `read` and `upload` (a `Cell`: `read` takes `&self`).
+    traffic: std::cell::Cell<Traffic>,
 }
 
 /// GPU timestamps around the assign and reduce passes (when the adapter has them and
@@ -273,6 +307,7 @@ impl GpuBackend {
         let mut backend = GpuBackend {
             timestamps: None,
             stage_times: Vec::new(),
+            traffic: std::cell::Cell::new(Traffic::default()),
             params,
             time: 0.0,
             problem: problem.clone(),
@@ -323,8 +358,31 @@ impl GpuBackend {
         true
     }
 
+    /// What the backend has moved so far (see [`Traffic`]).
+    pub fn traffic(&self) -> Traffic {
+        self.traffic.get()
+    }
+
+    /// The adapter this backend runs on (name, driver, device type).
+    pub fn adapter_info(&self) -> wgpu::AdapterInfo {
+        self.gpu.adapter.get_info()
+    }
+
+    fn count(&self, f: impl FnOnce(&mut Traffic)) {
+        let mut t = self.traffic.get();
+        f(&mut t);
+        self.traffic.set(t);
+    }
+
+    /// `queue.write_buffer`, counted.
+    fn upload(&self, buffer: &wgpu::Buffer, bytes: &[u8]) {
+        self.gpu.queue.write_buffer(buffer, 0, bytes);
+        self.count(|t| t.bytes_uploaded += bytes.len() as u64);
+    }
+
     /// Submits `encoder` and waits for it, turning device errors and hangs into errors.
     fn submit(&self, encoder: wgpu::CommandEncoder) -> Result<()> {
+        self.count(|t| t.submissions_waited += 1);
         let index = self.gpu.queue.submit(Some(encoder.finish()));
         self.gpu
             .device
@@ -338,6 +396,10 @@ impl GpuBackend {
 
     /// Maps `buffer`, copies its bytes out, unmaps it.
     fn read(&self, buffer: &wgpu::Buffer) -> Result<Vec<u8>> {
+        self.count(|t| {
+            t.maps += 1;
+            t.bytes_downloaded += buffer.size();
+        });
         let slice = buffer.slice(..);
         let (sender, receiver) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
@@ -390,16 +452,11 @@ impl Backend for GpuBackend {
         let mut params = self.params;
         params.time = self.time as f32;
         buckets.apply(&mut params);
-        let queue = &self.gpu.queue;
         let b = &self.buffers;
-        queue.write_buffer(&b.params, 0, bytemuck::bytes_of(&params));
-        queue.write_buffer(&b.positions, 0, bytemuck::cast_slice(positions));
-        queue.write_buffer(&b.bucket_starts, 0, bytemuck::cast_slice(&buckets.starts));
-        queue.write_buffer(
-            &b.bucket_vehicles,
-            0,
-            bytemuck::cast_slice(&buckets.vehicles),
-        );
+        self.upload(&b.params, bytemuck::bytes_of(&params));
+        self.upload(&b.positions, bytemuck::cast_slice(positions));
+        self.upload(&b.bucket_starts, bytemuck::cast_slice(&buckets.starts));
+        self.upload(&b.bucket_vehicles, bytemuck::cast_slice(&buckets.vehicles));
 
         let device = &self.gpu.device;
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
