@@ -423,7 +423,9 @@ fn check_gpu_report(o: &Output, adapter: &wgpu::AdapterInfo) -> Value {
     );
     let t = &r["transfers_per_iteration"];
     let n = |k: &str| t[k].as_f64().unwrap_or_else(|| panic!("{k} in {r}"));
-    assert!(n("submissions_waited") >= 1.0, "{r}");
+    // One submission waited on and one map: the sums with the timestamps at their tail.
+    assert_eq!(n("submissions_waited"), 1.0, "{r}");
+    assert_eq!(n("maps"), 1.0, "{r}");
     assert_eq!(n("round_trips"), n("submissions_waited") + n("maps"), "{r}");
     // At least the positions (8 bytes each) go up and the sums (100 bytes each) come down.
     assert!(n("bytes_uploaded") >= 8.0 * 8.0, "{r}");

@@ -20,7 +20,9 @@
 //!
 //! The owner grid is copied back only when [`Backend::owners`] asks (frames, neighbours).
 //! With [`GpuBackend::enable_timestamps`] (as `covgrid bench` does), the assign and reduce
-//! passes are timed with timestamp queries.
+//! passes are timed with timestamp queries, resolved into the tail of the same read-back
+//! buffer: an iteration waits on one submission and maps one buffer, and the sums are
+//! parsed straight from the mapped range.
 
 pub mod device;
 pub mod pipelines;
@@ -34,7 +36,7 @@ use crate::buckets::Buckets;
 use crate::grid::LatticePoint;
 use crate::problem::FixedCellSums;
 use crate::problem::Problem;
-use crate::shader_data::{Accumulator, Params, ACCUMULATOR_WORDS, OUTSIDE};
+use crate::shader_data::{Accumulator, Params, OUTSIDE};
 use crate::{Error, Result};
 
 pub use device::{adapter_report, choose_adapter, Gpu};
@@ -76,6 +78,9 @@ impl Traffic {
     }
 }
 
+/// The four timestamps (u64) at the tail of the accumulators' read-back buffer.
+const TIMESTAMP_BYTES: u64 = 4 * 8;
+
 /// How long one submission may take before the device counts as hung.
 const SUBMISSION_TIMEOUT: Duration = Duration::from_secs(300);
 
@@ -103,8 +108,9 @@ pub struct GpuBackend {
 /// [`GpuBackend::enable_timestamps`] asked for them).
 struct Timestamps {
     set: wgpu::QuerySet,
+    /// Resolved here, then copied into the tail of the accumulators' read-back buffer, so
+    /// that one map brings back both.
     resolve: wgpu::Buffer,
-    readback: wgpu::Buffer,
     /// Nanoseconds per timestamp tick.
     period: f64,
 }
@@ -230,7 +236,12 @@ impl GpuBackend {
                 accumulator_bytes,
                 wgpu::BufferUsages::COPY_SRC,
             ),
-            accumulators_readback: readback(device, "accumulators_readback", accumulator_bytes),
+            // The accumulators, then the four timestamps (`TIMESTAMP_BYTES`).
+            accumulators_readback: readback(
+                device,
+                "accumulators_readback",
+                accumulator_bytes + TIMESTAMP_BYTES,
+            ),
             owners_readback: None,
         };
         let edges = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -349,10 +360,6 @@ impl GpuBackend {
                 "timestamps::resolve",
                 wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
             ),
-            readback: buffer(
-                "timestamps::readback",
-                wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            ),
             period: f64::from(self.gpu.queue.get_timestamp_period()),
         });
         true
@@ -396,6 +403,11 @@ impl GpuBackend {
 
     /// Maps `buffer`, copies its bytes out, unmaps it.
     fn read(&self, buffer: &wgpu::Buffer) -> Result<Vec<u8>> {
+        self.read_with(buffer, <[u8]>::to_vec)
+    }
+
+    /// Maps `buffer`, passes its bytes to `parse` straight from the mapped range, unmaps it.
+    fn read_with<R>(&self, buffer: &wgpu::Buffer, parse: impl FnOnce(&[u8]) -> R) -> Result<R> {
         self.count(|t| {
             t.maps += 1;
             t.bytes_downloaded += buffer.size();
@@ -419,13 +431,15 @@ impl GpuBackend {
             Ok(Err(e)) => return Err(Error::Gpu(format!("mapping {}: {e}", "a read-back buffer"))),
             Err(_) => return Err(Error::Gpu("a read-back never completed".into())),
         }
-        let bytes = slice
-            .get_mapped_range()
-            .map_err(|e| Error::Gpu(format!("reading a mapped buffer: {e}")))?
-            .to_vec();
+        let parsed = {
+            let range = slice
+                .get_mapped_range()
+                .map_err(|e| Error::Gpu(format!("reading a mapped buffer: {e}")))?;
+            parse(&range)
+        };
         buffer.unmap();
         self.gpu.errors.check()?;
-        Ok(bytes)
+        Ok(parsed)
     }
 }
 
@@ -492,30 +506,62 @@ impl Backend for GpuBackend {
             let [x, y, z] = REDUCE.groups(params.width, params.height);
             pass.dispatch_workgroups(x, y, z);
         }
-        encoder.copy_buffer_to_buffer(&b.accumulators, 0, &b.accumulators_readback, 0, None);
+        let accumulator_bytes = b.accumulators.size();
+        encoder.copy_buffer_to_buffer(
+            &b.accumulators,
+            0,
+            &b.accumulators_readback,
+            0,
+            Some(accumulator_bytes),
+        );
         if let Some(t) = &self.timestamps {
             encoder.resolve_query_set(&t.set, 0..4, &t.resolve, 0);
-            encoder.copy_buffer_to_buffer(&t.resolve, 0, &t.readback, 0, None);
+            encoder.copy_buffer_to_buffer(
+                &t.resolve,
+                0,
+                &b.accumulators_readback,
+                accumulator_bytes,
+                Some(TIMESTAMP_BYTES),
+            );
         }
         self.submit(encoder)?;
+        // One map: the accumulators and status words, then the timestamps.
+        let n = self.n;
+        let (sums, status, unfit, ticks) =
+            self.read_with(&self.buffers.accumulators_readback, |bytes| {
+                let (accumulators, tail) = bytes.split_at(accumulator_bytes as usize);
+                let ticks: [u64; 4] =
+                    bytemuck::pod_read_unaligned(&tail[..TIMESTAMP_BYTES as usize]);
+                let size = std::mem::size_of::<Accumulator>();
+                let (vehicles, words) = accumulators.split_at(n * size);
+                let word = |k: usize| bytemuck::pod_read_unaligned::<u32>(&words[4 * k..4 * k + 4]);
+                let sums: Vec<FixedCellSums> = vehicles
+                    .chunks_exact(size)
+                    .map(|w| {
+                        let a: Accumulator = bytemuck::pod_read_unaligned(w);
+                        FixedCellSums {
+                            sums: std::array::from_fn(|k| a.sum(k)),
+                            cells: a.cells,
+                        }
+                    })
+                    .collect();
+                (sums, word(0), word(1), ticks)
+            })?;
         if let Some(t) = &self.timestamps {
-            let ticks: Vec<u64> = bytemuck::cast_slice(&self.read(&t.readback)?).to_vec();
             let ms = |a: u64, b: u64| b.saturating_sub(a) as f64 * t.period * 1e-6;
             self.stage_times = vec![
                 ("assign", ms(ticks[0], ticks[1])),
                 ("reduce", ms(ticks[2], ticks[3])),
             ];
         }
-        let bytes = self.read(&self.buffers.accumulators_readback)?;
-        let words: &[u32] = bytemuck::cast_slice(&bytes);
-        let status = words[self.n * ACCUMULATOR_WORDS];
+
         if status != 0 {
             let k = self.cells as u32 - status;
             return Err(Error::Density(
                 self.problem.bad_cell(k, self.time).to_string(),
             ));
         }
-        let unfit = words[self.n * ACCUMULATOR_WORDS + 1];
+
         if unfit != 0 {
             let k = self.cells as u32 - unfit;
             return Err(crate::cpu::reduce::unfit_cell(
@@ -525,16 +571,7 @@ impl Backend for GpuBackend {
                 self.time,
             ));
         }
-        Ok(words[..self.n * ACCUMULATOR_WORDS]
-            .chunks_exact(ACCUMULATOR_WORDS)
-            .map(|w| {
-                let a: Accumulator = bytemuck::pod_read_unaligned(bytemuck::cast_slice(w));
-                FixedCellSums {
-                    sums: std::array::from_fn(|k| a.sum(k)),
-                    cells: a.cells,
-                }
-            })
-            .collect())
+        Ok(sums)
     }
 
     fn stage_times(&self) -> Vec<(&'static str, f64)> {
