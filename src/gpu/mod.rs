@@ -20,7 +20,9 @@
 //!
 //! The owner grid is copied back only when [`Backend::owners`] asks (frames, neighbours).
 //! With [`GpuBackend::enable_timestamps`] (as `covgrid bench` does), the assign and reduce
-//! passes are timed with timestamp queries.
+//! passes are timed with timestamp queries, resolved into the tail of the same read-back
+//! buffer: an iteration waits on one submission and maps one buffer, and the sums are
+//! parsed straight from the mapped range.
 
 pub mod device;
 pub mod pipelines;
@@ -34,7 +36,7 @@ use crate::buckets::Buckets;
 use crate::grid::LatticePoint;
 use crate::problem::FixedCellSums;
 use crate::problem::Problem;
-use crate::shader_data::{Accumulator, Params, ACCUMULATOR_WORDS, OUTSIDE};
+use crate::shader_data::{Accumulator, Params, OUTSIDE};
 use crate::{Error, Result};
 
 pub use device::{adapter_report, choose_adapter, Gpu};
@@ -43,6 +45,41 @@ use pipelines::{Pipeline, ShaderConfig, ASSIGN, RASTERIZE, REDUCE};
 /// Bytes the GPU backend holds per vehicle across iterations: the lattice position (8),
 /// the bucket list entry and start (8), and the accumulator (100).
 pub const BYTES_PER_VEHICLE: usize = 8 + 8 + std::mem::size_of::<Accumulator>();
+
+/// What the backend has moved between the CPU and the device since it was made: blocking
+/// waits on the device (a submission waited on, a buffer mapped), and bytes written to
+/// the device and read back. `covgrid bench` reports the difference per iteration.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Traffic {
+    /// Submissions waited on (`device.poll` until a submission is done).
+    pub submissions_waited: u64,
+    /// Buffers mapped for reading and waited on.
+    pub maps: u64,
+    /// Bytes passed to `queue.write_buffer`.
+    pub bytes_uploaded: u64,
+    /// Bytes of mapped buffers read back.
+    pub bytes_downloaded: u64,
+}
+
+impl Traffic {
+    /// Blocking waits on the device: submissions waited on plus maps.
+    pub fn round_trips(&self) -> u64 {
+        self.submissions_waited + self.maps
+    }
+
+    /// `self − earlier`, counter by counter.
+    pub fn since(&self, earlier: &Traffic) -> Traffic {
+        Traffic {
+            submissions_waited: self.submissions_waited - earlier.submissions_waited,
+            maps: self.maps - earlier.maps,
+            bytes_uploaded: self.bytes_uploaded - earlier.bytes_uploaded,
+            bytes_downloaded: self.bytes_downloaded - earlier.bytes_downloaded,
+        }
+    }
+}
+
+/// The four timestamps (u64) at the tail of the accumulators' read-back buffer.
+const TIMESTAMP_BYTES: u64 = 4 * 8;
 
 /// How long one submission may take before the device counts as hung.
 const SUBMISSION_TIMEOUT: Duration = Duration::from_secs(300);
@@ -63,14 +100,17 @@ pub struct GpuBackend {
     reduce: (Pipeline, wgpu::BindGroup),
     timestamps: Option<Timestamps>,
     stage_times: Vec<(&'static str, f64)>,
+    /// Counted by `submit`, `read` and `upload` (a `Cell`: `read` takes `&self`).
+    traffic: std::cell::Cell<Traffic>,
 }
 
 /// GPU timestamps around the assign and reduce passes (when the adapter has them and
 /// [`GpuBackend::enable_timestamps`] asked for them).
 struct Timestamps {
     set: wgpu::QuerySet,
+    /// Resolved here, then copied into the tail of the accumulators' read-back buffer, so
+    /// that one map brings back both.
     resolve: wgpu::Buffer,
-    readback: wgpu::Buffer,
     /// Nanoseconds per timestamp tick.
     period: f64,
 }
@@ -196,7 +236,12 @@ impl GpuBackend {
                 accumulator_bytes,
                 wgpu::BufferUsages::COPY_SRC,
             ),
-            accumulators_readback: readback(device, "accumulators_readback", accumulator_bytes),
+            // The accumulators, then the four timestamps (`TIMESTAMP_BYTES`).
+            accumulators_readback: readback(
+                device,
+                "accumulators_readback",
+                accumulator_bytes + TIMESTAMP_BYTES,
+            ),
             owners_readback: None,
         };
         let edges = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -273,6 +318,7 @@ impl GpuBackend {
         let mut backend = GpuBackend {
             timestamps: None,
             stage_times: Vec::new(),
+            traffic: std::cell::Cell::new(Traffic::default()),
             params,
             time: 0.0,
             problem: problem.clone(),
@@ -314,17 +360,36 @@ impl GpuBackend {
                 "timestamps::resolve",
                 wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
             ),
-            readback: buffer(
-                "timestamps::readback",
-                wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            ),
             period: f64::from(self.gpu.queue.get_timestamp_period()),
         });
         true
     }
 
+    /// What the backend has moved so far (see [`Traffic`]).
+    pub fn traffic(&self) -> Traffic {
+        self.traffic.get()
+    }
+
+    /// The adapter this backend runs on (name, driver, device type).
+    pub fn adapter_info(&self) -> wgpu::AdapterInfo {
+        self.gpu.adapter.get_info()
+    }
+
+    fn count(&self, f: impl FnOnce(&mut Traffic)) {
+        let mut t = self.traffic.get();
+        f(&mut t);
+        self.traffic.set(t);
+    }
+
+    /// `queue.write_buffer`, counted.
+    fn upload(&self, buffer: &wgpu::Buffer, bytes: &[u8]) {
+        self.gpu.queue.write_buffer(buffer, 0, bytes);
+        self.count(|t| t.bytes_uploaded += bytes.len() as u64);
+    }
+
     /// Submits `encoder` and waits for it, turning device errors and hangs into errors.
     fn submit(&self, encoder: wgpu::CommandEncoder) -> Result<()> {
+        self.count(|t| t.submissions_waited += 1);
         let index = self.gpu.queue.submit(Some(encoder.finish()));
         self.gpu
             .device
@@ -338,6 +403,15 @@ impl GpuBackend {
 
     /// Maps `buffer`, copies its bytes out, unmaps it.
     fn read(&self, buffer: &wgpu::Buffer) -> Result<Vec<u8>> {
+        self.read_with(buffer, <[u8]>::to_vec)
+    }
+
+    /// Maps `buffer`, passes its bytes to `parse` straight from the mapped range, unmaps it.
+    fn read_with<R>(&self, buffer: &wgpu::Buffer, parse: impl FnOnce(&[u8]) -> R) -> Result<R> {
+        self.count(|t| {
+            t.maps += 1;
+            t.bytes_downloaded += buffer.size();
+        });
         let slice = buffer.slice(..);
         let (sender, receiver) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
@@ -357,13 +431,15 @@ impl GpuBackend {
             Ok(Err(e)) => return Err(Error::Gpu(format!("mapping {}: {e}", "a read-back buffer"))),
             Err(_) => return Err(Error::Gpu("a read-back never completed".into())),
         }
-        let bytes = slice
-            .get_mapped_range()
-            .map_err(|e| Error::Gpu(format!("reading a mapped buffer: {e}")))?
-            .to_vec();
+        let parsed = {
+            let range = slice
+                .get_mapped_range()
+                .map_err(|e| Error::Gpu(format!("reading a mapped buffer: {e}")))?;
+            parse(&range)
+        };
         buffer.unmap();
         self.gpu.errors.check()?;
-        Ok(bytes)
+        Ok(parsed)
     }
 }
 
@@ -390,16 +466,11 @@ impl Backend for GpuBackend {
         let mut params = self.params;
         params.time = self.time as f32;
         buckets.apply(&mut params);
-        let queue = &self.gpu.queue;
         let b = &self.buffers;
-        queue.write_buffer(&b.params, 0, bytemuck::bytes_of(&params));
-        queue.write_buffer(&b.positions, 0, bytemuck::cast_slice(positions));
-        queue.write_buffer(&b.bucket_starts, 0, bytemuck::cast_slice(&buckets.starts));
-        queue.write_buffer(
-            &b.bucket_vehicles,
-            0,
-            bytemuck::cast_slice(&buckets.vehicles),
-        );
+        self.upload(&b.params, bytemuck::bytes_of(&params));
+        self.upload(&b.positions, bytemuck::cast_slice(positions));
+        self.upload(&b.bucket_starts, bytemuck::cast_slice(&buckets.starts));
+        self.upload(&b.bucket_vehicles, bytemuck::cast_slice(&buckets.vehicles));
 
         let device = &self.gpu.device;
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
@@ -435,30 +506,62 @@ impl Backend for GpuBackend {
             let [x, y, z] = REDUCE.groups(params.width, params.height);
             pass.dispatch_workgroups(x, y, z);
         }
-        encoder.copy_buffer_to_buffer(&b.accumulators, 0, &b.accumulators_readback, 0, None);
+        let accumulator_bytes = b.accumulators.size();
+        encoder.copy_buffer_to_buffer(
+            &b.accumulators,
+            0,
+            &b.accumulators_readback,
+            0,
+            Some(accumulator_bytes),
+        );
         if let Some(t) = &self.timestamps {
             encoder.resolve_query_set(&t.set, 0..4, &t.resolve, 0);
-            encoder.copy_buffer_to_buffer(&t.resolve, 0, &t.readback, 0, None);
+            encoder.copy_buffer_to_buffer(
+                &t.resolve,
+                0,
+                &b.accumulators_readback,
+                accumulator_bytes,
+                Some(TIMESTAMP_BYTES),
+            );
         }
         self.submit(encoder)?;
+        // One map: the accumulators and status words, then the timestamps.
+        let n = self.n;
+        let (sums, status, unfit, ticks) =
+            self.read_with(&self.buffers.accumulators_readback, |bytes| {
+                let (accumulators, tail) = bytes.split_at(accumulator_bytes as usize);
+                let ticks: [u64; 4] =
+                    bytemuck::pod_read_unaligned(&tail[..TIMESTAMP_BYTES as usize]);
+                let size = std::mem::size_of::<Accumulator>();
+                let (vehicles, words) = accumulators.split_at(n * size);
+                let word = |k: usize| bytemuck::pod_read_unaligned::<u32>(&words[4 * k..4 * k + 4]);
+                let sums: Vec<FixedCellSums> = vehicles
+                    .chunks_exact(size)
+                    .map(|w| {
+                        let a: Accumulator = bytemuck::pod_read_unaligned(w);
+                        FixedCellSums {
+                            sums: std::array::from_fn(|k| a.sum(k)),
+                            cells: a.cells,
+                        }
+                    })
+                    .collect();
+                (sums, word(0), word(1), ticks)
+            })?;
         if let Some(t) = &self.timestamps {
-            let ticks: Vec<u64> = bytemuck::cast_slice(&self.read(&t.readback)?).to_vec();
             let ms = |a: u64, b: u64| b.saturating_sub(a) as f64 * t.period * 1e-6;
             self.stage_times = vec![
                 ("assign", ms(ticks[0], ticks[1])),
                 ("reduce", ms(ticks[2], ticks[3])),
             ];
         }
-        let bytes = self.read(&self.buffers.accumulators_readback)?;
-        let words: &[u32] = bytemuck::cast_slice(&bytes);
-        let status = words[self.n * ACCUMULATOR_WORDS];
+
         if status != 0 {
             let k = self.cells as u32 - status;
             return Err(Error::Density(
                 self.problem.bad_cell(k, self.time).to_string(),
             ));
         }
-        let unfit = words[self.n * ACCUMULATOR_WORDS + 1];
+
         if unfit != 0 {
             let k = self.cells as u32 - unfit;
             return Err(crate::cpu::reduce::unfit_cell(
@@ -468,16 +571,7 @@ impl Backend for GpuBackend {
                 self.time,
             ));
         }
-        Ok(words[..self.n * ACCUMULATOR_WORDS]
-            .chunks_exact(ACCUMULATOR_WORDS)
-            .map(|w| {
-                let a: Accumulator = bytemuck::pod_read_unaligned(bytemuck::cast_slice(w));
-                FixedCellSums {
-                    sums: std::array::from_fn(|k| a.sum(k)),
-                    cells: a.cells,
-                }
-            })
-            .collect())
+        Ok(sums)
     }
 
     fn stage_times(&self) -> Vec<(&'static str, f64)> {
