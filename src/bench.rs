@@ -1,9 +1,12 @@
-//! `covgrid bench`: time full iterations on a synthetic problem.
+//! `covgrid bench`: time full iterations on a synthetic problem or on a scenario file.
 //!
-//! The problem is the unit square at `resolution`, a four-component Gaussian mixture, and
-//! `vehicles` placed uniformly at random (seed 1). After `warmup` iterations, `iterations`
-//! Lloyd iterations are timed one by one (each ends with the per-vehicle sums on the CPU,
-//! so GPU times include the read-back); the report gives the median and per-stage medians.
+//! The synthetic problem is the unit square at `resolution`, a four-component Gaussian
+//! mixture, and `vehicles` placed uniformly at random (seed 1), under Lloyd's law. A
+//! scenario file brings its own grid, vehicles, density, cost, metric and law; frames are
+//! never drawn. After `warmup` iterations, `iterations` iterations are timed one by one
+//! (each ends with the per-vehicle sums on the CPU, so GPU times include the read-back);
+//! iteration k sees t = k·dt, as in a run. The report gives the median and per-stage
+//! medians.
 
 use std::time::Instant;
 
@@ -16,7 +19,12 @@ use crate::Result;
 /// What `covgrid bench --json` prints.
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchReport {
+    /// The scenario's name (`bench` for the synthetic problem).
+    pub scenario: String,
+    /// Cells along the grid's longer side, and the grid's width and height in cells.
     pub resolution: u32,
+    pub width: u32,
+    pub height: u32,
     pub vehicles: usize,
     pub iterations: u32,
     pub backend: String,
@@ -114,6 +122,30 @@ pub fn run(
         ),
         e => e,
     })?;
+    time_scenario(&s, iterations, warmup, choice, cpu_twin, progress)
+}
+
+/// Times `s` (its grid, vehicles, density, cost, metric and law; no frames): `warmup`
+/// untimed iterations, then `iterations` timed ones, on `choice` (`cpu_twin` as in
+/// [`run`]), calling `progress` after each.
+pub fn time_scenario(
+    s: &Scenario,
+    iterations: u32,
+    warmup: u32,
+    choice: BackendChoice,
+    cpu_twin: bool,
+    progress: &mut dyn FnMut(u32),
+) -> Result<BenchReport> {
+    if iterations == 0 {
+        return Err(crate::Error::Invalid {
+            path: "covgrid bench".into(),
+            field: "--iterations".into(),
+            location: None,
+            message: "must be at least 1".into(),
+        });
+    }
+    let vehicles = s.positions.len();
+    let dt = s.file.control.dt;
     let grid = s.problem.grid;
     let mut backend: Box<dyn crate::backend::Backend> = match choice {
         // The GPU backend with its passes timed by timestamp queries where it can.
@@ -132,8 +164,9 @@ pub fn run(
     for k in 0..warmup.saturating_add(iterations) {
         let lattice: Vec<_> = positions.iter().map(|&p| grid.snap(p)).collect();
         let start = Instant::now();
+        backend.set_time(f64::from(k) * dt);
         let sums = backend::cell_integrals(backend.as_mut(), &s.problem, &lattice)?;
-        positions = crate::simulation::update(&s, &positions, &sums).0;
+        positions = crate::simulation::update(s, &positions, &sums).0;
         let ms = start.elapsed().as_secs_f64() * 1e3;
         if k >= warmup {
             times.push(ms);
@@ -159,7 +192,10 @@ pub fn run(
     let med = median(times.clone());
     let (grid_bytes, vehicle_bytes) = backend.state_bytes(grid.cells(), vehicles);
     Ok(BenchReport {
-        resolution,
+        scenario: s.file.name.clone(),
+        resolution: grid.width.max(grid.height),
+        width: grid.width,
+        height: grid.height,
         vehicles,
         iterations,
         backend: if name.starts_with("gpu") {

@@ -74,13 +74,16 @@ enum Command {
         /// Scenario file (TOML).
         scenario: PathBuf,
     },
-    /// Time iterations on a synthetic problem (unit square, Gaussian mixture, random vehicles).
+    /// Time iterations on a scenario file (frames off), or on a synthetic problem (unit
+    /// square, Gaussian mixture, random vehicles) without one.
     Bench {
-        /// Cells along each side.
-        #[arg(long, default_value_t = 1024)]
+        /// Scenario file (TOML): its grid, vehicles, density, cost, metric and law.
+        scenario: Option<PathBuf>,
+        /// Cells along each side (synthetic problem).
+        #[arg(long, default_value_t = 1024, conflicts_with = "scenario")]
         resolution: u32,
-        /// Number of vehicles.
-        #[arg(long, default_value_t = 1000)]
+        /// Number of vehicles (synthetic problem).
+        #[arg(long, default_value_t = 1000, conflicts_with = "scenario")]
         vehicles: usize,
         /// Timed iterations (after the warm-up), at least 1.
         #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u32).range(1..))]
@@ -198,6 +201,7 @@ fn load(path: Option<&PathBuf>) -> covgrid::Result<Scenario> {
 fn run(cli: Cli) -> anyhow::Result<u8> {
     match cli.command {
         Command::Bench {
+            scenario,
             resolution,
             vehicles,
             iterations,
@@ -209,23 +213,35 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
         } => {
             set_threads(threads)?;
             let mut progress = BenchProgress::new(warmup.saturating_add(iterations));
-            let r = covgrid::bench::run(
-                resolution,
-                vehicles,
-                iterations,
-                warmup,
-                backend,
-                cpu_twin,
-                &mut |done| progress.update(done),
-            );
+            let r = match &scenario {
+                Some(path) => scenario::load(path).and_then(|s| {
+                    covgrid::bench::time_scenario(
+                        &s,
+                        iterations,
+                        warmup,
+                        backend,
+                        cpu_twin,
+                        &mut |done| progress.update(done),
+                    )
+                }),
+                None => covgrid::bench::run(
+                    resolution,
+                    vehicles,
+                    iterations,
+                    warmup,
+                    backend,
+                    cpu_twin,
+                    &mut |done| progress.update(done),
+                ),
+            };
             progress.done();
             let r = r?;
             if json {
                 outln!("{}", serde_json::to_string(&r).expect("report serializes"));
             } else {
                 outln!(
-                    "{}x{} cells, {} vehicles, {}: median {:.3} ms per iteration (min {:.3}), {:.2} ns per cell",
-                    r.resolution, r.resolution, r.vehicles, r.adapter, r.ms_per_iteration_median, r.ms_per_iteration_min, r.ns_per_cell
+                    "{}: {}x{} cells, {} vehicles, {}: median {:.3} ms per iteration (min {:.3}), {:.2} ns per cell",
+                    r.scenario, r.width, r.height, r.vehicles, r.adapter, r.ms_per_iteration_median, r.ms_per_iteration_min, r.ns_per_cell
                 );
                 for (stage, ms) in &r.stages_ms_median {
                     outln!("  {stage:>8}: {ms:.3} ms");

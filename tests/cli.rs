@@ -371,6 +371,44 @@ fn bench_prints_one_json_report() {
     assert!(!stages.is_empty(), "{r}");
 }
 
+/// A moving Gaussian under the distance cost on a 2:1 grid, with frames asked for.
+const BENCH_FILE: &str = "name = \"bench-file\"\n[domain]\nboundary = [[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0]]\n[grid]\nresolution = 48\n[density]\nkind = \"gaussian\"\ncomponents = [{ center = [0.5, 0.5], sigma = 0.3, weight = 1.0, velocity = [0.1, 0.0] }]\n[cost]\nkind = \"distance\"\n[vehicles]\ncount = 5\nseed = 2\n[output]\nframes_every = 1\n";
+
+#[test]
+fn bench_times_a_scenario_file() {
+    let tmp = TempDir::new("bench-file");
+    let file = tmp.join("moving.toml");
+    std::fs::write(&file, BENCH_FILE).unwrap();
+    let output = Command::new(env!("CARGO_BIN_EXE_covgrid"))
+        .current_dir(&tmp.0)
+        .args(["bench", file.to_str().unwrap(), "--backend", "cpu"])
+        .args(["--iterations", "2", "--warmup", "1", "--json"])
+        .output()
+        .unwrap();
+    assert!(output.status.success(), "{}", stderr(&output));
+    let stdout = String::from_utf8(output.stdout).unwrap();
+    let r: Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(r["scenario"], "bench-file");
+    assert_eq!((&r["width"], &r["height"]), (&48.into(), &24.into()), "{r}");
+    assert_eq!(r["resolution"], 48);
+    assert_eq!(r["vehicles"], 5);
+    assert_eq!(r["iterations"], 2);
+    assert!(r["adapter"].as_str().unwrap().starts_with("cpu"), "{r}");
+    assert!(!r["stages_ms_median"].as_array().unwrap().is_empty(), "{r}");
+    // Frames off: the bench writes nothing, whatever [output] asks.
+    let left: Vec<_> = std::fs::read_dir(&tmp.0)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(left.len(), 1, "bench wrote {left:?}");
+    // The synthetic problem's options do not apply to a file.
+    let o = Command::new(env!("CARGO_BIN_EXE_covgrid"))
+        .args(["bench", file.to_str().unwrap(), "--resolution", "64"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}
+
 /// Mesa's display probe, as wgpu starts, made libwayland print "error: XDG_RUNTIME_DIR is
 /// invalid or not set" on headless machines: a successful run must print no error line.
 #[test]
