@@ -332,6 +332,69 @@ fn varied_kinds_match_the_reference_definitions_on_every_backend() {
     }
 }
 
+/// Every density and cost kind under L2 runs the CPU's fast path (row envelopes), with the
+/// reduction its density and cost call for, and L1 and L∞ the twins: a silent fallback to
+/// the twins fails here.
+#[test]
+fn every_l2_problem_takes_the_fast_path() {
+    use covgrid::backend::Backend;
+    use covgrid::cpu::spans::Reduction;
+    use covgrid::cpu::Strategy;
+    let path = common::write_gray16("fast-path.png", 37, 23, |c, r| {
+        0.5 + 0.1 * f64::from(c % 5) + 0.05 * f64::from(r % 3)
+    });
+    let densities = DENSITIES.iter().chain(&VARIED_DENSITIES);
+    for (d, density) in densities.enumerate() {
+        for (c, cost) in COSTS.iter().chain(&NEW_COSTS).enumerate() {
+            for norm in NORMS {
+                let density =
+                    place(density, ORIGINS[0]).replace("IMAGE", &path.display().to_string());
+                let s = scenario(&format!(
+                    "[domain]\n{}\n[grid]\nresolution = 24\n[density]\n{density}\n[cost]\n{cost}\n[metric]\nnorm = \"{norm}\"\n[vehicles]\ncount = 3\n",
+                    DOMAINS[0]
+                ));
+                let cpu = CpuBackend::new(&s.problem, 3);
+                let what = format!("density {d}, cost {c}, {norm}");
+                match (norm, cpu.strategy()) {
+                    ("l2", Strategy::FastPath(fast)) => {
+                        let expected =
+                            match (s.problem.density.is_static(), cost.contains("\"squared\"")) {
+                                (true, true) => Reduction::Moments,
+                                (true, false) => Reduction::StaticCells,
+                                (false, _) => Reduction::TimedCells,
+                            };
+                        assert_eq!(fast.reduction(), expected, "{what}");
+                        assert_eq!(cpu.name(), "cpu (spans)", "{what}");
+                    }
+                    ("l1" | "linf", Strategy::Twin) => assert_eq!(cpu.name(), "cpu (twin)"),
+                    _ => panic!("{what}: {}", cpu.name()),
+                }
+            }
+        }
+    }
+}
+
+/// The time-varying densities under L2 (the fast path evaluating φ per cell at the
+/// iteration's time) at several times, under the squared and the distance cost.
+#[test]
+fn time_varying_densities_match_the_reference_at_several_times() {
+    let mut rng = SplitMix64::new(29);
+    for k in [1, 3, 16, 18] {
+        let (s, _) = varied_case(k, 17, 40 + k as u32 * 2, "several-times.png");
+        assert!(!s.problem.density.is_static(), "case {k} must move");
+        let lattice = awkward(&s, &mut rng);
+        for time in [0.0, 0.4, 1.7, 6.0] {
+            matches_reference(
+                "time_varying_densities_match_the_reference_at_several_times",
+                k,
+                &s,
+                &lattice,
+                time,
+            );
+        }
+    }
+}
+
 #[test]
 fn gpu_equals_cpu_for_the_varied_kinds() {
     let mut rng = SplitMix64::new(23);

@@ -3,10 +3,11 @@
 //!
 //! Each twin mirrors the shader of the same name in `shaders/` and reads side by side with
 //! it: `rasterize.rs` ↔ `rasterize.wgsl`, `assign.rs` ↔ `assign.wgsl`, `reduce.rs` ↔
-//! `reduce.wgsl`. `sweep.rs` and `spans.rs` are the fast path for the squared cost, L2
-//! metric and a static density: each row's candidates from two carried envelopes, the same
-//! exact owners by row envelopes over them, and sums per run of cells from the density's
-//! moments. Nothing here needs a device.
+//! `reduce.wgsl`. `sweep.rs` and `spans.rs` are the fast path for every problem under the
+//! L2 metric: each row's candidates from two carried envelopes, the same exact owners by
+//! row envelopes over them, and sums per run of cells (from the density's moments for the
+//! squared cost over a static density, cell by cell otherwise). Nothing here needs a
+//! device.
 
 pub mod assign;
 pub mod rasterize;
@@ -34,8 +35,8 @@ pub const BYTES_PER_CELL: u64 = 10;
 pub enum Strategy {
     /// The twins of the shaders, cell by cell.
     Twin,
-    /// Row envelopes and per-run moments (`spans.rs`, `sweep.rs`): squared cost, L2
-    /// metric, static density.
+    /// Row envelopes and per-run sums (`spans.rs`, `sweep.rs`): the L2 metric, any
+    /// density and cost.
     FastPath(Box<spans::FastPath>),
 }
 
@@ -48,6 +49,7 @@ pub struct CpuBackend {
     /// The positions of the last evaluation, and whether `owners` still lacks their owners
     /// (the fast path writes them only when asked for).
     last_positions: Vec<LatticePoint>,
+    last_time: f64,
     owners_stale: bool,
     time: f64,
     stage_times: Vec<(&'static str, f64)>,
@@ -60,7 +62,7 @@ impl CpuBackend {
         let mut backend = Self::twin(problem);
         if spans::applies(problem) {
             let params = problem.params(vehicles as u32);
-            let fast = spans::FastPath::new(&params, &problem.density, &backend.owners);
+            let fast = spans::FastPath::new(&params, problem, &backend.owners);
             backend.strategy = Strategy::FastPath(Box::new(fast));
         }
         backend
@@ -77,6 +79,7 @@ impl CpuBackend {
             cells_inside,
             strategy: Strategy::Twin,
             last_positions: Vec::new(),
+            last_time: 0.0,
             owners_stale: false,
             time: 0.0,
             stage_times: Vec::new(),
@@ -86,6 +89,23 @@ impl CpuBackend {
     /// Which strategy runs.
     pub fn strategy(&self) -> &Strategy {
         &self.strategy
+    }
+
+    /// The error for a cell or vehicle the fast path could not sum, at `time`: the twins'
+    /// errors for the same cells.
+    fn unsummable(
+        &self,
+        why: spans::Unsummable,
+        positions: &[LatticePoint],
+        time: f64,
+    ) -> crate::Error {
+        match why {
+            spans::Unsummable::BadDensity(k) => {
+                crate::Error::Density(self.problem.bad_cell(k, time).to_string())
+            }
+            spans::Unsummable::Unfit(k) => reduce::unfit_cell(&self.problem, k, positions, time),
+            spans::Unsummable::OutOfRange(v) => self.problem.sums_out_of_range(v),
+        }
     }
 }
 
@@ -139,16 +159,23 @@ impl Backend for CpuBackend {
                 }
             }
             Strategy::FastPath(fast) => {
-                let sums =
-                    spans::assign_reduce_squared(&params, &mut self.owners, positions, fast, false)
-                        .map_err(|v| self.problem.sums_out_of_range(v))?;
+                let done = spans::assign_reduce(
+                    &params,
+                    &self.problem,
+                    &mut self.owners,
+                    positions,
+                    fast,
+                    false,
+                );
                 let sweep = fast.sweep_ms();
+                let sums = done.map_err(|why| self.unsummable(why, positions, self.time))?;
                 self.stage_times = vec![
                     ("sweep", sweep),
                     ("assign+reduce", ms(start, Instant::now()) - sweep),
                 ];
                 self.last_positions.clear();
                 self.last_positions.extend_from_slice(positions);
+                self.last_time = self.time;
                 self.owners_stale = true;
                 Ok(sums)
             }
@@ -159,9 +186,20 @@ impl Backend for CpuBackend {
         if let (Strategy::FastPath(fast), true) = (&mut self.strategy, self.owners_stale) {
             // The last iteration again, now writing the owners (its sums are the same).
             let positions = &self.last_positions;
-            let params = self.problem.params(positions.len() as u32);
-            spans::assign_reduce_squared(&params, &mut self.owners, positions, fast, true)
-                .map_err(|v| self.problem.sums_out_of_range(v))?;
+            let mut params = self.problem.params(positions.len() as u32);
+            params.time = self.last_time as f32;
+            let done = spans::assign_reduce(
+                &params,
+                &self.problem,
+                &mut self.owners,
+                positions,
+                fast,
+                true,
+            );
+            if let Err(why) = done {
+                let positions = self.last_positions.clone();
+                return Err(self.unsummable(why, &positions, self.last_time));
+            }
             self.owners_stale = false;
         }
         Ok(self.owners.clone())

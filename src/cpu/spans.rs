@@ -1,5 +1,5 @@
-//! The CPU backend's fast path: exact owners by row envelopes, and the squared cost's sums
-//! per run of cells from the moments of the (static) density.
+//! The CPU backend's fast path under the L2 metric: exact owners by row envelopes, and
+//! sums per run of cells, for any density and cost.
 //!
 //! # How it works
 //! `sweep.rs` gives every row of cells a short list of candidate vehicles that holds all
@@ -12,6 +12,16 @@
 //! order, the vehicles that own a cell and the cells where ownership passes on. That is
 //! exactly the brute-force owner of every cell, ties included, at a cost per row that grows
 //! with the Voronoi cells the row crosses.
+//!
+//! Under L2 the owners depend on the positions alone, so every L2 problem takes the row
+//! envelopes; how a run of cells is reduced depends on the density and the cost
+//! ([`Reduction`]):
+//! - the squared cost over a static density: from the density's moments (below);
+//! - any other cost, or a density that changes in time: cell by cell over the run, with the
+//!   same `f32` values as the twin's `cell_values` (the density read from its values made
+//!   once per simulation when static, evaluated at the iteration's time otherwise; the
+//!   cost kernel and its derivative per cell), each checked as the twin checks it
+//!   (`density_is_bad`, `values_fit`), summed in `f64` per run.
 //!
 //! For the squared cost each run of cells `[a, b)` of one owner needs `Σw`, `Σw·o` and
 //! `Σw·|o|²` (o the cell's offset from the vehicle, cell units). From the run's moments
@@ -32,35 +42,94 @@
 //! (`write_owners`); the backend does so when the grid is read, rerunning the iteration.
 //!
 //! Memory: the owner grid and the density, 4 bytes each, and 24 bytes of block moments per
-//! 16 cells: 9.5 bytes per cell; the row candidates (`sweep.rs`) and one `f64` accumulator
-//! per vehicle for each thread.
+//! 16 cells: 9.5 bytes per cell (the block moments only for the squared cost, the density
+//! only when static); the row candidates (`sweep.rs`) and one `f64` accumulator per vehicle
+//! for each thread.
 
 use std::sync::Mutex;
 
 use rayon::prelude::*;
 
 use crate::cpu::sweep::{best_per_px, merge_ranks, Line, RowCandidates, Site};
-use crate::density::{density_at, PackedDensity};
+use crate::density::{density_at, density_is_bad};
 use crate::fixed::{to_fixed_f64, QUANTITY_OF_SUM};
 use crate::grid::{Grid, LatticePoint, SUBCELL};
-use crate::problem::FixedCellSums;
-use crate::shader_data::{sum, Params, OUTSIDE, SUM_COUNT};
+use crate::problem::{FixedCellSums, Problem};
+use crate::shader_data::{Params, OUTSIDE, SUM_COUNT};
 
 /// Rows per band: the unit of parallel work and of the fixed summation order.
 pub const BAND: u32 = 16;
 
-/// Whether the fast path computes `problem`: the squared cost under the L2 metric over a
-/// density that does not change in time (its values are made once per simulation).
-pub fn applies(problem: &crate::problem::Problem) -> bool {
-    problem.cost.spec == crate::cost::Cost::Squared
-        && problem.metric == crate::metric::Norm::L2
-        && problem.density.is_static()
+/// Whether the fast path computes `problem`: any density and cost under the L2 metric.
+pub fn applies(problem: &Problem) -> bool {
+    problem.metric == crate::metric::Norm::L2
+}
+
+/// How the fast path reduces a run of cells of one owner.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reduction {
+    /// The squared cost over a static density: from the density's block moments.
+    Moments,
+    /// Any other cost over a static density: cell by cell, the density read from its
+    /// values made once per simulation.
+    StaticCells,
+    /// A density that changes in time, any cost: cell by cell, the density evaluated at
+    /// the iteration's time.
+    TimedCells,
+}
+
+impl Reduction {
+    /// The reduction for `problem`.
+    pub fn of(problem: &Problem) -> Reduction {
+        match (
+            problem.density.is_static(),
+            problem.cost.spec == crate::cost::Cost::Squared,
+        ) {
+            (true, true) => Reduction::Moments,
+            (true, false) => Reduction::StaticCells,
+            (false, _) => Reduction::TimedCells,
+        }
+    }
+}
+
+/// Why an iteration's sums could not be made: the lowest counted cell (row-major) whose
+/// density is negative or not finite, else the lowest one with a value outside its
+/// quantity's range (`values_fit`), else the lowest vehicle whose total passes the 128-bit
+/// range of its scale. The twins report the same cells.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Unsummable {
+    BadDensity(u32),
+    Unfit(u32),
+    OutOfRange(u32),
+}
+
+/// The lowest bad-density and unfit cells a band of rows met (`u32::MAX`: none).
+#[derive(Debug, Clone, Copy)]
+struct CellFlags {
+    bad: u32,
+    unfit: u32,
+}
+
+impl CellFlags {
+    const NONE: CellFlags = CellFlags {
+        bad: u32::MAX,
+        unfit: u32::MAX,
+    };
+
+    fn min(self, other: CellFlags) -> CellFlags {
+        CellFlags {
+            bad: self.bad.min(other.bad),
+            unfit: self.unfit.min(other.unfit),
+        }
+    }
 }
 
 /// The fast path's state for one run: the density per cell, each row's span of inside
 /// cells, and buffers kept from one iteration to the next.
 pub struct FastPath {
     width: usize,
+    reduction: Reduction,
+    /// φ per cell (0 outside), when static.
     w: Vec<f32>,
     /// Per row, per block of [`BLOCK`] columns: the moments of `w` over the block
     /// ([`BlockMoments`]); a run sums its whole blocks from these.
@@ -76,26 +145,35 @@ pub struct FastPath {
 }
 
 impl FastPath {
-    /// φ for the inside cells of `owners` (`OUTSIDE` elsewhere).
-    pub fn new(params: &Params, density: &PackedDensity, owners: &[u32]) -> FastPath {
+    /// The state for `problem`, whose inside cells are those of `owners` (`OUTSIDE`
+    /// elsewhere): φ per inside cell when static, and its block moments for the squared
+    /// cost.
+    pub fn new(params: &Params, problem: &Problem, owners: &[u32]) -> FastPath {
         let width = params.width as usize;
-        let mut w = vec![0f32; owners.len()];
-        w.par_chunks_mut(width).enumerate().for_each(|(j, row)| {
-            let inside = &owners[j * width..][..width];
-            for (i, (w, &o)) in row.iter_mut().zip(inside).enumerate() {
-                if o != OUTSIDE {
-                    *w = density_at(params, density, i as u32, j as u32);
+        let reduction = Reduction::of(problem);
+        let mut w = Vec::new();
+        if reduction != Reduction::TimedCells {
+            w = vec![0f32; owners.len()];
+            w.par_chunks_mut(width).enumerate().for_each(|(j, row)| {
+                let inside = &owners[j * width..][..width];
+                for (i, (w, &o)) in row.iter_mut().zip(inside).enumerate() {
+                    if o != OUTSIDE {
+                        *w = density_at(params, &problem.density, i as u32, j as u32);
+                    }
                 }
-            }
-        });
+            });
+        }
         let blocks_per_row = width.div_ceil(BLOCK);
-        let blocks = w
-            .par_chunks(width)
-            .flat_map_iter(|row| {
-                row.chunks(BLOCK)
-                    .map(|block| add_cells([0.0; 3], block, 0.0))
-            })
-            .collect();
+        let blocks = if reduction == Reduction::Moments {
+            w.par_chunks(width)
+                .flat_map_iter(|row| {
+                    row.chunks(BLOCK)
+                        .map(|block| add_cells([0.0; 3], block, 0.0))
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
         let extents = owners
             .chunks(width)
             .map(|row| {
@@ -112,6 +190,7 @@ impl FastPath {
             .collect();
         FastPath {
             width,
+            reduction,
             w,
             blocks,
             blocks_per_row,
@@ -137,6 +216,11 @@ impl FastPath {
         ((grid + rows) as u64, (vehicles + pool) as u64)
     }
 
+    /// How a run of cells is reduced.
+    pub fn reduction(&self) -> Reduction {
+        self.reduction
+    }
+
     /// Milliseconds the last iteration's sweeps took (`sweep.rs`).
     pub fn sweep_ms(&self) -> f64 {
         self.sweep_ms
@@ -147,6 +231,9 @@ impl FastPath {
     #[allow(clippy::too_many_arguments)]
     fn row(
         &self,
+        params: &Params,
+        problem: &Problem,
+        flags: &mut CellFlags,
         j: u32,
         row: &mut [u32],
         write_owners: bool,
@@ -163,6 +250,24 @@ impl FastPath {
         merge_ranks(candidates.below(j), candidates.above(j), merged);
         let y = Grid::centre_lattice(j);
         row_envelope(merged, sites, y, i0.into(), i1.into(), hull, runs);
+        if self.reduction != Reduction::Moments {
+            for &(a, b, line) in runs.iter() {
+                let (a, b, v) = (a as usize, b as usize, line.v);
+                if write_owners {
+                    for c in &mut row[a..b] {
+                        if *c != OUTSIDE {
+                            *c = v;
+                        }
+                    }
+                }
+                let p = sites[line.rank as usize];
+                let (values, cells) = self.cells(params, problem, flags, row, solid, j, a, b, p);
+                if cells > 0 {
+                    sums.add(line.rank, values, cells);
+                }
+            }
+            return;
+        }
         let row_w = &self.w[j as usize * self.width..][..self.width];
         let row_blocks = &self.blocks[j as usize * self.blocks_per_row..][..self.blocks_per_row];
         let sub = SUBCELL as f64;
@@ -198,8 +303,67 @@ impl FastPath {
             let mx = m1 + dx * m0;
             let my = dy * m0;
             let cost = m2 + 2.0 * dx * m1 + (dx * dx + dy * dy) * m0;
-            sums.add(line.rank, [m0, mx, my, cost], cells);
+            // The squared cost's kernel gradient is 2·o (cost.rs), so its sums are twice
+            // the moments.
+            sums.add(line.rank, [m0, mx, my, cost, 2.0 * mx, 2.0 * my], cells);
         }
+    }
+
+    /// The sums of the inside cells of columns `[a, b)` of row `j` (`row` its owner grid,
+    /// read for which cells are inside unless `solid`) owned by the vehicle at `p`, cell by
+    /// cell: each cell's values are the twin's (`cpu::reduce::cell_values` under L2) and are
+    /// checked as the twin checks them, the lowest failing cells noted in `flags`.
+    #[allow(clippy::too_many_arguments)]
+    fn cells(
+        &self,
+        params: &Params,
+        problem: &Problem,
+        flags: &mut CellFlags,
+        row: &[u32],
+        solid: bool,
+        j: u32,
+        a: usize,
+        b: usize,
+        p: Site,
+    ) -> ([f64; SUM_COUNT], u32) {
+        let timed = self.reduction == Reduction::TimedCells;
+        let row_w = if timed {
+            &[][..]
+        } else {
+            &self.w[j as usize * self.width..][..self.width]
+        };
+        let oy = (Grid::centre_lattice(j) - p.y) as f32 / SUBCELL as f32;
+        let (kind, ca, cb) = (params.cost_kind, params.cost_a, params.cost_b);
+        let program = problem.cost.program.as_ref();
+        let mut acc = [0f64; SUM_COUNT];
+        let mut cells = 0u32;
+        let row_start = j * params.width;
+        for (i, &owner) in row.iter().enumerate().take(b).skip(a) {
+            if !solid && owner == OUTSIDE {
+                continue;
+            }
+            let ox = (Grid::centre_lattice(i as u32) - p.x) as f32 / SUBCELL as f32;
+            let w = if timed {
+                density_at(params, &problem.density, i as u32, j)
+            } else {
+                row_w[i]
+            };
+            let (kf, kg) = crate::cost::cost_kernel(kind, ca, cb, program, ox * ox + oy * oy);
+            let wg = w * kg;
+            let values = [w, w * ox, w * oy, w * kf, wg * ox, wg * oy];
+            let index = row_start + i as u32;
+            if density_is_bad(w) {
+                flags.bad = flags.bad.min(index);
+            }
+            if !crate::cpu::reduce::values_fit(params, &values) {
+                flags.unfit = flags.unfit.min(index);
+            }
+            for (s, v) in acc.iter_mut().zip(values) {
+                *s += f64::from(v);
+            }
+            cells += 1;
+        }
+        (acc, cells)
     }
 }
 
@@ -323,8 +487,9 @@ fn row_envelope(
     }
 }
 
-/// One vehicle's sums over some runs: `[M, Sx, Sy, H]` in cell units, and its cells.
-type Partial = ([f64; 4], u32);
+/// One vehicle's sums over some runs, in the order of `shader_data::sum`, in cell units,
+/// and its cells.
+type Partial = ([f64; SUM_COUNT], u32);
 
 /// Per-vehicle partial sums for one band: a slot per vehicle touched, in the order first
 /// touched, found through a map from sweep rank to slot (both reused from band to band by
@@ -344,11 +509,11 @@ impl BandSums {
         }
     }
 
-    fn add(&mut self, rank: u32, add: [f64; 4], cells: u32) {
+    fn add(&mut self, rank: u32, add: [f64; SUM_COUNT], cells: u32) {
         let slot = &mut self.slot[rank as usize];
         if *slot == Self::NONE {
             *slot = self.sums.len() as u32;
-            self.sums.push((rank, ([0.0; 4], 0)));
+            self.sums.push((rank, ([0.0; SUM_COUNT], 0)));
         }
         let (s, n) = &mut self.sums[*slot as usize].1;
         for (x, y) in s.iter_mut().zip(add) {
@@ -366,19 +531,21 @@ impl BandSums {
     }
 }
 
-/// Reduces the squared-cost sums of every vehicle (see the module docs), and writes every
-/// inside cell's owner into `owners` when `write_owners`. Unwritten, `owners` keeps what it
-/// held (the domain's mask, or older owners): iterations without a frame skip the grid's
-/// writes, 4 bytes a cell. `Err(v)` names the lowest vehicle whose sums pass the 128-bit
-/// range of their scales (`Params::fraction_bits`), which a static density's bound rules
-/// out unless its sampled bound was far too low.
-pub fn assign_reduce_squared(
+/// Reduces the sums of every vehicle at time `params.time` (see the module docs), and
+/// writes every inside cell's owner into `owners` when `write_owners`. Unwritten, `owners`
+/// keeps what it held (the domain's mask, or older owners): iterations without a frame skip
+/// the grid's writes, 4 bytes a cell. An `Err` names the cell or vehicle that could not be
+/// summed ([`Unsummable`]); a vehicle's total out of the 128-bit range of its scales
+/// (`Params::fraction_bits`) is ruled out by the density's bound unless its sampled bound
+/// was far too low.
+pub fn assign_reduce(
     params: &Params,
+    problem: &Problem,
     owners: &mut [u32],
     positions: &[LatticePoint],
     fast: &mut FastPath,
     write_owners: bool,
-) -> Result<Vec<FixedCellSums>, u32> {
+) -> Result<Vec<FixedCellSums>, Unsummable> {
     let width = params.width;
     let start = std::time::Instant::now();
     fast.candidates.build(positions, width, params.height);
@@ -401,17 +568,21 @@ pub fn assign_reduce_squared(
         tasks.last_mut().expect("a task").1.push(band);
     }
     let pool = &fast.pool;
-    let bands: Vec<Vec<(u32, Partial)>> = tasks
+    let done: Vec<(Vec<Vec<(u32, Partial)>>, CellFlags)> = tasks
         .into_par_iter()
-        .flat_map_iter(|(j0, bands)| {
+        .map(|(j0, bands)| {
             let taken = pool.lock().ok().and_then(|mut p| p.pop());
             let mut sums = taken.unwrap_or_else(|| BandSums::new(positions.len()));
             let (mut merged, mut hull, mut runs) = (Vec::new(), Vec::new(), Vec::new());
             let mut out = Vec::with_capacity(bands.len());
+            let mut flags = CellFlags::NONE;
             let mut j = j0;
             for rows in bands {
                 for row in rows.chunks_mut(width as usize) {
                     fast.row(
+                        params,
+                        problem,
+                        &mut flags,
                         j,
                         row,
                         write_owners,
@@ -427,12 +598,22 @@ pub fn assign_reduce_squared(
             if let Ok(mut p) = pool.lock() {
                 p.push(sums);
             }
-            out
+            (out, flags)
         })
         .collect();
+    let flags = done
+        .iter()
+        .fold(CellFlags::NONE, |all, (_, flags)| all.min(*flags));
+    if flags.bad != u32::MAX {
+        return Err(Unsummable::BadDensity(flags.bad));
+    }
+    if flags.unfit != u32::MAX {
+        return Err(Unsummable::Unfit(flags.unfit));
+    }
+    let bands = done.into_iter().flat_map(|(bands, _)| bands);
     // Bands in order, so the f64 additions happen in the same order on every run.
-    let mut total: Vec<Partial> = vec![([0.0; 4], 0); positions.len()];
-    for (rank, (s, n)) in bands.into_iter().flatten() {
+    let mut total: Vec<Partial> = vec![([0.0; SUM_COUNT], 0); positions.len()];
+    for (rank, (s, n)) in bands.flatten() {
         let t = &mut total[fast.candidates.sites()[rank as usize].v as usize];
         for (x, y) in t.0.iter_mut().zip(s) {
             *x += y;
@@ -441,16 +622,7 @@ pub fn assign_reduce_squared(
     }
     total
         .into_par_iter()
-        .map(|([m, sx, sy, cost], cells)| {
-            let mut sums = [0f64; SUM_COUNT];
-            sums[sum::MASS] = m;
-            sums[sum::MOMENT_X] = sx;
-            sums[sum::MOMENT_Y] = sy;
-            sums[sum::COST] = cost;
-            // The squared cost's kernel gradient is 2·o (cost.rs), so its sums are twice
-            // the moments.
-            sums[sum::GRAD_X] = 2.0 * sx;
-            sums[sum::GRAD_Y] = 2.0 * sy;
+        .map(|(sums, cells)| {
             let mut fixed = [0u128; SUM_COUNT];
             for (k, (f, v)) in fixed.iter_mut().zip(sums).enumerate() {
                 let bits = params.fraction_bits[QUANTITY_OF_SUM[k]];
@@ -466,7 +638,7 @@ pub fn assign_reduce_squared(
         .collect::<Vec<_>>()
         .into_iter()
         .enumerate()
-        .map(|(v, sums)| sums.ok_or(v as u32))
+        .map(|(v, sums)| sums.ok_or(Unsummable::OutOfRange(v as u32)))
         .collect()
 }
 
