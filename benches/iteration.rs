@@ -110,11 +110,9 @@ fn stages(c: &mut Criterion) {
         group.bench_function(id("sweep"), |b| {
             b.iter(|| candidates.build(&lattice, params.width, params.height))
         });
-        let mut fast = spans::FastPath::new(&params, &p.density, &owners);
+        let mut fast = spans::FastPath::new(&params, p, &owners);
         group.bench_function(id("sweep+assign+reduce-spans"), |b| {
-            b.iter(|| {
-                spans::assign_reduce_squared(&params, &mut owners, &lattice, &mut fast, false)
-            })
+            b.iter(|| spans::assign_reduce(&params, p, &mut owners, &lattice, &mut fast, false))
         });
     }
     group.finish();

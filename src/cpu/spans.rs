@@ -491,6 +491,9 @@ fn row_envelope(
 /// and its cells.
 type Partial = ([f64; SUM_COUNT], u32);
 
+/// One band's partial sums, keyed by sweep rank, in the order first touched.
+type BandPartials = Vec<(u32, Partial)>;
+
 /// Per-vehicle partial sums for one band: a slot per vehicle touched, in the order first
 /// touched, found through a map from sweep rank to slot (both reused from band to band by
 /// one thread; the slots of a band sit together in memory, the map is 4 bytes a vehicle).
@@ -568,7 +571,7 @@ pub fn assign_reduce(
         tasks.last_mut().expect("a task").1.push(band);
     }
     let pool = &fast.pool;
-    let done: Vec<(Vec<Vec<(u32, Partial)>>, CellFlags)> = tasks
+    let done: Vec<(Vec<BandPartials>, CellFlags)> = tasks
         .into_par_iter()
         .map(|(j0, bands)| {
             let taken = pool.lock().ok().and_then(|mut p| p.pop());
