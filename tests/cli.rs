@@ -288,8 +288,9 @@ fn results_do_not_depend_on_the_thread_count() {
         let v: Value = serde_json::from_str(s).unwrap();
         v["backend"].as_str().unwrap().to_string()
     };
-    assert_eq!(backend(&summaries[0]), "cpu (twin)");
-    assert_eq!(backend(&summaries[1]), "cpu (twin)");
+    // An L2 problem: the CPU's fast path (per-run f64 sums in band order).
+    assert_eq!(backend(&summaries[0]), "cpu (spans)");
+    assert_eq!(backend(&summaries[1]), "cpu (spans)");
     let strip = |s: &str| -> String {
         s.lines()
             .filter(|l| !l.trim_start().starts_with("\"seconds\""))
