@@ -1,9 +1,12 @@
-//! `covgrid bench`: time full iterations on a synthetic problem.
+//! `covgrid bench`: time full iterations on a synthetic problem or on a scenario file.
 //!
-//! The problem is the unit square at `resolution`, a four-component Gaussian mixture, and
-//! `vehicles` placed uniformly at random (seed 1). After `warmup` iterations, `iterations`
-//! Lloyd iterations are timed one by one (each ends with the per-vehicle sums on the CPU,
-//! so GPU times include the read-back); the report gives the median and per-stage medians.
+//! The synthetic problem is the unit square at `resolution`, a four-component Gaussian
+//! mixture, and `vehicles` placed uniformly at random (seed 1), under Lloyd's law. A
+//! scenario file brings its own grid, vehicles, density, cost, metric and law; frames are
+//! never drawn. After `warmup` iterations, `iterations` iterations are timed one by one
+//! (each ends with the per-vehicle sums on the CPU, so GPU times include the read-back);
+//! iteration k sees t = k·dt, as in a run. The report gives the median and per-stage
+//! medians.
 //!
 //! With `--backend gpu` a software adapter (lavapipe) is refused unless `allow_software`
 //! (`--allow-software`) or `WGPU_ADAPTER_NAME` names it, so that a machine without its GPU
@@ -22,7 +25,12 @@ use crate::Result;
 /// What `covgrid bench --json` prints.
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchReport {
+    /// The scenario's name (`bench` for the synthetic problem).
+    pub scenario: String,
+    /// Cells along the grid's longer side, and the grid's width and height in cells.
     pub resolution: u32,
+    pub width: u32,
+    pub height: u32,
     pub vehicles: usize,
     pub iterations: u32,
     pub backend: String,
@@ -173,10 +181,42 @@ pub fn run_checked(
         ),
         e => e,
     })?;
+    time_scenario(
+        &s,
+        iterations,
+        warmup,
+        choice,
+        cpu_twin,
+        allow_software,
+        progress,
+    )
+}
+
+/// Times `s` (its grid, vehicles, density, cost, metric and law; no frames): `warmup`
+/// untimed iterations, then `iterations` timed ones, on `choice` (`cpu_twin` and
+/// `allow_software` as in [`run_checked`]), calling `progress` after each.
+pub fn time_scenario(
+    s: &Scenario,
+    iterations: u32,
+    warmup: u32,
+    choice: BackendChoice,
+    cpu_twin: bool,
+    allow_software: bool,
+    progress: &mut dyn FnMut(u32),
+) -> Result<BenchReport> {
+    if iterations == 0 {
+        return Err(crate::Error::Invalid {
+            path: "covgrid bench".into(),
+            field: "--iterations".into(),
+            location: None,
+            message: "must be at least 1".into(),
+        });
+    }
+    let vehicles = s.positions.len();
     let grid = s.problem.grid;
     let total = warmup.saturating_add(iterations);
     let mut lp = Loop {
-        s: &s,
+        s,
         warmup,
         positions: s.positions.clone(),
         times: Vec::new(),
@@ -262,7 +302,10 @@ pub fn run_checked(
     let med = median(times.clone());
     let (grid_bytes, vehicle_bytes) = state;
     Ok(BenchReport {
-        resolution,
+        scenario: s.file.name.clone(),
+        resolution: grid.width.max(grid.height),
+        width: grid.width,
+        height: grid.height,
         vehicles,
         iterations,
         backend: if name.starts_with("gpu") {
@@ -296,12 +339,13 @@ struct Loop<'a> {
 }
 
 impl Loop<'_> {
-    /// Iteration `k` (warm-up ones first): evaluate, update, and time it when `k` is past
-    /// the warm-up.
+    /// Iteration `k` (warm-up ones first) at t = k·dt: evaluate, update, and time it when
+    /// `k` is past the warm-up.
     fn step(&mut self, backend: &mut dyn Backend, k: u32) -> Result<()> {
         let grid = self.s.problem.grid;
         let lattice: Vec<_> = self.positions.iter().map(|&p| grid.snap(p)).collect();
         let start = Instant::now();
+        backend.set_time(f64::from(k) * self.s.file.control.dt);
         let sums = backend::cell_integrals(backend, &self.s.problem, &lattice)?;
         self.positions = crate::simulation::update(self.s, &self.positions, &sums).0;
         let ms = start.elapsed().as_secs_f64() * 1e3;

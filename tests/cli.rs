@@ -288,8 +288,9 @@ fn results_do_not_depend_on_the_thread_count() {
         let v: Value = serde_json::from_str(s).unwrap();
         v["backend"].as_str().unwrap().to_string()
     };
-    assert_eq!(backend(&summaries[0]), "cpu (twin)");
-    assert_eq!(backend(&summaries[1]), "cpu (twin)");
+    // An L2 problem: the CPU's fast path (per-run f64 sums in band order).
+    assert_eq!(backend(&summaries[0]), "cpu (spans)");
+    assert_eq!(backend(&summaries[1]), "cpu (spans)");
     let strip = |s: &str| -> String {
         s.lines()
             .filter(|l| !l.trim_start().starts_with("\"seconds\""))
@@ -495,6 +496,44 @@ fn gpu_bench_takes_the_adapter_wgpu_adapter_name_names() {
     };
     let o = gpu_bench(&[], &[("WGPU_ADAPTER_NAME", &adapter.name)]);
     check_gpu_report(&o, &adapter);
+}
+
+/// A moving Gaussian under the distance cost on a 2:1 grid, with frames asked for.
+const BENCH_FILE: &str = "name = \"bench-file\"\n[domain]\nboundary = [[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0]]\n[grid]\nresolution = 48\n[density]\nkind = \"gaussian\"\ncomponents = [{ center = [0.5, 0.5], sigma = 0.3, weight = 1.0, velocity = [0.1, 0.0] }]\n[cost]\nkind = \"distance\"\n[vehicles]\ncount = 5\nseed = 2\n[output]\nframes_every = 1\n";
+
+#[test]
+fn bench_times_a_scenario_file() {
+    let tmp = TempDir::new("bench-file");
+    let file = tmp.join("moving.toml");
+    std::fs::write(&file, BENCH_FILE).unwrap();
+    let output = Command::new(env!("CARGO_BIN_EXE_covgrid"))
+        .current_dir(&tmp.0)
+        .args(["bench", file.to_str().unwrap(), "--backend", "cpu"])
+        .args(["--iterations", "2", "--warmup", "1", "--json"])
+        .output()
+        .unwrap();
+    assert!(output.status.success(), "{}", stderr(&output));
+    let stdout = String::from_utf8(output.stdout).unwrap();
+    let r: Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(r["scenario"], "bench-file");
+    assert_eq!((&r["width"], &r["height"]), (&48.into(), &24.into()), "{r}");
+    assert_eq!(r["resolution"], 48);
+    assert_eq!(r["vehicles"], 5);
+    assert_eq!(r["iterations"], 2);
+    assert!(r["adapter"].as_str().unwrap().starts_with("cpu"), "{r}");
+    assert!(!r["stages_ms_median"].as_array().unwrap().is_empty(), "{r}");
+    // Frames off: the bench writes nothing, whatever [output] asks.
+    let left: Vec<_> = std::fs::read_dir(&tmp.0)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(left.len(), 1, "bench wrote {left:?}");
+    // The synthetic problem's options do not apply to a file.
+    let o = Command::new(env!("CARGO_BIN_EXE_covgrid"))
+        .args(["bench", file.to_str().unwrap(), "--resolution", "64"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
 }
 
 /// Mesa's display probe, as wgpu starts, made libwayland print "error: XDG_RUNTIME_DIR is
