@@ -161,9 +161,6 @@ pub fn run_checked(
         location: None,
         message,
     };
-    if iterations == 0 {
-        return Err(option("--iterations", "must be at least 1".into()));
-    }
     if u32::try_from(vehicles).is_err() {
         return Err(option(
             "--vehicles",
