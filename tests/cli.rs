@@ -8,12 +8,13 @@ use serde_json::Value;
 
 mod common;
 
-/// A fresh temporary folder for one test, removed when dropped.
+/// A fresh scratch folder under target/tmp for one test, removed when dropped.
 struct TempDir(PathBuf);
 
 impl TempDir {
     fn new(name: &str) -> TempDir {
-        let dir = std::env::temp_dir().join(format!("covgrid-cli-{name}-{}", std::process::id()));
+        let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+            .join(format!("covgrid-cli-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).expect("create the test folder");
         TempDir(dir)
