@@ -145,18 +145,12 @@ impl Backend for CpuBackend {
                     ("assign", ms(built, assigned)),
                     ("reduce", ms(assigned, Instant::now())),
                 ];
-                match (reduced.first_bad_cell, reduced.first_unfit_cell) {
-                    (Some(k), _) => Err(crate::Error::Density(
-                        self.problem.bad_cell(k, self.time).to_string(),
-                    )),
-                    (None, Some(k)) => Err(crate::cpu::reduce::unfit_cell(
-                        &self.problem,
-                        k,
-                        positions,
-                        self.time,
-                    )),
-                    (None, None) => Ok(reduced.sums),
-                }
+                let why = match (reduced.first_bad_cell, reduced.first_unfit_cell) {
+                    (Some(k), _) => spans::Unsummable::BadDensity(k),
+                    (None, Some(k)) => spans::Unsummable::Unfit(k),
+                    (None, None) => return Ok(reduced.sums),
+                };
+                Err(self.unsummable(why, positions, self.time))
             }
             Strategy::FastPath(fast) => {
                 let done = spans::assign_reduce(
