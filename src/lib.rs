@@ -61,5 +61,6 @@ pub mod scenario;
 pub mod shader_data;
 pub mod simulation;
 pub mod sweep;
+pub mod voronoi;
 
 pub use error::{Error, Result};
