@@ -1,6 +1,7 @@
 //! Frame rendering cost: one 800-pixel frame of the seed's Fig. 2 scenario (512-cell grid,
 //! 16 vehicles, 40 iterations of trajectories), drawn alone and drawn plus PNG-encoded.
-//! The budget is 20 ms a frame on a 2-core machine (docs/RENDERING.md).
+//! The budget is 20 ms a frame on a 2-core machine (docs/RENDERING.md). Also the final
+//! figure of the same state: its scene, and that scene as PNG, SVG and PDF.
 //!
 //! Run with `cargo bench --bench render`.
 
@@ -11,7 +12,8 @@ use glam::DVec2;
 
 use covgrid::backend::Backend;
 use covgrid::cpu::CpuBackend;
-use covgrid::render::{encode_png, Backdrop, FrameRenderer, History, Snapshot};
+use covgrid::render::options::FigureFormat;
+use covgrid::render::{encode_png, figures, Backdrop, FrameRenderer, History, Snapshot};
 use covgrid::scenario;
 use covgrid::simulation::{simulate, IterationState, Observer};
 
@@ -64,6 +66,25 @@ fn frame(c: &mut Criterion) {
         })
     });
     group.finish();
+
+    // The final figure from one description: built, rasterized (PNG), written as SVG and
+    // converted to PDF (exact Voronoi polygons, the heat map embedded).
+    let mut figure = c.benchmark_group("final_figure_800px");
+    figure.sample_size(10);
+    figure.bench_function("scene", |b| {
+        b.iter(|| black_box(figures::partition(&renderer, &last, &caption)))
+    });
+    let scene = figures::partition(&renderer, &last, &caption);
+    figure.bench_function("png", |b| {
+        b.iter(|| black_box(figures::encode(&scene, FigureFormat::Png).expect("png")))
+    });
+    figure.bench_function("svg", |b| {
+        b.iter(|| black_box(figures::encode(&scene, FigureFormat::Svg).expect("svg")))
+    });
+    figure.bench_function("pdf", |b| {
+        b.iter(|| black_box(figures::encode(&scene, FigureFormat::Pdf).expect("pdf")))
+    });
+    figure.finish();
 
     c.bench_function("backdrop_800px", |b| {
         b.iter(|| {

@@ -68,6 +68,10 @@ enum Command {
         /// The run's output folder (it holds scenario.toml, summary.json, cost.csv and
         /// trajectory.csv).
         dir: PathBuf,
+        /// The figures' formats, comma-separated: png, svg, pdf (default: the scenario's
+        /// `[output] figures`).
+        #[arg(long, value_delimiter = ',', value_parser = figure_format)]
+        format: Vec<covgrid::render::options::FigureFormat>,
     },
     /// Validate a scenario and print it with defaults filled in.
     Check {
@@ -303,8 +307,9 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             );
             Ok(0)
         }
-        Command::Render { dir } => {
-            covgrid::render::redraw(&dir)?;
+        Command::Render { dir, format } => {
+            let formats = (!format.is_empty()).then_some(format.as_slice());
+            covgrid::render::rundir::redraw_as(&dir, formats)?;
             outln!("figures redrawn in {}", dir.display());
             Ok(0)
         }
@@ -621,4 +626,10 @@ impl Observer for Progress {
         }
         Ok(())
     }
+}
+
+/// `--format`'s values: png, svg or pdf.
+fn figure_format(name: &str) -> Result<covgrid::render::options::FigureFormat, String> {
+    covgrid::render::options::FigureFormat::parse(name)
+        .ok_or_else(|| format!("unknown figure format '{name}' (expected png, svg or pdf)"))
 }

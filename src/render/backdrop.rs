@@ -14,11 +14,14 @@
 use glam::DVec2;
 use tiny_skia::Pixmap;
 
+use std::sync::Arc;
+
 use super::colormap::HeatScale;
-use super::draw;
 use super::palette;
+use super::scene::{self, Cap, Coords, Image, Item};
 use super::view::View;
 use crate::density::Density;
+use crate::metric::Norm;
 use crate::problem::Problem;
 use crate::render::options::ColormapScale;
 use crate::shader_data::OUTSIDE;
@@ -40,6 +43,10 @@ pub struct Backdrop {
     /// Centres of the density's bumps at time `time` (marked as large circles, as in the
     /// seed's Fig. 3).
     markers: Vec<DVec2>,
+    boundary: Vec<DVec2>,
+    obstacles: Vec<Vec<DVec2>>,
+    /// Whether the metric is L2, whose Voronoi cells are polygons of bisectors.
+    l2: bool,
 }
 
 impl Backdrop {
@@ -99,14 +106,19 @@ impl Backdrop {
                 .map(|(_, &v)| v),
         );
         let heat = phi.iter().map(|&v| heat_scale.colour(v)).collect();
-        Backdrop {
+        let mut backdrop = Backdrop {
             view,
             cells,
             heat,
             heat_scale,
-            overlay: overlay(problem, &view),
+            overlay: Vec::new(),
             markers: markers(&problem.density.spec, time),
-        }
+            boundary: problem.boundary.clone(),
+            obstacles: problem.obstacles.clone(),
+            l2: problem.metric == Norm::L2,
+        };
+        backdrop.overlay = overlay(&view, &backdrop.domain_items());
+        backdrop
     }
 
     /// The world→pixel transform.
@@ -132,6 +144,59 @@ impl Backdrop {
     /// Where the density's bumps are centred.
     pub fn markers(&self) -> &[DVec2] {
         &self.markers
+    }
+
+    /// The domain's boundary polygon.
+    pub fn boundary(&self) -> &[DVec2] {
+        &self.boundary
+    }
+
+    /// Whether the run's metric is L2 (its Voronoi cells are polygons of bisectors).
+    pub fn l2(&self) -> bool {
+        self.l2
+    }
+
+    /// The heat map as an image, transparent outside the domain.
+    pub fn heat_image(&self) -> Image {
+        let mut rgba = vec![0u8; self.cells.len() * 4];
+        for (p, (&c, rgb)) in self.cells.iter().zip(&self.heat).enumerate() {
+            if c != NO_CELL {
+                rgba[p * 4..p * 4 + 4].copy_from_slice(&[rgb[0], rgb[1], rgb[2], 255]);
+            }
+        }
+        Image {
+            width: self.view.width,
+            height: self.view.height,
+            rgba: Arc::new(rgba),
+        }
+    }
+
+    /// The static layer as scene items: obstacles filled grey with dark outlines, then the
+    /// domain's outline.
+    pub fn domain_items(&self) -> Vec<Item> {
+        let width = 1.6 * self.view.ui();
+        let outline = |poly: &Vec<DVec2>| Item::Stroke {
+            coords: Coords::World,
+            lines: vec![poly.clone()],
+            closed: true,
+            rgb: palette::OUTLINE,
+            alpha: 1.0,
+            width,
+            cap: Cap::Round,
+        };
+        let mut items = Vec::new();
+        for obstacle in &self.obstacles {
+            items.push(Item::Fill {
+                coords: Coords::World,
+                parts: vec![obstacle.clone()],
+                rgb: palette::OBSTACLE,
+                alpha: 1.0,
+                id: None,
+            });
+            items.push(outline(obstacle));
+        }
+        items.push(outline(&self.boundary));
+        items
     }
 
     /// A blank picture of the view's size filled with the background colour.
@@ -167,17 +232,12 @@ impl Backdrop {
     }
 }
 
-/// The static layer's visible pixels.
-fn overlay(problem: &Problem, view: &View) -> Vec<(u32, [u8; 4])> {
+/// The static layer's visible pixels: `items` drawn on a transparent layer.
+fn overlay(view: &View, items: &[Item]) -> Vec<(u32, [u8; 4])> {
     let Some(mut layer) = Pixmap::new(view.width, view.height) else {
         return Vec::new();
     };
-    let width = 1.6 * view.ui();
-    for obstacle in &problem.obstacles {
-        draw::fill_polygon(&mut layer, view, obstacle, palette::OBSTACLE, 1.0);
-        draw::stroke_polygon(&mut layer, view, obstacle, palette::OUTLINE, width);
-    }
-    draw::stroke_polygon(&mut layer, view, &problem.boundary, palette::OUTLINE, width);
+    scene::paint(&mut layer, Some(view), items);
     layer
         .pixels()
         .iter()

@@ -9,12 +9,15 @@
 //! tick is the colour of that φ in the heat map. Labels that would overlap the one before
 //! are left out; their tick marks stay.
 
+use std::sync::Arc;
+
 use tiny_skia::Pixmap;
 
 use super::colormap::{self, HeatScale};
 use super::options::ColormapScale;
+use super::scene::{self, Anchor, Image, Item};
 use super::view::View;
-use super::{draw, font, palette, plot};
+use super::{font, palette, plot};
 
 /// A tick of the bar: its colormap position in `[0, 1]`, its φ and its label.
 #[derive(Debug, Clone, PartialEq)]
@@ -83,6 +86,12 @@ fn bar_width(view: &View) -> u32 {
 /// Draws the colour bar of `scale` (titled "density", or "density (log scale)") into
 /// `pixmap` at `corner` of `view`.
 pub fn draw_bar(pixmap: &mut Pixmap, view: &View, scale: &HeatScale, corner: Corner) {
+    scene::paint(pixmap, Some(view), &bar_items(view, scale, corner));
+}
+
+/// The colour bar of `scale` at `corner` of `view` as scene items: the box, the title,
+/// the strip (an image), the tick marks and their labels.
+pub fn bar_items(view: &View, scale: &HeatScale, corner: Corner) -> Vec<Item> {
     let s = view.font_scale();
     let (pad, th) = (3 * s, font::text_height(s));
     let title = match scale.kind() {
@@ -115,55 +124,56 @@ pub fn draw_bar(pixmap: &mut Pixmap, view: &View, scale: &HeatScale, corner: Cor
         .max(i64::from(x + bar))
         .max(i64::from(x + font::text_width(title, s)));
     let bottom = y + h + tick_len + pad + th;
-    draw::rect_px(
-        pixmap,
-        (text_left - i64::from(pad)) as f32,
-        (y - th - 2 * pad) as f32,
-        (text_right + i64::from(pad)) as f32,
-        (bottom + pad) as f32,
-        palette::BACKGROUND,
-        0.85,
-    );
-    font::draw_text(
-        pixmap,
-        x as i32,
-        (y - th - pad) as i32,
-        s,
-        title,
-        palette::INK,
-    );
-    let (w, hgt) = (pixmap.width(), pixmap.height());
-    let data = pixmap.data_mut();
-    let mut put = |px: u32, py: u32, rgb: [u8; 3]| {
-        if px < w && py < hgt {
-            let k = (py * w + px) as usize * 4;
-            data[k..k + 4].copy_from_slice(&[rgb[0], rgb[1], rgb[2], 255]);
-        }
+    let text = |x: i64, y: u32, text: &str| Item::Text {
+        x: x as f32,
+        y: y as f32,
+        scale: s,
+        anchor: Anchor::Start,
+        text: text.to_string(),
+        rgb: palette::INK,
     };
-    for c in 0..bar {
-        let rgb = colormap::sample(f64::from(c) / f64::from(bar - 1));
-        for py in y..y + h {
-            put(x + c, py, rgb);
+    let mut items = vec![
+        Item::Rect {
+            x0: (text_left - i64::from(pad)) as f32,
+            y0: (y - th - 2 * pad) as f32,
+            x1: (text_right + i64::from(pad)) as f32,
+            y1: (bottom + pad) as f32,
+            rgb: palette::BACKGROUND,
+            alpha: 0.85,
+        },
+        text(i64::from(x), y - th - pad, title),
+    ];
+    let mut strip = Vec::with_capacity((bar * h) as usize * 4);
+    for _ in 0..h {
+        for c in 0..bar {
+            let rgb = colormap::sample(f64::from(c) / f64::from(bar - 1));
+            strip.extend_from_slice(&[rgb[0], rgb[1], rgb[2], 255]);
         }
     }
+    items.push(Item::Image {
+        x: x as i32,
+        y: y as i32,
+        image: Image {
+            width: bar,
+            height: h,
+            rgba: Arc::new(strip),
+        },
+    });
     for t in &ticks {
         let cx = x + (t.position * f64::from(bar - 1)).round() as u32;
-        for py in y + h..y + h + tick_len {
-            for dx in 0..s.div_ceil(2) {
-                put(cx + dx, py, palette::INK);
-            }
-        }
+        items.push(Item::Rect {
+            x0: cx as f32,
+            y0: (y + h) as f32,
+            x1: (cx + s.div_ceil(2)) as f32,
+            y1: (y + h + tick_len) as f32,
+            rgb: palette::INK,
+            alpha: 1.0,
+        });
     }
     for (left, label) in labels {
-        font::draw_text(
-            pixmap,
-            left as i32,
-            (y + h + tick_len + pad / 2) as i32,
-            s,
-            label,
-            palette::INK,
-        );
+        items.push(text(left, y + h + tick_len + pad / 2, label));
     }
+    items
 }
 
 #[cfg(test)]

@@ -39,6 +39,26 @@ pub fn write_png(path: &Path, pixmap: &Pixmap) -> Result<()> {
     })
 }
 
+/// Writes `bytes` to `dir/.NAME.partial` and renames it to `path` (`dir/NAME`), so that
+/// `path` is either absent, its old content or all of `bytes`; the temporary file is
+/// removed on failure.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let name = path
+        .file_name()
+        .map_or_else(|| "figure".into(), |n| n.to_string_lossy().into_owned());
+    let tmp = path.with_file_name(format!(".{name}.partial"));
+    let err = |source| Error::Write {
+        path: path.to_path_buf(),
+        source,
+    };
+    std::fs::write(&tmp, bytes)
+        .and_then(|()| std::fs::rename(&tmp, path))
+        .map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            err(e)
+        })
+}
+
 /// Reads an 8-bit RGB or RGBA PNG file as `(width, height, RGB bytes)`.
 pub fn decode_png(path: &Path) -> Result<(u32, u32, Vec<u8>)> {
     let bytes = std::fs::read(path).map_err(|source| Error::Read {

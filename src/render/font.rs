@@ -17,7 +17,7 @@ use ab_glyph::{point, Font, FontRef, PxScale, ScaleFont};
 use tiny_skia::Pixmap;
 
 /// DejaVu Sans (Book), version 2.37.
-const DEJAVU_SANS: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+pub const DEJAVU_SANS: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 
 /// Pixels per em at scale 1.
 pub const EM_PER_SCALE: f32 = 10.0;
@@ -52,6 +52,11 @@ pub fn text_width(text: &str, scale: u32) -> u32 {
 pub fn text_height(scale: u32) -> u32 {
     let f = font().as_scaled(px(scale));
     (f.ascent() - f.descent()).ceil() as u32
+}
+
+/// The font's ascent in pixels at `scale`: how far below a line's top its baseline lies.
+pub fn ascent(scale: u32) -> f32 {
+    font().as_scaled(px(scale)).ascent()
 }
 
 /// Draws `text` with its line's top-left corner at pixel `(x, y)` in `colour`,

@@ -10,10 +10,13 @@
 //! anti-aliased vectors: trajectories, density centres, centroid crosses, vehicle dots;
 //! last the caption in the embedded font on a light box in the top-left corner.
 
+use std::sync::Arc;
+
 use glam::DVec2;
 use tiny_skia::Pixmap;
 
 use super::backdrop::{Backdrop, NO_CELL};
+use super::scene::{self, Anchor, Cap, Coords, Image, Item};
 use super::view::View;
 use super::{draw, font, palette};
 
@@ -76,37 +79,73 @@ impl FrameRenderer {
         self.paint_cells(&mut pixmap, &state.owners, state.positions.len());
         self.backdrop.paint_overlay(&mut pixmap);
         let view = self.view();
-        let ui = view.ui();
-        draw::polylines(&mut pixmap, view, trails, palette::INK, 0.7, ui);
-        draw::circles(
-            &mut pixmap,
-            view,
-            self.backdrop.markers(),
-            11.0 * ui,
-            palette::INK,
-            2.0 * ui,
-        );
-        draw::crosses(
-            &mut pixmap,
-            view,
-            &state.centroids,
-            4.5 * ui,
-            palette::INK,
-            1.5 * ui,
-        );
-        draw::dots(
-            &mut pixmap,
-            view,
-            &state.positions,
-            4.0 * ui,
-            palette::INK,
-            1.2 * ui,
-            palette::BACKGROUND,
-        );
+        let mut items = vec![self.trails(trails)];
+        items.extend(self.marks(state));
         if !caption.is_empty() {
-            caption_box(&mut pixmap, view, caption);
+            items.extend(caption_items(view, caption));
         }
+        scene::paint(&mut pixmap, Some(view), &items);
         pixmap
+    }
+
+    /// The cells pass alone, transparent outside the domain: how vector figures show the
+    /// cells of a metric whose cells are not polygons of bisectors (L1, L∞).
+    pub fn cells_image(&self, state: &Snapshot) -> Image {
+        let view = self.view();
+        let mut pixmap =
+            Pixmap::new(view.width, view.height).expect("view sizes are 3 to 8192 pixels");
+        self.paint_cells(&mut pixmap, &state.owners, state.positions.len());
+        Image {
+            width: view.width,
+            height: view.height,
+            rgba: Arc::new(pixmap.take()),
+        }
+    }
+
+    /// The trajectories so far, thin dark lines.
+    pub fn trails(&self, trails: &[Vec<DVec2>]) -> Item {
+        Item::Stroke {
+            coords: Coords::World,
+            lines: trails
+                .iter()
+                .filter(|t| t.len() >= 2)
+                .map(|t| draw::decimate(self.view(), t))
+                .collect(),
+            closed: false,
+            rgb: palette::INK,
+            alpha: 0.7,
+            width: self.view().ui(),
+            cap: Cap::Round,
+        }
+    }
+
+    /// What a frame draws over its cells and trails: the density's centres as large open
+    /// circles, centroids as crosses, vehicles as black dots with a white ring.
+    pub fn marks(&self, state: &Snapshot) -> [Item; 3] {
+        let ui = self.view().ui();
+        [
+            Item::Dots {
+                coords: Coords::World,
+                centres: self.backdrop.markers().to_vec(),
+                radius: 11.0 * ui,
+                fill: None,
+                ring: Some((palette::INK, 2.0 * ui)),
+            },
+            Item::Crosses {
+                coords: Coords::World,
+                centres: state.centroids.clone(),
+                arm: 4.5 * ui,
+                rgb: palette::INK,
+                width: 1.5 * ui,
+            },
+            Item::Dots {
+                coords: Coords::World,
+                centres: state.positions.clone(),
+                radius: 4.0 * ui,
+                fill: Some(palette::INK),
+                ring: Some((palette::BACKGROUND, 1.2 * ui)),
+            },
+        ]
     }
 
     /// The cells pass: heat ⊕ tint inside, boundaries dark, background outside.
@@ -147,7 +186,7 @@ impl FrameRenderer {
                     let (t, hc) = (&tints[o as usize], heat[p]);
                     std::array::from_fn(|c| ((u32::from(hc[c]) * keep + t[c] + 128) >> 8) as u8)
                 };
-                data[p * 4..p * 4 + 3].copy_from_slice(&rgb);
+                data[p * 4..p * 4 + 4].copy_from_slice(&[rgb[0], rgb[1], rgb[2], 255]);
             }
         }
     }
@@ -165,6 +204,11 @@ fn caption_room(view: &View) -> u32 {
 
 /// `text` in the embedded font on a light box in the top-left corner.
 pub fn caption_box(pixmap: &mut Pixmap, view: &View, text: &str) {
+    scene::paint(pixmap, Some(view), &caption_items(view, text));
+}
+
+/// The caption box's items: the box and the text.
+pub fn caption_items(view: &View, text: &str) -> [Item; 2] {
     let s = view.font_scale();
     let pad = caption_pad(view);
     let (x, y) = (view.margin as i32 + pad, view.margin as i32 + pad);
@@ -172,14 +216,22 @@ pub fn caption_box(pixmap: &mut Pixmap, view: &View, text: &str) {
         font::text_width(text, s) as i32,
         font::text_height(s) as i32,
     );
-    draw::rect_px(
-        pixmap,
-        (x - pad) as f32,
-        (y - pad) as f32,
-        (x + tw + pad) as f32,
-        (y + th + pad) as f32,
-        palette::BACKGROUND,
-        0.85,
-    );
-    font::draw_text(pixmap, x, y, s, text, palette::INK);
+    [
+        Item::Rect {
+            x0: (x - pad) as f32,
+            y0: (y - pad) as f32,
+            x1: (x + tw + pad) as f32,
+            y1: (y + th + pad) as f32,
+            rgb: palette::BACKGROUND,
+            alpha: 0.85,
+        },
+        Item::Text {
+            x: x as f32,
+            y: y as f32,
+            scale: s,
+            anchor: Anchor::Start,
+            text: text.to_string(),
+            rgb: palette::INK,
+        },
+    ]
 }

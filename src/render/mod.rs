@@ -34,6 +34,8 @@ pub mod options;
 pub mod palette;
 pub mod plot;
 pub mod rundir;
+pub mod scene;
+pub mod vector;
 pub mod view;
 
 pub use backdrop::Backdrop;

@@ -270,6 +270,7 @@ impl Worker {
                 let at_end = moved.as_ref().unwrap_or(renderer);
                 figures::write_all(
                     &self.dir,
+                    &self.output.figures,
                     self.output.cost_scale,
                     renderer,
                     at_end,

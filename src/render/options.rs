@@ -1,5 +1,6 @@
 //! The `[output]` table of a scenario: what a run draws (frames, their size, the colour
-//! scale, the animation, the frames' colour bar, the cost plot's axis). Part of the scenario's schema, owned here by what reads it.
+//! scale, the animation, the frames' colour bar, the cost plot's axis, the figures' file
+//! formats). Part of the scenario's schema, owned here by what reads it.
 
 use serde::{Deserialize, Serialize};
 
@@ -27,6 +28,13 @@ pub struct OutputSpec {
     /// The y-axis of `cost.png`'s cost panel.
     #[serde(default)]
     pub cost_scale: CostScale,
+    /// The file formats of the summary figures, each figure once per format.
+    #[serde(default = "default_figures")]
+    pub figures: Vec<FigureFormat>,
+}
+
+fn default_figures() -> Vec<FigureFormat> {
+    vec![FigureFormat::Png]
 }
 
 /// Smallest and largest `[output] frame_size`.
@@ -45,6 +53,7 @@ impl Default for OutputSpec {
             animation: Animation::default(),
             colorbar: false,
             cost_scale: CostScale::default(),
+            figures: default_figures(),
         }
     }
 }
@@ -86,4 +95,35 @@ pub enum CostScale {
     Linear,
     /// Logarithmic; linear all the same when some cost is zero or negative.
     Log,
+}
+
+/// `[output] figures`: a file format of the summary figures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FigureFormat {
+    /// Raster (`.png`).
+    Png,
+    /// Vector, text as text (`.svg`).
+    Svg,
+    /// Vector, one page, the font embedded (`.pdf`).
+    Pdf,
+}
+
+impl FigureFormat {
+    /// Every format, in the order `figures` lists them in a file.
+    pub const ALL: [FigureFormat; 3] = [FigureFormat::Png, FigureFormat::Svg, FigureFormat::Pdf];
+
+    /// The file extension, which is also the name in `[output] figures`.
+    pub fn extension(self) -> &'static str {
+        match self {
+            FigureFormat::Png => "png",
+            FigureFormat::Svg => "svg",
+            FigureFormat::Pdf => "pdf",
+        }
+    }
+
+    /// The format named `name` (`png`, `svg` or `pdf`).
+    pub fn parse(name: &str) -> Option<FigureFormat> {
+        Self::ALL.into_iter().find(|f| f.extension() == name)
+    }
 }

@@ -11,12 +11,15 @@
 //! chosen for about six intervals along a linear axis; their labels carry just enough
 //! decimals for the step, or switch to exponent notation for very small or large values.
 //! Grid lines, the box and tick marks are drawn crisp on pixel centres; the curve is an
-//! anti-aliased tiny-skia polyline.
+//! anti-aliased polyline. The plot is a [`Scene`] built through a [`Canvas`], which the
+//! sweep's plot (`sweep.png`) shares.
 
+use glam::DVec2;
 use tiny_skia::Pixmap;
 
 use super::options::CostScale;
-use super::{draw, font, palette};
+use super::scene::{Anchor, Cap, Coords, Item, Scene};
+use super::{font, palette};
 
 /// Tick values `k · step` inside `[lo, hi]`, with `step` a nice number near
 /// `(hi − lo) / target`, and the step.
@@ -191,16 +194,152 @@ impl YAxis {
     }
 }
 
+/// A plot under construction: its scene and the sizes every plot shares, in pixels at
+/// `width` (text scale, line widths, the gap between marks and labels). `cost.png` and the
+/// sweep's `sweep.png` are both drawn through it.
+pub struct Canvas {
+    pub scene: Scene,
+    /// Mark size multiplier: 1 at 800 pixels wide.
+    pub ui: f32,
+    /// Text scale ([`font`]).
+    pub fs: u32,
+    /// Height of a line of text.
+    pub th: f32,
+    /// The gap between a mark and its label.
+    pub gap: f32,
+    /// Width of grid lines, ticks and boxes: whole pixels.
+    pub line: f32,
+}
+
+impl Canvas {
+    /// An empty plot `width × height` pixels, white.
+    pub fn new(width: u32, height: u32) -> Canvas {
+        let ui = width as f32 / 800.0;
+        let fs = ((width as f32 / 400.0).round() as u32).max(1);
+        let mut scene = Scene::new(width, height, None);
+        scene.background = [255, 255, 255];
+        Canvas {
+            scene,
+            ui,
+            fs,
+            th: font::text_height(fs) as f32,
+            gap: 6.0 * ui,
+            line: ui.max(1.0).round(),
+        }
+    }
+
+    /// `v` on a pixel centre when lines are an odd number of pixels wide, so they are crisp.
+    pub fn crisp(&self, v: f32) -> f32 {
+        v.round() + if self.line as i32 % 2 == 1 { 0.5 } else { 0.0 }
+    }
+
+    /// A straight segment of width [`Canvas::line`], butt ends.
+    pub fn segment(&mut self, a: (f32, f32), b: (f32, f32), rgb: [u8; 3]) {
+        let p = |(x, y): (f32, f32)| DVec2::new(f64::from(x), f64::from(y));
+        self.scene.push(Item::Stroke {
+            coords: Coords::Pixel,
+            lines: vec![vec![p(a), p(b)]],
+            closed: false,
+            rgb,
+            alpha: 1.0,
+            width: self.line,
+            cap: Cap::Butt,
+        });
+    }
+
+    /// A polyline through pixel points, round caps and joins.
+    pub fn polyline(&mut self, points: &[(f32, f32)], rgb: [u8; 3], width: f32) {
+        self.scene.push(Item::Stroke {
+            coords: Coords::Pixel,
+            lines: vec![points
+                .iter()
+                .map(|&(x, y)| DVec2::new(f64::from(x), f64::from(y)))
+                .collect()],
+            closed: false,
+            rgb,
+            alpha: 1.0,
+            width,
+            cap: Cap::Round,
+        });
+    }
+
+    /// A filled square of half-side `r` centred on `(x, y)`.
+    pub fn square(&mut self, (x, y): (f32, f32), r: f32, rgb: [u8; 3]) {
+        self.scene.push(Item::Rect {
+            x0: x - r,
+            y0: y - r,
+            x1: x + r,
+            y1: y + r,
+            rgb,
+            alpha: 1.0,
+        });
+    }
+
+    /// A line of text with its top at `y`, anchored at `x`.
+    pub fn text(&mut self, x: f32, y: f32, anchor: Anchor, text: &str) {
+        self.scene.push(Item::Text {
+            x,
+            y,
+            scale: self.fs,
+            anchor,
+            text: text.to_string(),
+            rgb: palette::INK,
+        });
+    }
+
+    /// Width of `text` in pixels.
+    pub fn text_width(&self, text: &str) -> f32 {
+        font::text_width(text, self.fs) as f32
+    }
+
+    /// Horizontal grid lines from `left` to `right` at each tick's pixel y (made crisp),
+    /// with a tick mark left of `left` when `marks`, and the label right-aligned before it.
+    pub fn y_ticks(&mut self, left: f32, right: f32, ticks: &[(f32, String)], marks: bool) {
+        for (y, label) in ticks {
+            let y = self.crisp(*y);
+            self.segment((left, y), (right, y), palette::GRID_LINE);
+            if marks {
+                self.segment((left - self.gap, y), (left, y), palette::INK);
+            }
+            let x = left - 1.5 * self.gap;
+            self.text(x, y - self.th / 2.0, Anchor::End, label);
+        }
+    }
+
+    /// Vertical grid lines from `top` to `bottom` at each pixel x (made crisp), with a tick
+    /// mark below `bottom` when `marks`.
+    pub fn x_grid(&mut self, top: f32, bottom: f32, xs: &[f32], marks: bool) {
+        for &x in xs {
+            let x = self.crisp(x);
+            self.segment((x, top), (x, bottom), palette::GRID_LINE);
+            if marks {
+                self.segment((x, bottom), (x, bottom + self.gap), palette::INK);
+            }
+        }
+    }
+
+    /// Labels centred under pixel xs (made crisp), their tops at `y`.
+    pub fn x_labels(&mut self, y: f32, ticks: &[(f32, String)]) {
+        for (x, label) in ticks {
+            let x = self.crisp(*x);
+            self.text(x, y, Anchor::Middle, label);
+        }
+    }
+}
+
 /// The plot of `costs` (iteration, H) and, below it on the same iterations, each
 /// iteration's largest step `max_steps` (from iteration 1; log axis), at `size` pixels wide.
 /// The cost panel's axis follows [`cost_axis`].
 pub fn cost_plot(costs: &[(u32, f64)], max_steps: &[f64], size: u32, scale: CostScale) -> Pixmap {
+    cost_scene(costs, max_steps, size, scale).rasterize()
+}
+
+/// [`cost_plot`]'s drawing description.
+pub fn cost_scene(costs: &[(u32, f64)], max_steps: &[f64], size: u32, scale: CostScale) -> Scene {
     let width = size.clamp(64, 8192);
     let height = (f64::from(width) * 0.82).round() as u32;
-    let ui = width as f32 / 800.0;
-    let fs = ((width as f32 / 400.0).round() as u32).max(1);
-    let mut pixmap = Pixmap::new(width, height).expect("plot sizes are 64 to 8192 pixels");
-    pixmap.fill(tiny_skia::Color::WHITE);
+    let mut c = Canvas::new(width, height);
+    let (ui, th, gap) = (c.ui, c.th, c.gap);
     let axis = cost_axis(costs, scale);
     let points: Vec<(f64, f64)> = costs
         .iter()
@@ -228,14 +367,11 @@ pub fn cost_plot(costs: &[(u32, f64)], max_steps: &[f64], size: u32, scale: Cost
         .map(|&v| tick_label(v, x_step, x_hi.abs()))
         .collect();
 
-    let th = font::text_height(fs) as f32;
-    let gap = 6.0 * ui;
     let widest = panels
         .iter()
         .flat_map(|p| p.0.ticks.iter())
-        .map(|(_, l)| font::text_width(l, fs))
-        .max()
-        .unwrap_or(0) as f32;
+        .map(|(_, l)| c.text_width(l))
+        .fold(0.0f32, f32::max);
     let (left, right) = (
         (widest + 3.0 * gap).round(),
         (width as f32 - 4.0 * gap).round(),
@@ -246,97 +382,49 @@ pub fn cost_plot(costs: &[(u32, f64)], max_steps: &[f64], size: u32, scale: Cost
     let split = (top + 0.6 * (bottom - top - (th + 4.0 * gap))).round();
     let boxes = [(top, split), ((split + th + 4.0 * gap).round(), bottom)];
     let px = |x: f64| left + ((x - x_lo) / (x_hi - x_lo)) as f32 * (right - left);
-    let line = ui.max(1.0).round();
-    let crisp = |v: f32| v.round() + if line as i32 % 2 == 1 { 0.5 } else { 0.0 };
+    let xs: Vec<f32> = x_ticks.iter().map(|&v| px(v)).collect();
 
     for ((y_axis, curve_points, title), &(top, bottom)) in panels.iter().zip(&boxes) {
         let py =
             |y: f64| bottom - ((y - y_axis.lo) / (y_axis.hi - y_axis.lo)) as f32 * (bottom - top);
-        for (v, label) in &y_axis.ticks {
-            let y = crisp(py(*v));
-            draw::segment_px(&mut pixmap, (left, y), (right, y), palette::GRID_LINE, line);
-            draw::segment_px(&mut pixmap, (left - gap, y), (left, y), palette::INK, line);
-            let tw = font::text_width(label, fs) as f32;
-            font::draw_text(
-                &mut pixmap,
-                (left - 1.5 * gap - tw) as i32,
-                (y - th / 2.0) as i32,
-                fs,
-                label,
-                palette::INK,
-            );
-        }
-        for &v in &x_ticks {
-            let x = crisp(px(v));
-            draw::segment_px(&mut pixmap, (x, top), (x, bottom), palette::GRID_LINE, line);
-            draw::segment_px(
-                &mut pixmap,
-                (x, bottom),
-                (x, bottom + gap),
-                palette::INK,
-                line,
-            );
-        }
-        let (l, r, t, b) = (crisp(left), crisp(right), crisp(top), crisp(bottom));
-        draw::polyline_px(
-            &mut pixmap,
+        let y_ticks: Vec<(f32, String)> = y_axis
+            .ticks
+            .iter()
+            .map(|(v, l)| (py(*v), l.clone()))
+            .collect();
+        c.y_ticks(left, right, &y_ticks, true);
+        c.x_grid(top, bottom, &xs, true);
+        let (l, r, t, b) = (c.crisp(left), c.crisp(right), c.crisp(top), c.crisp(bottom));
+        c.polyline(
             &[(l, t), (r, t), (r, b), (l, b), (l, t)],
             palette::INK,
-            line,
+            c.line,
         );
         let curve: Vec<(f32, f32)> = curve_points
             .iter()
             .map(|&(x, y)| (px(x), py(y_axis.coordinate(y))))
             .collect();
         if curve.len() == 1 {
-            draw::rect_px(
-                &mut pixmap,
-                curve[0].0 - 2.0 * ui,
-                curve[0].1 - 2.0 * ui,
-                curve[0].0 + 2.0 * ui,
-                curve[0].1 + 2.0 * ui,
-                palette::CURVE,
-                1.0,
-            );
+            c.square(curve[0], 2.0 * ui, palette::CURVE);
         }
-        draw::polyline_px(&mut pixmap, &curve, palette::CURVE, 2.0 * ui);
+        c.polyline(&curve, palette::CURVE, 2.0 * ui);
         let title = match (y_axis.axis, *title) {
             (Axis::Log, "cost H") => "cost H (log scale)",
             (_, t) => t,
         };
-        font::draw_text(
-            &mut pixmap,
-            (left - widest - 1.5 * gap).max(gap) as i32,
-            (top - th - 1.5 * gap) as i32,
-            fs,
-            title,
-            palette::INK,
-        );
+        let x = (left - widest - 1.5 * gap).max(gap);
+        c.text(x, top - th - 1.5 * gap, Anchor::Start, title);
     }
     let bottom = boxes[1].1;
-    for (&v, label) in x_ticks.iter().zip(&x_labels) {
-        let x = crisp(px(v));
-        let tw = font::text_width(label, fs) as f32;
-        font::draw_text(
-            &mut pixmap,
-            (x - tw / 2.0) as i32,
-            (bottom + 1.5 * gap) as i32,
-            fs,
-            label,
-            palette::INK,
-        );
-    }
-    let title = "iteration";
-    let tw = font::text_width(title, fs) as f32;
-    font::draw_text(
-        &mut pixmap,
-        ((left + right - tw) / 2.0) as i32,
-        (height as f32 - th - gap) as i32,
-        fs,
-        title,
-        palette::INK,
+    let labels: Vec<(f32, String)> = xs.iter().copied().zip(x_labels).collect();
+    c.x_labels(bottom + 1.5 * gap, &labels);
+    c.text(
+        (left + right) / 2.0,
+        height as f32 - th - gap,
+        Anchor::Middle,
+        "iteration",
     );
-    pixmap
+    c.scene
 }
 
 #[cfg(test)]

@@ -18,6 +18,7 @@ use serde::Deserialize;
 use super::backdrop::Backdrop;
 use super::figures::{self, History};
 use super::frame::{FrameRenderer, Snapshot};
+use super::options::FigureFormat;
 use crate::backend::Backend;
 use crate::cpu::CpuBackend;
 use crate::error::{Error, Result};
@@ -175,8 +176,15 @@ fn snapshot(
     })
 }
 
-/// Redraws the summary figures of the finished run in `dir` (see the module docs).
+/// Redraws the summary figures of the finished run in `dir` (see the module docs), in the
+/// formats of its scenario's `[output] figures`.
 pub fn redraw(dir: &Path) -> Result<()> {
+    redraw_as(dir, None)
+}
+
+/// Redraws the summary figures of the finished run in `dir` in `formats`, or in its
+/// scenario's `[output] figures` when `None`.
+pub fn redraw_as(dir: &Path, formats: Option<&[FigureFormat]>) -> Result<()> {
     if !dir.is_dir() {
         return Err(Error::Read {
             path: dir.to_path_buf(),
@@ -249,6 +257,7 @@ pub fn redraw(dir: &Path) -> Result<()> {
         .then(|| renderer_at(&last.owners, f64::from(last.iteration) * dt));
     figures::write_all(
         dir,
+        formats.unwrap_or(&output.figures),
         output.cost_scale,
         &renderer,
         at_end.as_ref().unwrap_or(&renderer),

@@ -58,6 +58,13 @@ impl View {
         (x as f32, y as f32)
     }
 
+    /// The map as `(k, tx, ty)`: pixel = `(k·x + tx, −k·y + ty)`, the SVG
+    /// `matrix(k 0 0 −k tx ty)` of world coordinates.
+    pub fn affine(&self) -> (f64, f64, f64) {
+        let k = self.scale;
+        (k, self.margin - self.left * k, self.margin + self.top * k)
+    }
+
     /// The world point at continuous pixel coordinates `(x, y)`.
     pub fn to_world(&self, x: f64, y: f64) -> DVec2 {
         DVec2::new(

@@ -3,12 +3,14 @@
 
 use std::path::{Path, PathBuf};
 
+use glam::DVec2;
 use serde::{Deserialize, Serialize};
-use tiny_skia::{FillRule, Paint, PathBuilder, Pixmap, Transform};
 
 use super::plan::{number, scenario_hash, Sweep};
 use crate::error::{Error, Result};
-use crate::render::{draw, font, palette, plot};
+use crate::render::palette;
+use crate::render::plot::{self, Canvas};
+use crate::render::scene::{Anchor, Coords, Item, Scene};
 
 /// `OUT/sweep.json`: what `covgrid collect` needs to rebuild the table without the sweep
 /// file.
@@ -252,7 +254,7 @@ pub fn collect(out: &Path) -> Result<Collected> {
         let _ = std::fs::remove_file(&plot_path);
         None
     } else {
-        let pixmap = sweep_plot(&plan, &rows, 800);
+        let pixmap = sweep_plot(&plan, &rows, 800).rasterize();
         let bytes = crate::render::encode_png(&pixmap).map_err(|e| Error::Write {
             path: plot_path.clone(),
             source: std::io::Error::other(e),
@@ -293,12 +295,9 @@ fn plot_axes(plan: &Plan) -> (Option<usize>, Option<usize>) {
 /// `sweep.png`: final cost against the x axis, a line per value of the series axis, the
 /// mean of the runs at each point and their min–max band (over the seeds and the axes not
 /// drawn).
-fn sweep_plot(plan: &Plan, rows: &[Row], width: u32) -> Pixmap {
+fn sweep_plot(plan: &Plan, rows: &[Row], width: u32) -> Scene {
     let height = (f64::from(width) * 0.62).round() as u32;
-    let ui = width as f32 / 800.0;
-    let fs = ((width as f32 / 400.0).round() as u32).max(1);
-    let mut pixmap = Pixmap::new(width, height).expect("plot size is valid");
-    pixmap.fill(tiny_skia::Color::WHITE);
+    let mut c = Canvas::new(width, height);
     let (x_axis, series_axis) = plot_axes(plan);
     // A run's x: its number on a numeric axis, else the position of its value.
     let categories: Vec<String> = match x_axis {
@@ -396,13 +395,11 @@ fn sweep_plot(plan: &Plan, rows: &[Row], width: u32) -> Pixmap {
     } else {
         categories.clone()
     };
-    let th = font::text_height(fs) as f32;
-    let gap = 6.0 * ui;
+    let (th, gap) = (c.th, c.gap);
     let widest = y_labels
         .iter()
-        .map(|l| font::text_width(l, fs))
-        .max()
-        .unwrap_or(0) as f32;
+        .map(|l| c.text_width(l))
+        .fold(0.0f32, f32::max);
     let (left, right) = (
         (widest + 3.0 * gap).round(),
         (width as f32 - 4.0 * gap).round(),
@@ -413,33 +410,14 @@ fn sweep_plot(plan: &Plan, rows: &[Row], width: u32) -> Pixmap {
     );
     let px = |x: f64| left + ((x - x_lo) / (x_hi - x_lo)) as f32 * (right - left);
     let py = |y: f64| bottom - ((y - y_lo) / (y_hi - y_lo)) as f32 * (bottom - top);
-    let line = ui.max(1.0).round();
-    for (&v, label) in y_ticks.iter().zip(&y_labels) {
-        let y = py(v).round() + 0.5;
-        draw::segment_px(&mut pixmap, (left, y), (right, y), palette::GRID_LINE, line);
-        let tw = font::text_width(label, fs) as f32;
-        font::draw_text(
-            &mut pixmap,
-            (left - 1.5 * gap - tw) as i32,
-            (y - th / 2.0) as i32,
-            fs,
-            label,
-            palette::INK,
-        );
-    }
-    for (&v, label) in x_ticks.iter().zip(&x_labels) {
-        let x = px(v).round() + 0.5;
-        draw::segment_px(&mut pixmap, (x, top), (x, bottom), palette::GRID_LINE, line);
-        let tw = font::text_width(label, fs) as f32;
-        font::draw_text(
-            &mut pixmap,
-            (x - tw / 2.0) as i32,
-            (bottom + gap) as i32,
-            fs,
-            label,
-            palette::INK,
-        );
-    }
+    let y_marks: Vec<(f32, String)> = y_ticks.iter().map(|&v| py(v)).zip(y_labels).collect();
+    c.y_ticks(left, right, &y_marks, false);
+    let xs: Vec<f32> = x_ticks.iter().map(|&v| px(v)).collect();
+    c.x_grid(top, bottom, &xs, false);
+    c.x_labels(
+        bottom + gap,
+        &xs.iter().copied().zip(x_labels).collect::<Vec<_>>(),
+    );
     for (s, g) in groups.iter().enumerate() {
         let colour = palette::VEHICLE[s % palette::VEHICLE.len()];
         let stats: Vec<(f64, f64, f64, f64)> = g
@@ -452,67 +430,41 @@ fn sweep_plot(plan: &Plan, rows: &[Row], width: u32) -> Pixmap {
             })
             .collect();
         if stats.iter().any(|&(_, _, lo, hi)| hi > lo) {
-            let mut pb = PathBuilder::new();
-            for (k, &(x, _, _, hi)) in stats.iter().enumerate() {
-                if k == 0 {
-                    pb.move_to(px(x), py(hi));
-                } else {
-                    pb.line_to(px(x), py(hi));
-                }
-            }
-            for &(x, _, lo, _) in stats.iter().rev() {
-                pb.line_to(px(x), py(lo));
-            }
-            pb.close();
-            if let Some(path) = pb.finish() {
-                let mut paint = Paint::default();
-                paint.set_color_rgba8(colour[0], colour[1], colour[2], 56);
-                paint.anti_alias = true;
-                pixmap.fill_path(
-                    &path,
-                    &paint,
-                    FillRule::Winding,
-                    Transform::identity(),
-                    None,
-                );
-            }
+            let point = |x: f64, y: f64| DVec2::new(f64::from(px(x)), f64::from(py(y)));
+            let band: Vec<DVec2> = stats
+                .iter()
+                .map(|&(x, _, _, hi)| point(x, hi))
+                .chain(stats.iter().rev().map(|&(x, _, lo, _)| point(x, lo)))
+                .collect();
+            c.scene.push(Item::Fill {
+                coords: Coords::Pixel,
+                parts: vec![band],
+                rgb: colour,
+                alpha: 56.0 / 255.0,
+                id: None,
+            });
         }
         let points: Vec<(f32, f32)> = stats.iter().map(|&(x, m, _, _)| (px(x), py(m))).collect();
-        draw::polyline_px(&mut pixmap, &points, colour, 2.0 * line);
-        for &(x, y) in &points {
-            let r = 3.0 * ui;
-            draw::rect_px(&mut pixmap, x - r, y - r, x + r, y + r, colour, 1.0);
+        c.polyline(&points, colour, 2.0 * c.line);
+        for &p in &points {
+            c.square(p, 3.0 * c.ui, colour);
         }
         if let Some(a) = series_axis {
             let text = format!("{} = {}", plan.axes[a].key, series[s]);
             let y = top + gap + (th + gap) * s as f32;
-            draw::rect_px(
-                &mut pixmap,
-                left + 2.0 * gap,
-                y,
-                left + 2.0 * gap + th,
-                y + th,
-                colour,
-                1.0,
-            );
-            font::draw_text(
-                &mut pixmap,
-                (left + 3.0 * gap + th) as i32,
-                y as i32,
-                fs,
-                &text,
-                palette::INK,
-            );
+            c.scene.push(Item::Rect {
+                x0: left + 2.0 * gap,
+                y0: y,
+                x1: left + 2.0 * gap + th,
+                y1: y + th,
+                rgb: colour,
+                alpha: 1.0,
+            });
+            c.text(left + 3.0 * gap + th, y, Anchor::Start, &text);
         }
     }
-    draw::segment_px(
-        &mut pixmap,
-        (left, bottom),
-        (right, bottom),
-        palette::INK,
-        line,
-    );
-    draw::segment_px(&mut pixmap, (left, top), (left, bottom), palette::INK, line);
+    c.segment((left, bottom), (right, bottom), palette::INK);
+    c.segment((left, top), (left, bottom), palette::INK);
     let x_title = match x_axis {
         Some(i) => plan.axes[i].key.clone(),
         None => "run".into(),
@@ -522,24 +474,14 @@ fn sweep_plot(plan: &Plan, rows: &[Row], width: u32) -> Pixmap {
         Some(a) => format!("final cost (mean, min-max over {})", a.key),
         None => "final cost".into(),
     };
-    font::draw_text(
-        &mut pixmap,
-        left as i32,
-        gap as i32,
-        fs,
-        &title,
-        palette::INK,
-    );
-    let tw = font::text_width(&x_title, fs) as f32;
-    font::draw_text(
-        &mut pixmap,
-        ((left + right - tw) / 2.0) as i32,
-        (height as f32 - th - gap) as i32,
-        fs,
+    c.text(left, gap, Anchor::Start, &title);
+    c.text(
+        (left + right) / 2.0,
+        height as f32 - th - gap,
+        Anchor::Middle,
         &x_title,
-        palette::INK,
     );
-    pixmap
+    c.scene
 }
 
 #[cfg(test)]

@@ -1,0 +1,428 @@
+//! Vector figures: the SVG and PDF files a run and `covgrid render --format` write, and
+//! `[output] figures`.
+//!
+//! The SVG's Voronoi cells are checked against an independent reference: the domain
+//! clipped by the bisector half-planes of the vehicle against every other vehicle (brute
+//! force, no spatial index), from the positions in `trajectory.csv`.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use glam::DVec2;
+
+use covgrid::backend::Backend;
+use covgrid::cpu::CpuBackend;
+use covgrid::geometry::{self, HalfPlane};
+use covgrid::output::RunWriter;
+use covgrid::render::options::FigureFormat;
+use covgrid::render::{self, RenderObserver};
+use covgrid::scenario::{self, Scenario};
+use covgrid::simulation::{simulate, IterationState, Observer};
+use covgrid::Error;
+
+/// A convex hexagon with one obstacle and 12 vehicles placed at random; `output` is the
+/// `[output]` table's body.
+fn scenario_text(iterations: u32, output: &str) -> String {
+    format!(
+        r#"
+name = "hexagon"
+[domain]
+boundary = [[0.2, 0.0], [1.3, 0.1], [1.6, 0.6], [1.2, 1.1], [0.3, 1.0], [0.0, 0.5]]
+obstacles = [[[0.7, 0.45], [0.9, 0.45], [0.9, 0.6], [0.7, 0.6]]]
+[grid]
+resolution = 96
+[density]
+kind = "gaussian"
+components = [{{ center = [0.5, 0.4], sigma = 0.3, weight = 1.0 }}]
+[vehicles]
+count = 12
+seed = 7
+[control]
+iterations = {iterations}
+tolerance = 0.0
+[output]
+{output}
+"#
+    )
+}
+
+fn parse(text: &str) -> Scenario {
+    scenario::parse(text, Path::new("hexagon.toml")).expect("the test scenario is valid")
+}
+
+/// A fresh folder under the target's temporary directory.
+fn out_dir(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join("figures-tests")
+        .join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+struct Both<'a>(&'a mut dyn Observer, &'a mut dyn Observer);
+
+impl Observer for Both<'_> {
+    fn iteration(&mut self, s: &IterationState, b: &mut dyn Backend) -> covgrid::Result<()> {
+        self.0.iteration(s, b)?;
+        self.1.iteration(s, b)
+    }
+}
+
+/// Runs `s` on the CPU into `dir` as `covgrid run` does.
+fn run(s: &Scenario, dir: &Path) {
+    let mut backend = CpuBackend::new(&s.problem, s.positions.len());
+    let mut writer = RunWriter::create(dir).unwrap();
+    writer.write_scenario(s).unwrap();
+    let mut pictures = RenderObserver::start(s, dir).unwrap();
+    let result = simulate(s, &mut backend, &mut Both(&mut writer, &mut pictures)).unwrap();
+    pictures.finish(&mut backend).unwrap();
+    writer.finish(s, &mut backend, &result, 0.0).unwrap();
+}
+
+/// The positions of iteration `k` in `dir/trajectory.csv`.
+fn positions(dir: &Path, k: usize) -> Vec<DVec2> {
+    let text = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .filter(|f| f[0].parse::<usize>().unwrap() == k)
+        .map(|f| DVec2::new(f[2].parse().unwrap(), f[3].parse().unwrap()))
+        .collect()
+}
+
+/// The reference cell of vehicle `i`: `boundary` clipped against every other vehicle in
+/// index order; empty when a lower-indexed vehicle sits at the same point.
+fn reference_cell(boundary: &[DVec2], sites: &[DVec2], i: usize) -> Vec<DVec2> {
+    if sites[..i].contains(&sites[i]) {
+        return Vec::new();
+    }
+    let halves = sites
+        .iter()
+        .enumerate()
+        .filter(|&(j, &q)| j != i && q != sites[i])
+        .map(|(_, &q)| HalfPlane::nearer(sites[i], q));
+    geometry::clip_all(boundary, halves)
+}
+
+/// The polygon's corners: near-repeated vertices (within `tol`) merged, and vertices
+/// within `tol` of the segment between their neighbours (a straight angle, which bounds
+/// the same region with or without them) dropped, cyclically.
+fn dedup(poly: &[DVec2], tol: f64) -> Vec<DVec2> {
+    let mut out: Vec<DVec2> = Vec::new();
+    for &v in poly {
+        if out.last().is_none_or(|&l| (l - v).length() > tol) {
+            out.push(v);
+        }
+    }
+    while out.len() > 1 && (out[0] - out[out.len() - 1]).length() <= tol {
+        out.pop();
+    }
+    let straight = |a: DVec2, v: DVec2, b: DVec2| {
+        let d = b - a;
+        let t = ((v - a).dot(d) / d.length_squared()).clamp(0.0, 1.0);
+        (a + d * t - v).length() <= tol
+    };
+    let mut k = 0;
+    while out.len() > 3 && k < out.len() {
+        let n = out.len();
+        if straight(out[(k + n - 1) % n], out[k], out[(k + 1) % n]) {
+            out.remove(k);
+            k = 0;
+        } else {
+            k += 1;
+        }
+    }
+    out
+}
+
+/// Whether `a` and `b` are the same cyclic sequence of vertices, each within `tol`.
+fn same_polygon(a: &[DVec2], b: &[DVec2], tol: f64) -> Result<(), String> {
+    let (a, b) = (dedup(a, tol), dedup(b, tol));
+    if a.len() != b.len() {
+        return Err(format!("{} vertices, expected {}", a.len(), b.len()));
+    }
+    let n = a.len();
+    let fits = |s: usize| (0..n).all(|k| (a[k] - b[(s + k) % n]).length() <= tol);
+    if n == 0 || (0..n).any(fits) {
+        Ok(())
+    } else {
+        Err(format!("{a:?} is not {b:?}"))
+    }
+}
+
+/// The `<polygon id="cell-K">` elements of an SVG document, by K, as world points.
+fn svg_cells(svg: &str) -> Vec<(usize, Vec<DVec2>)> {
+    let doc = roxmltree::Document::parse(svg).expect("the SVG parses");
+    let mut cells: Vec<(usize, Vec<DVec2>)> = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("polygon"))
+        .filter_map(|n| {
+            let k = n.attribute("id")?.strip_prefix("cell-")?.parse().ok()?;
+            let points = n
+                .attribute("points")
+                .expect("a polygon has points")
+                .split_whitespace()
+                .map(|xy| {
+                    let (x, y) = xy.split_once(',').expect("x,y");
+                    DVec2::new(x.parse().unwrap(), y.parse().unwrap())
+                })
+                .collect();
+            Some((k, points))
+        })
+        .collect();
+    cells.sort_by_key(|c| c.0);
+    cells
+}
+
+#[test]
+fn svg_figures_hold_each_vehicles_exact_clipped_cell() {
+    let text = scenario_text(5, "frame_size = 200\nfigures = [\"png\", \"svg\"]");
+    let s = parse(&text);
+    let dir = out_dir("svg-cells");
+    run(&s, &dir);
+    let n = s.positions.len();
+    for (name, k) in [("initial", 0), ("final", 5)] {
+        let svg = std::fs::read_to_string(dir.join(format!("{name}.svg"))).unwrap();
+        let sites = positions(&dir, k);
+        assert_eq!(sites.len(), n);
+        let cells = svg_cells(&svg);
+        let ids: Vec<usize> = cells.iter().map(|c| c.0).collect();
+        assert_eq!(
+            ids,
+            (0..n).collect::<Vec<_>>(),
+            "{name}: one polygon per vehicle"
+        );
+        let mut area = 0.0;
+        for (i, cell) in &cells {
+            let reference = reference_cell(&s.problem.boundary, &sites, *i);
+            if let Err(e) = same_polygon(cell, &reference, 1e-9) {
+                panic!("{name}, cell {i}: {e}");
+            }
+            area += geometry::signed_area(cell).abs();
+        }
+        let domain = geometry::signed_area(&s.problem.boundary).abs();
+        assert!(
+            (area - domain).abs() < 1e-9,
+            "{name}: cells cover {area} of {domain}"
+        );
+        // Text as text, the density as an embedded image, the obstacle as a polygon.
+        let doc = roxmltree::Document::parse(&svg).unwrap();
+        let texts: Vec<String> = doc
+            .descendants()
+            .filter(|n| n.has_tag_name("text"))
+            .filter_map(|n| n.text().map(str::to_string))
+            .collect();
+        assert!(
+            texts.iter().any(|t| t.starts_with(name)),
+            "{name}: {texts:?}"
+        );
+        assert!(doc.descendants().any(|n| n.has_tag_name("image")));
+        let obstacle = doc
+            .descendants()
+            .filter(|n| n.has_tag_name("polygon"))
+            .any(|n| {
+                n.attribute("id").is_none()
+                    && n.attribute("points")
+                        .is_some_and(|p| p.contains("0.7,0.45"))
+            });
+        assert!(
+            obstacle,
+            "{name}: the obstacle is a polygon in world coordinates"
+        );
+    }
+    // PNG and SVG both, and no PDF: exactly the formats asked for.
+    for name in ["paths", "initial", "final", "cost", "density"] {
+        assert!(dir.join(format!("{name}.png")).is_file(), "{name}.png");
+        assert!(dir.join(format!("{name}.svg")).is_file(), "{name}.svg");
+        assert!(!dir.join(format!("{name}.pdf")).exists(), "{name}.pdf");
+    }
+    let leftovers: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".partial"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
+
+#[test]
+fn the_polygon_comparator_fails_on_wrong_cells() {
+    let dir = out_dir("svg-cells-negative");
+    let s = parse(&scenario_text(0, "frame_size = 100\nfigures = [\"svg\"]"));
+    run(&s, &dir);
+    let sites = positions(&dir, 0);
+    let cells = svg_cells(&std::fs::read_to_string(dir.join("final.svg")).unwrap());
+    let boundary = &s.problem.boundary;
+    let (i, cell) = &cells[0];
+    assert!(same_polygon(cell, &reference_cell(boundary, &sites, *i), 1e-9).is_ok());
+    // Another vehicle's cell, a vertex moved by 1e-8, a vertex dropped, the reverse order.
+    assert!(same_polygon(cell, &reference_cell(boundary, &sites, 1), 1e-9).is_err());
+    let mut moved = cell.clone();
+    moved[1].y += 1e-8;
+    assert!(same_polygon(&moved, cell, 1e-9).is_err());
+    assert!(same_polygon(&cell[1..], cell, 1e-9).is_err());
+    let mut bulged = cell.clone();
+    let mid = (cell[0] + cell[1]) * 0.5;
+    bulged.insert(1, mid);
+    assert!(
+        same_polygon(&bulged, cell, 1e-9).is_ok(),
+        "a straight angle is no corner"
+    );
+    bulged[1] += (cell[1] - cell[0]).perp().normalize() * 1e-8;
+    assert!(same_polygon(&bulged, cell, 1e-9).is_err());
+    let mut reversed = cell.clone();
+    reversed.reverse();
+    assert!(same_polygon(&reversed, cell, 1e-9).is_err());
+    // The reference itself changes when a vehicle moves.
+    let mut other = sites.clone();
+    other[*i] += DVec2::new(0.01, 0.0);
+    assert!(same_polygon(cell, &reference_cell(boundary, &other, *i), 1e-9).is_err());
+}
+
+/// Checks that `bytes` is a PDF with one page and, when `text`, DejaVu Sans embedded and
+/// text drawn as text on the page; returns why not.
+fn check_pdf(bytes: &[u8], text: bool) -> Result<(), String> {
+    if !bytes.starts_with(b"%PDF-") {
+        return Err("no %PDF- header".into());
+    }
+    let doc = lopdf::Document::load_mem(bytes).map_err(|e| format!("does not load: {e}"))?;
+    let pages = doc.get_pages();
+    if pages.len() != 1 {
+        return Err(format!("{} pages", pages.len()));
+    }
+    let fonts: Vec<String> = doc
+        .objects
+        .values()
+        .filter_map(|o| o.as_dict().ok())
+        .filter_map(|d| d.get(b"BaseFont").ok())
+        .filter_map(|f| f.as_name().ok())
+        .map(|n| String::from_utf8_lossy(n).into_owned())
+        .collect();
+    if !text {
+        return Ok(());
+    }
+    if !fonts.iter().any(|f| f.contains("DejaVuSans")) {
+        return Err(format!("fonts {fonts:?}"));
+    }
+    let page = *pages.values().next().unwrap();
+    let content = doc
+        .get_page_content(page)
+        .map_err(|e| format!("no content: {e}"))?;
+    let ops = lopdf::content::Content::decode(&content)
+        .map_err(|e| format!("content: {e}"))?
+        .operations;
+    if !ops.iter().any(|o| o.operator == "Tj" || o.operator == "TJ") {
+        return Err("no text operators".into());
+    }
+    Ok(())
+}
+
+#[test]
+fn pdf_figures_open_with_one_page_and_text_as_text() {
+    let dir = out_dir("pdf");
+    run(
+        &parse(&scenario_text(3, "frame_size = 160\nfigures = [\"pdf\"]")),
+        &dir,
+    );
+    for name in ["paths", "initial", "final", "cost", "density"] {
+        let bytes = std::fs::read(dir.join(format!("{name}.pdf"))).unwrap();
+        // `paths` has no text.
+        if let Err(e) = check_pdf(&bytes, name != "paths") {
+            panic!("{name}.pdf: {e}");
+        }
+        assert!(!dir.join(format!("{name}.png")).exists(), "no {name}.png");
+    }
+    // The comparator's negatives: a truncated file, a file that is not a PDF.
+    let good = std::fs::read(dir.join("cost.pdf")).unwrap();
+    assert!(check_pdf(&good[..good.len() / 2], false).is_err());
+    assert!(check_pdf(b"%PNG not a pdf", false).is_err());
+    // Nor does a page without text pass for one with text.
+    let paths = std::fs::read(dir.join("paths.pdf")).unwrap();
+    assert!(check_pdf(&paths, false).is_ok() && check_pdf(&paths, true).is_err());
+    // Deterministic: the same run gives the same bytes.
+    let again = out_dir("pdf-again");
+    run(
+        &parse(&scenario_text(3, "frame_size = 160\nfigures = [\"pdf\"]")),
+        &again,
+    );
+    assert!(good == std::fs::read(again.join("cost.pdf")).unwrap());
+}
+
+#[test]
+fn render_format_writes_the_formats_asked_for() {
+    let dir = out_dir("render-format");
+    run(&parse(&scenario_text(2, "frame_size = 120")), &dir);
+    assert!(dir.join("final.png").is_file() && !dir.join("final.svg").exists());
+    let png = std::fs::read(dir.join("final.png")).unwrap();
+    let bin = env!("CARGO_BIN_EXE_covgrid");
+    let out = Command::new(bin)
+        .args(["render", "--format", "svg,pdf"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for name in ["paths", "initial", "final", "cost", "density"] {
+        let svg = std::fs::read_to_string(dir.join(format!("{name}.svg"))).unwrap();
+        roxmltree::Document::parse(&svg).unwrap_or_else(|e| panic!("{name}.svg: {e}"));
+        check_pdf(
+            &std::fs::read(dir.join(format!("{name}.pdf"))).unwrap(),
+            name != "paths",
+        )
+        .unwrap_or_else(|e| panic!("{name}.pdf: {e}"));
+    }
+    assert!(
+        png == std::fs::read(dir.join("final.png")).unwrap(),
+        "PNG untouched"
+    );
+    // An unknown format is a usage error (exit 2) that names it, and writes nothing.
+    let out = Command::new(bin)
+        .args(["render", "--format", "svg,tiff"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("tiff"));
+    // The library call with a format list.
+    std::fs::remove_file(dir.join("cost.svg")).unwrap();
+    render::rundir::redraw_as(&dir, Some(&[FigureFormat::Svg])).unwrap();
+    assert!(dir.join("cost.svg").is_file());
+}
+
+#[test]
+fn the_figures_key_is_validated_with_its_location() {
+    let e = scenario::parse(
+        &scenario_text(1, "figures = [\"png\", \"tiff\"]"),
+        Path::new("hexagon.toml"),
+    )
+    .unwrap_err();
+    assert!(matches!(e, Error::Parse { .. }), "{e}");
+    assert_eq!(e.exit_code(), 2);
+    let msg = e.to_string();
+    assert!(
+        msg.contains("hexagon.toml") && msg.contains("tiff"),
+        "{msg}"
+    );
+    assert!(msg.contains("output.figures"), "{msg}");
+    // The line and column of the bad value.
+    let line = scenario_text(1, "figures = [\"png\", \"tiff\"]")
+        .lines()
+        .position(|l| l.starts_with("figures"))
+        .unwrap()
+        + 1;
+    assert!(msg.contains(&format!(":{line}:")), "{msg}");
+    let ok = parse(&scenario_text(1, "figures = [\"svg\", \"pdf\"]"));
+    assert_eq!(
+        ok.file.output.figures,
+        [FigureFormat::Svg, FigureFormat::Pdf]
+    );
+    assert_eq!(
+        parse(&scenario_text(1, "")).file.output.figures,
+        [FigureFormat::Png]
+    );
+    let again = scenario::parse(&scenario::to_toml(&ok.file), Path::new("scenario.toml")).unwrap();
+    assert_eq!(again.file.output.figures, ok.file.output.figures);
+}
