@@ -426,3 +426,92 @@ fn the_figures_key_is_validated_with_its_location() {
     let again = scenario::parse(&scenario::to_toml(&ok.file), Path::new("scenario.toml")).unwrap();
     assert_eq!(again.file.output.figures, ok.file.output.figures);
 }
+
+/// `svg` rasterized by resvg (an independent SVG renderer) with DejaVu Sans, as RGB.
+fn resvg_rgb(svg: &str) -> (u32, u32, Vec<u8>) {
+    let font = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/fonts/DejaVuSans.ttf");
+    let mut options = resvg::usvg::Options::default();
+    options.fontdb_mut().load_font_file(&font).unwrap();
+    options.font_family = "DejaVu Sans".into();
+    let tree = resvg::usvg::Tree::from_str(svg, &options).expect("the SVG parses");
+    let size = tree.size().to_int_size();
+    let mut pixmap = resvg::tiny_skia::Pixmap::new(size.width(), size.height()).unwrap();
+    pixmap.fill(resvg::tiny_skia::Color::WHITE);
+    resvg::render(
+        &tree,
+        resvg::tiny_skia::Transform::identity(),
+        &mut pixmap.as_mut(),
+    );
+    let rgb = pixmap
+        .data()
+        .chunks_exact(4)
+        .flat_map(|c| [c[0], c[1], c[2]])
+        .collect();
+    (size.width(), size.height(), rgb)
+}
+
+/// Whether two RGB images agree: the same size, and at most `fraction` of the pixels
+/// differ by more than `channel` in some channel (two renderers anti-alias edges and
+/// glyphs differently). Returns why not.
+fn agree(a: &(u32, u32, Vec<u8>), b: &(u32, u32, Vec<u8>)) -> Result<(), String> {
+    const CHANNEL: u8 = 48;
+    const FRACTION: f64 = 0.02;
+    if (a.0, a.1) != (b.0, b.1) {
+        return Err(format!("{}×{} vs {}×{}", a.0, a.1, b.0, b.1));
+    }
+    let bad =
+        a.2.chunks_exact(3)
+            .zip(b.2.chunks_exact(3))
+            .filter(|(p, q)| (0..3).any(|c| p[c].abs_diff(q[c]) > CHANNEL))
+            .count();
+    let pixels = (a.0 * a.1) as usize;
+    if bad as f64 > FRACTION * pixels as f64 {
+        return Err(format!(
+            "{bad} of {pixels} pixels differ by more than {CHANNEL}"
+        ));
+    }
+    Ok(())
+}
+
+#[test]
+fn the_svg_draws_what_the_png_shows() {
+    // One description for every format: the SVG, drawn by another renderer, shows the
+    // PNG's picture.
+    let dir = out_dir("svg-vs-png");
+    run(
+        &parse(&scenario_text(
+            4,
+            "frame_size = 240\nfigures = [\"png\", \"svg\"]",
+        )),
+        &dir,
+    );
+    let svg = |name: &str| std::fs::read_to_string(dir.join(format!("{name}.svg"))).unwrap();
+    let png = |name: &str| render::decode_png(&dir.join(format!("{name}.png"))).unwrap();
+    for name in ["paths", "initial", "final", "cost", "density"] {
+        let drawn = resvg_rgb(&svg(name));
+        if let Err(e) = agree(&drawn, &png(name)) {
+            let path = dir.join(format!("{name}-resvg.png"));
+            let rgba = drawn
+                .2
+                .chunks_exact(3)
+                .flat_map(|c| [c[0], c[1], c[2], 255]);
+            let size = tiny_skia::IntSize::from_wh(drawn.0, drawn.1).unwrap();
+            let pixmap = tiny_skia::Pixmap::from_vec(rgba.collect(), size).unwrap();
+            render::write_png(&path, &pixmap).unwrap();
+            panic!(
+                "{name}.svg and {name}.png: {e}; resvg's drawing: {}",
+                path.display()
+            );
+        }
+    }
+    // The comparator's negatives: another figure of the same size, a block painted over.
+    assert!(agree(&resvg_rgb(&svg("initial")), &png("final")).is_err());
+    let mut block = png("final");
+    for y in 20..80 {
+        for x in 20..80 {
+            let k = (y * block.0 as usize + x) * 3;
+            block.2[k..k + 3].copy_from_slice(&[255, 0, 0]);
+        }
+    }
+    assert!(agree(&resvg_rgb(&svg("final")), &block).is_err());
+}

@@ -1,8 +1,9 @@
 //! Frames, figures, animations and `covgrid render`, checked through the library and the
 //! binary.
 //!
-//! The golden test compares one small frame with `tests/golden/small_frame.png`. After an
-//! intended change to the drawing, rewrite it with
+//! The golden tests compare one small frame with `tests/golden/small_frame.png` and the
+//! same run's `final.png` (drawn from its scene) with `tests/golden/small_final.png`.
+//! After an intended change to the drawing, rewrite them with
 //! `COVGRID_UPDATE_GOLDEN=1 cargo test --test render golden`, look at the new file, and
 //! commit it. When the comparison fails, the test writes the frame it drew and a diff image
 //! (differing pixels red over a faded copy of the golden one) under `target/tmp/` and names
@@ -334,43 +335,63 @@ fn write_rgb(path: &Path, w: u32, h: u32, rgb: &[u8]) {
     render::write_png(path, &pixmap).unwrap();
 }
 
-/// The golden scene: the Gaussian density, after 4 Lloyd iterations, with trails and a
-/// caption, 160 pixels wide.
-fn golden_scene() -> Vec<u8> {
+/// The golden scene's run: the Gaussian density, after 4 Lloyd iterations, with trails
+/// and a caption, 160 pixels wide, into `dir`.
+fn golden_run(dir: &str) -> (PathBuf, render::observer::RenderReport) {
     let s = parse(&scenario_text(
         GAUSSIAN,
         4,
         "frames_every = 4\nframe_size = 160",
     ));
-    let dir = out_dir("golden-run");
+    let dir = out_dir(dir);
     let report = run(&s, &dir);
-    std::fs::read(report.frames.last().expect("frame 4")).unwrap()
+    (dir, report)
 }
 
-#[test]
-fn golden_frame_matches_within_tolerance() {
-    let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/small_frame.png");
-    let bytes = golden_scene();
+/// Compares PNG `bytes` with `tests/golden/NAME` (or rewrites it when
+/// `COVGRID_UPDATE_GOLDEN=1`); on a mismatch writes the actual image and a diff.
+fn check_golden(name: &str, bytes: &[u8]) {
+    let golden = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/golden")
+        .join(name);
     if std::env::var_os("COVGRID_UPDATE_GOLDEN").is_some_and(|v| v == "1") {
-        std::fs::write(&golden, &bytes).unwrap();
+        std::fs::write(&golden, bytes).unwrap();
         eprintln!("rewrote {}", golden.display());
         return;
     }
-    let actual = render::decode_png_bytes(&bytes).unwrap();
+    let actual = render::decode_png_bytes(bytes).unwrap();
     let expected = decode(&golden);
     if let Err((msg, diff)) = compare(&actual, &expected, &GOLDEN_TOLERANCE) {
-        let out = out_dir("golden-failure");
-        std::fs::write(out.join("actual.png"), &bytes).unwrap();
+        let out = out_dir(&format!("golden-failure-{name}"));
+        std::fs::write(out.join("actual.png"), bytes).unwrap();
         if !diff.is_empty() {
             write_rgb(&out.join("diff.png"), expected.0, expected.1, &diff);
         }
         panic!(
-            "the frame differs from {}: {msg}; wrote {} and {} (COVGRID_UPDATE_GOLDEN=1 rewrites the golden file)",
+            "the picture differs from {}: {msg}; wrote {} and {} (COVGRID_UPDATE_GOLDEN=1 rewrites the golden file)",
             golden.display(),
             out.join("actual.png").display(),
             out.join("diff.png").display()
         );
     }
+}
+
+#[test]
+fn golden_frame_matches_within_tolerance() {
+    let (_, report) = golden_run("golden-run");
+    let bytes = std::fs::read(report.frames.last().expect("frame 4")).unwrap();
+    check_golden("small_frame.png", &bytes);
+}
+
+#[test]
+fn golden_final_figure_matches_within_tolerance() {
+    // final.png is rasterized from the figure's scene, the description its SVG and PDF
+    // are written from (exact cell polygons over the heat map).
+    let (dir, _) = golden_run("golden-figure-run");
+    check_golden(
+        "small_final.png",
+        &std::fs::read(dir.join("final.png")).unwrap(),
+    );
 }
 
 #[test]

@@ -3,9 +3,10 @@
 //!
 //! # How it works
 //! The font file is compiled in (`include_bytes!`) and parsed once. Sizes are whole
-//! multiples of a base: at `scale` s the font's em is [`EM_PER_SCALE`]·s pixels, and a line
-//! is [`text_height`] pixels tall (ascent plus descent), so callers lay text out with the
-//! same integer scale as before. [`draw_text`] places each glyph on the baseline at its
+//! multiples of a base: at `scale` s ab_glyph's pixel scale (the font's ascent plus
+//! descent) is [`EM_PER_SCALE`]·s pixels, so the em is [`em_pixels`] (0.86 of it for
+//! DejaVu Sans) and a line is [`text_height`] pixels tall (that rounded up); callers lay
+//! text out with the same integer scale as before. [`draw_text`] places each glyph on the baseline at its
 //! advance, kerned, and blends its anti-aliased coverage into the pixmap in `colour`; what
 //! falls outside is clipped. Glyph outlines are rasterized on every call (a caption costs
 //! tens of microseconds); the font has Latin, Greek and the usual symbols, and draws a
@@ -19,7 +20,7 @@ use tiny_skia::Pixmap;
 /// DejaVu Sans (Book), version 2.37.
 pub const DEJAVU_SANS: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 
-/// Pixels per em at scale 1.
+/// ab_glyph's pixel scale (ascent plus descent, in pixels) at scale 1.
 pub const EM_PER_SCALE: f32 = 10.0;
 
 /// The parsed font.
@@ -52,6 +53,13 @@ pub fn text_width(text: &str, scale: u32) -> u32 {
 pub fn text_height(scale: u32) -> u32 {
     let f = font().as_scaled(px(scale));
     (f.ascent() - f.descent()).ceil() as u32
+}
+
+/// The font's em in pixels at `scale` (the CSS font size of the same text: ab_glyph's
+/// `PxScale` is the height of a line, ascent plus descent, which is more than an em).
+pub fn em_pixels(scale: u32) -> f32 {
+    let f = font().as_scaled(px(scale));
+    font().units_per_em().unwrap_or(2048.0) * f.h_scale_factor()
 }
 
 /// The font's ascent in pixels at `scale`: how far below a line's top its baseline lies.

@@ -18,8 +18,9 @@
 //! The SVG writer puts world items in a group whose `transform` is the view's affine map,
 //! so their coordinates are the world's, printed exactly (the shortest decimal that reads
 //! back as the same `f64`), with widths divided by the scale; text is `<text>` in DejaVu
-//! Sans at the raster's size, with its baseline where the raster puts it; images are PNG
-//! data URLs. An item may carry an `id` (a Voronoi cell: `cell-K`, K the vehicle).
+//! Sans at the raster's size, starting at the raster's pixel and on its baseline (the
+//! anchor is resolved with the embedded font's measure, so both formats place the glyphs
+//! alike); images are PNG data URLs. An item may carry an `id` (a Voronoi cell: `cell-K`, K the vehicle).
 
 use std::fmt::Write as _;
 use std::sync::Arc;
@@ -306,6 +307,31 @@ fn svg_item(s: &mut String, item: &Item, unit: f64) {
             cap,
             ..
         } => {
+            // An axis-aligned segment with butt ends is exactly a rectangle; written as
+            // one, since SVG renderers (usvg, and svg2pdf through it) drop a path whose
+            // bounding box has no height or no width (plot grid lines and ticks).
+            if let ([line], Cap::Butt, false) = (lines.as_slice(), cap, closed) {
+                if let [a, b] = line.as_slice() {
+                    let (lo, hi) = (a.min(*b), a.max(*b));
+                    let half = wd(*width) / 2.0;
+                    let rect = if a.y == b.y {
+                        Some((lo.x, lo.y - half, hi.x - lo.x, 2.0 * half))
+                    } else if a.x == b.x {
+                        Some((lo.x - half, lo.y, 2.0 * half, hi.y - lo.y))
+                    } else {
+                        None
+                    };
+                    if let Some((x, y, w, h)) = rect {
+                        let _ = writeln!(
+                            s,
+                            r#"<rect x="{x}" y="{y}" width="{w}" height="{h}" fill="{}"{}/>"#,
+                            hex(*rgb),
+                            opacity("fill-opacity", *alpha)
+                        );
+                        return;
+                    }
+                }
+            }
             let cap = match cap {
                 Cap::Round => "round",
                 Cap::Butt => "butt",
@@ -397,16 +423,13 @@ fn svg_item(s: &mut String, item: &Item, unit: f64) {
             text,
             rgb,
         } => {
-            let anchor = match anchor {
-                Anchor::Start => "start",
-                Anchor::Middle => "middle",
-                Anchor::End => "end",
-            };
+            // At the raster's pixel position, so both formats place the glyphs alike.
+            let (left, top) = text_origin(*x, *y, *scale, *anchor, text);
             let _ = writeln!(
                 s,
-                r#"<text x="{x}" y="{}" font-family="DejaVu Sans" font-size="{}" text-anchor="{anchor}" fill="{}" xml:space="preserve">{}</text>"#,
-                (*y as i32) as f32 + font::ascent(*scale),
-                font::EM_PER_SCALE * (*scale).max(1) as f32,
+                r#"<text x="{left}" y="{}" font-family="DejaVu Sans" font-size="{}" fill="{}" xml:space="preserve">{}</text>"#,
+                top as f32 + font::ascent(*scale),
+                font::em_pixels(*scale),
                 hex(*rgb),
                 escape(text)
             );
@@ -658,16 +681,23 @@ fn paint_item(pixmap: &mut Pixmap, view: Option<&View>, item: &Item) {
             text,
             rgb,
         } => {
-            let tw = font::text_width(text, *scale) as f32;
-            let left = match anchor {
-                Anchor::Start => *x,
-                Anchor::Middle => x - tw / 2.0,
-                Anchor::End => x - tw,
-            };
-            font::draw_text(pixmap, left as i32, *y as i32, *scale, text, *rgb);
+            let (left, top) = text_origin(*x, *y, *scale, *anchor, text);
+            font::draw_text(pixmap, left, top, *scale, text, *rgb);
         }
         Item::Image { x, y, image } => composite(pixmap, *x, *y, image),
     }
+}
+
+/// The whole pixel at which a text run's line starts (its top-left corner): `x` moved left
+/// by the anchor's share of the measured width.
+fn text_origin(x: f32, y: f32, scale: u32, anchor: Anchor, text: &str) -> (i32, i32) {
+    let tw = font::text_width(text, scale) as f32;
+    let left = match anchor {
+        Anchor::Start => x,
+        Anchor::Middle => x - tw / 2.0,
+        Anchor::End => x - tw,
+    };
+    (left as i32, y as i32)
 }
 
 /// `image` source-over onto `pixmap` at `(x0, y0)`, clipped.
