@@ -1,7 +1,8 @@
 //! Frame rendering cost: one 800-pixel frame of the seed's Fig. 2 scenario (512-cell grid,
 //! 16 vehicles, 40 iterations of trajectories), drawn alone and drawn plus PNG-encoded.
 //! The budget is 20 ms a frame on a 2-core machine (docs/RENDERING.md). Also the final
-//! figure of the same state: its scene, and that scene as PNG, SVG and PDF.
+//! figure of the same state: its scene, and that scene as PNG, SVG and PDF; and the exact
+//! Voronoi cells of 1,000 and 10,000 vehicles.
 //!
 //! Run with `cargo bench --bench render`.
 
@@ -85,6 +86,28 @@ fn frame(c: &mut Criterion) {
         b.iter(|| black_box(figures::encode(&scene, FigureFormat::Pdf).expect("pdf")))
     });
     figure.finish();
+
+    // Exact cells of 1,000 and 10,000 random vehicles in the unit square: the cost per
+    // cell should not grow with n.
+    let mut cells = c.benchmark_group("voronoi_cells");
+    cells.sample_size(10);
+    let square = [
+        DVec2::ZERO,
+        DVec2::new(1.0, 0.0),
+        DVec2::ONE,
+        DVec2::new(0.0, 1.0),
+    ];
+    for n in [1_000u64, 10_000] {
+        let mut rng = covgrid::rng::SplitMix64::new(n);
+        let sites: Vec<DVec2> = (0..n)
+            .map(|_| DVec2::new(rng.next_f64(), rng.next_f64()))
+            .collect();
+        cells.throughput(Throughput::Elements(n));
+        cells.bench_function(format!("{n}"), |b| {
+            b.iter(|| black_box(covgrid::voronoi::cells(&square, &sites)))
+        });
+    }
+    cells.finish();
 
     c.bench_function("backdrop_800px", |b| {
         b.iter(|| {
