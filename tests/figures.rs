@@ -515,3 +515,49 @@ fn the_svg_draws_what_the_png_shows() {
     }
     assert!(agree(&resvg_rgb(&svg("final")), &block).is_err());
 }
+
+#[test]
+fn a_sweep_plots_in_its_runs_figure_formats() {
+    let dir = out_dir("sweep");
+    let base = scenario_text(2, "frame_size = 64\nfigures = [\"svg\", \"pdf\"]");
+    let mut sweep = String::from("[base]\n");
+    // The base as an inline table: its own tables under [base.X].
+    for line in base.lines() {
+        match line.strip_prefix('[') {
+            Some(rest) => sweep.push_str(&format!("[base.{rest}\n")),
+            None => {
+                sweep.push_str(line);
+                sweep.push('\n');
+            }
+        }
+    }
+    sweep.push_str("[axes]\n\"vehicles.seed\" = [1, 2]\n\"vehicles.count\" = [6, 8]\n");
+    let file = dir.join("sweep.toml");
+    std::fs::write(&file, sweep).unwrap();
+    let out = dir.join("out");
+    let status = Command::new(env!("CARGO_BIN_EXE_covgrid"))
+        .args(["sweep", "-q", "--out"])
+        .arg(&out)
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(
+        status.status.success(),
+        "{}",
+        String::from_utf8_lossy(&status.stderr)
+    );
+    let svg = std::fs::read_to_string(out.join("sweep.svg")).unwrap();
+    let doc = roxmltree::Document::parse(&svg).expect("sweep.svg parses");
+    let texts: Vec<&str> = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("text"))
+        .filter_map(|n| n.text())
+        .collect();
+    assert!(
+        texts.iter().any(|t| t.starts_with("final cost")),
+        "{texts:?}"
+    );
+    assert!(texts.contains(&"vehicles.count"), "{texts:?}");
+    check_pdf(&std::fs::read(out.join("sweep.pdf")).unwrap(), true).unwrap();
+    assert!(!out.join("sweep.png").exists(), "only the runs' formats");
+}

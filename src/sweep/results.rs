@@ -8,6 +8,8 @@ use serde::{Deserialize, Serialize};
 
 use super::plan::{number, scenario_hash, Sweep};
 use crate::error::{Error, Result};
+use crate::render::figures;
+use crate::render::options::FigureFormat;
 use crate::render::palette;
 use crate::render::plot::{self, Canvas};
 use crate::render::scene::{Anchor, Coords, Item, Scene};
@@ -165,7 +167,8 @@ pub struct Collected {
     /// Ids of the runs that ended interrupted (they have rows, and are run again on resume).
     pub interrupted: Vec<String>,
     pub csv: PathBuf,
-    /// `sweep.png`, when a row was there to draw.
+    /// The plot (`sweep.png`, or the first of the runs' `[output] figures` formats), when
+    /// a row was there to draw.
     pub plot: Option<PathBuf>,
 }
 
@@ -176,7 +179,8 @@ struct Row {
 }
 
 /// Rebuilds `OUT/results.csv` and `OUT/sweep.png` from `OUT/sweep.json` and the run
-/// folders: a row per finished run, in run order.
+/// folders: a row per finished run, in run order. The plot is written in the formats of
+/// the first finished run's `[output] figures` (`sweep.svg`, `sweep.pdf` too, or instead).
 pub fn collect(out: &Path) -> Result<Collected> {
     let plan = read_plan(out)?;
     let mut rows = Vec::new();
@@ -249,18 +253,27 @@ pub fn collect(out: &Path) -> Result<Collected> {
     }
     let csv_path = out.join("results.csv");
     write_atomic(&csv_path, csv.as_bytes())?;
-    let plot_path = out.join("sweep.png");
+    let formats = match rows.first() {
+        Some(row) => figure_formats(&run_dir(out, &plan.runs[row.run].id)),
+        None => vec![FigureFormat::Png],
+    };
+    let plot_path = |f: FigureFormat| out.join(format!("sweep.{}", f.extension()));
     let plot = if rows.is_empty() {
-        let _ = std::fs::remove_file(&plot_path);
+        for f in FigureFormat::ALL {
+            let _ = std::fs::remove_file(plot_path(f));
+        }
         None
     } else {
-        let pixmap = sweep_plot(&plan, &rows, 800).rasterize();
-        let bytes = crate::render::encode_png(&pixmap).map_err(|e| Error::Write {
-            path: plot_path.clone(),
-            source: std::io::Error::other(e),
-        })?;
-        write_atomic(&plot_path, &bytes)?;
-        Some(plot_path)
+        let scene = sweep_plot(&plan, &rows, 800);
+        for &f in &formats {
+            let path = plot_path(f);
+            let bytes = figures::encode(&scene, f).map_err(|message| Error::Write {
+                path: path.clone(),
+                source: std::io::Error::other(message),
+            })?;
+            write_atomic(&path, &bytes)?;
+        }
+        formats.first().map(|&f| plot_path(f))
     };
     Ok(Collected {
         total: plan.runs.len(),
@@ -270,6 +283,24 @@ pub fn collect(out: &Path) -> Result<Collected> {
         csv: csv_path,
         plot,
     })
+}
+
+/// The `[output] figures` formats of the run in `dir`, read from its `scenario.toml`
+/// (PNG when the file or the key is missing or unreadable: the table is what matters).
+fn figure_formats(dir: &Path) -> Vec<FigureFormat> {
+    #[derive(Deserialize)]
+    struct File {
+        output: Option<Output>,
+    }
+    #[derive(Deserialize)]
+    struct Output {
+        figures: Option<Vec<FigureFormat>>,
+    }
+    std::fs::read_to_string(dir.join("scenario.toml"))
+        .ok()
+        .and_then(|t| toml::from_str::<File>(&t).ok())
+        .and_then(|f| f.output?.figures)
+        .unwrap_or_else(|| vec![FigureFormat::Png])
 }
 
 /// Whether axis `key` is a seed (its last part is `seed`).
