@@ -561,3 +561,29 @@ fn a_sweep_plots_in_its_runs_figure_formats() {
     check_pdf(&std::fs::read(out.join("sweep.pdf")).unwrap(), true).unwrap();
     assert!(!out.join("sweep.png").exists(), "only the runs' formats");
 }
+
+#[test]
+fn under_l1_the_cells_are_the_frames_pixels_not_bisector_polygons() {
+    let dir = out_dir("l1");
+    let text = scenario_text(1, "frame_size = 100\nfigures = [\"svg\"]")
+        .replace("[control]", "[metric]\nnorm = \"l1\"\n[control]");
+    run(&parse(&text), &dir);
+    let svg = std::fs::read_to_string(dir.join("final.svg")).unwrap();
+    assert!(svg_cells(&svg).is_empty(), "no bisector polygons under L1");
+    let doc = roxmltree::Document::parse(&svg).unwrap();
+    assert_eq!(
+        doc.descendants()
+            .filter(|n| n.has_tag_name("image"))
+            .count(),
+        1,
+        "the cells as one image"
+    );
+    // The L2 run of the same scenario has its polygons.
+    let l2 = out_dir("l1-as-l2");
+    run(
+        &parse(&scenario_text(1, "frame_size = 100\nfigures = [\"svg\"]")),
+        &l2,
+    );
+    let l2_svg = std::fs::read_to_string(l2.join("final.svg")).unwrap();
+    assert_eq!(svg_cells(&l2_svg).len(), 12);
+}
