@@ -44,6 +44,7 @@ pub mod cost;
 pub mod cpu;
 pub mod density;
 pub mod error;
+pub mod exact;
 pub mod expr;
 pub mod fixed;
 pub mod formation;

@@ -65,7 +65,32 @@ pub struct Problem {
     pub metric: Norm,
     /// The fixed-point format of each quantity's sums (`fixed::Quantity` order).
     pub scales: [Scale; QUANTITY_COUNT],
+    /// How a cell's integrals are taken (`[grid] quadrature`; `Centre` from [`Problem::new`]).
+    pub quadrature: Quadrature,
     cells_inside: u64,
+}
+
+/// How the integrals over a cell are taken (`[grid] quadrature`).
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    clap::ValueEnum,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum Quadrature {
+    /// A cell counts wholly for the vehicle nearest its centre, and wholly in or out of
+    /// the domain by its centre: φ, f and f' at the centre times h².
+    #[default]
+    Centre,
+    /// Exact cell geometry (`src/exact/`): the part of each cell inside the domain, split
+    /// among the vehicles whose Voronoi cells meet it, each part's exact moments.
+    Exact,
 }
 
 /// Why a problem's sums cannot be held exactly.
@@ -175,6 +200,7 @@ impl Problem {
             cost,
             metric,
             scales: [Scale::default(); QUANTITY_COUNT],
+            quadrature: Quadrature::Centre,
             cells_inside: 0,
         };
         let mask =

@@ -7,7 +7,8 @@ pub use crate::problem::{CellIntegrals, FixedCellSums};
 pub use interface::{cell_integrals, Backend};
 
 use crate::cpu::CpuBackend;
-use crate::problem::Problem;
+use crate::exact::ExactBackend;
+use crate::problem::{Problem, Quadrature};
 use crate::Result;
 
 /// Which backend to use.
@@ -22,9 +23,23 @@ pub enum BackendChoice {
 }
 
 /// A backend for `problem` with `vehicles` vehicles, and a notice for the user when
-/// `auto` had to choose. The backend is `Send`, so a caller may step it on any thread (the
+/// `auto` had to choose; under `[grid] quadrature = "exact"` wrapped in the exact-geometry
+/// stage ([`ExactBackend`], `src/exact/`). The backend is `Send`, so a caller may step it on any thread (the
 /// Python binding releases the GIL while it runs).
 pub fn create(
+    choice: BackendChoice,
+    problem: &Problem,
+    vehicles: usize,
+) -> Result<(Box<dyn Backend + Send>, Option<String>)> {
+    let (backend, notice) = create_centre(choice, problem, vehicles)?;
+    match problem.quadrature {
+        Quadrature::Centre => Ok((backend, notice)),
+        Quadrature::Exact => Ok((Box::new(ExactBackend::new(backend, problem)?), notice)),
+    }
+}
+
+/// The backend itself, with the centre rule (`create` wraps it for exact cells).
+fn create_centre(
     choice: BackendChoice,
     problem: &Problem,
     vehicles: usize,

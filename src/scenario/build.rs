@@ -12,7 +12,7 @@ use crate::error::{self, number, Result};
 use crate::geometry;
 use crate::grid::{Grid, MAX_RESOLUTION};
 use crate::metric::Norm;
-use crate::problem::Problem;
+use crate::problem::{Problem, Quadrature};
 
 use super::locate::{FieldStep, Validator};
 use super::schema::ScenarioFile;
@@ -151,8 +151,15 @@ impl Validator<'_> {
         if cost.program.is_some() {
             self.cost_values(&grid, file.metric.norm, &cost)?;
         }
-        let problem = Problem::new(grid, boundary, obstacles, density, cost, file.metric.norm)
+        if g.quadrature == Quadrature::Exact && file.metric.norm != Norm::L2 {
+            return Err(self.invalid(
+                &[FieldStep::Key("grid"), FieldStep::Key("quadrature")],
+                "\"exact\" needs metric.norm = \"l2\" (the Voronoi cells of l1 and linf are not cut by straight bisectors)",
+            ));
+        }
+        let mut problem = Problem::new(grid, boundary, obstacles, density, cost, file.metric.norm)
             .map_err(|e| self.invalid(&cost_field(&file.cost), e.to_string()))?;
+        problem.quadrature = g.quadrature;
         if problem.cells_inside() == 0 {
             let e = hi - lo;
             let (long, short) = (e.x.max(e.y), e.x.min(e.y));

@@ -10,6 +10,7 @@ use crate::cost::Cost;
 use crate::density::Density;
 use crate::formation::Formation;
 use crate::metric::Norm;
+use crate::problem::Quadrature;
 use crate::render::options::OutputSpec;
 
 /// A scenario file as written, with defaults filled in.
@@ -68,6 +69,10 @@ pub struct GridSpec {
     /// fast path, φ per cell and its block moments).
     #[serde(default = "default_max_memory_mb")]
     pub max_memory_mb: u64,
+    /// How a cell's integrals are taken: `"centre"` (the cell counts wholly for the owner
+    /// of its centre, in or out by its centre) or `"exact"` (exact cell geometry, L2 only).
+    #[serde(default)]
+    pub quadrature: Quadrature,
 }
 
 fn default_resolution() -> u32 {
@@ -82,6 +87,7 @@ impl Default for GridSpec {
         GridSpec {
             resolution: default_resolution(),
             max_memory_mb: default_max_memory_mb(),
+            quadrature: Quadrature::default(),
         }
     }
 }

@@ -1,0 +1,403 @@
+//! Exact cell geometry (`[grid] quadrature = "exact"`): a stage after any backend's
+//! `evaluate` that corrects its per-vehicle sums from the centre rule to exact cell
+//! geometry, so both backends give the same numbers without touching their inner loops.
+//!
+//! # What it computes
+//! The centre rule counts each cell wholly for the vehicle nearest its centre, and wholly
+//! in or out of the domain by its centre. Exact geometry takes, for every cell `S`, the part
+//! of `S` inside the lattice-snapped domain (the polygon the rasterizer's centre test
+//! uses), divided among the vehicles whose Voronoi cells meet it, and adds for each part
+//! φ at the cell's centre times the part's exact area, first moment and, for f = x², its
+//! second moment about the vehicle (the cost; the gradient is −2φ times the first moment).
+//! For other costs a part adds f and f' at its centroid times its area (second order in
+//! h). With a uniform density and f = x² the sums are then the polygon formulas of the
+//! clipped Voronoi cells (seed IV-B), up to rounding.
+//!
+//! # How
+//! Only *special* cells differ from the centre rule in more than a closed form:
+//! - cells the domain's boundary or an obstacle crosses, found once per simulation with
+//!   their clipped pieces (`coverage.rs`), and
+//! - cells a Voronoi edge crosses, found per iteration with the vehicles whose Voronoi
+//!   cells meet each one, exactly (`split.rs`).
+//!
+//! For each special cell the stage subtracts the values the backend added for it (the
+//! centre rule for the owner of its centre when its centre is in the domain, in `f64`:
+//! the values `cpu::reduce::cell_values` rounds to `f32`) and adds each part's exact
+//! values. Every other cell inside the domain is
+//! an unsplit square wholly owned by the owner of its centre, whose centre-rule mass, first
+//! moment and gradient are already exact; under f = x² its second moment about the vehicle
+//! is the centre's value plus φ/6 (cell units: a unit square's second moment about its
+//! centre), so each vehicle's cost gains a sixth of its mass over those cells. The sums
+//! are corrected in `f64` (cell units, the backend's fixed-point scales) and converted back
+//! to fixed point with the same scales; a sum that leaves its range is an error, as on the
+//! fast path. The work is O(perimeter) per iteration: the domain's and the Voronoi
+//! diagram's.
+//!
+//! Only the L2 norm is supported (the Voronoi cells of L1 and L∞ are not polygons of
+//! bisector half-planes); `Problem::quadrature` is refused with another norm when the
+//! scenario is built.
+
+pub mod coverage;
+pub mod split;
+
+use glam::DVec2;
+use rayon::prelude::*;
+
+use crate::backend::interface::Backend;
+use crate::cost::kind as cost_kind;
+use crate::cpu::rasterize;
+use crate::density::{density_at, density_is_bad};
+use crate::fixed::{to_f64, to_fixed_f64, QUANTITY_OF_SUM};
+use crate::geometry::{clip, HalfPlane, Moments};
+use crate::grid::{Grid, LatticePoint};
+use crate::metric::Norm;
+use crate::problem::{FixedCellSums, Problem};
+use crate::shader_data::{sum, Params, OUTSIDE, SUM_COUNT};
+use crate::Result;
+
+use coverage::{unit_square, BoundaryCell, Coverage};
+
+/// Per-vehicle corrections in the backend's units: one per `shader_data::sum`, and the
+/// centre-rule mass of the vehicle's special cells (taken out of the sixth-of-mass term).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Delta {
+    sums: [f64; SUM_COUNT],
+    special_mass: f64,
+}
+
+/// The exact-geometry stage of one problem: its crossed cells and the inside mask.
+pub struct Exact {
+    problem: Problem,
+    coverage: Coverage,
+    /// One bit per cell: the centre is in the domain.
+    inside: Vec<u64>,
+}
+
+/// What one special cell contributes: `(vehicle, values)` to add (negative for the
+/// centre rule taken out), and the centre-rule mass taken out of its centre's owner.
+type CellDelta = Vec<(u32, [f64; SUM_COUNT], f64)>;
+
+impl Exact {
+    /// The stage for `problem` (L2 only).
+    pub fn new(problem: &Problem) -> Result<Exact> {
+        if problem.metric != Norm::L2 {
+            return Err(crate::Error::Cost(
+                "grid.quadrature = \"exact\" needs metric.norm = \"l2\"".into(),
+            ));
+        }
+        let mask =
+            rasterize::rasterize(&problem.params(0), &problem.edges, &problem.polygon_starts);
+        let mut inside = vec![0u64; mask.len().div_ceil(64)];
+        for (k, &o) in mask.iter().enumerate() {
+            if o != OUTSIDE {
+                inside[k / 64] |= 1 << (k % 64);
+            }
+        }
+        Ok(Exact {
+            problem: problem.clone(),
+            coverage: Coverage::new(problem),
+            inside,
+        })
+    }
+
+    fn centre_inside(&self, k: u32) -> bool {
+        self.inside[k as usize / 64] >> (k % 64) & 1 == 1
+    }
+
+    /// The cells the domain's edges cross.
+    pub fn coverage(&self) -> &Coverage {
+        &self.coverage
+    }
+
+    /// The exact sums from a backend's centre-rule sums `fixed` for `lattice` at `time`.
+    pub fn correct(
+        &self,
+        fixed: &[FixedCellSums],
+        lattice: &[LatticePoint],
+        time: f64,
+    ) -> Result<Vec<FixedCellSums>> {
+        let problem = &self.problem;
+        let grid = &problem.grid;
+        let mut params = problem.params(lattice.len() as u32);
+        params.time = time as f32;
+        let alive = split::alive(lattice);
+        let buckets = split::Buckets::new(lattice, grid.width, grid.height, &alive);
+        let pairs = split::crossings(lattice, &alive, &buckets, grid.width, grid.height);
+        // The special cells: the domain's crossed cells and the Voronoi edges' cells, merged
+        // by index, each with its walkers (a range of `pairs`).
+        let bcs = &self.coverage.cells;
+        let mut special: Vec<(u32, Option<usize>, usize, usize)> = Vec::new();
+        let (mut b, mut p) = (0, 0);
+        while b < bcs.len() || p < pairs.len() {
+            let next_b = bcs.get(b).map_or(u32::MAX, |c| c.index);
+            let next_p = pairs.get(p).map_or(u32::MAX, |c| c.0);
+            let cell = next_b.min(next_p);
+            let start = p;
+            while p < pairs.len() && pairs[p].0 == cell {
+                p += 1;
+            }
+            let bc = (next_b == cell).then_some(b);
+            if bc.is_some() {
+                b += 1;
+            }
+            special.push((cell, bc, start, p));
+        }
+        let per_cell: Vec<Result<CellDelta>> = special
+            .par_iter()
+            .map(|&(cell, bc, start, end)| {
+                let walkers = pairs[start..end].iter().map(|q| q.1);
+                self.cell_delta(
+                    &params,
+                    lattice,
+                    &buckets,
+                    cell,
+                    bc.map(|k| &bcs[k]),
+                    walkers,
+                    time,
+                )
+            })
+            .collect();
+        let mut deltas = vec![Delta::default(); lattice.len()];
+        for cell in per_cell {
+            for (v, values, special_mass) in cell? {
+                let d = &mut deltas[v as usize];
+                for (s, x) in d.sums.iter_mut().zip(values) {
+                    *s += x;
+                }
+                d.special_mass += special_mass;
+            }
+        }
+        let squared = params.cost_kind == cost_kind::SQUARED;
+        let bits = |k: usize| problem.scales[QUANTITY_OF_SUM[k]].fraction_bits;
+        fixed
+            .iter()
+            .zip(&deltas)
+            .enumerate()
+            .map(|(v, (f, d))| {
+                let mut out = *f;
+                let inner = |k: usize| to_f64(f.sums[k], bits(k));
+                for k in 0..SUM_COUNT {
+                    let mut s = inner(k) + d.sums[k];
+                    if k == sum::COST && squared {
+                        // The unsplit cells' second moments about their centres.
+                        s += (inner(sum::MASS) - d.special_mass) / 6.0;
+                    }
+                    // Within the 128-bit range with room to spare, as the backends' sums.
+                    let limit = 2f64.powi(126 - bits(k));
+                    if !s.is_finite() || s.abs() >= limit {
+                        return Err(problem.sums_out_of_range(v as u32));
+                    }
+                    out.sums[k] = to_fixed_f64(s, bits(k));
+                }
+                Ok(out)
+            })
+            .collect()
+    }
+
+    /// The corrections of one special cell: the centre rule taken out, the exact parts
+    /// added.
+    #[allow(clippy::too_many_arguments)]
+    fn cell_delta(
+        &self,
+        params: &Params,
+        lattice: &[LatticePoint],
+        buckets: &split::Buckets,
+        cell: u32,
+        bc: Option<&BoundaryCell>,
+        walkers: impl Iterator<Item = u32>,
+        time: f64,
+    ) -> Result<CellDelta> {
+        let problem = &self.problem;
+        let width = problem.grid.width;
+        let (i, j) = (cell % width, cell / width);
+        let centre_inside = self.centre_inside(cell);
+        if bc.is_none() && !centre_inside {
+            // Wholly outside the domain: nothing was added, nothing to add.
+            return Ok(Vec::new());
+        }
+        let centre = [
+            i64::from(Grid::centre_lattice(i)),
+            i64::from(Grid::centre_lattice(j)),
+        ];
+        let owner = buckets.nearest(lattice, centre);
+        let mut out: CellDelta = Vec::new();
+        let phi = density_at(params, &problem.density, i, j);
+        if density_is_bad(phi) {
+            return Err(crate::Error::Density(
+                problem.bad_cell(cell, time).to_string(),
+            ));
+        }
+        let phi = f64::from(phi);
+        if centre_inside {
+            let values = centre_values(params, problem, phi, lattice[owner as usize], i, j);
+            out.push((owner, values.map(|x| -x), values[0]));
+        }
+        let mut candidates: Vec<u32> = walkers.chain(std::iter::once(owner)).collect();
+        candidates.sort_unstable();
+        candidates.dedup();
+        let corner = DVec2::new(f64::from(i), f64::from(j));
+        let local = |v: u32| split::cell_point(lattice[v as usize]) - corner;
+        let square;
+        let (boundary, obstacles): (&[DVec2], &[Vec<DVec2>]) = match bc {
+            Some(c) => (&c.boundary, &c.obstacles),
+            None => {
+                square = unit_square();
+                (&square, &[])
+            }
+        };
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        let mut part = |poly: &[DVec2], halves: &[HalfPlane], o: DVec2| -> Moments {
+            a.clear();
+            a.extend_from_slice(poly);
+            for half in halves {
+                if a.is_empty() {
+                    break;
+                }
+                clip(&a, half, &mut b);
+                std::mem::swap(&mut a, &mut b);
+            }
+            Moments::of_polygon(&a, o)
+        };
+        let mut halves = Vec::with_capacity(candidates.len());
+        for &w in &candidates {
+            let p = local(w);
+            halves.clear();
+            halves.extend(
+                candidates
+                    .iter()
+                    .filter(|&&u| u != w)
+                    .map(|&u| HalfPlane::nearer(p, local(u))),
+            );
+            let mut m = part(boundary, &halves, p);
+            for piece in obstacles {
+                m = m - part(piece, &halves, p);
+            }
+            if m.area <= 0.0 {
+                continue;
+            }
+            out.push((w, part_values(params, problem, phi, &m), 0.0));
+        }
+        Ok(out)
+    }
+}
+
+/// The centre rule's values of cell `(i, j)` for the vehicle at `p` (φ = `phi` at the
+/// centre), in `f64`: what `cpu::reduce::cell_values` computes in `f32`, and what the CPU's
+/// fast path sums in `f64` for the squared cost. Under f = x² these are exact; other costs
+/// take the `f32` kernel the backends evaluate.
+fn centre_values(
+    params: &Params,
+    problem: &Problem,
+    phi: f64,
+    p: LatticePoint,
+    i: u32,
+    j: u32,
+) -> [f64; SUM_COUNT] {
+    let o = DVec2::new(
+        f64::from(Grid::centre_lattice(i) - p[0]),
+        f64::from(Grid::centre_lattice(j) - p[1]),
+    ) / crate::grid::SUBCELL as f64;
+    let d2 = o.length_squared();
+    let (kf, kg) = if params.cost_kind == cost_kind::SQUARED {
+        (d2, 2.0)
+    } else {
+        let (kf, kg) =
+            problem
+                .cost
+                .kernel(params.cost_kind, params.cost_a, params.cost_b, d2 as f32);
+        (f64::from(kf), f64::from(kg))
+    };
+    [
+        phi,
+        phi * o.x,
+        phi * o.y,
+        phi * kf,
+        phi * kg * o.x,
+        phi * kg * o.y,
+    ]
+}
+
+/// A part's values (moments `m` about its vehicle, cell units) for φ = `phi` at the cell's
+/// centre, in the order of `shader_data::sum`.
+fn part_values(params: &Params, problem: &Problem, phi: f64, m: &Moments) -> [f64; SUM_COUNT] {
+    let (cost, grad) = if params.cost_kind == cost_kind::SQUARED {
+        (m.second, 2.0 * m.first)
+    } else {
+        // f and f' at the part's centroid, times its area.
+        let o = m.centroid();
+        let (kf, kg) = problem.cost.kernel(
+            params.cost_kind,
+            params.cost_a,
+            params.cost_b,
+            o.length_squared() as f32,
+        );
+        (f64::from(kf) * m.area, f64::from(kg) * m.area * o)
+    };
+    [
+        phi * m.area,
+        phi * m.first.x,
+        phi * m.first.y,
+        phi * cost,
+        phi * grad.x,
+        phi * grad.y,
+    ]
+}
+
+/// Any backend, with its sums corrected to exact cell geometry.
+pub struct ExactBackend<B: ?Sized = dyn Backend + Send> {
+    inner: Box<B>,
+    exact: Exact,
+    time: f64,
+    stage_ms: f64,
+}
+
+impl<B: Backend + ?Sized> ExactBackend<B> {
+    /// `inner` (made for `problem`) with the exact-geometry stage.
+    pub fn new(inner: Box<B>, problem: &Problem) -> Result<ExactBackend<B>> {
+        Ok(ExactBackend {
+            inner,
+            exact: Exact::new(problem)?,
+            time: 0.0,
+            stage_ms: 0.0,
+        })
+    }
+}
+
+impl<B: Backend + ?Sized> Backend for ExactBackend<B> {
+    fn name(&self) -> String {
+        format!("{}, exact cells", self.inner.name())
+    }
+
+    fn cells_inside(&self) -> u64 {
+        self.inner.cells_inside()
+    }
+
+    fn set_time(&mut self, time: f64) {
+        self.time = time;
+        self.inner.set_time(time);
+    }
+
+    fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedCellSums>> {
+        let fixed = self.inner.evaluate(positions)?;
+        let start = std::time::Instant::now();
+        let out = self.exact.correct(&fixed, positions, self.time);
+        self.stage_ms = start.elapsed().as_secs_f64() * 1e3;
+        out
+    }
+
+    fn owners(&mut self) -> Result<Vec<u32>> {
+        self.inner.owners()
+    }
+
+    fn stage_times(&self) -> Vec<(&'static str, f64)> {
+        let mut t = self.inner.stage_times();
+        t.push(("exact", self.stage_ms));
+        t
+    }
+
+    fn state_bytes(&self, cells: usize, vehicles: usize) -> (u64, u64) {
+        let (c, v) = self.inner.state_bytes(cells, vehicles);
+        // The inside mask (a bit per cell); the crossed cells are O(perimeter).
+        (c + cells.div_ceil(8) as u64, v)
+    }
+}

@@ -1,0 +1,458 @@
+//! `[grid] quadrature = "exact"` against an exact polygon reference written here (its own
+//! half-plane clipping and shoelace moments, not the crate's geometry module): with a
+//! uniform density and f = x², every vehicle's mass, centroid and cost are those of its
+//! Voronoi cell clipped to the lattice-snapped domain, on every backend, at several
+//! resolutions. Also closed forms, second-order convergence for a Gaussian density, and
+//! degenerate placements. The comparator is shown to fail on the centre rule's sums.
+
+mod common;
+
+use covgrid::backend::{cell_integrals, CellIntegrals};
+use covgrid::exact::ExactBackend;
+use covgrid::grid::{LatticePoint, SUBCELL};
+use covgrid::rng::SplitMix64;
+use covgrid::scenario::Scenario;
+
+use common::{backends, scenario, Kind};
+
+type P = [f64; 2];
+
+fn sub(a: P, b: P) -> P {
+    [a[0] - b[0], a[1] - b[1]]
+}
+
+/// The part of `poly` where `n · (x − a) ≤ 0`.
+fn clip_half(poly: &[P], a: P, n: P) -> Vec<P> {
+    let side = |x: P| n[0] * (x[0] - a[0]) + n[1] * (x[1] - a[1]);
+    let mut out = Vec::new();
+    for k in 0..poly.len() {
+        let (p, q) = (poly[k], poly[(k + 1) % poly.len()]);
+        let (sp, sq) = (side(p), side(q));
+        if sp <= 0.0 {
+            out.push(p);
+        }
+        if (sp < 0.0) != (sq < 0.0) && sp != 0.0 && sq != 0.0 {
+            let t = sp / (sp - sq);
+            out.push([p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1])]);
+        }
+    }
+    out
+}
+
+/// Area, ∫(q − o) and ∫|q − o|² of a counter-clockwise polygon (shoelace sums).
+fn moments(poly: &[P], o: P) -> (f64, P, f64) {
+    let (mut a, mut m, mut s) = (0.0, [0.0, 0.0], 0.0);
+    for k in 0..poly.len() {
+        let (p, q) = (sub(poly[k], o), sub(poly[(k + 1) % poly.len()], o));
+        let c = p[0] * q[1] - q[0] * p[1];
+        a += c / 2.0;
+        m[0] += (p[0] + q[0]) * c / 6.0;
+        m[1] += (p[1] + q[1]) * c / 6.0;
+        s += (p[0] * p[0] + p[0] * q[0] + q[0] * q[0] + p[1] * p[1] + p[1] * q[1] + q[1] * q[1])
+            * c
+            / 12.0;
+    }
+    (a, m, s)
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Reference {
+    mass: f64,
+    centroid: P,
+    cost: f64,
+}
+
+/// The problem's polygons on the lattice, in world coordinates, counter-clockwise.
+fn polygons(s: &Scenario) -> Vec<Vec<P>> {
+    let pr = &s.problem;
+    (0..pr.polygon_starts.len() - 1)
+        .map(|k| {
+            let edges = &pr.edges[pr.polygon_starts[k] as usize..pr.polygon_starts[k + 1] as usize];
+            let mut poly: Vec<P> = edges
+                .iter()
+                .map(|e| {
+                    let w = pr.grid.to_world(e.a);
+                    [w.x, w.y]
+                })
+                .collect();
+            if moments(&poly, poly[0]).0 < 0.0 {
+                poly.reverse();
+            }
+            poly
+        })
+        .collect()
+}
+
+/// Each vehicle's clipped Voronoi cell, uniform density, f = x²: the domain's polygons
+/// clipped by the bisectors against every other vehicle (a vehicle that shares a lower
+/// index's position owns nothing).
+fn reference(s: &Scenario, lattice: &[LatticePoint]) -> Vec<Reference> {
+    let polys = polygons(s);
+    let world: Vec<P> = lattice
+        .iter()
+        .map(|&l| {
+            let w = s.problem.grid.to_world(l);
+            [w.x, w.y]
+        })
+        .collect();
+    (0..lattice.len())
+        .map(|v| {
+            let p = world[v];
+            if (0..v).any(|u| lattice[u] == lattice[v]) {
+                return Reference {
+                    mass: 0.0,
+                    centroid: p,
+                    cost: 0.0,
+                };
+            }
+            let cell = |poly: &[P]| {
+                let mut c = poly.to_vec();
+                for (u, &q) in world.iter().enumerate() {
+                    if u != v && lattice[u] != lattice[v] {
+                        c = clip_half(&c, [(p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0], sub(q, p));
+                    }
+                }
+                moments(&c, p)
+            };
+            let (mut a, mut m, mut c) = cell(&polys[0]);
+            for hole in &polys[1..] {
+                let (ha, hm, hc) = cell(hole);
+                a -= ha;
+                m = sub(m, hm);
+                c -= hc;
+            }
+            Reference {
+                mass: a,
+                centroid: if a > 0.0 {
+                    [p[0] + m[0] / a, p[1] + m[1] / a]
+                } else {
+                    p
+                },
+                cost: c,
+            }
+        })
+        .collect()
+}
+
+/// Every vehicle's mass, centroid and cost within `tol` of the reference: relative to its
+/// own value, or to the mean over the vehicles for small ones; centroids relative to the
+/// domain's size.
+fn compare(got: &[CellIntegrals], want: &[Reference], size: f64, tol: f64) -> Result<(), String> {
+    compare_with(got, want, size, tol, tol)
+}
+
+/// [`compare`] with its own tolerance for the cost.
+fn compare_with(
+    got: &[CellIntegrals],
+    want: &[Reference],
+    size: f64,
+    tol: f64,
+    cost_tol: f64,
+) -> Result<(), String> {
+    let n = want.len() as f64;
+    let mean_mass = want.iter().map(|r| r.mass).sum::<f64>() / n;
+    let mean_cost = want.iter().map(|r| r.cost).sum::<f64>() / n;
+    for (v, (g, w)) in got.iter().zip(want).enumerate() {
+        if (g.mass - w.mass).abs() > tol * w.mass.max(mean_mass) {
+            return Err(format!("vehicle {v}: mass {} vs {}", g.mass, w.mass));
+        }
+        if (g.cost - w.cost).abs() > cost_tol * w.cost.max(mean_cost) {
+            return Err(format!("vehicle {v}: cost {} vs {}", g.cost, w.cost));
+        }
+        let d = ((g.centroid.x - w.centroid[0]).powi(2) + (g.centroid.y - w.centroid[1]).powi(2))
+            .sqrt();
+        if w.mass > 0.0 && d > tol * size {
+            return Err(format!(
+                "vehicle {v}: centroid {:?} vs {:?}",
+                g.centroid, w.centroid
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn size(s: &Scenario) -> f64 {
+    let g = &s.problem.grid;
+    f64::from(g.width.max(g.height)) * g.cell_size
+}
+
+/// A random star-shaped (non-convex) boundary about `(0.5, 0.5)` with a random hole around
+/// its centre and a square hole beside it.
+fn random_domain(rng: &mut SplitMix64) -> String {
+    let k = 7 + (rng.next_u64() % 6) as usize;
+    let point = |r: f64, a: f64| format!("[{:?}, {:?}]", 0.5 + r * a.cos(), 0.5 + r * a.sin());
+    let boundary: Vec<String> = (0..k)
+        .map(|m| {
+            let a = std::f64::consts::TAU * (m as f64 + 0.3 * rng.next_f64()) / k as f64;
+            point(0.3 + 0.2 * rng.next_f64(), a)
+        })
+        .collect();
+    let hole: Vec<String> = (0..5)
+        .map(|m| {
+            let a = std::f64::consts::TAU * (m as f64 + 0.5 * rng.next_f64()) / 5.0;
+            point(0.04 + 0.05 * rng.next_f64(), a)
+        })
+        .collect();
+    format!(
+        "[domain]\nboundary = [{}]\nobstacles = [[{}], [[0.62, 0.5], [0.7, 0.5], [0.7, 0.56], [0.62, 0.56]]]\n",
+        boundary.join(", "),
+        hole.join(", ")
+    )
+}
+
+fn exact_scenario(domain: &str, resolution: u32, vehicles: &str, extra: &str) -> Scenario {
+    scenario(&format!(
+        "{domain}[grid]\nresolution = {resolution}\nquadrature = \"exact\"\n[vehicles]\n{vehicles}\n{extra}"
+    ))
+}
+
+fn lattice(s: &Scenario) -> Vec<LatticePoint> {
+    s.positions
+        .iter()
+        .map(|&p| s.problem.grid.snap(p))
+        .collect()
+}
+
+/// The cost's tolerance on `kind`: 1e-9 where the backend sums the centre rule's squared
+/// cost in `f64` (the CPU's fast path); the shader twins and the GPU round each cell's
+/// `|c − p|²` to `f32` (relative 6e-8 a cell), which the unsplit cells keep.
+fn cost_tolerance(kind: Kind) -> f64 {
+    match kind {
+        Kind::Cpu => 1e-9,
+        Kind::CpuTwin | Kind::Gpu => 1e-7,
+    }
+}
+
+/// `s` at `lattice` on every backend with the exact stage, each against the reference.
+fn check_every_backend(test: &str, s: &Scenario, lattice: &[LatticePoint], what: &str) {
+    let want = reference(s, lattice);
+    for (kind, inner) in backends(test, &s.problem, lattice.len()) {
+        let mut b = ExactBackend::new(inner, &s.problem).unwrap();
+        let got = cell_integrals(&mut b, &s.problem, lattice).unwrap();
+        compare_with(&got, &want, size(s), 1e-9, cost_tolerance(kind))
+            .unwrap_or_else(|e| panic!("{what}, {kind:?}: {e}"));
+    }
+}
+
+#[test]
+fn random_domains_match_the_polygon_reference_on_every_backend() {
+    let mut rng = SplitMix64::new(5);
+    for seed in 0..4u64 {
+        let domain = random_domain(&mut rng);
+        for resolution in [37, 64, 101] {
+            let n = [3, 12, 30][(seed as usize + resolution as usize) % 3];
+            let s = exact_scenario(
+                &domain,
+                resolution,
+                &format!("count = {n}\nseed = {}", seed + 1),
+                "",
+            );
+            check_every_backend(
+                "random_domains_match_the_polygon_reference_on_every_backend",
+                &s,
+                &lattice(&s),
+                &format!("seed {seed}, resolution {resolution}, {n} vehicles"),
+            );
+        }
+    }
+}
+
+#[test]
+fn the_comparator_fails_on_the_centre_rule_and_on_a_wrong_reference() {
+    let mut rng = SplitMix64::new(9);
+    let domain = random_domain(&mut rng);
+    let s = exact_scenario(&domain, 64, "count = 12\nseed = 3", "");
+    let l = lattice(&s);
+    let want = reference(&s, &l);
+    let mut centre = covgrid::cpu::CpuBackend::new(&s.problem, l.len());
+    let got = cell_integrals(&mut centre, &s.problem, &l).unwrap();
+    assert!(compare(&got, &want, size(&s), 1e-9).is_err());
+    let mut exact = ExactBackend::new(Box::new(centre), &s.problem).unwrap();
+    let got = cell_integrals(&mut exact, &s.problem, &l).unwrap();
+    compare(&got, &want, size(&s), 1e-9).unwrap();
+    // One vehicle moved by one lattice unit in the reference: caught.
+    let mut moved = l.clone();
+    moved[0][0] += 1;
+    assert!(compare(&got, &reference(&s, &moved), size(&s), 1e-9).is_err());
+}
+
+#[test]
+fn the_unit_square_in_blocks_has_cost_one_sixth_of_n() {
+    let square = "[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\n";
+    for k in [1u32, 2, 3] {
+        for resolution in [7, 16, 33] {
+            let positions: Vec<String> = (0..k * k)
+                .map(|m| {
+                    let (x, y) = (m % k, m / k);
+                    format!(
+                        "[{:?}, {:?}]",
+                        (f64::from(x) + 0.5) / f64::from(k),
+                        (f64::from(y) + 0.5) / f64::from(k)
+                    )
+                })
+                .collect();
+            let s = exact_scenario(
+                square,
+                resolution,
+                &format!("positions = [{}]", positions.join(", ")),
+                "",
+            );
+            let l = lattice(&s);
+            for (kind, inner) in backends("the_unit_square_in_blocks", &s.problem, l.len()) {
+                let mut b = ExactBackend::new(inner, &s.problem).unwrap();
+                let got = cell_integrals(&mut b, &s.problem, &l).unwrap();
+                let total: f64 = got.iter().map(|c| c.cost).sum();
+                // Block centres snap to the lattice; the reference holds them exactly, and
+                // H = 1/(6 k²) when they are exactly at the centres.
+                let want: f64 = reference(&s, &l).iter().map(|r| r.cost).sum();
+                assert!(
+                    (total - want).abs() <= cost_tolerance(kind) * want,
+                    "k {k}, {resolution}, {kind:?}: {total} vs {want}"
+                );
+                let n = f64::from(k * k);
+                assert!(
+                    (total - 1.0 / (6.0 * n)).abs() <= 1e-6 / n,
+                    "k {k}, {resolution}, {kind:?}: {total} vs 1/(6n) = {}",
+                    1.0 / (6.0 * n)
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn the_unit_square_with_one_and_four_vehicles_on_the_lattice_is_exact() {
+    // Resolutions where the block centres are lattice points: H = 1/6 and 1/24 to 1e-12.
+    let square = "[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\n";
+    for (positions, n) in [
+        ("[[0.5, 0.5]]", 1.0),
+        (
+            "[[0.25, 0.25], [0.75, 0.25], [0.25, 0.75], [0.75, 0.75]]",
+            4.0,
+        ),
+    ] {
+        for resolution in [8, 13, 64] {
+            let s = exact_scenario(square, resolution, &format!("positions = {positions}"), "");
+            let l = lattice(&s);
+            for (kind, inner) in backends("unit_square_exact", &s.problem, l.len()) {
+                let mut b = ExactBackend::new(inner, &s.problem).unwrap();
+                let got = cell_integrals(&mut b, &s.problem, &l).unwrap();
+                let total: f64 = got.iter().map(|c| c.cost).sum();
+                let want = 1.0 / (6.0 * n);
+                let snapped = l
+                    .iter()
+                    .zip(&s.positions)
+                    .all(|(&q, p)| s.problem.grid.to_world(q) == *p);
+                assert!(
+                    snapped,
+                    "{resolution}: the block centres are lattice points"
+                );
+                assert!(
+                    (total - want).abs() <= cost_tolerance(kind) * 1e-3 * want,
+                    "n {n}, {resolution}, {kind:?}: {total} vs {want}"
+                );
+            }
+        }
+    }
+}
+
+/// Total cost of the Gaussian case at `resolution` (CPU backend, exact cells).
+fn gaussian_cost(resolution: u32) -> f64 {
+    let s = exact_scenario(
+        "[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\nobstacles = [[[0.6, 0.6], [0.8, 0.62], [0.7, 0.8]]]\n",
+        resolution,
+        "positions = [[0.2, 0.3], [0.7, 0.2], [0.35, 0.8], [0.55, 0.45], [0.9, 0.9]]",
+        "[density]\nkind = \"gaussian\"\ncomponents = [{ center = [0.4, 0.5], sigma = 0.2, weight = 1.0 }]\n",
+    );
+    let l = lattice(&s);
+    let mut b = ExactBackend::new(
+        Box::new(covgrid::cpu::CpuBackend::new(&s.problem, l.len())),
+        &s.problem,
+    )
+    .unwrap();
+    let got = cell_integrals(&mut b, &s.problem, &l).unwrap();
+    got.iter().map(|c| c.cost).sum()
+}
+
+#[test]
+fn a_gaussian_density_converges_at_second_order() {
+    let fine = gaussian_cost(1024);
+    let errors: Vec<f64> = [32, 64, 128]
+        .iter()
+        .map(|&r| (gaussian_cost(r) - fine).abs())
+        .collect();
+    for w in errors.windows(2) {
+        assert!(
+            w[0] >= 3.5 * w[1],
+            "errors {errors:?}: not falling 3.5× per halving"
+        );
+    }
+}
+
+#[test]
+fn degenerate_placements_match_the_reference() {
+    let h = 1.0 / 16.0;
+    let square = "[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\nobstacles = [[[0.25, 0.25], [0.5, 0.25], [0.5, 0.5], [0.25, 0.5]]]\n";
+    let cases: [(&str, Vec<P>); 5] = [
+        // On a cell corner.
+        (
+            "a vehicle on a cell corner",
+            vec![[5.0 * h, 11.0 * h], [0.7, 0.3]],
+        ),
+        // Two in one cell.
+        (
+            "two vehicles in one cell",
+            vec![
+                [0.7 + 0.01, 0.7 + 0.02],
+                [0.7 + 0.03, 0.7 + 0.04],
+                [0.1, 0.1],
+            ],
+        ),
+        // Three regions meeting inside one cell: a circumcentre at (0.72, 0.72).
+        (
+            "three regions in one cell",
+            vec![
+                [0.72 - 0.2, 0.72],
+                [0.72 + 0.1, 0.72 + 0.1732],
+                [0.72 + 0.1, 0.72 - 0.1732],
+            ],
+        ),
+        // Coincident vehicles: the second owns nothing.
+        (
+            "coincident vehicles",
+            vec![[0.8, 0.2], [0.2, 0.8], [0.8, 0.2]],
+        ),
+        // Bisector along a cell side: x = 0.75 = 12 h.
+        (
+            "a bisector along a cell side",
+            vec![[0.75 - 2.0 * h, 0.8], [0.75 + 2.0 * h, 0.8]],
+        ),
+    ];
+    for (what, points) in cases {
+        let list: Vec<String> = points
+            .iter()
+            .map(|p| format!("[{:?}, {:?}]", p[0], p[1]))
+            .collect();
+        // 16 cells: the obstacle's edges run along cell sides.
+        let s = exact_scenario(
+            square,
+            16,
+            &format!("positions = [{}]", list.join(", ")),
+            "",
+        );
+        let l = lattice(&s);
+        check_every_backend("degenerate_placements_match_the_reference", &s, &l, what);
+    }
+    // A vehicle on a cell corner after snapping, checked on the lattice.
+    let s = exact_scenario(square, 16, "positions = [[0.3125, 0.6875], [0.7, 0.3]]", "");
+    assert_eq!(lattice(&s)[0], [5 * SUBCELL as i32, 11 * SUBCELL as i32]);
+}
+
+#[test]
+fn exact_quadrature_is_refused_under_another_norm() {
+    let text = "[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\n[grid]\nquadrature = \"exact\"\n[metric]\nnorm = \"l1\"\n[vehicles]\ncount = 3\n";
+    let e = covgrid::scenario::parse(text, std::path::Path::new("q.toml")).unwrap_err();
+    let m = e.to_string();
+    assert!(m.contains("grid.quadrature") && m.contains("l2"), "{m}");
+    assert_eq!(e.exit_code(), 2);
+}
