@@ -19,6 +19,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::backend::{self, Backend, BackendChoice};
+use crate::problem::Quadrature;
 use crate::scenario::{self, Scenario};
 use crate::Result;
 
@@ -138,12 +139,21 @@ pub fn run(
     progress: &mut dyn FnMut(u32),
 ) -> Result<BenchReport> {
     run_checked(
-        resolution, vehicles, iterations, warmup, choice, cpu_twin, true, progress,
+        resolution,
+        vehicles,
+        iterations,
+        warmup,
+        choice,
+        cpu_twin,
+        true,
+        Quadrature::Centre,
+        progress,
     )
 }
 
 /// [`run`], with `--backend gpu` refusing a software adapter (exit 3) unless
-/// `allow_software` or `WGPU_ADAPTER_NAME` names one.
+/// `allow_software` or `WGPU_ADAPTER_NAME` names one, and the synthetic problem's
+/// `[grid] quadrature` set to `quadrature` (`--quadrature`).
 #[allow(clippy::too_many_arguments)]
 pub fn run_checked(
     resolution: u32,
@@ -153,6 +163,7 @@ pub fn run_checked(
     choice: BackendChoice,
     cpu_twin: bool,
     allow_software: bool,
+    quadrature: Quadrature,
     progress: &mut dyn FnMut(u32),
 ) -> Result<BenchReport> {
     let option = |field: &str, message: String| crate::Error::Invalid {
@@ -178,6 +189,9 @@ pub fn run_checked(
         ),
         e => e,
     })?;
+    let mut s = s;
+    s.file.grid.quadrature = quadrature;
+    s.problem.quadrature = quadrature;
     time_scenario(
         &s,
         iterations,
@@ -221,6 +235,15 @@ pub fn time_scenario(
         progress,
     };
     let (gpu, transfers, name, state) = match choice {
+        // The exact stage is the same code after either backend; it is timed on the CPU.
+        BackendChoice::Gpu if s.problem.quadrature == Quadrature::Exact => {
+            return Err(crate::Error::Invalid {
+                path: "covgrid bench".into(),
+                field: "--quadrature".into(),
+                location: None,
+                message: "\"exact\" is timed with --backend cpu only (the stage after the backend is the same code on both)".into(),
+            });
+        }
         // The GPU backend with its passes timed by timestamp queries where it can.
         BackendChoice::Gpu => {
             let mut gpu = crate::gpu::GpuBackend::new(&s.problem, vehicles, !allow_software)
@@ -270,7 +293,13 @@ pub fn time_scenario(
             let mut backend: Box<dyn Backend> = match choice {
                 // The shaders' CPU twins instead of the CPU backend's fast path.
                 BackendChoice::Cpu if cpu_twin => {
-                    Box::new(crate::cpu::CpuBackend::twin(&s.problem))
+                    let twin = Box::new(crate::cpu::CpuBackend::twin(&s.problem));
+                    match s.problem.quadrature {
+                        Quadrature::Centre => twin,
+                        Quadrature::Exact => {
+                            Box::new(crate::exact::ExactBackend::new(twin, &s.problem)?)
+                        }
+                    }
                 }
                 _ => backend::create(choice, &s.problem, vehicles)?.0,
             };

@@ -106,6 +106,10 @@ enum Command {
         /// real GPU, or the adapter WGPU_ADAPTER_NAME names).
         #[arg(long)]
         allow_software: bool,
+        /// `[grid] quadrature` for the run (default: the scenario's; "centre" for the
+        /// synthetic problem).
+        #[arg(long, value_enum)]
+        quadrature: Option<covgrid::problem::Quadrature>,
     },
     /// Run a sweep file's runs (axes of scenario keys over a base scenario) into
     /// OUT/runs/<id>/ and gather them in OUT/results.csv; finished runs are skipped.
@@ -215,11 +219,16 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             json,
             cpu_twin,
             allow_software,
+            quadrature,
         } => {
             set_threads(threads)?;
             let mut progress = BenchProgress::new(warmup.saturating_add(iterations));
             let r = match &scenario {
-                Some(path) => scenario::load(path).and_then(|s| {
+                Some(path) => scenario::load(path).and_then(|mut s| {
+                    if let Some(q) = quadrature {
+                        s.file.grid.quadrature = q;
+                        s.problem.quadrature = q;
+                    }
                     covgrid::bench::time_scenario(
                         &s,
                         iterations,
@@ -238,6 +247,7 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
                     backend,
                     cpu_twin,
                     allow_software,
+                    quadrature.unwrap_or_default(),
                     &mut |done| progress.update(done),
                 ),
             };
