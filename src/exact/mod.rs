@@ -55,7 +55,7 @@ use crate::problem::{FixedCellSums, Problem};
 use crate::shader_data::{sum, Params, OUTSIDE, SUM_COUNT};
 use crate::Result;
 
-use coverage::{unit_square, BoundaryCell, Coverage};
+use coverage::{BoundaryCell, Coverage};
 
 /// Per-vehicle corrections in the backend's units: one per `shader_data::sum`, and the
 /// centre-rule mass of the vehicle's special cells (taken out of the sixth-of-mass term).
@@ -142,24 +142,34 @@ impl Exact {
             }
             special.push((cell, bc, start, p));
         }
-        let per_cell: Vec<Result<CellDelta>> = special
-            .par_iter()
-            .map(|&(cell, bc, start, end)| {
-                let walkers = pairs[start..end].iter().map(|q| q.1);
-                self.cell_delta(
-                    &params,
-                    lattice,
-                    &buckets,
-                    cell,
-                    bc.map(|k| &bcs[k]),
-                    walkers,
-                    time,
-                )
+        // Fixed chunks, each one's corrections in cell order: the sums below take them in
+        // the same order whatever the thread count.
+        let per_chunk: Vec<Result<CellDelta>> = special
+            .par_chunks(256)
+            .map_init(Scratch::default, |scratch, chunk| {
+                let mut out = Vec::with_capacity(chunk.len() * 3);
+                for &(cell, bc, start, end) in chunk {
+                    scratch.candidates.clear();
+                    scratch
+                        .candidates
+                        .extend(pairs[start..end].iter().map(|q| q.1));
+                    self.cell_delta(
+                        &params,
+                        lattice,
+                        &buckets,
+                        cell,
+                        bc.map(|k| &bcs[k]),
+                        time,
+                        scratch,
+                        &mut out,
+                    )?;
+                }
+                Ok(out)
             })
             .collect();
         let mut deltas = vec![Delta::default(); lattice.len()];
-        for cell in per_cell {
-            for (v, values, special_mass) in cell? {
+        for chunk in per_chunk {
+            for (v, values, special_mass) in chunk? {
                 let d = &mut deltas[v as usize];
                 for (s, x) in d.sums.iter_mut().zip(values) {
                     *s += x;
@@ -194,8 +204,8 @@ impl Exact {
             .collect()
     }
 
-    /// The corrections of one special cell: the centre rule taken out, the exact parts
-    /// added.
+    /// The corrections of one special cell, appended to `out`: the centre rule taken out,
+    /// the exact parts added. `scratch.candidates` holds the vehicles walked through it.
     #[allow(clippy::too_many_arguments)]
     fn cell_delta(
         &self,
@@ -204,23 +214,23 @@ impl Exact {
         buckets: &split::Buckets,
         cell: u32,
         bc: Option<&BoundaryCell>,
-        walkers: impl Iterator<Item = u32>,
         time: f64,
-    ) -> Result<CellDelta> {
+        scratch: &mut Scratch,
+        out: &mut CellDelta,
+    ) -> Result<()> {
         let problem = &self.problem;
         let width = problem.grid.width;
         let (i, j) = (cell % width, cell / width);
         let centre_inside = self.centre_inside(cell);
         if bc.is_none() && !centre_inside {
             // Wholly outside the domain: nothing was added, nothing to add.
-            return Ok(Vec::new());
+            return Ok(());
         }
         let centre = [
             i64::from(Grid::centre_lattice(i)),
             i64::from(Grid::centre_lattice(j)),
         ];
         let owner = buckets.nearest(lattice, centre);
-        let mut out: CellDelta = Vec::new();
         let phi = density_at(params, &problem.density, i, j);
         if density_is_bad(phi) {
             return Err(crate::Error::Density(
@@ -228,24 +238,35 @@ impl Exact {
             ));
         }
         let phi = f64::from(phi);
+        let Scratch {
+            candidates,
+            halves,
+            a,
+            b,
+        } = scratch;
+        candidates.push(owner);
+        candidates.sort_unstable();
+        candidates.dedup();
+        if bc.is_none() && candidates.len() == 1 {
+            // A whole square of its centre's owner: the unsplit cells' rule holds.
+            return Ok(());
+        }
         if centre_inside {
             let values = centre_values(params, problem, phi, lattice[owner as usize], i, j);
             out.push((owner, values.map(|x| -x), values[0]));
         }
-        let mut candidates: Vec<u32> = walkers.chain(std::iter::once(owner)).collect();
-        candidates.sort_unstable();
-        candidates.dedup();
         let corner = DVec2::new(f64::from(i), f64::from(j));
         let local = |v: u32| split::cell_point(lattice[v as usize]) - corner;
-        let square;
+        let square = [
+            DVec2::new(0.0, 0.0),
+            DVec2::new(1.0, 0.0),
+            DVec2::new(1.0, 1.0),
+            DVec2::new(0.0, 1.0),
+        ];
         let (boundary, obstacles): (&[DVec2], &[Vec<DVec2>]) = match bc {
             Some(c) => (&c.boundary, &c.obstacles),
-            None => {
-                square = unit_square();
-                (&square, &[])
-            }
+            None => (&square, &[]),
         };
-        let (mut a, mut b) = (Vec::new(), Vec::new());
         let mut part = |poly: &[DVec2], halves: &[HalfPlane], o: DVec2| -> Moments {
             a.clear();
             a.extend_from_slice(poly);
@@ -253,13 +274,12 @@ impl Exact {
                 if a.is_empty() {
                     break;
                 }
-                clip(&a, half, &mut b);
-                std::mem::swap(&mut a, &mut b);
+                clip(a, half, b);
+                std::mem::swap(a, b);
             }
-            Moments::of_polygon(&a, o)
+            Moments::of_polygon(a, o)
         };
-        let mut halves = Vec::with_capacity(candidates.len());
-        for &w in &candidates {
+        for &w in candidates.iter() {
             let p = local(w);
             halves.clear();
             halves.extend(
@@ -268,17 +288,26 @@ impl Exact {
                     .filter(|&&u| u != w)
                     .map(|&u| HalfPlane::nearer(p, local(u))),
             );
-            let mut m = part(boundary, &halves, p);
+            let mut m = part(boundary, halves, p);
             for piece in obstacles {
-                m = m - part(piece, &halves, p);
+                m = m - part(piece, halves, p);
             }
             if m.area <= 0.0 {
                 continue;
             }
             out.push((w, part_values(params, problem, phi, &m), 0.0));
         }
-        Ok(out)
+        Ok(())
     }
+}
+
+/// Buffers one worker reuses from cell to cell.
+#[derive(Default)]
+struct Scratch {
+    candidates: Vec<u32>,
+    halves: Vec<HalfPlane>,
+    a: Vec<DVec2>,
+    b: Vec<DVec2>,
 }
 
 /// The centre rule's values of cell `(i, j)` for the vehicle at `p` (φ = `phi` at the

@@ -247,7 +247,8 @@ pub fn crossings(
     width: u32,
     height: u32,
 ) -> Vec<(u32, u32)> {
-    let mut pairs: Vec<(u32, u32)> = (0..lattice.len() as u32)
+    // (cell << 32 | vehicle): sorting the keys sorts the pairs.
+    let mut keys: Vec<u64> = (0..lattice.len() as u32)
         .into_par_iter()
         .filter(|&v| alive[v as usize])
         .flat_map_iter(|v| {
@@ -259,12 +260,16 @@ pub fn crossings(
             }
             cells.sort_unstable();
             cells.dedup();
-            cells.into_iter().map(move |c| (c, v))
+            cells
+                .into_iter()
+                .map(move |c| u64::from(c) << 32 | u64::from(v))
         })
         .collect();
-    pairs.par_sort_unstable();
-    pairs.dedup();
-    pairs
+    keys.par_sort_unstable();
+    keys.dedup();
+    keys.into_iter()
+        .map(|k| ((k >> 32) as u32, k as u32))
+        .collect()
 }
 
 #[cfg(test)]
