@@ -7,9 +7,10 @@
 
 mod common;
 
-use covgrid::backend::{cell_integrals, CellIntegrals};
+use covgrid::backend::{cell_integrals, BackendChoice, CellIntegrals};
 use covgrid::exact::ExactBackend;
 use covgrid::grid::{LatticePoint, SUBCELL};
+use covgrid::problem::Quadrature;
 use covgrid::rng::SplitMix64;
 use covgrid::scenario::Scenario;
 
@@ -455,4 +456,56 @@ fn exact_quadrature_is_refused_under_another_norm() {
     let m = e.to_string();
     assert!(m.contains("grid.quadrature") && m.contains("l2"), "{m}");
     assert_eq!(e.exit_code(), 2);
+}
+
+#[test]
+fn the_sums_do_not_depend_on_the_thread_count() {
+    let mut rng = SplitMix64::new(21);
+    let domain = random_domain(&mut rng);
+    let s = exact_scenario(
+        &domain,
+        90,
+        "count = 40\nseed = 7",
+        "[density]\nkind = \"gaussian\"\ncomponents = [{ center = [0.4, 0.5], sigma = 0.2, weight = 1.0 }]\n",
+    );
+    let l = lattice(&s);
+    let sums = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let inner = Box::new(covgrid::cpu::CpuBackend::new(&s.problem, l.len()));
+            let mut b = ExactBackend::new(inner, &s.problem).unwrap();
+            covgrid::backend::Backend::evaluate(&mut b, &l).unwrap()
+        })
+    };
+    let one = sums(1);
+    assert_eq!(one, sums(2));
+    assert_eq!(one, sums(3));
+}
+
+#[test]
+fn create_wraps_the_backend_only_for_exact_quadrature() {
+    let square = "[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\n";
+    let exact = exact_scenario(square, 20, "count = 5\nseed = 2", "");
+    let centre = scenario(&format!(
+        "{square}[grid]\nresolution = 20\n[vehicles]\ncount = 5\nseed = 2\n"
+    ));
+    assert_eq!(exact.file.grid.quadrature, Quadrature::Exact);
+    assert_eq!(centre.problem.quadrature, Quadrature::Centre);
+    let l = lattice(&exact);
+    let (mut b, _) = covgrid::backend::create(BackendChoice::Cpu, &exact.problem, l.len()).unwrap();
+    assert!(b.name().ends_with("exact cells"), "{}", b.name());
+    let got = cell_integrals(b.as_mut(), &exact.problem, &l).unwrap();
+    compare(&got, &reference(&exact, &l), size(&exact), 1e-9).unwrap();
+    let (mut c, _) =
+        covgrid::backend::create(BackendChoice::Cpu, &centre.problem, l.len()).unwrap();
+    assert!(!c.name().contains("exact"), "{}", c.name());
+    let got = cell_integrals(c.as_mut(), &centre.problem, &l).unwrap();
+    assert!(compare(&got, &reference(&exact, &l), size(&exact), 1e-9).is_err());
+    // `covgrid check` prints the key, and the printed file loads back the same.
+    let text = covgrid::scenario::to_toml(&exact.file);
+    assert!(text.contains("quadrature = \"exact\""), "{text}");
+    assert_eq!(scenario(&text).problem.quadrature, Quadrature::Exact);
 }
