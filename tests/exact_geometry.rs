@@ -14,7 +14,7 @@ use covgrid::problem::Quadrature;
 use covgrid::rng::SplitMix64;
 use covgrid::scenario::Scenario;
 
-use common::{backends, scenario, Kind};
+use common::{backends, scenario};
 
 type P = [f64; 2];
 
@@ -139,17 +139,6 @@ fn reference(s: &Scenario, lattice: &[LatticePoint]) -> Vec<Reference> {
 /// own value, or to the mean over the vehicles for small ones; centroids relative to the
 /// domain's size.
 fn compare(got: &[CellIntegrals], want: &[Reference], size: f64, tol: f64) -> Result<(), String> {
-    compare_with(got, want, size, tol, tol)
-}
-
-/// [`compare`] with its own tolerance for the cost.
-fn compare_with(
-    got: &[CellIntegrals],
-    want: &[Reference],
-    size: f64,
-    tol: f64,
-    cost_tol: f64,
-) -> Result<(), String> {
     let n = want.len() as f64;
     let mean_mass = want.iter().map(|r| r.mass).sum::<f64>() / n;
     let mean_cost = want.iter().map(|r| r.cost).sum::<f64>() / n;
@@ -157,7 +146,7 @@ fn compare_with(
         if (g.mass - w.mass).abs() > tol * w.mass.max(mean_mass) {
             return Err(format!("vehicle {v}: mass {} vs {}", g.mass, w.mass));
         }
-        if (g.cost - w.cost).abs() > cost_tol * w.cost.max(mean_cost) {
+        if (g.cost - w.cost).abs() > tol * w.cost.max(mean_cost) {
             return Err(format!("vehicle {v}: cost {} vs {}", g.cost, w.cost));
         }
         let d = ((g.centroid.x - w.centroid[0]).powi(2) + (g.centroid.y - w.centroid[1]).powi(2))
@@ -214,24 +203,21 @@ fn lattice(s: &Scenario) -> Vec<LatticePoint> {
         .collect()
 }
 
-/// The cost's tolerance on `kind`: 1e-9 where the backend sums the centre rule's squared
-/// cost in `f64` (the CPU's fast path); the shader twins and the GPU round each cell's
-/// `|c − p|²` to `f32` (relative 6e-8 a cell), which the unsplit cells keep.
-fn cost_tolerance(kind: Kind) -> f64 {
-    match kind {
-        Kind::Cpu => 1e-9,
-        Kind::CpuTwin | Kind::Gpu => 1e-7,
-    }
-}
-
-/// `s` at `lattice` on every backend with the exact stage, each against the reference.
+/// `s` at `lattice` on every backend with the exact stage, each against the reference; with
+/// a uniform density and f = x² the stage computes every cell itself, so the backends'
+/// sums are the same bits.
 fn check_every_backend(test: &str, s: &Scenario, lattice: &[LatticePoint], what: &str) {
     let want = reference(s, lattice);
+    let mut first: Option<Vec<covgrid::backend::FixedCellSums>> = None;
     for (kind, inner) in backends(test, &s.problem, lattice.len()) {
         let mut b = ExactBackend::new(inner, &s.problem).unwrap();
         let got = cell_integrals(&mut b, &s.problem, lattice).unwrap();
-        compare_with(&got, &want, size(s), 1e-9, cost_tolerance(kind))
-            .unwrap_or_else(|e| panic!("{what}, {kind:?}: {e}"));
+        compare(&got, &want, size(s), 1e-9).unwrap_or_else(|e| panic!("{what}, {kind:?}: {e}"));
+        let fixed = covgrid::backend::Backend::evaluate(&mut b, lattice).unwrap();
+        match &first {
+            None => first = Some(fixed),
+            Some(f) => assert_eq!(f, &fixed, "{what}, {kind:?}: sums differ from the CPU's"),
+        }
     }
 }
 
@@ -307,7 +293,7 @@ fn the_unit_square_in_blocks_has_cost_one_sixth_of_n() {
                 // H = 1/(6 k²) when they are exactly at the centres.
                 let want: f64 = reference(&s, &l).iter().map(|r| r.cost).sum();
                 assert!(
-                    (total - want).abs() <= cost_tolerance(kind) * want,
+                    (total - want).abs() <= 1e-9 * want,
                     "k {k}, {resolution}, {kind:?}: {total} vs {want}"
                 );
                 let n = f64::from(k * k);
@@ -349,7 +335,7 @@ fn the_unit_square_with_one_and_four_vehicles_on_the_lattice_is_exact() {
                     "{resolution}: the block centres are lattice points"
                 );
                 assert!(
-                    (total - want).abs() <= cost_tolerance(kind) * 1e-3 * want,
+                    (total - want).abs() <= 1e-12 * want,
                     "n {n}, {resolution}, {kind:?}: {total} vs {want}"
                 );
             }
@@ -357,14 +343,19 @@ fn the_unit_square_with_one_and_four_vehicles_on_the_lattice_is_exact() {
     }
 }
 
-/// Total cost of the Gaussian case at `resolution` (CPU backend, exact cells).
-fn gaussian_cost(resolution: u32) -> f64 {
-    let s = exact_scenario(
+/// The Gaussian case at `resolution`.
+fn gaussian(resolution: u32) -> Scenario {
+    exact_scenario(
         "[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\nobstacles = [[[0.6, 0.6], [0.8, 0.62], [0.7, 0.8]]]\n",
         resolution,
         "positions = [[0.2, 0.3], [0.7, 0.2], [0.35, 0.8], [0.55, 0.45], [0.9, 0.9]]",
         "[density]\nkind = \"gaussian\"\ncomponents = [{ center = [0.4, 0.5], sigma = 0.2, weight = 1.0 }]\n",
-    );
+    )
+}
+
+/// Total cost of the Gaussian case at `resolution` (CPU backend, exact cells).
+fn gaussian_cost(resolution: u32) -> f64 {
+    let s = gaussian(resolution);
     let l = lattice(&s);
     let mut b = ExactBackend::new(
         Box::new(covgrid::cpu::CpuBackend::new(&s.problem, l.len())),
@@ -386,6 +377,22 @@ fn a_gaussian_density_converges_at_second_order() {
         assert!(
             w[0] >= 3.5 * w[1],
             "errors {errors:?}: not falling 3.5× per halving"
+        );
+    }
+    // The corrected sums agree across backends (each rounds its own centre-rule values).
+    let s = gaussian(64);
+    let l = lattice(&s);
+    let mut costs = Vec::new();
+    for (kind, inner) in backends("a_gaussian_density_converges", &s.problem, l.len()) {
+        let mut b = ExactBackend::new(inner, &s.problem).unwrap();
+        let got = cell_integrals(&mut b, &s.problem, &l).unwrap();
+        costs.push((kind, got.iter().map(|c| c.cost).sum::<f64>()));
+    }
+    for &(kind, c) in &costs[1..] {
+        assert!(
+            (c - costs[0].1).abs() <= 1e-6 * c,
+            "{kind:?}: {c} vs {}",
+            costs[0].1
         );
     }
 }

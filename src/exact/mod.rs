@@ -33,6 +33,11 @@
 //! fast path. The work is O(perimeter) per iteration: the domain's and the Voronoi
 //! diagram's.
 //!
+//! With a uniform density and f = x² the stage computes every cell itself instead
+//! (`Exact::runs`: the cells between special cells of a row, by closed forms), so the
+//! result does not carry the `f32` rounding of the backends' per-cell cost (the GPU's and
+//! the CPU twins') and is the same bits on every backend.
+//!
 //! Only the L2 norm is supported (the Voronoi cells of L1 and L∞ are not polygons of
 //! bisector half-planes); `Problem::quadrature` is refused with another norm when the
 //! scenario is built.
@@ -46,6 +51,7 @@ use rayon::prelude::*;
 use crate::backend::interface::Backend;
 use crate::cost::kind as cost_kind;
 use crate::cpu::rasterize;
+use crate::density::kind as density_kind;
 use crate::density::{density_at, density_is_bad};
 use crate::fixed::{to_f64, to_fixed_f64, QUANTITY_OF_SUM};
 use crate::geometry::{clip, HalfPlane, Moments};
@@ -178,6 +184,17 @@ impl Exact {
             }
         }
         let squared = params.cost_kind == cost_kind::SQUARED;
+        if self.whole(&params) {
+            // The other cells, run by run: whole squares of one owner.
+            let runs = self.runs(lattice, &buckets, &special);
+            for (v, values) in runs {
+                let d = &mut deltas[v as usize];
+                for (s, x) in d.sums.iter_mut().zip(values) {
+                    *s += x;
+                }
+            }
+        }
+        let whole = self.whole(&params);
         let bits = |k: usize| problem.scales[QUANTITY_OF_SUM[k]].fraction_bits;
         fixed
             .iter()
@@ -187,8 +204,12 @@ impl Exact {
                 let mut out = *f;
                 let inner = |k: usize| to_f64(f.sums[k], bits(k));
                 for k in 0..SUM_COUNT {
-                    let mut s = inner(k) + d.sums[k];
-                    if k == sum::COST && squared {
+                    let mut s = if whole {
+                        d.sums[k]
+                    } else {
+                        inner(k) + d.sums[k]
+                    };
+                    if k == sum::COST && squared && !whole {
                         // The unsplit cells' second moments about their centres.
                         s += (inner(sum::MASS) - d.special_mass) / 6.0;
                     }
@@ -202,6 +223,67 @@ impl Exact {
                 Ok(out)
             })
             .collect()
+    }
+
+    /// Whether the stage computes every cell's values itself (a uniform density and the
+    /// squared cost: the unsplit cells' sums are closed forms over runs of cells), instead
+    /// of correcting the backend's sums (which, on the GPU and the CPU's twins, carry each
+    /// cell's `f32` rounding of `|c − p|²`).
+    fn whole(&self, params: &Params) -> bool {
+        params.density_kind == density_kind::UNIFORM && params.cost_kind == cost_kind::SQUARED
+    }
+
+    /// The values of the cells that are not special, for a uniform density (φ = 1) and the
+    /// squared cost, in row order: each row's cells between two special cells have one
+    /// owner and are all inside or all outside (an owner or the inside test can change
+    /// between two neighbours only across a Voronoi or domain edge that crosses one of
+    /// them, which makes it special), so each such run adds closed forms: its cell count,
+    /// Σ(c − p), Σ|c − p|² + n/6 (cell units) and twice Σ(c − p).
+    fn runs(
+        &self,
+        lattice: &[LatticePoint],
+        buckets: &split::Buckets,
+        special: &[(u32, Option<usize>, usize, usize)],
+    ) -> Vec<(u32, [f64; SUM_COUNT])> {
+        let grid = &self.problem.grid;
+        let (w, h) = (grid.width, grid.height);
+        let rows: Vec<Vec<(u32, [f64; SUM_COUNT])>> = (0..h)
+            .into_par_iter()
+            .map(|j| {
+                let row = (j * w, (j + 1) * w);
+                let lo = special.partition_point(|c| c.0 < row.0);
+                let hi = special.partition_point(|c| c.0 < row.1);
+                let mut out = Vec::new();
+                let mut from = row.0;
+                let ends = special[lo..hi].iter().map(|c| c.0).chain([row.1]);
+                for end in ends {
+                    if end > from && self.centre_inside(from) {
+                        let (i0, n) = (from - row.0, end - from);
+                        let centre = [
+                            i64::from(Grid::centre_lattice(i0)),
+                            i64::from(Grid::centre_lattice(j)),
+                        ];
+                        let v = buckets.nearest(lattice, centre);
+                        let p = split::cell_point(lattice[v as usize]);
+                        let n = f64::from(n);
+                        let u0 = f64::from(i0) + 0.5 - p.x;
+                        let uy = f64::from(j) + 0.5 - p.y;
+                        let sx = n * u0 + n * (n - 1.0) / 2.0;
+                        let sxx = n * u0 * u0
+                            + u0 * n * (n - 1.0)
+                            + (n - 1.0) * n * (2.0 * n - 1.0) / 6.0;
+                        let (mx, my) = (sx, n * uy);
+                        out.push((
+                            v,
+                            [n, mx, my, sxx + n * uy * uy + n / 6.0, 2.0 * mx, 2.0 * my],
+                        ));
+                    }
+                    from = end + 1;
+                }
+                out
+            })
+            .collect();
+        rows.into_iter().flatten().collect()
     }
 
     /// The corrections of one special cell, appended to `out`: the centre rule taken out,
@@ -247,11 +329,12 @@ impl Exact {
         candidates.push(owner);
         candidates.sort_unstable();
         candidates.dedup();
-        if bc.is_none() && candidates.len() == 1 {
+        let whole = self.whole(params);
+        if bc.is_none() && candidates.len() == 1 && !whole {
             // A whole square of its centre's owner: the unsplit cells' rule holds.
             return Ok(());
         }
-        if centre_inside {
+        if centre_inside && !whole {
             let values = centre_values(params, problem, phi, lattice[owner as usize], i, j);
             out.push((owner, values.map(|x| -x), values[0]));
         }
