@@ -516,3 +516,75 @@ fn create_wraps_the_backend_only_for_exact_quadrature() {
     assert!(text.contains("quadrature = \"exact\""), "{text}");
     assert_eq!(scenario(&text).problem.quadrature, Quadrature::Exact);
 }
+
+#[test]
+fn covgrid_run_and_bench_take_the_quadrature() {
+    use std::process::Command;
+    let dir = common::TempDir::new("exact-cli");
+    let file = dir.join("exact.toml");
+    std::fs::write(
+        &file,
+        "[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\nobstacles = [[[0.3, 0.3], [0.6, 0.35], [0.4, 0.6]]]\n[grid]\nresolution = 48\nquadrature = \"exact\"\n[vehicles]\ncount = 6\nseed = 4\n[control]\niterations = 30\n",
+    )
+    .unwrap();
+    let bin = env!("CARGO_BIN_EXE_covgrid");
+    let check = Command::new(bin).arg("check").arg(&file).output().unwrap();
+    assert!(check.status.success());
+    assert!(String::from_utf8_lossy(&check.stdout).contains("quadrature = \"exact\""));
+    let out = dir.join("run");
+    let run = Command::new(bin)
+        .args(["run", "-q", "--backend", "cpu", "--out"])
+        .arg(&out)
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert!(
+        summary["backend"]
+            .as_str()
+            .unwrap()
+            .ends_with("exact cells"),
+        "{summary}"
+    );
+    // The masses are the domain's exact area: 1 minus the triangle's.
+    let tri = [[0.3, 0.3], [0.6, 0.35], [0.4, 0.6]];
+    let area = 1.0 - moments(&tri, [0.0, 0.0]).0.abs();
+    let total: f64 = summary["vehicles"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v["mass"].as_f64().unwrap())
+        .sum();
+    let snapped = scenario(&std::fs::read_to_string(&file).unwrap());
+    let lattice_area: f64 = {
+        let polys = polygons(&snapped);
+        moments(&polys[0], polys[0][0]).0 - moments(&polys[1], polys[1][0]).0
+    };
+    assert!(
+        (total - lattice_area).abs() <= 1e-9 * lattice_area,
+        "{total} vs {lattice_area}"
+    );
+    assert!((total - area).abs() < 1e-3, "{total} vs {area}");
+    // The GPU bench refuses the exact stage with a message naming the option.
+    let bench = Command::new(bin)
+        .args([
+            "bench",
+            "--backend",
+            "gpu",
+            "--quadrature",
+            "exact",
+            "--iterations",
+            "1",
+        ])
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert_eq!(bench.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bench.stderr).contains("--quadrature"));
+}
