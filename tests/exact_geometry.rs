@@ -588,3 +588,23 @@ fn covgrid_run_and_bench_take_the_quadrature() {
     assert_eq!(bench.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bench.stderr).contains("--quadrature"));
 }
+
+#[test]
+fn a_density_that_turns_negative_is_still_an_error() {
+    let s = exact_scenario(
+        "[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\n",
+        24,
+        "count = 4\nseed = 2",
+        "[density]\nkind = \"expression\"\nexpr = \"1.5 - t - x\"\n",
+    );
+    let l = lattice(&s);
+    for (kind, inner) in backends("a_density_that_turns_negative", &s.problem, l.len()) {
+        let mut b = ExactBackend::new(inner, &s.problem).unwrap();
+        covgrid::backend::Backend::set_time(&mut b, 0.0);
+        assert!(cell_integrals(&mut b, &s.problem, &l).is_ok(), "{kind:?}");
+        covgrid::backend::Backend::set_time(&mut b, 1.0);
+        let e = cell_integrals(&mut b, &s.problem, &l).unwrap_err();
+        assert!(e.to_string().contains("negative"), "{kind:?}: {e}");
+        assert_eq!(e.exit_code(), 2);
+    }
+}
