@@ -70,16 +70,6 @@ pub fn unit_square_halves() -> [HalfPlane; 4] {
     ]
 }
 
-/// The unit square, counter-clockwise.
-pub fn unit_square() -> Vec<DVec2> {
-    vec![
-        DVec2::new(0.0, 0.0),
-        DVec2::new(1.0, 0.0),
-        DVec2::new(1.0, 1.0),
-        DVec2::new(0.0, 1.0),
-    ]
-}
-
 /// `floor(num / den)` for `den > 0`.
 fn floor_div(num: i128, den: i128) -> i128 {
     num.div_euclid(den)

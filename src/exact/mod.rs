@@ -1,6 +1,6 @@
 //! Exact cell geometry (`[grid] quadrature = "exact"`): a stage after any backend's
 //! `evaluate` that corrects its per-vehicle sums from the centre rule to exact cell
-//! geometry, so both backends give the same numbers without touching their inner loops.
+//! geometry, the same way after either backend, without touching their inner loops.
 //!
 //! # What it computes
 //! The centre rule counts each cell wholly for the vehicle nearest its centre, and wholly
