@@ -3,12 +3,15 @@
 # target/.venv-test with maturin, numpy and pytest from the registry, one release build of
 # the extension (a wheel in target/wheels) installed into it, and its pytest suite, which
 # compares against the CLI binary that `cargo test` built. Runs both halves and fails when
-# either fails.
+# either fails. `cargo test` runs the GPU stages on the native 64-bit path where the
+# adapter has it; the cross-backend suite then runs again on the emulated path
+# (COVGRID_GPU_INT64=0).
 set -uo pipefail
 cd "$(dirname "$0")/.."
 
 status=0
 cargo test || status=1
+COVGRID_GPU_INT64=0 cargo test --test backends_agree --test gpu_errors || status=1
 
 venv=target/.venv-test
 python=${PYTHON:-python3}

@@ -1,10 +1,17 @@
 // common.wgsl: declarations every stage shares. Prepended to each stage's source
 // (see src/gpu/pipelines.rs). Structs: keep in sync with src/shader_data.rs.
 //
-// WGSL has no 64-bit integers and no float atomics, so this file carries:
+// Core WGSL has no 64-bit integers and no float atomics, so this file carries, in the
+// generated(wide_int) block:
 // - exact 64-bit products and sums on vec2<u32> (lo, hi), for squared lattice distances
 //   and cross products (twins: Rust's native i64/u64 in src/grid.rs, src/cpu/*.rs);
-// - the 128-bit fixed-point format of src/fixed.rs on vec4<u32> (little-endian words);
+// - the 128-bit fixed-point format of src/fixed.rs as `Fixed`, vec4<u32> (little-endian
+//   words).
+// The block as written here emulates both on 32-bit words. Where the device has
+// SHADER_INT64 and 64-bit atomics (and COVGRID_GPU_INT64 is not 0), gpu::pipelines
+// replaces it by the native block of shaders/native64.wgsl: the same functions with the
+// same signatures computed in u64/i64, and `Fixed` as vec2<u64> (lo, hi). Both give the
+// same bits.
 // - the norms' comparison keys (twin in src/metric.rs);
 // - the density and cost kernels (twins in src/density.rs and src/cost.rs), with a
 //   `generated(...)` block that src/gpu/pipelines.rs replaces by an expression's WGSL.
@@ -58,6 +65,7 @@ fn centre_lattice(i: u32) -> i32 {
     return i32(i) * SUBCELL + SUBCELL / 2;
 }
 
+// generated(wide_int)
 // ---- exact 64-bit arithmetic on vec2<u32>(lo, hi) ----
 
 // a * b as a 64-bit unsigned product.
@@ -125,19 +133,11 @@ fn norm_key(metric: u32, dx: u32, dy: u32) -> vec2<u32> {
     }
 }
 
-// The key between lattice points. Twin: metric::key.
-fn dist_key(metric: u32, a: vec2<i32>, b: vec2<i32>) -> vec2<u32> {
-    return norm_key(metric, u32(abs(a.x - b.x)), u32(abs(a.y - b.y)));
-}
+// ---- 128-bit fixed point on vec4<u32>. Twin: src/fixed.rs ----
 
-// (d, v) < (best_d, best_v) lexicographically: nearer, or as near with a lower index.
-fn nearer(d: vec2<u32>, v: u32, best_d: vec2<u32>, best_v: u32) -> bool {
-    return less64(d, best_d) || (all(d == best_d) && v < best_v);
-}
+alias Fixed = vec4<u32>;
 
-// ---- 128-bit fixed point (64 fraction bits) on vec4<u32>. Twin: src/fixed.rs ----
-
-fn add128(a: vec4<u32>, b: vec4<u32>) -> vec4<u32> {
+fn add128(a: Fixed, b: Fixed) -> Fixed {
     var r = vec4<u32>(0u);
     var carry = 0u;
     for (var k = 0u; k < 4u; k++) {
@@ -151,12 +151,12 @@ fn add128(a: vec4<u32>, b: vec4<u32>) -> vec4<u32> {
     return r;
 }
 
-fn neg128(a: vec4<u32>) -> vec4<u32> {
+fn neg128(a: Fixed) -> Fixed {
     return add128(~a, vec4<u32>(1u, 0u, 0u, 0u));
 }
 
 // v * 2^fraction_bits truncated toward zero. Twin: fixed::to_fixed (bit for bit).
-fn to_fixed(v: f32, fraction_bits: i32) -> vec4<u32> {
+fn to_fixed(v: f32, fraction_bits: i32) -> Fixed {
     let bits = bitcast<u32>(v);
     let exponent = i32((bits >> 23u) & 0xffu);
     if (exponent == 0) {
@@ -186,6 +186,28 @@ fn to_fixed(v: f32, fraction_bits: i32) -> vec4<u32> {
         return neg128(m);
     }
     return m;
+}
+
+// Word k (0 = least significant) of a, as 32 bits.
+fn fixed_word(a: Fixed, k: u32) -> u32 {
+    return a[k];
+}
+
+// Whether a is zero.
+fn fixed_is_zero(a: Fixed) -> bool {
+    return all(a == vec4<u32>(0u));
+}
+
+// end generated(wide_int)
+
+// The key between lattice points. Twin: metric::key.
+fn dist_key(metric: u32, a: vec2<i32>, b: vec2<i32>) -> vec2<u32> {
+    return norm_key(metric, u32(abs(a.x - b.x)), u32(abs(a.y - b.y)));
+}
+
+// (d, v) < (best_d, best_v) lexicographically: nearer, or as near with a lower index.
+fn nearer(d: vec2<u32>, v: u32, best_d: vec2<u32>, best_v: u32) -> bool {
+    return less64(d, best_d) || (all(d == best_d) && v < best_v);
 }
 
 // Whether v is finite and below 2^limit_bits in magnitude, on its exponent bits.

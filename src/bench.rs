@@ -68,6 +68,9 @@ pub struct GpuInfo {
     pub driver_info: String,
     pub vendor: u32,
     pub device: u32,
+    /// The stages' 64-bit arithmetic: `native` (u64/i64 and 64-bit atomics) or
+    /// `emulated` (32-bit words; no adapter support, or `COVGRID_GPU_INT64=0`).
+    pub int64: crate::gpu::pipelines::IntPath,
 }
 
 /// Per-iteration means of [`crate::gpu::Traffic`] over the timed iterations.
@@ -262,6 +265,7 @@ pub fn time_scenario(
                 driver_info: info.driver_info.clone(),
                 vendor: info.vendor,
                 device: info.device,
+                int64: gpu.int_path(),
             };
             let state = gpu.state_bytes(grid.cells(), vehicles);
             (Some(gpu_info), Some(transfers), gpu.name(), state)

@@ -15,7 +15,17 @@ pub const UNASSIGNED: u32 = u32::MAX - 1;
 /// Tile side of the assign stage, in cells (the GPU's workgroup is `TILE × TILE`).
 pub const TILE: u32 = 8;
 /// Cells per reduce invocation: the GPU's reduce walks a strip of `STRIP` cells of a row.
-pub const STRIP: u32 = 16;
+pub const STRIP: u32 = 8;
+/// log2 of [`TABLE_CAPACITY`].
+pub const TABLE_BITS: u32 = 7;
+/// Slots of the reduce stage's per-workgroup table of the tile's owners (workgroup memory:
+/// 27 words a slot, 13.5 KiB of the 16 KiB every adapter has). A run whose owner finds the
+/// table full is added to the global accumulators directly.
+pub const TABLE_CAPACITY: u32 = 1 << TABLE_BITS;
+/// `u32` status words after the accumulators: the lowest cell with a bad density and the
+/// lowest with a value out of range (each as `cells − index`, 0 for none), and the runs
+/// the reduce stage added past its full table.
+pub const STATUS_WORDS: usize = 3;
 
 /// Number of fixed-point sums kept per vehicle (see [`Accumulator`]).
 pub const SUM_COUNT: usize = 6;

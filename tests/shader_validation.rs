@@ -3,29 +3,57 @@
 //! stage's bindings have the kinds and element sizes of the stage table; the shared structs
 //! have the same sizes in WGSL as in `shader_data.rs`; the generated prelude carries the
 //! Rust values; and a missing generated block is an error. All failures are reported at once.
+//! Each stage validates on both integer paths: emulated without any capability, native
+//! (shaders/native64.wgsl spliced in) with naga's 64-bit integer and atomic capabilities.
 
-use covgrid::gpu::pipelines::{prelude, Binding, ShaderConfig, Stage, REDUCE, STAGES};
+use covgrid::gpu::pipelines::{
+    prelude, Binding, IntPath, ShaderConfig, Stage, NATIVE64_BLOCKS, REDUCE, STAGES,
+};
 use covgrid::shader_data::{DensityTerm, Edge, Params};
 
 fn module(wgsl: &str) -> Result<naga::Module, String> {
+    module_with(wgsl, naga::valid::Capabilities::empty())
+}
+
+/// The capabilities wgpu gives naga on a device with `pipelines::INT64_FEATURES`.
+fn int64_capabilities() -> naga::valid::Capabilities {
+    naga::valid::Capabilities::SHADER_INT64 | naga::valid::Capabilities::SHADER_INT64_ATOMIC_ALL_OPS
+}
+
+/// The module of `wgsl` validated for `path`: the emulated path needs no capability.
+fn module_for(wgsl: &str, path: IntPath) -> Result<naga::Module, String> {
+    match path {
+        IntPath::Emulated => module(wgsl),
+        IntPath::Native => module_with(wgsl, int64_capabilities()),
+    }
+}
+
+const PATHS: [IntPath; 2] = [IntPath::Emulated, IntPath::Native];
+
+fn config(path: IntPath) -> ShaderConfig {
+    ShaderConfig::default().with_int_path(path).unwrap()
+}
+
+fn module_with(
+    wgsl: &str,
+    capabilities: naga::valid::Capabilities,
+) -> Result<naga::Module, String> {
     let module = naga::front::wgsl::parse_str(wgsl).map_err(|e| e.emit_to_string(wgsl))?;
-    naga::valid::Validator::new(
-        naga::valid::ValidationFlags::all(),
-        naga::valid::Capabilities::empty(),
-    )
-    .validate(&module)
-    .map_err(|e| e.emit_to_string(wgsl))?;
+    naga::valid::Validator::new(naga::valid::ValidationFlags::all(), capabilities)
+        .validate(&module)
+        .map_err(|e| e.emit_to_string(wgsl))?;
     Ok(module)
 }
 
 #[test]
 fn every_stage_validates_with_naga() {
-    let failures: Vec<String> = STAGES
+    let failures: Vec<String> = PATHS
         .iter()
-        .filter_map(|stage| {
-            module(&stage.wgsl(&ShaderConfig::default()).unwrap())
+        .flat_map(|&path| STAGES.iter().map(move |stage| (path, stage)))
+        .filter_map(|(path, stage)| {
+            module_for(&stage.wgsl(&config(path)).unwrap(), path)
                 .err()
-                .map(|e| format!("{}:\n{e}", stage.name))
+                .map(|e| format!("{} ({path:?}):\n{e}", stage.name))
         })
         .collect();
     assert!(
@@ -37,9 +65,46 @@ fn every_stage_validates_with_naga() {
 }
 
 #[test]
-fn every_stage_has_its_entry_point_and_bindings() {
+fn the_native_path_replaces_the_emulated_arithmetic_everywhere() {
     for stage in STAGES {
-        let m = module(&stage.wgsl(&ShaderConfig::default()).unwrap()).unwrap();
+        let emulated = stage.wgsl(&config(IntPath::Emulated)).unwrap();
+        let native = stage.wgsl(&config(IntPath::Native)).unwrap();
+        // The emulated source needs no 64-bit capability; the native one needs it.
+        assert!(
+            emulated.contains("alias Fixed = vec4<u32>;"),
+            "{}",
+            stage.name
+        );
+        assert!(!emulated.contains("u64("), "{}", stage.name);
+        assert!(
+            native.contains("alias Fixed = vec2<u64>;"),
+            "{}",
+            stage.name
+        );
+        assert!(!native.contains("let a0 = a & 0xffffu;"), "{}", stage.name);
+        assert!(
+            module(&native).is_err(),
+            "{}: the native source validated without the int64 capability",
+            stage.name
+        );
+    }
+    let reduce = REDUCE.wgsl(&config(IntPath::Native)).unwrap();
+    assert!(
+        reduce.contains("array<atomic<u64>"),
+        "the table's sums are not u64"
+    );
+    for name in NATIVE64_BLOCKS {
+        assert!(STAGES.iter().any(|s| s.blocks.contains(&name)), "{name}");
+    }
+}
+
+#[test]
+fn every_stage_has_its_entry_point_and_bindings() {
+    for (path, stage) in PATHS
+        .iter()
+        .flat_map(|&p| STAGES.iter().map(move |s| (p, s)))
+    {
+        let m = module_for(&stage.wgsl(&config(path)).unwrap(), path).unwrap();
         let entry = m.entry_points.iter().find(|e| e.name == stage.name);
         let entry =
             entry.unwrap_or_else(|| panic!("{}: no entry point named after the stage", stage.name));
@@ -126,10 +191,11 @@ fn binding_mismatches(stage: &Stage, m: &naga::Module) -> Vec<String> {
 
 #[test]
 fn every_binding_has_the_kind_and_size_of_the_stage_table() {
-    let failures: Vec<String> = STAGES
+    let failures: Vec<String> = PATHS
         .iter()
-        .flat_map(|stage| {
-            let m = module(&stage.wgsl(&ShaderConfig::default()).unwrap()).unwrap();
+        .flat_map(|&path| STAGES.iter().map(move |stage| (path, stage)))
+        .flat_map(|(path, stage)| {
+            let m = module_for(&stage.wgsl(&config(path)).unwrap(), path).unwrap();
             binding_mismatches(stage, &m)
         })
         .collect();
@@ -177,6 +243,14 @@ fn the_prelude_carries_the_rust_values() {
         };
         assert_eq!(value("TILE"), u64::from(TILE));
         assert_eq!(value("STRIP"), u64::from(STRIP));
+        assert_eq!(
+            value("TABLE_CAPACITY"),
+            u64::from(covgrid::shader_data::TABLE_CAPACITY)
+        );
+        assert_eq!(
+            1u64 << value("TABLE_BITS"),
+            u64::from(covgrid::shader_data::TABLE_CAPACITY)
+        );
         assert_eq!(value("SUM_COUNT"), SUM_COUNT as u64);
         assert_eq!(value("ACCUMULATOR_WORDS"), ACCUMULATOR_WORDS as u64);
         assert_eq!(value("OUTSIDE"), u64::from(OUTSIDE));
@@ -276,9 +350,13 @@ fn generated_sources_validate_with_naga() {
         );
         let s = covgrid::scenario::parse(&text, std::path::Path::new("shader.toml"))
             .unwrap_or_else(|e| panic!("{e}"));
-        let config = ShaderConfig::for_problem(&s.problem);
-        assert!(!config.blocks.is_empty(), "{density}: nothing generated");
-        for stage in STAGES {
+        let generated = ShaderConfig::for_problem(&s.problem);
+        assert!(!generated.blocks.is_empty(), "{density}: nothing generated");
+        for (path, stage) in PATHS
+            .iter()
+            .flat_map(|&p| STAGES.iter().map(move |s| (p, s)))
+        {
+            let config = generated.clone().with_int_path(path).unwrap();
             let source = stage.wgsl(&config).unwrap();
             // The splice happened: each block's code is in the stage that has its block.
             for (name, code) in &config.blocks {
@@ -294,8 +372,11 @@ fn generated_sources_validate_with_naga() {
                     );
                 }
             }
-            if let Err(e) = module(&source) {
-                failures.push(format!("{} with {density} / {cost}:\n{e}", stage.name));
+            if let Err(e) = module_for(&source, path) {
+                failures.push(format!(
+                    "{} ({path:?}) with {density} / {cost}:\n{e}",
+                    stage.name
+                ));
             }
         }
     }

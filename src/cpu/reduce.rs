@@ -10,9 +10,10 @@
 //! indices are returned, as the shader reports them, and the backend fails (the problem
 //! says why, `Problem::check_cell`). Rows are walked in
 //! parallel; consecutive cells of one owner are summed in registers (128-bit integers,
-//! exact) and flushed to that vehicle's atomic accumulators when the owner changes, as the
-//! shader does per strip. Integer sums do not depend on
-//! the order of additions, so the result is bit-identical for any thread count.
+//! exact) and flushed to that vehicle's atomic accumulators when the owner changes (the
+//! shader does the same per strip, into its tile's table of owners, which it flushes once
+//! per owner per tile). Integer sums do not depend on the order of additions, so the
+//! result is bit-identical for any thread count and any grouping of the runs.
 
 use std::sync::atomic::{AtomicU32, Ordering};
 

@@ -7,9 +7,15 @@
 //! virtual), then software adapters such as lavapipe; Vulkan before other backends.
 //! `backend = auto` takes only real GPUs: a software rasterizer is slower than the CPU
 //! backend, so auto uses it only when `WGPU_ADAPTER_NAME` selects it.
+//!
+//! A device is opened with timestamp queries and with native 64-bit integers and 64-bit
+//! atomics (`pipelines::INT64_FEATURES`) where the adapter has them; the stages then use
+//! the native arithmetic unless `COVGRID_GPU_INT64=0` asks for the emulated one
+//! ([`Gpu::int_path`]).
 
 use std::sync::{Arc, Mutex};
 
+use crate::gpu::pipelines::{IntPath, INT64_FEATURES};
 use crate::{Error, Result};
 
 /// The adapters this process can see, honouring `WGPU_BACKEND`.
@@ -120,7 +126,11 @@ impl Gpu {
 
     /// Opens a device on `adapter` with `limits` (tests use tighter ones than the adapter's).
     pub fn open_with_limits(adapter: wgpu::Adapter, limits: wgpu::Limits) -> Result<Gpu> {
-        let features = adapter.features() & wgpu::Features::TIMESTAMP_QUERY;
+        let offered = adapter.features();
+        let mut features = offered & wgpu::Features::TIMESTAMP_QUERY;
+        if offered.contains(INT64_FEATURES) {
+            features |= INT64_FEATURES;
+        }
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("covgrid::device"),
             required_features: features,
@@ -147,6 +157,41 @@ impl Gpu {
     pub fn describe(&self) -> String {
         describe(&self.adapter.get_info())
     }
+
+    /// Whether the device was opened with native 64-bit integers and atomics.
+    pub fn has_int64(&self) -> bool {
+        self.device.features().contains(INT64_FEATURES)
+    }
+
+    /// The arithmetic the stages use on this device: native where it has 64-bit integers
+    /// and atomics, unless `COVGRID_GPU_INT64=0` forces the emulated path (`1` or unset:
+    /// native where available; anything else is an error).
+    pub fn int_path(&self) -> Result<IntPath> {
+        let native = match int64_wanted()? {
+            false => false,
+            true => self.has_int64(),
+        };
+        Ok(if native {
+            IntPath::Native
+        } else {
+            IntPath::Emulated
+        })
+    }
+}
+
+/// `COVGRID_GPU_INT64`: false for `0`, true for `1` or unset.
+fn int64_wanted() -> Result<bool> {
+    match std::env::var("COVGRID_GPU_INT64") {
+        Err(_) => Ok(true),
+        Ok(v) if v == "1" => Ok(true),
+        Ok(v) if v == "0" => Ok(false),
+        Ok(v) => Err(Error::Invalid {
+            path: "environment".into(),
+            field: "COVGRID_GPU_INT64".into(),
+            location: None,
+            message: format!("must be 0 (emulated 64-bit arithmetic) or 1 (native where the adapter has it), not {v:?}"),
+        }),
+    }
 }
 
 /// `name (backend, device type)` of an adapter.
@@ -165,7 +210,7 @@ pub fn adapter_report() -> String {
         let info = a.get_info();
         let l = a.limits();
         out.push_str(&format!(
-            "{}\n  driver: {} {}\n  max storage binding: {} MiB, max buffer: {} MiB, max workgroups per dimension: {}\n  timestamp queries: {}\n",
+            "{}\n  driver: {} {}\n  max storage binding: {} MiB, max buffer: {} MiB, max workgroups per dimension: {}\n  timestamp queries: {}\n  64-bit integers and atomics: {}\n",
             describe(&info),
             info.driver,
             info.driver_info,
@@ -173,6 +218,12 @@ pub fn adapter_report() -> String {
             l.max_buffer_size >> 20,
             l.max_compute_workgroups_per_dimension,
             if a.features().contains(wgpu::Features::TIMESTAMP_QUERY) { "yes" } else { "no" },
+            match (a.features().contains(INT64_FEATURES), int64_wanted()) {
+                (true, Ok(true)) => "yes (the stages use them)",
+                (true, Ok(false)) => "yes (not used: COVGRID_GPU_INT64=0)",
+                (true, Err(_)) => "yes (COVGRID_GPU_INT64 is neither 0 nor 1)",
+                (false, _) => "no (the stages emulate them)",
+            },
         ));
     }
     out

@@ -3,17 +3,20 @@
 //! # How it works
 //! At creation (once per run) the backend checks the problem against the adapter's limits,
 //! allocates every buffer (an image density's texels included), builds the three pipelines
-//! with the problem's generated code (`pipelines::ShaderConfig`: expressions become WGSL)
-//! and their bind groups, and runs
+//! with the problem's generated code (`pipelines::ShaderConfig`: expressions become WGSL;
+//! native or emulated 64-bit arithmetic, `pipelines::IntPath`, chosen by
+//! [`Gpu::int_path`] or [`GpuBackend::with_gpu_path`]) and their bind groups, and runs
 //! `rasterize` to mark inside cells in the owner buffer. Each iteration then:
 //!
 //! 1. uploads the per-iteration constants (the time t among them: a time-varying density
 //!    is re-evaluated from it, nothing else is uploaded), the lattice positions and the
 //!    bucket grid (O(n) words, built on the CPU by `buckets.rs`);
 //! 2. clears the accumulators, dispatches `assign` (one workgroup per 8×8 tile) and
-//!    `reduce` (one invocation per 16-cell strip), and copies the accumulators (100 bytes
-//!    per vehicle, and two status words naming the first cell with a bad density and the
-//!    first with a value out of its sum's range) to a mapped read-back buffer: the only
+//!    `reduce` (one invocation per 8-cell strip, one workgroup per 64×8 tile, which sums
+//!    its owners in workgroup memory and flushes each once), and copies the accumulators
+//!    (100 bytes per vehicle, and three status words: the first cell with a bad density,
+//!    the first with a value out of its sum's range, and the runs the reduce added past a
+//!    full table, [`GpuBackend::runs_past_table`]) to a mapped read-back buffer: the only
 //!    data that comes back;
 //! 3. waits for the submission (with a timeout, so a hung device is an error, not a hang),
 //!    and checks the device's error sink.
@@ -36,11 +39,11 @@ use crate::buckets::Buckets;
 use crate::grid::LatticePoint;
 use crate::problem::FixedCellSums;
 use crate::problem::Problem;
-use crate::shader_data::{Accumulator, Params, OUTSIDE};
+use crate::shader_data::{Accumulator, Params, OUTSIDE, STATUS_WORDS};
 use crate::{Error, Result};
 
 pub use device::{adapter_report, choose_adapter, Gpu};
-use pipelines::{Pipeline, ShaderConfig, ASSIGN, RASTERIZE, REDUCE};
+use pipelines::{IntPath, Pipeline, ShaderConfig, ASSIGN, RASTERIZE, REDUCE};
 
 /// Bytes the GPU backend holds per vehicle across iterations: the lattice position (8),
 /// the bucket list entry and start (8), and the accumulator (100).
@@ -102,6 +105,10 @@ pub struct GpuBackend {
     stage_times: Vec<(&'static str, f64)>,
     /// Counted by `submit`, `read` and `upload` (a `Cell`: `read` takes `&self`).
     traffic: std::cell::Cell<Traffic>,
+    /// The stages' 64-bit arithmetic.
+    int_path: IntPath,
+    /// Runs the last evaluation's reduce added past a full table (the third status word).
+    runs_past_table: u32,
 }
 
 /// GPU timestamps around the assign and reduce passes (when the adapter has them and
@@ -158,15 +165,34 @@ impl GpuBackend {
         Self::with_gpu(Gpu::open(adapter)?, problem, vehicles)
     }
 
-    /// A backend on an already opened device (tests and benchmarks inject one).
+    /// A backend on an already opened device (tests and benchmarks inject one), with the
+    /// arithmetic [`Gpu::int_path`] picks.
     pub fn with_gpu(gpu: Gpu, problem: &Problem, vehicles: usize) -> Result<Self> {
+        let path = gpu.int_path()?;
+        Self::with_gpu_path(gpu, problem, vehicles, path)
+    }
+
+    /// A backend on an already opened device with the stages' arithmetic `int_path`
+    /// ([`IntPath::Native`] needs a device opened with `pipelines::INT64_FEATURES`).
+    pub fn with_gpu_path(
+        gpu: Gpu,
+        problem: &Problem,
+        vehicles: usize,
+        int_path: IntPath,
+    ) -> Result<Self> {
+        if int_path == IntPath::Native && !gpu.has_int64() {
+            return Err(Error::Gpu(format!(
+                "{} was opened without 64-bit integers and atomics",
+                gpu.describe()
+            )));
+        }
         let cells = problem.grid.cells();
         let n = vehicles.max(1);
         let limits = gpu.device.limits();
         let owner_bytes = cells as u64 * 4;
-        // The accumulators, then two status words (the lowest bad density cell, the lowest
-        // cell with a value out of range).
-        let accumulator_bytes = (n * std::mem::size_of::<Accumulator>()) as u64 + 8;
+        // The accumulators, then the status words (the lowest bad density cell, the lowest
+        // cell with a value out of range, the runs added past a full table).
+        let accumulator_bytes = (n * std::mem::size_of::<Accumulator>() + 4 * STATUS_WORDS) as u64;
         let bucket_bytes = (Buckets::capacity(n) as u64 + 1) * 4;
         let sample_bytes = std::mem::size_of_val(problem.density.samples()) as u64;
         let largest = owner_bytes
@@ -265,7 +291,7 @@ impl GpuBackend {
             usage: wgpu::BufferUsages::STORAGE,
         });
 
-        let config = ShaderConfig::for_problem(problem);
+        let config = ShaderConfig::for_problem(problem).with_int_path(int_path)?;
         let rasterize = Pipeline::build(device, &RASTERIZE, &config)?;
         let assign = Pipeline::build(device, &ASSIGN, &config)?;
         let reduce = Pipeline::build(device, &REDUCE, &config)?;
@@ -329,6 +355,8 @@ impl GpuBackend {
             assign: (assign, assign_group),
             reduce: (reduce, reduce_group),
             gpu,
+            int_path,
+            runs_past_table: 0,
         };
         backend.submit(encoder)?;
         backend.cells_inside = backend.owners()?.iter().filter(|&&o| o != OUTSIDE).count() as u64;
@@ -363,6 +391,18 @@ impl GpuBackend {
             period: f64::from(self.gpu.queue.get_timestamp_period()),
         });
         true
+    }
+
+    /// The stages' 64-bit arithmetic (native or emulated).
+    pub fn int_path(&self) -> IntPath {
+        self.int_path
+    }
+
+    /// The runs the last evaluation's reduce stage added straight to the global
+    /// accumulators because its tile's table of owners was full (0 when every tile's
+    /// owners fit).
+    pub fn runs_past_table(&self) -> u32 {
+        self.runs_past_table
     }
 
     /// What the backend has moved so far (see [`Traffic`]).
@@ -445,7 +485,11 @@ impl GpuBackend {
 
 impl Backend for GpuBackend {
     fn name(&self) -> String {
-        format!("gpu: {}", self.gpu.describe())
+        format!(
+            "gpu: {}, {} 64-bit arithmetic",
+            self.gpu.describe(),
+            self.int_path.name()
+        )
     }
 
     fn cells_inside(&self) -> u64 {
@@ -527,7 +571,7 @@ impl Backend for GpuBackend {
         self.submit(encoder)?;
         // One map: the accumulators and status words, then the timestamps.
         let n = self.n;
-        let (sums, status, unfit, ticks) =
+        let (sums, status, unfit, past_table, ticks) =
             self.read_with(&self.buffers.accumulators_readback, |bytes| {
                 let (accumulators, tail) = bytes.split_at(accumulator_bytes as usize);
                 let ticks: [u64; 4] =
@@ -545,8 +589,9 @@ impl Backend for GpuBackend {
                         }
                     })
                     .collect();
-                (sums, word(0), word(1), ticks)
+                (sums, word(0), word(1), word(2), ticks)
             })?;
+        self.runs_past_table = past_table;
         if let Some(t) = &self.timestamps {
             let ms = |a: u64, b: u64| b.saturating_sub(a) as f64 * t.period * 1e-6;
             self.stage_times = vec![

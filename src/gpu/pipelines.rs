@@ -12,7 +12,10 @@
 
 use crate::expr::{self, literal};
 use crate::problem::Problem;
-use crate::shader_data::{Params, ACCUMULATOR_WORDS, OUTSIDE, STRIP, SUM_COUNT, TILE, UNASSIGNED};
+use crate::shader_data::{
+    Params, ACCUMULATOR_WORDS, OUTSIDE, STRIP, SUM_COUNT, TABLE_BITS, TABLE_CAPACITY, TILE,
+    UNASSIGNED,
+};
 use crate::{Error, Result};
 
 /// How a stage sees one binding.
@@ -64,7 +67,7 @@ pub const RASTERIZE: Stage = Stage {
     bindings: &[P, R(EDGE), R(WORD), W(WORD)],
     workgroup: [8, 8],
     cells_per_invocation: [1, 1],
-    blocks: &["cost_expr"],
+    blocks: &["wide_int", "cost_expr"],
 };
 
 /// Stage 2: nearest vehicle per cell, one workgroup per `TILE × TILE` tile.
@@ -75,18 +78,25 @@ pub const ASSIGN: Stage = Stage {
     bindings: &[P, R(POINT), R(WORD), R(WORD), W(WORD)],
     workgroup: [TILE, TILE],
     cells_per_invocation: [1, 1],
-    blocks: &["cost_expr"],
+    blocks: &["wide_int", "cost_expr"],
 };
 
-/// Stage 3: per-vehicle sums, one invocation per strip of `STRIP` cells of a row.
+/// Stage 3: per-vehicle sums, one invocation per strip of `STRIP` cells of a row, one
+/// workgroup per tile of `8·STRIP × 8` cells (its owners summed in workgroup memory).
 pub const REDUCE: Stage = Stage {
     name: "reduce",
     source: include_str!("../../shaders/reduce.wgsl"),
     // params, positions, density_terms, owners, accumulators, density_samples
     bindings: &[P, R(POINT), R(TERM), R(WORD), W(WORD), R(WORD)],
-    workgroup: [64, 1],
+    workgroup: [8, 8],
     cells_per_invocation: [STRIP, 1],
-    blocks: &["cost_expr", "density_expr", "density_image_shape"],
+    blocks: &[
+        "wide_int",
+        "reduce_table",
+        "cost_expr",
+        "density_expr",
+        "density_image_shape",
+    ],
 };
 
 /// Every stage, in the order an iteration runs them.
@@ -122,6 +132,8 @@ pub fn prelude(stage: &Stage) -> String {
     constant("SUBCELL", "i32", crate::grid::SUBCELL.to_string());
     constant("TILE", "u32", u(TILE));
     constant("STRIP", "u32", u(STRIP));
+    constant("TABLE_BITS", "u32", u(TABLE_BITS));
+    constant("TABLE_CAPACITY", "u32", u(TABLE_CAPACITY));
     constant("SUM_COUNT", "u32", u(SUM_COUNT as u32));
     constant("ACCUMULATOR_WORDS", "u32", u(ACCUMULATOR_WORDS as u32));
     constant(
@@ -156,6 +168,49 @@ pub fn prelude(stage: &Stage) -> String {
     out
 }
 
+/// The native 64-bit variants of the `wide_int` and `reduce_table` blocks.
+pub const NATIVE64: &str = include_str!("../../shaders/native64.wgsl");
+
+/// The blocks [`NATIVE64`] replaces.
+pub const NATIVE64_BLOCKS: [&str; 2] = ["wide_int", "reduce_table"];
+
+/// The body of block `name` in [`NATIVE64`].
+fn native_block(name: &str) -> Result<String> {
+    let begin = format!("// generated({name})\n");
+    let end = format!("// end generated({name})");
+    match (NATIVE64.find(&begin), NATIVE64.find(&end)) {
+        (Some(b), Some(e)) if b + begin.len() <= e => Ok(NATIVE64[b + begin.len()..e].into()),
+        _ => Err(Error::Gpu(format!(
+            "shaders/native64.wgsl has no generated({name}) block"
+        ))),
+    }
+}
+
+/// How the stages do 64-bit and 128-bit integer arithmetic.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum IntPath {
+    /// `vec2<u32>` / `vec4<u32>` words with explicit carries: any adapter.
+    Emulated,
+    /// WGSL `u64`/`i64` and 64-bit atomics in workgroup memory: needs
+    /// [`INT64_FEATURES`].
+    Native,
+}
+
+impl IntPath {
+    /// `"native"` or `"emulated"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            IntPath::Emulated => "emulated",
+            IntPath::Native => "native",
+        }
+    }
+}
+
+/// The device features the [`IntPath::Native`] stages need.
+pub const INT64_FEATURES: wgpu::Features =
+    wgpu::Features::SHADER_INT64.union(wgpu::Features::SHADER_INT64_ATOMIC_ALL_OPS);
+
 /// The problem-specific code spliced into the stages: `(block name, WGSL)`.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct ShaderConfig {
@@ -163,6 +218,17 @@ pub struct ShaderConfig {
 }
 
 impl ShaderConfig {
+    /// `self` with `path`'s arithmetic: for [`IntPath::Native`], the blocks of
+    /// shaders/native64.wgsl; the emulated code is the stages' own.
+    pub fn with_int_path(mut self, path: IntPath) -> Result<ShaderConfig> {
+        if path == IntPath::Native {
+            for name in NATIVE64_BLOCKS {
+                self.blocks.push((name, native_block(name)?));
+            }
+        }
+        Ok(self)
+    }
+
     /// The blocks `problem` needs: its density expression, cost expression, image shape.
     pub fn for_problem(problem: &Problem) -> ShaderConfig {
         let mut blocks = Vec::new();
