@@ -20,6 +20,15 @@ pub struct FixedCellSums {
     pub cells: u32,
 }
 
+/// A vehicle's sums as `f64`, each `fixed::to_f64` of its [`FixedCellSums`] sum (bit for
+/// bit), and the cell count: what the control law needs (the GPU converts on the device,
+/// `shaders/convert.wgsl`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SumValues {
+    pub values: [f64; SUM_COUNT],
+    pub cells: u32,
+}
+
 /// The integrals over one vehicle's cell in world units, from its [`FixedCellSums`]
 /// ([`Problem::integrals`]).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -330,10 +339,25 @@ impl Problem {
     /// The integrals over the cell of the vehicle at lattice point `p`, in world units, from
     /// its fixed-point sums.
     pub fn integrals(&self, fixed: &FixedCellSums, p: LatticePoint) -> CellIntegrals {
+        self.integrals_of(&self.sum_values(fixed), p)
+    }
+
+    /// `fixed`'s sums as `f64` in their quantities' scales.
+    pub fn sum_values(&self, fixed: &FixedCellSums) -> SumValues {
+        SumValues {
+            values: std::array::from_fn(|k| {
+                to_f64(fixed.sums[k], self.scales[QUANTITY_OF_SUM[k]].fraction_bits)
+            }),
+            cells: fixed.cells,
+        }
+    }
+
+    /// [`Problem::integrals`] from sums already converted to `f64`.
+    pub fn integrals_of(&self, fixed: &SumValues, p: LatticePoint) -> CellIntegrals {
         let h = self.grid.cell_size;
         let area = h * h * self.density.bound;
         let (f_scale, g_scale) = self.cost.scales(h);
-        let s = |k: usize| to_f64(fixed.sums[k], self.scales[QUANTITY_OF_SUM[k]].fraction_bits);
+        let s = |k: usize| fixed.values[k];
         let position = self.grid.to_world(p);
         let mass = s(sum::MASS);
         let centroid = if mass > 0.0 {

@@ -130,6 +130,10 @@ pub struct Accumulator {
 /// `u32` words per vehicle in the accumulator buffer.
 pub const ACCUMULATOR_WORDS: usize = std::mem::size_of::<Accumulator>() / 4;
 
+/// `u32` words per vehicle the convert stage writes: [`SUM_COUNT`] `f64` bit patterns as
+/// (lo, hi) pairs, then the cell count (52 bytes).
+pub const VALUE_WORDS: usize = 2 * SUM_COUNT + 1;
+
 impl Accumulator {
     /// Sum `k` as a 128-bit integer.
     pub fn sum(&self, k: usize) -> u128 {

@@ -408,9 +408,10 @@ fn check_gpu_report(o: &Output, adapter: &wgpu::AdapterInfo) -> Value {
     assert_eq!(n("submissions_waited"), 1.0, "{r}");
     assert_eq!(n("maps"), 1.0, "{r}");
     assert_eq!(n("round_trips"), n("submissions_waited") + n("maps"), "{r}");
-    // At least the positions (8 bytes each) go up and the sums (100 bytes each) come down.
+    // At least the positions (8 bytes each) go up; the sums converted on the device (52
+    // bytes each), the 3 status words and the 4 timestamps' room (44 bytes) come down.
     assert!(n("bytes_uploaded") >= 8.0 * 8.0, "{r}");
-    assert!(n("bytes_downloaded") >= 8.0 * 100.0, "{r}");
+    assert_eq!(n("bytes_downloaded"), 8.0 * 52.0 + 44.0, "{r}");
     r
 }
 

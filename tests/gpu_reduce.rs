@@ -260,3 +260,201 @@ fn the_environment_picks_the_path_and_bench_names_it() {
     let message = String::from_utf8_lossy(&bad.stderr);
     assert!(message.contains("COVGRID_GPU_INT64"), "{test}: {message}");
 }
+
+/// The convert stage run by hand on `sums` (one `[u128; 6]` per vehicle) with these
+/// fraction bits: the f64 bits it writes per sum, and the cell counts it copies.
+fn convert_on_device(
+    gpu: &Gpu,
+    path: IntPath,
+    sums: &[[u128; 6]],
+    fraction_bits: [i32; 4],
+) -> Vec<([u64; 6], u32)> {
+    use covgrid::gpu::pipelines::{Pipeline, ShaderConfig, CONVERT};
+    use covgrid::shader_data::{Params, STATUS_WORDS, VALUE_WORDS};
+    use wgpu::util::DeviceExt;
+    let device = &gpu.device;
+    let n = sums.len();
+    let params = Params {
+        vehicle_count: n as u32,
+        fraction_bits,
+        ..Params::default()
+    };
+    let mut words: Vec<u32> = Vec::new();
+    for (v, vehicle) in sums.iter().enumerate() {
+        for s in vehicle {
+            words.extend((0..4).map(|k| (s >> (32 * k)) as u32));
+        }
+        words.push(v as u32 + 3);
+    }
+    words.extend([0; STATUS_WORDS]);
+    let init = |contents: &[u8], usage| {
+        device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: None,
+            contents,
+            usage,
+        })
+    };
+    let params = init(bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM);
+    let accumulators = init(bytemuck::cast_slice(&words), wgpu::BufferUsages::STORAGE);
+    let size = (n * VALUE_WORDS * 4) as u64;
+    let buffer = |usage| {
+        device.create_buffer(&wgpu::BufferDescriptor {
+            label: None,
+            size,
+            usage,
+            mapped_at_creation: false,
+        })
+    };
+    let values = buffer(wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC);
+    let readback = buffer(wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST);
+    let config = ShaderConfig::default().with_int_path(path).unwrap();
+    let pipeline = Pipeline::build(device, &CONVERT, &config).unwrap();
+    let group = pipeline.bind(device, &CONVERT, &[&params, &accumulators, &values]);
+    let mut encoder = device.create_command_encoder(&Default::default());
+    {
+        let mut pass = encoder.begin_compute_pass(&Default::default());
+        pass.set_pipeline(&pipeline.pipeline);
+        pass.set_bind_group(0, &group, &[]);
+        let [x, y, z] = CONVERT.groups(n as u32, 1);
+        pass.dispatch_workgroups(x, y, z);
+    }
+    encoder.copy_buffer_to_buffer(&values, 0, &readback, 0, Some(size));
+    gpu.queue.submit(Some(encoder.finish()));
+    let slice = readback.slice(..);
+    let (send, receive) = std::sync::mpsc::channel();
+    slice.map_async(wgpu::MapMode::Read, move |r| send.send(r).unwrap());
+    device
+        .poll(wgpu::PollType::Wait {
+            submission_index: None,
+            timeout: Some(std::time::Duration::from_secs(60)),
+        })
+        .unwrap();
+    receive.recv().unwrap().unwrap();
+    let words: Vec<u32> = bytemuck::cast_slice(&slice.get_mapped_range().unwrap()).to_vec();
+    gpu.errors.check().unwrap();
+    words
+        .chunks_exact(VALUE_WORDS)
+        .map(|w| {
+            let bits = std::array::from_fn(|s| u64::from(w[2 * s]) | u64::from(w[2 * s + 1]) << 32);
+            (bits, w[12])
+        })
+        .collect()
+}
+
+/// Sums that exercise every branch of the conversion: zero, ±1, the ends of the range,
+/// exact values up to 53 bits, ties between two f64 values (to even, both ways), just
+/// above and below ties, carries into the exponent, and random values of every length.
+fn awkward_sums() -> Vec<u128> {
+    let mut list: Vec<u128> = vec![
+        0,
+        1,
+        u128::MAX,
+        i128::MAX as u128,
+        i128::MIN as u128,
+        (1 << 53) - 1,
+        1 << 53,
+        (1 << 53) + 1,
+        (1 << 53) + 3,
+        (1 << 54) + 2,
+        (1 << 54) + 6,
+        (1 << 54) + 5,
+        ((1 << 53) - 1) << 40 | 1 << 39,
+        (((1 << 53) - 1) << 40) | ((1 << 39) - 1),
+        ((1 << 53) - 1) << 74 | 1 << 73,
+        ((1 << 52) + 1) << 60 | 1 << 59,
+        ((1 << 52) + 2) << 60 | 1 << 59,
+        ((1 << 52) + 2) << 60 | 1 << 59 | 1,
+    ];
+    let mut rng = SplitMix64::new(17);
+    for k in 0..1000 {
+        let bits = k % 128;
+        let x = (u128::from(rng.next_u64()) << 64 | u128::from(rng.next_u64())) >> (127 - bits);
+        // Some with a tie's pattern below the 53 kept bits.
+        let x = if k % 3 == 0 && bits > 60 {
+            let below = bits - 53;
+            (x >> below << below) | 1 << (below - 1)
+        } else {
+            x
+        };
+        list.push(x);
+        list.push(x.wrapping_neg());
+    }
+    list
+}
+
+#[test]
+fn the_convert_stage_is_fixed_to_f64_bit_for_bit() {
+    let test = "the_convert_stage_is_fixed_to_f64_bit_for_bit";
+    let gpu = match shared_gpu() {
+        Ok(gpu) => gpu,
+        Err(e) => return skip(test, &e),
+    };
+    let all = awkward_sums();
+    let sums: Vec<[u128; 6]> = all
+        .chunks(6)
+        .map(|c| std::array::from_fn(|s| c.get(s).copied().unwrap_or(0)))
+        .collect();
+    let fraction_bits = [64, 40, 7, -3];
+    let mut paths = vec![IntPath::Emulated];
+    if gpu.has_int64() {
+        paths.push(IntPath::Native);
+    }
+    for path in paths {
+        let got = convert_on_device(&gpu, path, &sums, fraction_bits);
+        for (v, ((bits, cells), vehicle)) in got.iter().zip(&sums).enumerate() {
+            assert_eq!(*cells, v as u32 + 3, "{test}: cells of vehicle {v}");
+            for s in 0..6 {
+                let fb = fraction_bits[covgrid::fixed::QUANTITY_OF_SUM[s]];
+                let want = covgrid::fixed::to_f64(vehicle[s], fb);
+                assert_eq!(
+                    bits[s],
+                    want.to_bits(),
+                    "{test} ({path:?}): sum {:#x} with {fb} fraction bits: {} against {want}",
+                    vehicle[s],
+                    f64::from_bits(bits[s])
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn values_converted_on_the_device_equal_the_cpus_conversion() {
+    let test = "values_converted_on_the_device_equal_the_cpus_conversion";
+    let gpu = match shared_gpu() {
+        Ok(gpu) => gpu,
+        Err(e) => return skip(test, &e),
+    };
+    let mut paths = vec![IntPath::Emulated];
+    if gpu.has_int64() {
+        paths.push(IntPath::Native);
+    }
+    let mut rng = SplitMix64::new(23);
+    for k in 0..8 {
+        let s = case(k, [5, 300, 2000, 60][k % 4], 96);
+        let lattice = lattice(&s, &mut rng);
+        for &path in &paths {
+            let mut b = backend(&gpu, &s, lattice.len(), path);
+            b.set_time(0.2);
+            let fixed = b.evaluate(&lattice).unwrap();
+            let down = b.traffic().bytes_downloaded;
+            let values = b
+                .evaluate_values(&lattice)
+                .unwrap()
+                .expect("the GPU converts");
+            // 52 bytes a vehicle come back (and the status words and timestamps' room).
+            assert_eq!(
+                b.traffic().bytes_downloaded - down,
+                (lattice.len() * 52 + 12 + 32) as u64,
+                "{test}: bytes read back"
+            );
+            for (v, (f, x)) in fixed.iter().zip(&values).enumerate() {
+                let want = s.problem.sum_values(f);
+                assert_eq!(x.cells, want.cells, "{test} case {k} vehicle {v}");
+                for (a, b) in x.values.iter().zip(want.values) {
+                    assert_eq!(a.to_bits(), b.to_bits(), "{test} case {k} vehicle {v}");
+                }
+            }
+        }
+    }
+}

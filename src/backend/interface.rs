@@ -2,13 +2,15 @@
 //! in world units from it.
 //!
 //! A backend owns the grid state for one run (buffers made once), and per iteration takes
-//! the vehicles' lattice positions and returns each vehicle's exact fixed-point sums. The
-//! owner grid is fetched only when asked for (frames, Voronoi neighbours at the end).
+//! the vehicles' lattice positions and returns each vehicle's exact fixed-point sums (or,
+//! from a backend that converts them itself, their `f64` values, bit for bit what the
+//! caller's conversion gives). The owner grid is fetched only when asked for (frames,
+//! Voronoi neighbours at the end).
 
 use rayon::prelude::*;
 
 use crate::grid::LatticePoint;
-use crate::problem::{CellIntegrals, FixedCellSums, Problem};
+use crate::problem::{CellIntegrals, FixedCellSums, Problem, SumValues};
 use crate::Result;
 
 /// A way to evaluate iterations.
@@ -23,6 +25,12 @@ pub trait Backend {
     /// Fails with [`crate::Error::Density`] when the density is negative or not finite on a
     /// counted cell.
     fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedCellSums>>;
+    /// [`Backend::evaluate`] with the sums converted to `f64` (`Problem::sum_values`, bit
+    /// for bit), where the backend converts them itself (the GPU, on the device, to read
+    /// back less); `None` where it does not, and the caller converts.
+    fn evaluate_values(&mut self, _positions: &[LatticePoint]) -> Result<Option<Vec<SumValues>>> {
+        Ok(None)
+    }
     /// The owner grid of the last `evaluate` (row-major, `OUTSIDE` outside the domain).
     fn owners(&mut self) -> Result<Vec<u32>>;
     /// Milliseconds each stage took in the last `evaluate`, where the backend can tell
@@ -44,13 +52,20 @@ pub fn cell_integrals(
     problem: &Problem,
     lattice: &[LatticePoint],
 ) -> Result<Vec<CellIntegrals>> {
-    let fixed = backend.evaluate(lattice)?;
     // Each vehicle on its own: in parallel, and the same whatever the thread count.
-    let sums: Vec<CellIntegrals> = fixed
-        .par_iter()
-        .zip(lattice)
-        .map(|(f, &p)| problem.integrals(f, p))
-        .collect();
+    let sums: Vec<CellIntegrals> = match backend.evaluate_values(lattice)? {
+        Some(values) => values
+            .par_iter()
+            .zip(lattice)
+            .map(|(v, &p)| problem.integrals_of(v, p))
+            .collect(),
+        None => backend
+            .evaluate(lattice)?
+            .par_iter()
+            .zip(lattice)
+            .map(|(f, &p)| problem.integrals(f, p))
+            .collect(),
+    };
     let finite = |s: &CellIntegrals| {
         s.mass.is_finite() && s.cost.is_finite() && s.centroid.is_finite() && s.gradient.is_finite()
     };

@@ -17,7 +17,11 @@
 //!    (100 bytes per vehicle, and three status words: the first cell with a bad density,
 //!    the first with a value out of its sum's range, and the runs the reduce added past a
 //!    full table, [`GpuBackend::runs_past_table`]) to a mapped read-back buffer: the only
-//!    data that comes back;
+//!    data that comes back. [`Backend::evaluate_values`], what the simulation's
+//!    `backend::cell_integrals` calls, first dispatches `convert` (one invocation per
+//!    vehicle), which turns each sum into the `f64` bits of `fixed::to_f64`, and reads back
+//!    those instead (52 bytes per vehicle); [`Backend::evaluate`] reads back the exact
+//!    fixed-point sums;
 //! 3. waits for the submission (with a timeout, so a hung device is an error, not a hang),
 //!    and checks the device's error sink.
 //!
@@ -37,17 +41,17 @@ use wgpu::util::DeviceExt;
 use crate::backend::interface::Backend;
 use crate::buckets::Buckets;
 use crate::grid::LatticePoint;
-use crate::problem::FixedCellSums;
 use crate::problem::Problem;
-use crate::shader_data::{Accumulator, Params, OUTSIDE, STATUS_WORDS};
+use crate::problem::{FixedCellSums, SumValues};
+use crate::shader_data::{Accumulator, Params, OUTSIDE, STATUS_WORDS, SUM_COUNT, VALUE_WORDS};
 use crate::{Error, Result};
 
 pub use device::{adapter_report, choose_adapter, Gpu};
-use pipelines::{IntPath, Pipeline, ShaderConfig, ASSIGN, RASTERIZE, REDUCE};
+use pipelines::{IntPath, Pipeline, ShaderConfig, ASSIGN, CONVERT, RASTERIZE, REDUCE};
 
 /// Bytes the GPU backend holds per vehicle across iterations: the lattice position (8),
-/// the bucket list entry and start (8), and the accumulator (100).
-pub const BYTES_PER_VEHICLE: usize = 8 + 8 + std::mem::size_of::<Accumulator>();
+/// the bucket list entry and start (8), the accumulator (100) and its values as `f64` (52).
+pub const BYTES_PER_VEHICLE: usize = 8 + 8 + std::mem::size_of::<Accumulator>() + 4 * VALUE_WORDS;
 
 /// What the backend has moved between the CPU and the device since it was made: blocking
 /// waits on the device (a submission waited on, a buffer mapped), and bytes written to
@@ -101,6 +105,7 @@ pub struct GpuBackend {
     buffers: Buffers,
     assign: (Pipeline, wgpu::BindGroup),
     reduce: (Pipeline, wgpu::BindGroup),
+    convert: (Pipeline, wgpu::BindGroup),
     timestamps: Option<Timestamps>,
     stage_times: Vec<(&'static str, f64)>,
     /// Counted by `submit`, `read` and `upload` (a `Cell`: `read` takes `&self`).
@@ -131,6 +136,11 @@ struct Buffers {
     owners: wgpu::Buffer,
     accumulators: wgpu::Buffer,
     accumulators_readback: wgpu::Buffer,
+    /// The convert stage's output: [`VALUE_WORDS`] words per vehicle.
+    values: wgpu::Buffer,
+    /// The values, the status words, then the timestamps: what an iteration of
+    /// [`Backend::evaluate_values`] reads back.
+    values_readback: wgpu::Buffer,
     owners_readback: Option<wgpu::Buffer>,
 }
 
@@ -219,7 +229,9 @@ impl GpuBackend {
         let (width, height) = (problem.grid.width, problem.grid.height);
         if pipelines::STAGES
             .iter()
+            .filter(|s| s.name != CONVERT.name)
             .any(|s| s.groups(width, height).iter().any(|&g| g > max_groups))
+            || CONVERT.groups(n as u32, 1)[0] > max_groups
         {
             return Err(Error::TooLarge(format!(
                 "the {}×{} grid needs more than {max_groups} workgroups along one dimension on {}",
@@ -268,6 +280,17 @@ impl GpuBackend {
                 "accumulators_readback",
                 accumulator_bytes + TIMESTAMP_BYTES,
             ),
+            values: storage(
+                device,
+                "values",
+                (n * VALUE_WORDS * 4) as u64,
+                wgpu::BufferUsages::COPY_SRC,
+            ),
+            values_readback: readback(
+                device,
+                "values_readback",
+                (n * VALUE_WORDS * 4 + 4 * STATUS_WORDS) as u64 + TIMESTAMP_BYTES,
+            ),
             owners_readback: None,
         };
         let edges = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -295,6 +318,7 @@ impl GpuBackend {
         let rasterize = Pipeline::build(device, &RASTERIZE, &config)?;
         let assign = Pipeline::build(device, &ASSIGN, &config)?;
         let reduce = Pipeline::build(device, &REDUCE, &config)?;
+        let convert = Pipeline::build(device, &CONVERT, &config)?;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let rasterize_group = rasterize.bind(
             device,
@@ -323,6 +347,11 @@ impl GpuBackend {
                 &buffers.accumulators,
                 &density_samples,
             ],
+        );
+        let convert_group = convert.bind(
+            device,
+            &CONVERT,
+            &[&buffers.params, &buffers.accumulators, &buffers.values],
         );
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("binding the buffers: {e}")));
@@ -354,6 +383,7 @@ impl GpuBackend {
             buffers,
             assign: (assign, assign_group),
             reduce: (reduce, reduce_group),
+            convert: (convert, convert_group),
             gpu,
             int_path,
             runs_past_table: 0,
@@ -483,24 +513,12 @@ impl GpuBackend {
     }
 }
 
-impl Backend for GpuBackend {
-    fn name(&self) -> String {
-        format!(
-            "gpu: {}, {} 64-bit arithmetic",
-            self.gpu.describe(),
-            self.int_path.name()
-        )
-    }
-
-    fn cells_inside(&self) -> u64 {
-        self.cells_inside
-    }
-
-    fn set_time(&mut self, time: f64) {
-        self.time = time;
-    }
-
-    fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedCellSums>> {
+impl GpuBackend {
+    /// Uploads `positions`, runs assign and reduce (and convert, for `values`), copies the
+    /// results (the accumulators, or the values and the status words) and the timestamps
+    /// into one read-back buffer and waits for the submission; returns that buffer's
+    /// layout: the bytes of the results before the status words.
+    fn iterate(&mut self, positions: &[LatticePoint], values: bool) -> Result<usize> {
         assert_eq!(
             positions.len(),
             self.n,
@@ -550,47 +568,71 @@ impl Backend for GpuBackend {
             let [x, y, z] = REDUCE.groups(params.width, params.height);
             pass.dispatch_workgroups(x, y, z);
         }
-        let accumulator_bytes = b.accumulators.size();
+        if values {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("convert::pass"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&self.convert.0.pipeline);
+            pass.set_bind_group(0, &self.convert.1, &[]);
+            let [x, y, z] = CONVERT.groups(self.n as u32, 1);
+            pass.dispatch_workgroups(x, y, z);
+        }
+        // The results, then the status words, then the timestamps.
+        let status_bytes = 4 * STATUS_WORDS as u64;
+        let (target, results, result_bytes) = if values {
+            let bytes = (self.n * VALUE_WORDS * 4) as u64;
+            (&b.values_readback, &b.values, bytes)
+        } else {
+            let bytes = (self.n * std::mem::size_of::<Accumulator>()) as u64;
+            (&b.accumulators_readback, &b.accumulators, bytes)
+        };
+        encoder.copy_buffer_to_buffer(results, 0, target, 0, Some(result_bytes));
         encoder.copy_buffer_to_buffer(
             &b.accumulators,
-            0,
-            &b.accumulators_readback,
-            0,
-            Some(accumulator_bytes),
+            b.accumulators.size() - status_bytes,
+            target,
+            result_bytes,
+            Some(status_bytes),
         );
         if let Some(t) = &self.timestamps {
             encoder.resolve_query_set(&t.set, 0..4, &t.resolve, 0);
             encoder.copy_buffer_to_buffer(
                 &t.resolve,
                 0,
-                &b.accumulators_readback,
-                accumulator_bytes,
+                target,
+                result_bytes + status_bytes,
                 Some(TIMESTAMP_BYTES),
             );
         }
         self.submit(encoder)?;
-        // One map: the accumulators and status words, then the timestamps.
-        let n = self.n;
-        let (sums, status, unfit, past_table, ticks) =
-            self.read_with(&self.buffers.accumulators_readback, |bytes| {
-                let (accumulators, tail) = bytes.split_at(accumulator_bytes as usize);
-                let ticks: [u64; 4] =
-                    bytemuck::pod_read_unaligned(&tail[..TIMESTAMP_BYTES as usize]);
-                let size = std::mem::size_of::<Accumulator>();
-                let (vehicles, words) = accumulators.split_at(n * size);
-                let word = |k: usize| bytemuck::pod_read_unaligned::<u32>(&words[4 * k..4 * k + 4]);
-                let sums: Vec<FixedCellSums> = vehicles
-                    .chunks_exact(size)
-                    .map(|w| {
-                        let a: Accumulator = bytemuck::pod_read_unaligned(w);
-                        FixedCellSums {
-                            sums: std::array::from_fn(|k| a.sum(k)),
-                            cells: a.cells,
-                        }
-                    })
-                    .collect();
-                (sums, word(0), word(1), word(2), ticks)
-            })?;
+        Ok(result_bytes as usize)
+    }
+
+    /// Maps the read-back buffer of an [`GpuBackend::iterate`] that wrote `result_bytes`,
+    /// parses the results from the mapped range with `parse`, and records the status words
+    /// and the timestamps: an error for a bad density or a value out of range.
+    fn finish<R>(
+        &mut self,
+        positions: &[LatticePoint],
+        values: bool,
+        result_bytes: usize,
+        parse: impl FnOnce(&[u8]) -> R,
+    ) -> Result<R> {
+        let target = if values {
+            &self.buffers.values_readback
+        } else {
+            &self.buffers.accumulators_readback
+        };
+        // One map: the results and status words, then the timestamps.
+        let (parsed, status, unfit, past_table, ticks) = self.read_with(target, |bytes| {
+            let (results, tail) = bytes.split_at(result_bytes);
+            let word = |k: usize| bytemuck::pod_read_unaligned::<u32>(&tail[4 * k..4 * k + 4]);
+            let at = 4 * STATUS_WORDS;
+            let ticks: [u64; 4] =
+                bytemuck::pod_read_unaligned(&tail[at..at + TIMESTAMP_BYTES as usize]);
+            (parse(results), word(0), word(1), word(2), ticks)
+        })?;
         self.runs_past_table = past_table;
         if let Some(t) = &self.timestamps {
             let ms = |a: u64, b: u64| b.saturating_sub(a) as f64 * t.period * 1e-6;
@@ -616,7 +658,65 @@ impl Backend for GpuBackend {
                 self.time,
             ));
         }
-        Ok(sums)
+        Ok(parsed)
+    }
+}
+
+impl Backend for GpuBackend {
+    fn name(&self) -> String {
+        format!(
+            "gpu: {}, {} 64-bit arithmetic",
+            self.gpu.describe(),
+            self.int_path.name()
+        )
+    }
+
+    fn cells_inside(&self) -> u64 {
+        self.cells_inside
+    }
+
+    fn set_time(&mut self, time: f64) {
+        self.time = time;
+    }
+
+    fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedCellSums>> {
+        let bytes = self.iterate(positions, false)?;
+        self.finish(positions, false, bytes, |results| {
+            let size = std::mem::size_of::<Accumulator>();
+            results
+                .chunks_exact(size)
+                .map(|w| {
+                    let a: Accumulator = bytemuck::pod_read_unaligned(w);
+                    FixedCellSums {
+                        sums: std::array::from_fn(|k| a.sum(k)),
+                        cells: a.cells,
+                    }
+                })
+                .collect()
+        })
+    }
+
+    /// The sums converted on the device (shaders/convert.wgsl): 52 bytes per vehicle come
+    /// back instead of 100.
+    fn evaluate_values(&mut self, positions: &[LatticePoint]) -> Result<Option<Vec<SumValues>>> {
+        let bytes = self.iterate(positions, true)?;
+        let values = self.finish(positions, true, bytes, |results| {
+            results
+                .chunks_exact(VALUE_WORDS * 4)
+                .map(|w| {
+                    let word = |k: usize| bytemuck::pod_read_unaligned::<u32>(&w[4 * k..4 * k + 4]);
+                    SumValues {
+                        values: std::array::from_fn(|s| {
+                            f64::from_bits(
+                                u64::from(word(2 * s)) | u64::from(word(2 * s + 1)) << 32,
+                            )
+                        }),
+                        cells: word(2 * SUM_COUNT),
+                    }
+                })
+                .collect()
+        })?;
+        Ok(Some(values))
     }
 
     fn stage_times(&self) -> Vec<(&'static str, f64)> {

@@ -14,7 +14,7 @@ use crate::expr::{self, literal};
 use crate::problem::Problem;
 use crate::shader_data::{
     Params, ACCUMULATOR_WORDS, OUTSIDE, STRIP, SUM_COUNT, TABLE_BITS, TABLE_CAPACITY, TILE,
-    UNASSIGNED,
+    UNASSIGNED, VALUE_WORDS,
 };
 use crate::{Error, Result};
 
@@ -99,8 +99,20 @@ pub const REDUCE: Stage = Stage {
     ],
 };
 
+/// Stage 4: each vehicle's sums as `f64` bit patterns, one invocation per vehicle (sized
+/// by `groups(vehicles, 1)`).
+pub const CONVERT: Stage = Stage {
+    name: "convert",
+    source: include_str!("../../shaders/convert.wgsl"),
+    // params, accumulators, values
+    bindings: &[P, R(WORD), W(WORD)],
+    workgroup: [64, 1],
+    cells_per_invocation: [1, 1],
+    blocks: &["wide_int", "cost_expr"],
+};
+
 /// Every stage, in the order an iteration runs them.
-pub const STAGES: [Stage; 3] = [RASTERIZE, ASSIGN, REDUCE];
+pub const STAGES: [Stage; 4] = [RASTERIZE, ASSIGN, REDUCE, CONVERT];
 
 impl Stage {
     /// Workgroups to dispatch over a `width × height` grid.
@@ -136,6 +148,7 @@ pub fn prelude(stage: &Stage) -> String {
     constant("TABLE_CAPACITY", "u32", u(TABLE_CAPACITY));
     constant("SUM_COUNT", "u32", u(SUM_COUNT as u32));
     constant("ACCUMULATOR_WORDS", "u32", u(ACCUMULATOR_WORDS as u32));
+    constant("VALUE_WORDS", "u32", u(VALUE_WORDS as u32));
     constant(
         "QUANTITY_OF_SUM",
         &format!("array<u32, {SUM_COUNT}>"),
