@@ -1,8 +1,8 @@
-//! The GPU backend: the three WGSL stages run through wgpu.
+//! The GPU backend: the four WGSL stages run through wgpu.
 //!
 //! # How it works
 //! At creation (once per run) the backend checks the problem against the adapter's limits,
-//! allocates every buffer (an image density's texels included), builds the three pipelines
+//! allocates every buffer (an image density's texels included), builds the four pipelines
 //! with the problem's generated code (`pipelines::ShaderConfig`: expressions become WGSL;
 //! native or emulated 64-bit arithmetic, `pipelines::IntPath`, chosen by
 //! [`Gpu::int_path`] or [`GpuBackend::with_gpu_path`]) and their bind groups, and runs
@@ -16,12 +16,12 @@
 //!    its owners in workgroup memory and flushes each once), and copies the accumulators
 //!    (100 bytes per vehicle, and three status words: the first cell with a bad density,
 //!    the first with a value out of its sum's range, and the runs the reduce added past a
-//!    full table, [`GpuBackend::runs_past_table`]) to a mapped read-back buffer: the only
-//!    data that comes back. [`Backend::evaluate_values`], what the simulation's
-//!    `backend::cell_integrals` calls, first dispatches `convert` (one invocation per
-//!    vehicle), which turns each sum into the `f64` bits of `fixed::to_f64`, and reads back
-//!    those instead (52 bytes per vehicle); [`Backend::evaluate`] reads back the exact
-//!    fixed-point sums;
+//!    full table, [`GpuBackend::runs_past_table`]) to a mapped read-back buffer.
+//!    [`Backend::evaluate_values`], what the simulation's `backend::cell_integrals` calls,
+//!    first dispatches `convert` (one invocation per vehicle), which turns each sum into
+//!    the `f64` bits of `fixed::to_f64`, and copies those instead (52 bytes per vehicle)
+//!    with the status words; [`Backend::evaluate`] copies the exact fixed-point sums. That
+//!    copy is the only data that comes back;
 //! 3. waits for the submission (with a timeout, so a hung device is an error, not a hang),
 //!    and checks the device's error sink.
 //!
