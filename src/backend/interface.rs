@@ -27,7 +27,9 @@ pub trait Backend {
     fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedCellSums>>;
     /// [`Backend::evaluate`] with the sums converted to `f64` (`Problem::sum_values`, bit
     /// for bit), where the backend converts them itself (the GPU, on the device, to read
-    /// back less); `None` where it does not, and the caller converts.
+    /// back less); `None` where it does not, and the caller converts. A wrapper that
+    /// changes a backend's sums after `evaluate` keeps this default, so that its callers
+    /// get its own sums.
     fn evaluate_values(&mut self, _positions: &[LatticePoint]) -> Result<Option<Vec<SumValues>>> {
         Ok(None)
     }
