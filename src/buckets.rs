@@ -3,7 +3,10 @@
 //! # How it works
 //! The vehicles' bounding box is split into square buckets of about two vehicles each
 //! (so a tight cluster gets fine buckets, not one crowded bucket); a counting sort lists
-//! each bucket's vehicles, in index order, in one array. Both backends' assign stages read
+//! each bucket's vehicles, in index order, in one array. A vehicle at the same lattice
+//! point as one with a lower index is left out of the lists: ties go to the lowest index,
+//! so it can own no cell, and a crowd of coincident vehicles (1,000 at one point: a 1×1
+//! grid) is one entry, not a list every cell must scan. Both backends' assign stages read
 //! it (the GPU gets it uploaded: O(n) words per iteration) to find, for each tile of cells,
 //! the few vehicles that can own a cell in it (`cpu::assign`, `shaders/assign.wgsl`).
 
@@ -23,7 +26,8 @@ pub struct Buckets {
     pub rows: u32,
     /// `starts[b]..starts[b + 1]` indexes `vehicles` for bucket `b = by · cols + bx`.
     pub starts: Vec<u32>,
-    /// Vehicle indices, grouped by bucket, ascending within each.
+    /// Vehicle indices, grouped by bucket, ascending within each; only the lowest index
+    /// of the vehicles at one lattice point (the others can own no cell).
     pub vehicles: Vec<u32>,
 }
 
@@ -79,7 +83,41 @@ impl Buckets {
             buckets.vehicles[fill[b] as usize] = v as u32;
             fill[b] += 1;
         }
+        buckets.drop_shadowed(positions);
         buckets
+    }
+
+    /// Leaves out of every bucket's list the vehicles at the same lattice point as a lower
+    /// index (coincident vehicles share a bucket), keeping each list ascending.
+    fn drop_shadowed(&mut self, positions: &[LatticePoint]) {
+        let mut kept = 0usize;
+        let mut scratch: Vec<u32> = Vec::new();
+        let mut begin = 0usize;
+        for b in 0..self.starts.len() - 1 {
+            let end = self.starts[b + 1] as usize;
+            let list = &self.vehicles[begin..end];
+            let at = |v: u32| positions[v as usize];
+            scratch.clear();
+            if list.len() <= 8 {
+                // Few: compare with the lower indices kept so far (the list ascends).
+                for &v in list {
+                    if !scratch.iter().any(|&u| at(u) == at(v)) {
+                        scratch.push(v);
+                    }
+                }
+            } else {
+                // Many: sort by (point, index), keep the first of each point, re-sort.
+                scratch.extend_from_slice(list);
+                scratch.sort_unstable_by_key(|&v| (at(v), v));
+                scratch.dedup_by_key(|v| at(*v));
+                scratch.sort_unstable();
+            }
+            self.vehicles[kept..kept + scratch.len()].copy_from_slice(&scratch);
+            kept += scratch.len();
+            begin = end;
+            self.starts[b + 1] = kept as u32;
+        }
+        self.vehicles.truncate(kept);
     }
 
     /// Bucket column (or row) of lattice coordinate `x` along axis `axis`, clamped to the grid.
@@ -141,10 +179,43 @@ mod tests {
 
     #[test]
     fn coincident_and_collinear_vehicles_fit_the_capacity() {
-        for positions in [vec![[5, 5]; 100], (0..100).map(|k| [k << 20, 7]).collect()] {
+        for (positions, listed) in [
+            (vec![[5, 5]; 100], 1),
+            ((0..100).map(|k| [k << 20, 7]).collect(), 100),
+        ] {
             let b = Buckets::build(&positions);
             assert!((b.cols * b.rows) as usize <= Buckets::capacity(positions.len()));
-            assert_eq!(b.starts[(b.cols * b.rows) as usize], 100);
+            assert_eq!(b.starts[(b.cols * b.rows) as usize], listed);
         }
+    }
+
+    #[test]
+    fn coincident_vehicles_keep_only_the_lowest_index() {
+        // 1,000 at one point: one bucket with vehicle 0. Then crowds at a few points among
+        // spread vehicles (small and large buckets): each point keeps its lowest index.
+        let b = Buckets::build(&vec![[123, -456]; 1000]);
+        assert_eq!((b.cols, b.rows, b.vehicles.clone()), (1, 1, vec![0]));
+        let mut positions: Vec<LatticePoint> = (0..3000)
+            .map(|k| [(k * 7919 % 100_003) * 37, (k * 104_729 % 99_991) * 41])
+            .collect();
+        for k in (0..3000).step_by(3) {
+            positions[k] = positions[[5, 17, 2999][k / 3 % 3]];
+        }
+        positions[2] = positions[5];
+        let b = Buckets::build(&positions);
+        let mut kept: Vec<u32> = Vec::new();
+        for by in 0..b.rows {
+            for bx in 0..b.cols {
+                let list = b.bucket(bx, by);
+                assert!(list.windows(2).all(|w| w[0] < w[1]));
+                kept.extend_from_slice(list);
+            }
+        }
+        kept.sort_unstable();
+        let expected: Vec<u32> = (0..3000u32)
+            .filter(|&v| (0..v).all(|u| positions[u as usize] != positions[v as usize]))
+            .collect();
+        assert_eq!(kept, expected);
+        assert!(expected.len() < 2100, "the test must make crowds");
     }
 }
