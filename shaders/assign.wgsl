@@ -1,8 +1,23 @@
 // assign.wgsl: stage 2, each inside cell gets its nearest vehicle, ties to the lowest
 // index. Twin: src/cpu/assign.rs (the algorithm is described there). One workgroup per
-// TILE×TILE tile (the workgroup is TILE×TILE, from the prelude): invocation 0 finds the
-// seed vehicle and the bound, all gather the candidates into workgroup memory, then each
-// picks its cell's owner among them.
+// TILE×TILE tile (the workgroup is TILE×TILE, from the prelude):
+// 1. seed: among the previous iteration's owners of the tile's cells (still in `owners`),
+//    the one nearest the tile's centre by an f32 key, one atomicMin over the lanes;
+//    without one (the first iteration), a ring search of the bucket grid on one lane,
+//    within a budget of bucket visits;
+// 2. bound: the seed's exact keys to the tile's four corners;
+// 3. gather, the bucket rows split over the lanes: each row the bound reaches, cut to the
+//    columns its band can hold a candidate in (one contiguous run of `bucket_vehicles`),
+//    each vehicle of the run tested (an f32 test that never rejects a true candidate)
+//    and kept with its position in workgroup memory, up to CAPACITY;
+// 4. pick: each lane scans the list for its cell, an f32 pre-filter first and the exact
+//    64-bit key only for a candidate that may be as near as the best so far. When the
+//    tile had more than CAPACITY candidates, the best of the list bounds the lane's own
+//    search: the bucket rows within that distance of its cell, each cut to the cell's
+//    disc (a short walk: the list's best is near). No lane scans all buckets in range.
+// Every loop is bounded by the candidates near one tile or cell, not by the vehicle
+// count: Mesa's lavapipe ends every loop of an invocation after 65,535 iterations in all
+// (later loops then run once), which silently gives wrong owners.
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> positions: array<vec2<i32>>;
@@ -10,15 +25,21 @@
 @group(0) @binding(3) var<storage, read> bucket_vehicles: array<u32>;
 @group(0) @binding(4) var<storage, read_write> owners: array<u32>;
 
+const LANES: u32 = WORKGROUP_X * WORKGROUP_Y;
 const CAPACITY: u32 = 256u;
+// Bucket visits the ring search of step 1 may make.
+const SEED_BUDGET: u32 = 2048u;
+const NONE: u32 = 0xffffffffu;
+// Relative margin of the f32 tests: the f32 keys are within 2^-21 of the exact ones.
+const MARGIN: f32 = 1.0000038;
 
-var<workgroup> candidates: array<u32, CAPACITY>;
-var<workgroup> candidate_count: atomic<u32>;
+var<workgroup> cand_v: array<u32, CAPACITY>;
+var<workgroup> cand_p: array<vec2<i32>, CAPACITY>;
+var<workgroup> cand_count: atomic<u32>;
 var<workgroup> any_inside: atomic<u32>;
-// Bucket range [x0, x1] x [y0, y1] and the squared bound, set by invocation 0.
-var<workgroup> range_lo: vec2<u32>;
-var<workgroup> range_hi: vec2<u32>;
-var<workgroup> bound2: vec2<u32>;
+// The seed: the f32 key's bits with the lane in the low byte, then the vehicle.
+var<workgroup> seed_key: atomic<u32>;
+var<workgroup> seed_vehicle: atomic<u32>;
 
 // Bucket column (axis 0) or row (axis 1) of lattice coordinate x, clamped.
 // Twin: Buckets::coordinate.
@@ -56,37 +77,22 @@ fn bucket_above(x: i32, r: u32, axis: u32) -> u32 {
     return min(reach / u32(params.bucket_size), last);
 }
 
-// Step 1: the nearest vehicle in the first non-empty ring of buckets. Twin: assign::seed.
-fn seed(target_point: vec2<i32>) -> u32 {
-    let cx = i32(bucket_coordinate(target_point.x, 0u));
-    let cy = i32(bucket_coordinate(target_point.y, 1u));
-    let cols = i32(params.bucket_cols);
-    let rows = i32(params.bucket_rows);
-    var best_d = vec2<u32>(0xffffffffu, 0xffffffffu);
-    var best_v = 0xffffffffu;
-    for (var r = 0; r < max(cols, rows); r++) {
-        for (var by = max(cy - r, 0); by <= min(cy + r, rows - 1); by++) {
-            let edge_row = by == cy - r || by == cy + r;
-            let step = select(max(2 * r, 1), 1, edge_row);
-            for (var bx = cx - r; bx <= cx + r; bx += step) {
-                if (bx >= 0 && bx < cols) {
-                    let b = u32(by) * params.bucket_cols + u32(bx);
-                    for (var k = bucket_starts[b]; k < bucket_starts[b + 1u]; k++) {
-                        let v = bucket_vehicles[k];
-                        let d = dist_key(params.metric, positions[v], target_point);
-                        if (nearer(d, v, best_d, best_v)) {
-                            best_d = d;
-                            best_v = v;
-                        }
-                    }
-                }
-            }
-        }
-        if (best_v != 0xffffffffu) {
-            break;
-        }
+// The norm's key between a and b in f32, within a relative 2^-21 of the exact key
+// (|a - b| < 2^31 per axis).
+fn approx_key(a: vec2<i32>, b: vec2<i32>) -> f32 {
+    let d = abs(vec2<f32>(a - b));
+    if (params.metric == METRIC_L1) {
+        return d.x + d.y;
     }
-    return best_v;
+    if (params.metric == METRIC_LINF) {
+        return max(d.x, d.y);
+    }
+    return d.x * d.x + d.y * d.y;
+}
+
+// An exact 64-bit key in f32 (relative error below 2^-23).
+fn key_f32(k: vec2<u32>) -> f32 {
+    return f32(k.y) * 4294967296.0 + f32(k.x);
 }
 
 // The key of the distance from p to the rectangle [lo, hi]. Twin: assign::key_to_rect.
@@ -110,6 +116,193 @@ fn key_radius(key: vec2<u32>) -> u32 {
     return sqrt_upper(key);
 }
 
+// The gap along y between lattice coordinate y and bucket row `by` (rows 0 and the last
+// reach without end: every vehicle lies in some row). Twin: assign::row_gap.
+fn row_gap(y: i32, by: u32) -> u32 {
+    let rel = y - params.bucket_origin.y;
+    let size = u32(params.bucket_size);
+    if (rel < 0) {
+        return select(0u, by * size + u32(-rel), by > 0u);
+    }
+    let r = u32(rel);
+    if (by > 0u && r < by * size) {
+        return by * size - r;
+    }
+    if (by + 1u < params.bucket_rows && r >= (by + 1u) * size) {
+        return r - ((by + 1u) * size - 1u);
+    }
+    return 0u;
+}
+
+// The bucket columns of row `by` within the L2 disc of squared radius `key` around
+// `corner`, as (first, last); (1, 0) when the disc misses the row. Twin: assign::row_columns.
+fn disc_columns(corner: vec2<i32>, key: vec2<u32>, by: u32) -> vec2<u32> {
+    let g = row_gap(corner.y, by);
+    let g2 = mul_wide(g, g);
+    if (less64(key, g2)) {
+        return vec2<u32>(1u, 0u);
+    }
+    let reach = sqrt_upper(add64(key, neg64(g2)));
+    return vec2<u32>(bucket_below(corner.x, reach, 0u), bucket_above(corner.x, reach, 0u));
+}
+
+fn hull(a: vec2<u32>, b: vec2<u32>) -> vec2<u32> {
+    if (a.x > a.y) {
+        return b;
+    }
+    if (b.x > b.y) {
+        return a;
+    }
+    return vec2<u32>(min(a.x, b.x), max(a.y, b.y));
+}
+
+// The gap along y between bucket row `by` and the rows [lo.y, hi.y] of the tile.
+fn band_gap(lo_y: i32, hi_y: i32, by: u32) -> u32 {
+    let size = u32(params.bucket_size);
+    let rel_lo = lo_y - params.bucket_origin.y;
+    let rel_hi = hi_y - params.bucket_origin.y;
+    if (by + 1u < params.bucket_rows && rel_lo >= 0 && u32(rel_lo) >= (by + 1u) * size) {
+        return row_gap(lo_y, by);
+    }
+    if (by > 0u && (rel_hi < 0 || u32(rel_hi) < by * size)) {
+        return row_gap(hi_y, by);
+    }
+    return 0u;
+}
+
+// The bucket columns of row `by` that can hold a candidate, as (first, last), (1, 0) for
+// none: for L2 those within the four corner discs (squared radii k0..k3), for L1 and L∞
+// those within the bound of the rectangle [lo, hi]. Twin: assign::row_columns.
+fn row_columns(by: u32, lo: vec2<i32>, hi: vec2<i32>, k0: vec2<u32>, k1: vec2<u32>, k2: vec2<u32>, k3: vec2<u32>, bound: vec2<u32>) -> vec2<u32> {
+    if (params.metric == METRIC_L1 || params.metric == METRIC_LINF) {
+        let gap = band_gap(lo.y, hi.y, by);
+        if (gap > bound.x) {
+            return vec2<u32>(1u, 0u);
+        }
+        let reach = select(bound.x, bound.x - gap, params.metric == METRIC_L1);
+        return vec2<u32>(bucket_below(lo.x, reach, 0u), bucket_above(hi.x, reach, 0u));
+    }
+    var c = disc_columns(lo, k0, by);
+    c = hull(c, disc_columns(vec2<i32>(lo.x, hi.y), k1, by));
+    c = hull(c, disc_columns(vec2<i32>(hi.x, lo.y), k2, by));
+    return hull(c, disc_columns(hi, k3, by));
+}
+
+// The bucket columns of row `by` within the key `key` of the point c: for L2 its disc,
+// for L1 and L∞ its diamond or square (the bound of a one-point rectangle).
+fn cell_columns(c: vec2<i32>, key: vec2<u32>, by: u32) -> vec2<u32> {
+    return row_columns(by, c, c, key, key, key, key, key);
+}
+
+// Step 3's test, never false for a vehicle that can own a cell of the tile: for L2, as
+// near as the seed to some corner (the difference of two squared distances is affine, so
+// a vehicle nearer than the seed to some cell is to some corner), within MARGIN in f32;
+// for L1 and L∞, within the bound of the rectangle (exact). Twin: assign::candidates.
+fn may_own(p: vec2<i32>, lo: vec2<i32>, hi: vec2<i32>, keys: vec4<f32>, bound: vec2<u32>) -> bool {
+    if (params.metric == METRIC_L1 || params.metric == METRIC_LINF) {
+        return !less64(bound, key_to_rect(p, lo, hi));
+    }
+    return approx_key(p, lo) <= keys.x || approx_key(p, vec2<i32>(lo.x, hi.y)) <= keys.y
+        || approx_key(p, vec2<i32>(hi.x, lo.y)) <= keys.z || approx_key(p, hi) <= keys.w;
+}
+
+// Bucket (bx, by) of ring r around (cx, cy), q-th of its 8r (1 for r = 0).
+fn ring_bucket(cx: i32, cy: i32, r: i32, q: i32) -> vec2<i32> {
+    if (r == 0) {
+        return vec2<i32>(cx, cy);
+    }
+    let side = 2 * r + 1;
+    if (q < side) {
+        return vec2<i32>(cx - r + q, cy - r);
+    }
+    if (q < 2 * side) {
+        return vec2<i32>(cx - r + q - side, cy + r);
+    }
+    let k = q - 2 * side;
+    if (k < side - 2) {
+        return vec2<i32>(cx - r, cy - r + 1 + k);
+    }
+    return vec2<i32>(cx + r, cy - r + 1 + k - (side - 2));
+}
+
+// Step 1 without previous owners: the nearest vehicle (by f32 key) in the first ring of
+// buckets around the target's that holds one, within a budget of SEED_BUDGET bucket
+// visits (then the first listed vehicle: any vehicle gives an exact bound, a far one a
+// slower tile). Twin: assign::seed.
+fn ring_seed(target_point: vec2<i32>) -> u32 {
+    let cx = i32(bucket_coordinate(target_point.x, 0u));
+    let cy = i32(bucket_coordinate(target_point.y, 1u));
+    let cols = i32(params.bucket_cols);
+    let rows = i32(params.bucket_rows);
+    var best_d = 3.4e38;
+    var best_v = NONE;
+    var visits = 0u;
+    for (var r = 0; r < max(cols, rows) && visits < SEED_BUDGET; r++) {
+        for (var q = 0; q < max(8 * r, 1); q++) {
+            let b = ring_bucket(cx, cy, r, q);
+            if (b.x >= 0 && b.x < cols && b.y >= 0 && b.y < rows) {
+                let bucket = u32(b.y) * params.bucket_cols + u32(b.x);
+                for (var k = bucket_starts[bucket]; k < bucket_starts[bucket + 1u]; k++) {
+                    let v = bucket_vehicles[k];
+                    let d = approx_key(positions[v], target_point);
+                    if (d < best_d || (d == best_d && v < best_v)) {
+                        best_d = d;
+                        best_v = v;
+                    }
+                }
+            }
+        }
+        visits += u32(max(8 * r, 1));
+        if (best_v != NONE) {
+            break;
+        }
+    }
+    return select(best_v, bucket_vehicles[0], best_v == NONE);
+}
+
+// The nearest of the vehicles in `bucket_vehicles[first, end)` to c, folded into best.
+fn scan_slots(first: u32, end: u32, c: vec2<i32>, best: ptr<function, vec4<u32>>) {
+    var best_d = (*best).xy;
+    var best_v = (*best).z;
+    var best_f = bitcast<f32>((*best).w);
+    for (var k = first; k < end; k++) {
+        let v = bucket_vehicles[k];
+        let p = positions[v];
+        let f = approx_key(p, c);
+        if (f <= best_f * MARGIN) {
+            let d = dist_key(params.metric, p, c);
+            if (nearer(d, v, best_d, best_v)) {
+                best_d = d;
+                best_v = v;
+                best_f = f;
+            }
+        }
+    }
+    *best = vec4<u32>(best_d, best_v, bitcast<u32>(best_f));
+}
+
+// Step 4 over the list's first `count` entries, for the cell centred at c.
+fn scan(count: u32, c: vec2<i32>, best: ptr<function, vec4<u32>>) {
+    // best: (key lo, key hi, vehicle, f32 key bits)
+    var best_d = (*best).xy;
+    var best_v = (*best).z;
+    var best_f = bitcast<f32>((*best).w);
+    for (var k = 0u; k < count; k++) {
+        let p = cand_p[k];
+        let f = approx_key(p, c);
+        if (f <= best_f * MARGIN) {
+            let d = dist_key(params.metric, p, c);
+            let v = cand_v[k];
+            if (nearer(d, v, best_d, best_v)) {
+                best_d = d;
+                best_v = v;
+                best_f = f;
+            }
+        }
+    }
+    *best = vec4<u32>(best_d, best_v, bitcast<u32>(best_f));
+}
+
 @compute @workgroup_size(WORKGROUP_X, WORKGROUP_Y, 1)
 fn assign(
     @builtin(workgroup_id) tile: vec3<u32>,
@@ -126,46 +319,73 @@ fn assign(
     var cell = OUTSIDE;
     if (mine) {
         cell = owners[j * params.width + i];
-        if (cell != OUTSIDE) {
-            atomicStore(&any_inside, 1u);
-        }
     }
+    let inside = cell != OUTSIDE;
     let lo = vec2<i32>(centre_lattice(i0), centre_lattice(j0));
     let hi = vec2<i32>(centre_lattice(i1 - 1u), centre_lattice(j1 - 1u));
-    workgroupBarrier();
-    let tile_has_cells = atomicLoad(&any_inside) != 0u;
-
-    // Steps 1 and 2: seed and bound.
-    if (lane == 0u && tile_has_cells) {
-        let centre = (lo + hi) / 2;
-        let v0 = positions[seed(centre)];
-        var b2 = dist_key(params.metric, v0, lo);
-        for (var c = 0u; c < 3u; c++) {
-            let corner = select(select(hi, vec2<i32>(lo.x, hi.y), c == 1u), vec2<i32>(hi.x, lo.y), c == 2u);
-            let d = dist_key(params.metric, v0, corner);
-            if (less64(b2, d)) {
-                b2 = d;
-            }
-        }
-        bound2 = b2;
-        let r = key_radius(b2);
-        range_lo = vec2<u32>(bucket_below(lo.x, r, 0u), bucket_below(lo.y, r, 1u));
-        range_hi = vec2<u32>(bucket_above(hi.x, r, 0u), bucket_above(hi.y, r, 1u));
+    let centre = (lo + hi) / 2;
+    if (lane == 0u) {
+        atomicStore(&seed_key, NONE);
+        atomicStore(&seed_vehicle, NONE);
+        atomicStore(&cand_count, 0u);
+        atomicStore(&any_inside, 0u);
     }
     workgroupBarrier();
 
-    // Step 3: gather every vehicle within the bound of the tile, buckets split over lanes.
-    let b2 = bound2;
-    let span = range_hi - range_lo + vec2<u32>(1u);
-    if (tile_has_cells) {
-        for (var b = lane; b < span.x * span.y; b += TILE * TILE) {
-            let bucket = (range_lo.y + b / span.x) * params.bucket_cols + range_lo.x + b % span.x;
-            for (var k = bucket_starts[bucket]; k < bucket_starts[bucket + 1u]; k++) {
+    // Step 1: the seed, from the previous owners.
+    if (inside) {
+        atomicStore(&any_inside, 1u);
+        if (cell < params.vehicle_count) {
+            let d = approx_key(positions[cell], centre);
+            atomicMin(&seed_key, (bitcast<u32>(d) & 0xffffff00u) | lane);
+        }
+    }
+    workgroupBarrier();
+    let key = atomicLoad(&seed_key);
+    if (key != NONE && (key & 0xffu) == lane) {
+        atomicStore(&seed_vehicle, cell);
+    }
+    workgroupBarrier();
+    if (workgroupUniformLoad(&any_inside) == 0u) {
+        return;
+    }
+    let seeded = workgroupUniformLoad(&seed_vehicle);
+    if (seeded == NONE && lane == 0u) {
+        atomicStore(&seed_vehicle, ring_seed(centre));
+    }
+    let v0 = workgroupUniformLoad(&seed_vehicle);
+
+    // Step 2: the bound, the seed's keys to the corners.
+    let p0 = positions[v0];
+    let k0 = dist_key(params.metric, p0, lo);
+    let k1 = dist_key(params.metric, p0, vec2<i32>(lo.x, hi.y));
+    let k2 = dist_key(params.metric, p0, vec2<i32>(hi.x, lo.y));
+    let k3 = dist_key(params.metric, p0, hi);
+    var bound = k0;
+    for (var q = 0u; q < 3u; q++) {
+        let d = select(select(k1, k2, q == 1u), k3, q == 2u);
+        if (less64(bound, d)) {
+            bound = d;
+        }
+    }
+    let keys = vec4<f32>(key_f32(k0), key_f32(k1), key_f32(k2), key_f32(k3)) * MARGIN;
+    let r = key_radius(bound);
+    let row0 = bucket_below(lo.y, r, 1u);
+    let row1 = bucket_above(hi.y, r, 1u);
+
+    // Step 3: gather, the rows split over the lanes.
+    for (var row = row0 + lane; row <= row1; row += LANES) {
+        let cols = row_columns(row, lo, hi, k0, k1, k2, k3, bound);
+        if (cols.x <= cols.y) {
+            let end = bucket_starts[row * params.bucket_cols + cols.y + 1u];
+            for (var k = bucket_starts[row * params.bucket_cols + cols.x]; k < end; k++) {
                 let v = bucket_vehicles[k];
-                if (!less64(b2, key_to_rect(positions[v], lo, hi))) {
-                    let slot = atomicAdd(&candidate_count, 1u);
+                let p = positions[v];
+                if (may_own(p, lo, hi, keys, bound)) {
+                    let slot = atomicAdd(&cand_count, 1u);
                     if (slot < CAPACITY) {
-                        candidates[slot] = v;
+                        cand_v[slot] = v;
+                        cand_p[slot] = p;
                     }
                 }
             }
@@ -173,37 +393,27 @@ fn assign(
     }
     workgroupBarrier();
 
-    // Step 4: each lane picks its cell's owner. Twin: assign::nearest.
-    if (!mine || cell == OUTSIDE) {
+    // Step 4: each lane picks its cell's owner among the candidates; when there were more
+    // than CAPACITY, the best of the first CAPACITY bounds the cell's own search: the rows
+    // within that distance of the cell, each cut to its disc.
+    if (!inside) {
         return;
     }
     let c = vec2<i32>(centre_lattice(i), centre_lattice(j));
-    var best_d = vec2<u32>(0xffffffffu, 0xffffffffu);
-    var best_v = 0xffffffffu;
-    let count = atomicLoad(&candidate_count);
-    if (count <= CAPACITY) {
-        for (var k = 0u; k < count; k++) {
-            let v = candidates[k];
-            let d = dist_key(params.metric, positions[v], c);
-            if (nearer(d, v, best_d, best_v)) {
-                best_d = d;
-                best_v = v;
-            }
-        }
-    } else {
-        // Too many candidates for workgroup memory (a crowd of coincident vehicles, say):
-        // scan the same buckets directly. Slower, equally exact.
-        for (var b = 0u; b < span.x * span.y; b++) {
-            let bucket = (range_lo.y + b / span.x) * params.bucket_cols + range_lo.x + b % span.x;
-            for (var k = bucket_starts[bucket]; k < bucket_starts[bucket + 1u]; k++) {
-                let v = bucket_vehicles[k];
-                let d = dist_key(params.metric, positions[v], c);
-                if (nearer(d, v, best_d, best_v)) {
-                    best_d = d;
-                    best_v = v;
-                }
+    var best = vec4<u32>(NONE, NONE, NONE, bitcast<u32>(3.4e38));
+    let count = atomicLoad(&cand_count);
+    scan(min(count, CAPACITY), c, &best);
+    if (count > CAPACITY) {
+        let own = best.xy;
+        let reach = key_radius(own);
+        for (var row = bucket_below(c.y, reach, 1u); row <= bucket_above(c.y, reach, 1u); row++) {
+            let cols = cell_columns(c, own, row);
+            if (cols.x <= cols.y) {
+                let first = bucket_starts[row * params.bucket_cols + cols.x];
+                let end = bucket_starts[row * params.bucket_cols + cols.y + 1u];
+                scan_slots(first, end, c, &best);
             }
         }
     }
-    owners[j * params.width + i] = best_v;
+    owners[j * params.width + i] = best.z;
 }

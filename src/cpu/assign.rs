@@ -4,21 +4,30 @@
 //! # How it works
 //! Cells are taken in tiles of `TILE × TILE`. For a tile whose cell centres span the
 //! lattice rectangle `R`:
-//! 1. *Seed*: search the bucket grid ring by ring outward from the tile's centre until a
-//!    ring holds a vehicle; the nearest one found is `v0`.
-//! 2. *Bound*: every cell `c` of the tile has `|c − v0| ≤ D0`, the largest distance from
-//!    `v0` to a corner of `R` (for any norm the farthest point of a rectangle is a corner).
-//!    A vehicle can own `c` only if it is at least as near as `v0`, so only vehicles
-//!    within `D0` of `R` can own any cell of the tile.
-//! 3. *Gather* those vehicles from the buckets that meet `R` grown by `D0` along each axis
-//!    (enough for L2, L1 and L∞ alike), keeping those within `D0` of `R` (exact test).
+//! 1. *Seed* `v0`: among the previous owners of the tile's cells (the owner grid still
+//!    holds the last evaluation's), the one nearest the centre of `R`; without one (the
+//!    first evaluation), a ring search of the bucket grid outward from the centre's
+//!    bucket until a ring holds a vehicle, within a budget of bucket visits, else the
+//!    first listed vehicle. Any vehicle will do: the seed only bounds the search.
+//! 2. *Bound*: the seed's keys `K_c` to the four corners `c` of `R`. For L2, a vehicle `v`
+//!    can own a cell `q` of `R` only if `|q − v|² ≤ |q − v0|²`; the difference of the two
+//!    squared distances is affine in `q`, so its largest value over `R` is at a corner:
+//!    `v` is a candidate only if `|c − v|² ≤ K_c` for some corner `c` (the union of four
+//!    discs). For L1 and L∞ (not affine), only if `v` is within `D0 = max K_c` of `R`.
+//! 3. *Gather* those vehicles from the bucket rows the bound reaches, each row cut to the
+//!    columns its band can hold a candidate in (the discs' chords for L2, `R` grown by
+//!    `D0` less the row's gap for L1 and `D0` for L∞), so that a far tile reads a thin
+//!    lens of a dense cluster, not the whole cluster.
 //! 4. *Pick*, per cell, the candidate with the smallest `(key, index)`.
 //!
 //! Distances are compared through the norm's exact integer key (`metric.rs`: the squared
 //! distance for L2, the distance for L1 and L∞), so the result is exactly what a
 //! brute-force scan over every vehicle gives ([`assign_brute_force`]), at a cost per cell
-//! that depends on how many vehicles crowd a tile, not on how many there are. The CPU loop
-//! is compiled once per norm; the shader switches on `Params::metric`.
+//! that depends on how many vehicles crowd a tile, not on how many there are. Vehicles at
+//! the same point as a lower index are not in the bucket lists (`buckets.rs`). The CPU
+//! loop is compiled once per norm; the shader switches on `Params::metric`, keeps at most
+//! `CAPACITY` candidates per tile in workgroup memory, and lets each cell of a tile with
+//! more search the rows near it within the distance of the best of those.
 
 use rayon::prelude::*;
 
@@ -28,7 +37,11 @@ use crate::metric::{self, key, LatticeNorm, L1, L2};
 use crate::shader_data::TILE;
 use crate::shader_data::{Params, OUTSIDE};
 
-/// Step 1: a vehicle near `target` (the nearest in the first non-empty ring of buckets).
+/// Bucket visits the ring search of [`seed`] may make (`SEED_BUDGET` in assign.wgsl).
+pub const SEED_BUDGET: i64 = 2048;
+
+/// Step 1 without previous owners: a vehicle near `target` (the nearest in the first
+/// non-empty ring of buckets, within [`SEED_BUDGET`] bucket visits, else the first listed).
 pub fn seed<N: LatticeNorm>(
     buckets: &Buckets,
     positions: &[LatticePoint],
@@ -38,7 +51,12 @@ pub fn seed<N: LatticeNorm>(
     let cy = i64::from(buckets.coordinate(target[1].into(), 1));
     let (cols, rows) = (i64::from(buckets.cols), i64::from(buckets.rows));
     let mut best = (u64::MAX, u32::MAX);
+    let mut visits = 0;
     for r in 0..cols.max(rows) {
+        if visits >= SEED_BUDGET {
+            break;
+        }
+        visits += (8 * r).max(1);
         for by in (cy - r).max(0)..=(cy + r).min(rows - 1) {
             let edge_row = by == cy - r || by == cy + r;
             let step = if edge_row { 1 } else { (2 * r).max(1) };
@@ -59,7 +77,11 @@ pub fn seed<N: LatticeNorm>(
             break;
         }
     }
-    best.1
+    if best.1 == u32::MAX {
+        buckets.vehicles[0]
+    } else {
+        best.1
+    }
 }
 
 /// The key of the distance from `p` to the rectangle `[lo, hi]` (the norm of the gaps).
@@ -73,38 +95,95 @@ pub fn key_to_rect<N: LatticeNorm>(p: LatticePoint, lo: LatticePoint, hi: Lattic
     N::key(gap(0), gap(1))
 }
 
-/// Steps 1–3: the vehicles that can own a cell whose centre lies in `[lo, hi]`.
-pub fn candidates<N: LatticeNorm>(
+/// The gap along y between lattice coordinate `y` and bucket row `by` (the first and last
+/// rows reach without end). Twin of `row_gap` in shaders/assign.wgsl.
+fn row_gap(buckets: &Buckets, y: i64, by: u32) -> u64 {
+    let size = i64::from(buckets.size);
+    let band0 = i64::from(buckets.origin[1]) + i64::from(by) * size;
+    let band1 = band0 + size - 1;
+    if by > 0 && y < band0 {
+        (band0 - y) as u64
+    } else if by + 1 < buckets.rows && y > band1 {
+        (y - band1) as u64
+    } else {
+        0
+    }
+}
+
+/// The bucket columns `(first, last)` of row `by` that can hold a candidate (step 3), or
+/// `None`. Twin of `row_columns` in shaders/assign.wgsl.
+fn row_columns<N: LatticeNorm + 'static>(
+    buckets: &Buckets,
+    by: u32,
+    lo: LatticePoint,
+    hi: LatticePoint,
+    corner_keys: &[(LatticePoint, u64); 4],
+    bound: u64,
+) -> Option<(u32, u32)> {
+    let columns = |x0: i64, x1: i64| (buckets.coordinate(x0, 0), buckets.coordinate(x1, 0));
+    if std::any::TypeId::of::<N>() != std::any::TypeId::of::<L2>() {
+        let size = i64::from(buckets.size);
+        let band0 = i64::from(buckets.origin[1]) + i64::from(by) * size;
+        let band1 = band0 + size - 1;
+        let gap = if by + 1 < buckets.rows && i64::from(lo[1]) > band1 {
+            (i64::from(lo[1]) - band1) as u64
+        } else if by > 0 && i64::from(hi[1]) < band0 {
+            (band0 - i64::from(hi[1])) as u64
+        } else {
+            0
+        };
+        if gap > bound {
+            return None;
+        }
+        let is_l1 = std::any::TypeId::of::<N>() == std::any::TypeId::of::<L1>();
+        let reach = if is_l1 { bound - gap } else { bound } as i64;
+        return Some(columns(i64::from(lo[0]) - reach, i64::from(hi[0]) + reach));
+    }
+    let mut out: Option<(u32, u32)> = None;
+    for &(corner, key) in corner_keys {
+        let g = row_gap(buckets, i64::from(corner[1]), by);
+        if g * g > key {
+            continue;
+        }
+        let reach = metric::ceil_sqrt(key - g * g);
+        let (a, b) = columns(i64::from(corner[0]) - reach, i64::from(corner[0]) + reach);
+        out = Some(out.map_or((a, b), |(x, y)| (x.min(a), y.max(b))));
+    }
+    out
+}
+
+/// Steps 2 and 3: the vehicles that can own a cell whose centre lies in `[lo, hi]`, from
+/// the seed `v0`.
+pub fn candidates<N: LatticeNorm + 'static>(
     buckets: &Buckets,
     positions: &[LatticePoint],
     lo: LatticePoint,
     hi: LatticePoint,
+    v0: u32,
     out: &mut Vec<u32>,
 ) {
     out.clear();
-    let centre = [
-        ((i64::from(lo[0]) + i64::from(hi[0])) / 2) as i32,
-        ((i64::from(lo[1]) + i64::from(hi[1])) / 2) as i32,
-    ];
-    let v0 = positions[seed::<N>(buckets, positions, centre) as usize];
-    let bound_key = [lo, hi, [lo[0], hi[1]], [hi[0], lo[1]]]
-        .into_iter()
-        .map(|corner| key::<N>(v0, corner))
-        .max()
-        .unwrap_or(0);
-    let bound = N::radius(bound_key);
-    let bx0 = buckets.coordinate(i64::from(lo[0]) - bound, 0);
-    let bx1 = buckets.coordinate(i64::from(hi[0]) + bound, 0);
-    let by0 = buckets.coordinate(i64::from(lo[1]) - bound, 1);
-    let by1 = buckets.coordinate(i64::from(hi[1]) + bound, 1);
+    let p0 = positions[v0 as usize];
+    let corners = [lo, [lo[0], hi[1]], [hi[0], lo[1]], hi];
+    let corner_keys = corners.map(|c| (c, key::<N>(p0, c)));
+    let bound = corner_keys.iter().map(|&(_, k)| k).max().unwrap_or(0);
+    let reach = N::radius(bound);
+    let l2 = std::any::TypeId::of::<N>() == std::any::TypeId::of::<L2>();
+    let by0 = buckets.coordinate(i64::from(lo[1]) - reach, 1);
+    let by1 = buckets.coordinate(i64::from(hi[1]) + reach, 1);
     for by in by0..=by1 {
+        let Some((bx0, bx1)) = row_columns::<N>(buckets, by, lo, hi, &corner_keys, bound) else {
+            continue;
+        };
         for bx in bx0..=bx1 {
-            out.extend(
-                buckets
-                    .bucket(bx, by)
-                    .iter()
-                    .filter(|&&v| key_to_rect::<N>(positions[v as usize], lo, hi) <= bound_key),
-            );
+            out.extend(buckets.bucket(bx, by).iter().filter(|&&v| {
+                let p = positions[v as usize];
+                if l2 {
+                    corner_keys.iter().any(|&(c, k)| key::<N>(p, c) <= k)
+                } else {
+                    key_to_rect::<N>(p, lo, hi) <= bound
+                }
+            }));
         }
     }
 }
@@ -135,7 +214,7 @@ pub fn assign(params: &Params, owners: &mut [u32], positions: &[LatticePoint], b
     }
 }
 
-fn assign_with<N: LatticeNorm>(
+fn assign_with<N: LatticeNorm + 'static>(
     params: &Params,
     owners: &mut [u32],
     positions: &[LatticePoint],
@@ -161,7 +240,20 @@ fn assign_with<N: LatticeNorm>(
                 if !any_inside {
                     continue;
                 }
-                candidates::<N>(buckets, positions, lo, hi, &mut list);
+                let centre = [
+                    ((i64::from(lo[0]) + i64::from(hi[0])) / 2) as i32,
+                    ((i64::from(lo[1]) + i64::from(hi[1])) / 2) as i32,
+                ];
+                // Step 1: the previous owner nearest the centre, else the ring search.
+                let previous = (j0..j1)
+                    .flat_map(|j| {
+                        let row = &rows[((j - j0) * width) as usize..][..width as usize];
+                        row[i0 as usize..i1 as usize].to_vec()
+                    })
+                    .filter(|&o| (o as usize) < positions.len())
+                    .min_by_key(|&o| (key::<N>(positions[o as usize], centre), o));
+                let v0 = previous.unwrap_or_else(|| seed::<N>(buckets, positions, centre));
+                candidates::<N>(buckets, positions, lo, hi, v0, &mut list);
                 for j in j0..j1 {
                     let row = &mut rows[((j - j0) * width) as usize..][..width as usize];
                     for i in i0..i1 {
