@@ -84,6 +84,8 @@ impl Norm {
 /// A norm's exact comparison on the lattice. The assignment is generic over it, so each
 /// norm gets its own compiled loop (the shaders switch on `Params::metric` instead).
 pub trait LatticeNorm {
+    /// The norm this type stands for.
+    const NORM: Norm;
     /// The comparison key of absolute differences `dx`, `dy` (each below 2^30). Twin of
     /// `dist_key` in shaders/common.wgsl.
     fn key(dx: u64, dy: u64) -> u64;
@@ -100,6 +102,7 @@ pub struct L1;
 pub struct Linf;
 
 impl LatticeNorm for L2 {
+    const NORM: Norm = Norm::L2;
     fn key(dx: u64, dy: u64) -> u64 {
         dx * dx + dy * dy
     }
@@ -109,6 +112,7 @@ impl LatticeNorm for L2 {
 }
 
 impl LatticeNorm for L1 {
+    const NORM: Norm = Norm::L1;
     fn key(dx: u64, dy: u64) -> u64 {
         dx + dy
     }
@@ -118,6 +122,7 @@ impl LatticeNorm for L1 {
 }
 
 impl LatticeNorm for Linf {
+    const NORM: Norm = Norm::Linf;
     fn key(dx: u64, dy: u64) -> u64 {
         dx.max(dy)
     }
