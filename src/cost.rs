@@ -280,6 +280,74 @@ pub fn cost_kernel(kind: u32, a: f32, b: f32, program: Option<&Program>, d2: f32
     }
 }
 
+/// [`cost_kernel`] over a block of squared distances `d2`, into `kf` and `kg` (as long
+/// as `d2`): one match on the kind for the block, then one loop per kind, each lane
+/// bit-identical to [`cost_kernel`]. An expression cost is evaluated by `lanes`
+/// (`Lanes::new(program, &[false])` with its constants set, at most [`expr::LANES`]
+/// distances per block).
+pub fn cost_kernels(
+    kind: u32,
+    a: f32,
+    b: f32,
+    expression: Option<(&Program, &mut expr::Lanes)>,
+    d2: &[f32],
+    kf: &mut [f32],
+    kg: &mut [f32],
+) {
+    let (kf, kg) = (&mut kf[..d2.len()], &mut kg[..d2.len()]);
+    let lanes = kf.iter_mut().zip(kg.iter_mut()).zip(d2);
+    match kind {
+        kind::DISTANCE => {
+            for ((f, g), &d2) in lanes {
+                let d = d2.sqrt();
+                (*f, *g) = if d2 <= 0.0 { (0.0, 0.0) } else { (d, 1.0 / d) };
+            }
+        }
+        kind::EXPONENTIAL => {
+            for ((f, g), &d2) in lanes {
+                let d = d2.sqrt();
+                (*f, *g) = if d2 <= 0.0 {
+                    (0.0, 0.0)
+                } else {
+                    (one_minus_exp_neg(a * d), a * (-a * d).exp() / d)
+                };
+            }
+        }
+        kind::POWER => {
+            for ((f, g), &d2) in lanes {
+                let u2 = d2 * b;
+                (*f, *g) = if d2 <= 0.0 {
+                    (0.0, 0.0)
+                } else {
+                    (u2.powf(0.5 * a), a * u2.powf(0.5 * a - 1.0) * b)
+                };
+            }
+        }
+        kind::EXPRESSION => {
+            let (program, lanes_of) = expression.expect("an expression cost");
+            let mut x = [0f32; expr::LANES];
+            for (x, &d2) in x.iter_mut().zip(d2) {
+                // At d2 = 0 this is x = 0, the twin's f(0).
+                *x = d2.sqrt() * a;
+            }
+            lanes_of.eval(program, d2.len(), |_| &x);
+            let (fs, fps) = (lanes_of.output(program, 0), lanes_of.output(program, 1));
+            for ((((f, g), &d2), &fv), &fp) in lanes.zip(fs).zip(fps) {
+                (*f, *g) = if d2 <= 0.0 {
+                    (fv, 0.0)
+                } else {
+                    (fv, fp / d2.sqrt())
+                };
+            }
+        }
+        _ => {
+            for ((f, g), &d2) in lanes {
+                (*f, *g) = if d2 <= 0.0 { (0.0, 0.0) } else { (d2, 2.0) };
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -318,6 +386,51 @@ mod tests {
                 );
             }
             assert_eq!(c.kernel(k, a, b, 0.0), (c.value(0.0) as f32, 0.0));
+        }
+    }
+
+    #[test]
+    fn block_kernels_equal_the_kernel_lane_by_lane() {
+        let h = 0.01;
+        let costs = [
+            Cost::Squared,
+            Cost::Distance,
+            Cost::Exponential { scale: 0.3 },
+            Cost::Power { exponent: 1.5 },
+            Cost::Power { exponent: 0.5 },
+            Cost::Expression {
+                expr: "x^2 + sqrt(x + 0.01) + abs(x - 0.2) * 3".into(),
+            },
+        ];
+        // Zero, lattice-pitch and cell-scale squared distances, a full block and a short one.
+        let d2: Vec<f32> = (0..expr::LANES)
+            .map(|k| match k % 4 {
+                0 => 0.0,
+                1 => (k as f32 / 65536.0).powi(2),
+                _ => 0.37 * k as f32 * k as f32,
+            })
+            .collect();
+        for c in costs {
+            let c = PackedCost::new(&c).unwrap().for_diameter(300.0);
+            let (k, a, b) = c.code(h);
+            let mut lanes = c.program.as_ref().map(|p| {
+                let mut l = expr::Lanes::new(p, &[false]);
+                l.set_uniform(p, &[0.0]);
+                l
+            });
+            for n in [expr::LANES, 5] {
+                let (mut kf, mut kg) = (vec![0f32; n], vec![0f32; n]);
+                let expression = c.program.as_ref().zip(lanes.as_mut());
+                cost_kernels(k, a, b, expression, &d2[..n], &mut kf, &mut kg);
+                for (l, &d2) in d2[..n].iter().enumerate() {
+                    let one = c.kernel(k, a, b, d2);
+                    assert_eq!(
+                        (kf[l].to_bits(), kg[l].to_bits()),
+                        (one.0.to_bits(), one.1.to_bits()),
+                        "{c:?} at d2 = {d2}"
+                    );
+                }
+            }
         }
     }
 

@@ -430,6 +430,80 @@ pub fn density_at(params: &Params, density: &PackedDensity, i: u32, j: u32) -> f
     }
 }
 
+/// For a Gaussian density, each component's column factor at time `params.time`, for the
+/// batched rows of [`density_row`]: `exp(−dx²·shape)` per column (`dx` as [`density_at`]
+/// computes it), component after component, `params.width` values each. Empty for
+/// other kinds. Made once per iteration.
+pub fn gaussian_columns(params: &Params, density: &PackedDensity, out: &mut Vec<f32>) {
+    out.clear();
+    if params.density_kind != kind::GAUSSIAN {
+        return;
+    }
+    for t in &density.terms {
+        let shift = t.offset[0] - t.velocity[0] * params.time;
+        out.extend((0..params.width).map(|i| {
+            let dx = (i as i32 as f32 + 0.5) * params.cell_size + shift;
+            (-(dx * dx) * t.shape).exp()
+        }));
+    }
+}
+
+/// Packed φ at the centres of columns `[i0, i1)` of row `j`, into `out[i0..i1]`, at time
+/// `params.time`: one match on the kind for the row, then one loop over the columns.
+/// - Gaussian: each component factorises, `exp(−(dx² + dy²)·s) = exp(−dx²·s)·exp(−dy²·s)`,
+///   so a cell is one multiply-add per component with `columns` from
+///   [`gaussian_columns`]. Within a few `f32` roundings (relative) of [`density_at`],
+///   which takes one `exp` of the sum.
+/// - expression: over blocks of [`expr::LANES`] cells by `lanes`
+///   (`Lanes::new(program, &[false, true, true])`: `y` and `t` uniform along the row), the
+///   operations of `y` and `t` alone once per row; bit-identical to [`density_at`].
+/// - other kinds (static, so not met on the fast path's timed rows): [`density_at`].
+#[allow(clippy::too_many_arguments)]
+pub fn density_row(
+    params: &Params,
+    density: &PackedDensity,
+    columns: &[f32],
+    lanes: Option<&mut expr::Lanes>,
+    j: u32,
+    i0: usize,
+    i1: usize,
+    out: &mut [f32],
+) {
+    let cy = (j as i32 as f32 + 0.5) * params.cell_size;
+    let out = &mut out[i0..i1];
+    let width = params.width as usize;
+    match (params.density_kind, lanes, density.program.as_ref()) {
+        (kind::GAUSSIAN, _, _) if columns.len() == density.terms.len() * width => {
+            out.fill(0.0);
+            for (t, gx) in density.terms.iter().zip(columns.chunks(width)) {
+                let dy = cy + t.offset[1] - t.velocity[1] * params.time;
+                let k = t.weight * (-(dy * dy) * t.shape).exp();
+                for (w, &g) in out.iter_mut().zip(&gx[i0..i1]) {
+                    *w += k * g;
+                }
+            }
+        }
+        (kind::EXPRESSION, Some(lanes), Some(program)) => {
+            lanes.set_uniform(program, &[0.0, cy + params.origin[1], params.time]);
+            let mut x = [0f32; expr::LANES];
+            for (b, block) in out.chunks_mut(expr::LANES).enumerate() {
+                let first = i0 + b * expr::LANES;
+                for (k, x) in x.iter_mut().enumerate().take(block.len()) {
+                    let cx = ((first + k) as i32 as f32 + 0.5) * params.cell_size;
+                    *x = cx + params.origin[0];
+                }
+                lanes.eval(program, block.len(), |_| &x);
+                block.copy_from_slice(lanes.output(program, 0));
+            }
+        }
+        _ => {
+            for (k, w) in out.iter_mut().enumerate() {
+                *w = density_at(params, density, (i0 + k) as u32, j);
+            }
+        }
+    }
+}
+
 /// Bilinear image value at the centre of cell `(i, j)`. Twin of `density_image` in
 /// shaders/reduce.wgsl.
 pub fn density_image(image: &DensityImage, i: u32, j: u32) -> f32 {
@@ -496,6 +570,58 @@ mod tests {
                         (f64::from(got) - exact).abs() <= 2e-6 * exact.max(1.0),
                         "{d:?} at {i},{j}, t = {time}: {got} vs {exact}"
                     );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn rows_equal_the_cell_by_cell_density() {
+        let (lo, hi) = (DVec2::new(10.0, 20.0), DVec2::new(11.0, 21.0));
+        let grid = Grid::covering(lo, hi, 150);
+        let moving = Density::Gaussian {
+            components: vec![
+                GaussianComponent {
+                    center: [10.3, 20.4],
+                    sigma: 0.2,
+                    weight: 2.0,
+                    velocity: [0.1, -0.2],
+                },
+                GaussianComponent {
+                    center: [10.8, 20.7],
+                    sigma: 0.1,
+                    weight: 1.0,
+                    velocity: [0.0; 2],
+                },
+            ],
+        };
+        let expression = Density::Expression {
+            expr: "3 + sin(4 * x + t) * cos(3 * y - t) + exp(-(x - 10.5)^2) * y".into(),
+        };
+        for d in [moving, expression, Density::Uniform] {
+            let packed = PackedDensity::new(&d, &grid, lo, hi, None).unwrap();
+            for time in [0.0f32, 0.7, 3.0] {
+                let mut p = params(&grid, &packed, time);
+                p.width = grid.width;
+                let mut columns = Vec::new();
+                gaussian_columns(&p, &packed, &mut columns);
+                let mut lanes = packed
+                    .program
+                    .as_ref()
+                    .map(|program| expr::Lanes::new(program, &[false, true, true]));
+                let mut row = vec![0f32; grid.width as usize];
+                for (j, i0, i1) in [(0, 0, 150), (77, 3, 141), (149, 60, 61)] {
+                    density_row(&p, &packed, &columns, lanes.as_mut(), j, i0, i1, &mut row);
+                    for (i, &got) in row.iter().enumerate().take(i1).skip(i0) {
+                        let one = density_at(&p, &packed, i as u32, j);
+                        // A Gaussian factorises: within a few roundings; the rest exactly.
+                        let close = if packed.program.is_some() || packed.terms.len() == 1 {
+                            got == one
+                        } else {
+                            (got - one).abs() <= 1e-6 * one
+                        };
+                        assert!(close, "{d:?} at ({i}, {j}), t = {time}: {got} vs {one}");
+                    }
                 }
             }
         }

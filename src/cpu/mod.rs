@@ -6,7 +6,7 @@
 //! `reduce.wgsl`. `sweep.rs` and `spans.rs` are the fast path for every problem under the
 //! L2 metric: each row's candidates from two carried envelopes, the same exact owners by
 //! row envelopes over them, and sums per run of cells (from the density's moments for the
-//! squared cost over a static density, cell by cell otherwise). Nothing here needs a
+//! squared cost over a static density, in blocks of cells otherwise). Nothing here needs a
 //! device.
 
 pub mod assign;

@@ -17,11 +17,18 @@
 //! envelopes; how a run of cells is reduced depends on the density and the cost
 //! ([`Reduction`]):
 //! - the squared cost over a static density: from the density's moments (below);
-//! - any other cost, or a density that changes in time: cell by cell over the run, with the
-//!   same `f32` values as the twin's `cell_values` (the density read from its values made
-//!   once per simulation when static, evaluated at the iteration's time otherwise; the
-//!   cost kernel and its derivative per cell), each checked as the twin checks it
-//!   (`density_is_bad`, `values_fit`), summed in `f64` per run.
+//! - any other cost, or a density that changes in time: over the run's cells in blocks of
+//!   up to [`LANES`] cells, structure of arrays ([`cells`]), with the twin's `f32` values
+//!   per cell (`cell_values`). The density is read from its values made once per
+//!   simulation when static; when it changes in time, each row's densities are evaluated
+//!   first, at the iteration's time, a row at a time (`density::density_row`: a Gaussian
+//!   from per-column and per-row factors, an expression over blocks with its `y`- and
+//!   `t`-only operations once per row). Then per block: the offsets and squared
+//!   distances, the cost kernel and its derivative in one call (`cost::cost_kernels`, one
+//!   match on the kind per block; an expression cost over the block), the six products,
+//!   their `f64` block sums and the checks of the twin (`density_is_bad`, `values_fit`)
+//!   as block-wide sums, maxima and minima; a block that fails them is checked again cell
+//!   by cell, so the error names the same lowest cell as the twin's.
 //!
 //! For the squared cost each run of cells `[a, b)` of one owner needs `Σw`, `Σw·o` and
 //! `Σw·|o|²` (o the cell's offset from the vehicle, cell units). From the run's moments
@@ -50,8 +57,10 @@ use std::sync::Mutex;
 
 use rayon::prelude::*;
 
+use crate::cost::cost_kernels;
 use crate::cpu::sweep::{best_per_px, merge_ranks, Line, RowCandidates, Site};
-use crate::density::{density_at, density_is_bad};
+use crate::density::{density_at, density_is_bad, density_row, gaussian_columns};
+use crate::expr::{Lanes, LANES};
 use crate::fixed::{to_fixed_f64, QUANTITY_OF_SUM};
 use crate::grid::{Grid, LatticePoint, SUBCELL};
 use crate::problem::{FixedCellSums, Problem};
@@ -70,10 +79,10 @@ pub fn applies(problem: &Problem) -> bool {
 pub enum Reduction {
     /// The squared cost over a static density: from the density's block moments.
     Moments,
-    /// Any other cost over a static density: cell by cell, the density read from its
+    /// Any other cost over a static density: in blocks of cells, the density read from its
     /// values made once per simulation.
     StaticCells,
-    /// A density that changes in time, any cost: cell by cell, the density evaluated at
+    /// A density that changes in time, any cost: in blocks of cells, the density evaluated at
     /// the iteration's time.
     TimedCells,
 }
@@ -139,6 +148,9 @@ pub struct FastPath {
     /// and whether every cell between them is inside.
     extents: Vec<(u32, u32, bool)>,
     candidates: RowCandidates,
+    /// A time-varying Gaussian's column factors at the iteration's time
+    /// (`density::gaussian_columns`), made once per iteration.
+    columns: Vec<f32>,
     /// Per-vehicle accumulators, one per task running at a time.
     pool: Mutex<Vec<BandSums>>,
     sweep_ms: f64,
@@ -196,6 +208,7 @@ impl FastPath {
             blocks_per_row,
             extents,
             candidates: RowCandidates::default(),
+            columns: Vec::new(),
             pool: Mutex::new(Vec::new()),
             sweep_ms: 0.0,
         }
@@ -206,7 +219,8 @@ impl FastPath {
     pub fn state_bytes(&self) -> (u64, u64) {
         let grid = self.w.capacity() * 4
             + self.blocks.capacity() * size_of::<BlockMoments>()
-            + self.extents.capacity() * 12;
+            + self.extents.capacity() * 12
+            + self.columns.capacity() * 4;
         let pool = self.pool.lock().map_or(0, |pool| {
             pool.iter()
                 .map(|b| b.slot.capacity() * 4 + b.sums.capacity() * size_of::<(u32, Partial)>())
@@ -241,6 +255,7 @@ impl FastPath {
         merged: &mut Vec<u32>,
         hull: &mut Vec<(Line, i64)>,
         runs: &mut Vec<(i64, i64, Line)>,
+        scratch: &mut Scratch,
     ) {
         let (i0, i1, solid) = self.extents[j as usize];
         if i0 >= i1 {
@@ -251,6 +266,29 @@ impl FastPath {
         let y = Grid::centre_lattice(j);
         row_envelope(merged, sites, y, i0.into(), i1.into(), hull, runs);
         if self.reduction != Reduction::Moments {
+            let Scratch {
+                row_w: timed_w,
+                block,
+                density_lanes,
+                cost_lanes,
+            } = scratch;
+            let row_w = if self.reduction == Reduction::TimedCells {
+                timed_w.resize(self.width, 0.0);
+                density_row(
+                    params,
+                    &problem.density,
+                    &self.columns,
+                    density_lanes.as_mut(),
+                    j,
+                    i0 as usize,
+                    i1 as usize,
+                    timed_w,
+                );
+                &timed_w[..]
+            } else {
+                &self.w[j as usize * self.width..][..self.width]
+            };
+            let mut cost = problem.cost.program.as_ref().zip(cost_lanes.as_mut());
             for &(a, b, line) in runs.iter() {
                 let (a, b, v) = (a as usize, b as usize, line.v);
                 if write_owners {
@@ -261,7 +299,10 @@ impl FastPath {
                     }
                 }
                 let p = sites[line.rank as usize];
-                let (values, cells) = self.cells(params, problem, flags, row, solid, j, a, b, p);
+                let expression = cost.as_mut().map(|(p, l)| (*p, &mut **l));
+                let (values, cells) = cells(
+                    params, flags, row, row_w, solid, j, a, b, p, block, expression,
+                );
                 if cells > 0 {
                     sums.add(line.rank, values, cells);
                 }
@@ -308,63 +349,202 @@ impl FastPath {
             sums.add(line.rank, [m0, mx, my, cost, 2.0 * mx, 2.0 * my], cells);
         }
     }
+}
 
-    /// The sums of the inside cells of columns `[a, b)` of row `j` (`row` its owner grid,
-    /// read for which cells are inside unless `solid`) owned by the vehicle at `p`, cell by
-    /// cell: each cell's values are the twin's (`cpu::reduce::cell_values` under L2) and are
-    /// checked as the twin checks them, the lowest failing cells noted in `flags`.
-    #[allow(clippy::too_many_arguments)]
-    fn cells(
-        &self,
-        params: &Params,
-        problem: &Problem,
-        flags: &mut CellFlags,
-        row: &[u32],
-        solid: bool,
-        j: u32,
-        a: usize,
-        b: usize,
-        p: Site,
-    ) -> ([f64; SUM_COUNT], u32) {
-        let timed = self.reduction == Reduction::TimedCells;
-        let row_w = if timed {
-            &[][..]
-        } else {
-            &self.w[j as usize * self.width..][..self.width]
-        };
-        let oy = (Grid::centre_lattice(j) - p.y) as f32 / SUBCELL as f32;
-        let (kind, ca, cb) = (params.cost_kind, params.cost_a, params.cost_b);
-        let program = problem.cost.program.as_ref();
-        let mut acc = [0f64; SUM_COUNT];
-        let mut cells = 0u32;
-        let row_start = j * params.width;
-        for (i, &owner) in row.iter().enumerate().take(b).skip(a) {
-            if !solid && owner == OUTSIDE {
-                continue;
-            }
-            let ox = (Grid::centre_lattice(i as u32) - p.x) as f32 / SUBCELL as f32;
-            let w = if timed {
-                density_at(params, &problem.density, i as u32, j)
-            } else {
-                row_w[i]
-            };
-            let (kf, kg) = crate::cost::cost_kernel(kind, ca, cb, program, ox * ox + oy * oy);
-            let wg = w * kg;
-            let values = [w, w * ox, w * oy, w * kf, wg * ox, wg * oy];
-            let index = row_start + i as u32;
-            if density_is_bad(w) {
-                flags.bad = flags.bad.min(index);
-            }
-            if !crate::cpu::reduce::values_fit(params, &values) {
-                flags.unfit = flags.unfit.min(index);
-            }
-            for (s, v) in acc.iter_mut().zip(values) {
-                *s += f64::from(v);
-            }
-            cells += 1;
+/// Buffers of one task for the reductions in blocks of cells: the row's density when it changes
+/// in time, one block of cell values, and the expression evaluators.
+struct Scratch {
+    row_w: Vec<f32>,
+    block: Block,
+    /// A density expression's evaluator (`y` and `t` uniform along a row).
+    density_lanes: Option<Lanes>,
+    /// A cost expression's evaluator, its constants set.
+    cost_lanes: Option<Lanes>,
+}
+
+impl Scratch {
+    fn new(params: &Params, problem: &Problem) -> Scratch {
+        let density_lanes = problem
+            .density
+            .program
+            .as_ref()
+            .map(|p| Lanes::new(p, &[false, true, true]));
+        let cost_lanes = problem.cost.program.as_ref().map(|p| {
+            let mut lanes = Lanes::new(p, &[false]);
+            lanes.set_uniform(p, &[0.0]);
+            lanes
+        });
+        Scratch {
+            row_w: Vec::new(),
+            block: Block::new(params),
+            density_lanes,
+            cost_lanes,
         }
-        (acc, cells)
     }
+}
+
+/// One block of up to [`LANES`] cells of a run, structure of arrays: columns, density,
+/// x offsets (cell units), squared distances and the cost kernel `(k_f, k_g)`.
+struct Block {
+    cols: [u32; LANES],
+    w: [f32; LANES],
+    ox: [f32; LANES],
+    d2: [f32; LANES],
+    kf: [f32; LANES],
+    kg: [f32; LANES],
+    /// The six values per cell, in the order of `shader_data::sum`.
+    values: [[f32; LANES]; SUM_COUNT],
+    /// Each value's limit `2^L` (`Params::limit_bits`): a finite value fits below it.
+    limits: [f64; SUM_COUNT],
+}
+
+/// Partial sums per value in [`sum_f64`].
+const SUM_LANES: usize = 4;
+
+/// The sum of `v` (a multiple of [`SUM_LANES`] long) in `f64`, and its largest magnitude
+/// (meaningful when the sum is finite): [`SUM_LANES`] partial sums of every
+/// [`SUM_LANES`]-th value, then added pairwise, an order fixed by the length.
+fn sum_f64(v: &[f32]) -> (f64, f32) {
+    let mut lanes = [0f64; SUM_LANES];
+    let mut largest = [0f32; SUM_LANES];
+    for chunk in v.chunks_exact(SUM_LANES) {
+        for ((s, m), &x) in lanes.iter_mut().zip(&mut largest).zip(chunk) {
+            *s += f64::from(x);
+            *m = m.max(x.abs());
+        }
+    }
+    let sum = (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
+    (
+        sum,
+        largest[0].max(largest[1]).max(largest[2].max(largest[3])),
+    )
+}
+
+impl Block {
+    fn new(params: &Params) -> Block {
+        Block {
+            limits: std::array::from_fn(|q| 2f64.powi(params.limit_bits[QUANTITY_OF_SUM[q]])),
+            cols: [0; LANES],
+            w: [0.0; LANES],
+            ox: [0.0; LANES],
+            d2: [0.0; LANES],
+            kf: [0.0; LANES],
+            kg: [0.0; LANES],
+            values: [[0.0; LANES]; SUM_COUNT],
+        }
+    }
+}
+
+/// The sums of the inside cells of columns `[a, b)` of row `j` (`row` its owner grid,
+/// read for which cells are inside unless `solid`; `row_w` its densities) owned by the
+/// vehicle at `p`, in blocks of up to [`LANES`] cells: the block's offsets and squared
+/// distances, its cost kernels in one call (`cost::cost_kernels`), then the six products,
+/// each summed over the block in `f64` ([`sum_f64`]) and added to the run's sums. Each cell's values are the twin's
+/// (`cpu::reduce::cell_values` under L2). They are checked as the twin checks them, once
+/// per block: the largest exponent of each value against its quantity's limit, and flags
+/// for a bad density or a negative cost; only a block that fails is checked again cell by
+/// cell, to note its lowest failing cells in `flags`.
+#[allow(clippy::too_many_arguments)]
+fn cells(
+    params: &Params,
+    flags: &mut CellFlags,
+    row: &[u32],
+    row_w: &[f32],
+    solid: bool,
+    j: u32,
+    a: usize,
+    b: usize,
+    p: Site,
+    blk: &mut Block,
+    mut expression: Option<(&crate::expr::Program, &mut Lanes)>,
+) -> ([f64; SUM_COUNT], u32) {
+    let oy = (Grid::centre_lattice(j) - p.y) as f32 / SUBCELL as f32;
+    let (kind, ca, cb) = (params.cost_kind, params.cost_a, params.cost_b);
+    let limits = &blk.limits;
+    let mut acc = [0f64; SUM_COUNT];
+    let mut cells = 0u32;
+    let row_start = j * params.width;
+    let mut i = a;
+    while i < b {
+        // The block's inside cells.
+        let mut n = 0;
+        if solid {
+            n = LANES.min(b - i);
+            for (k, c) in blk.cols[..n].iter_mut().enumerate() {
+                *c = (i + k) as u32;
+            }
+            blk.w[..n].copy_from_slice(&row_w[i..i + n]);
+            i += n;
+        } else {
+            while i < b && n < LANES {
+                if row[i] != OUTSIDE {
+                    blk.cols[n] = i as u32;
+                    blk.w[n] = row_w[i];
+                    n += 1;
+                }
+                i += 1;
+            }
+        }
+        if n == 0 {
+            continue;
+        }
+        // Grid::centre_lattice(c) − p.x in i32 (lattice coordinates are below 2^30), and
+        // the division by SUBCELL = 2^16 as an exact multiplication.
+        const _: () = assert!(SUBCELL == 1 << 16);
+        let from = (1i32 << 15) - p.x;
+        for ((o, d2), &c) in blk.ox[..n].iter_mut().zip(&mut blk.d2[..n]).zip(&blk.cols) {
+            let ox = (((c as i32) << 16) + from) as f32 * (1.0 / 65536.0);
+            *o = ox;
+            *d2 = ox * ox + oy * oy;
+        }
+        let e = expression.as_mut().map(|(p, l)| (*p, &mut **l));
+        cost_kernels(kind, ca, cb, e, &blk.d2[..n], &mut blk.kf, &mut blk.kg);
+        // The six values per cell (the twin's `cell_values`), padded with zeros to a
+        // multiple of the summing lanes.
+        let padded = n.next_multiple_of(SUM_LANES);
+        let [v0, v1, v2, v3, v4, v5] = &mut blk.values;
+        let (w, ox, kf, kg) = (&blk.w[..n], &blk.ox[..n], &blk.kf[..n], &blk.kg[..n]);
+        let (v0, v1, v2) = (&mut v0[..n], &mut v1[..n], &mut v2[..n]);
+        let (v3, v4, v5) = (&mut v3[..n], &mut v4[..n], &mut v5[..n]);
+        for k in 0..n {
+            let (w, ox) = (w[k], ox[k]);
+            let wg = w * kg[k];
+            v0[k] = w;
+            v1[k] = w * ox;
+            v2[k] = w * oy;
+            v3[k] = w * kf[k];
+            v4[k] = wg * ox;
+            v5[k] = wg * oy;
+        }
+        // Checked per block: a cell with a value that is not finite makes its sum not
+        // finite (no sum of finite f32 values leaves f64), so beside the sums only the
+        // largest magnitudes (against each quantity's 2^L) and the smallest density and
+        // cost (negative?) are needed.
+        let mut unfit = false;
+        for (q, v) in blk.values.iter_mut().enumerate() {
+            v[n..padded].fill(0.0);
+            let (sum, largest) = sum_f64(&v[..padded]);
+            acc[q] += sum;
+            unfit |= !(sum.is_finite() && f64::from(largest) < limits[q]);
+        }
+        let smallest = |v: &[f32]| v.iter().fold(0f32, |m, &v| m.min(v));
+        let bad = smallest(&blk.w[..n]) < 0.0;
+        let unfit = unfit || smallest(&blk.values[crate::shader_data::sum::COST][..n]) < 0.0;
+        if bad || unfit {
+            for k in 0..n {
+                let values: [f32; SUM_COUNT] = std::array::from_fn(|q| blk.values[q][k]);
+                let index = row_start + blk.cols[k];
+                if density_is_bad(values[0]) {
+                    flags.bad = flags.bad.min(index);
+                }
+                if !crate::cpu::reduce::values_fit(params, &values) {
+                    flags.unfit = flags.unfit.min(index);
+                }
+            }
+        }
+        cells += n as u32;
+    }
+    (acc, cells)
 }
 
 /// Columns per block of precomputed density moments.
@@ -553,6 +733,9 @@ pub fn assign_reduce(
     let start = std::time::Instant::now();
     fast.candidates.build(positions, width, params.height);
     fast.sweep_ms = start.elapsed().as_secs_f64() * 1e3;
+    if fast.reduction == Reduction::TimedCells {
+        gaussian_columns(params, &problem.density, &mut fast.columns);
+    }
     let fast = &*fast;
     let band_rows = (BAND * width) as usize;
     let bands: Vec<&mut [u32]> = owners.chunks_mut(band_rows).collect();
@@ -577,6 +760,7 @@ pub fn assign_reduce(
             let taken = pool.lock().ok().and_then(|mut p| p.pop());
             let mut sums = taken.unwrap_or_else(|| BandSums::new(positions.len()));
             let (mut merged, mut hull, mut runs) = (Vec::new(), Vec::new(), Vec::new());
+            let mut scratch = Scratch::new(params, problem);
             let mut out = Vec::with_capacity(bands.len());
             let mut flags = CellFlags::NONE;
             let mut j = j0;
@@ -593,6 +777,7 @@ pub fn assign_reduce(
                         &mut merged,
                         &mut hull,
                         &mut runs,
+                        &mut scratch,
                     );
                     j += 1;
                 }

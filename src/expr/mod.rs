@@ -9,7 +9,8 @@
 //!    derivative f' is appended by forward-mode differentiation, as more primitives; the
 //!    user never writes it.
 //! 3. `eval.rs` runs the tape on the CPU in `f32` (the backends' twin) or `f64` (reference
-//!    values), and `wgsl.rs` writes the same tape as a WGSL function, one `let` per
+//!    values), point by point, or in `f32` over blocks of points with the operations that
+//!    depend only on uniform variables (`t`, or `y` along a row) computed once ([`Lanes`]), and `wgsl.rs` writes the same tape as a WGSL function, one `let` per
 //!    primitive in the same order, which `gpu::pipelines` splices into the shaders. CPU and
 //!    GPU therefore evaluate the same operations on the same `f32` constants; they differ
 //!    only by the accuracy of the built-in functions (`exp`, `sin`, ...) on each.
@@ -39,6 +40,7 @@ mod program;
 mod real;
 mod wgsl;
 
+pub use eval::{Lanes, LANES};
 pub use parse::{parse, Func, MAX_DEPTH};
 pub use program::{Op, Program, Slot, LOG10_E, MAX_INTEGER_POWER, MAX_OPS};
 pub use real::{pow, powi, sign, Real};
@@ -102,6 +104,52 @@ mod tests {
         assert_eq!(p.ops.len(), 6, "{:?}", p.ops);
         assert!(!p.depends_on(TIME));
         assert!(density("x * t", 1.0).unwrap().depends_on(TIME));
+    }
+
+    #[test]
+    fn lanes_equal_the_f32_evaluator_bit_for_bit() {
+        let sources = [
+            "1 + 0.5 * sin(t + 3 * x) * cos(2 * y)",
+            "2 + sin(4 * x + t) * cos(3 * y - 2 * t) + 0.3 * abs(x - 0.5) ^ 1.5",
+            "exp(-((x - 0.3)^2 + (y - 0.4)^2) / 0.05) + sqrt(abs(x * y)) + ln(2 + t)",
+            "clamp(x - y, -0.5, 0.5)^3 + atan2(y, x - t) + tan(x) / (1 + y^2) + pow(2, t) * x^-2",
+            "max(x, y) - min(x, t) + log10(1 + x^2) + (x - y)^0.7",
+            "t * 3 + 1",
+        ];
+        for source in sources {
+            let p = density(source, 0.25).unwrap();
+            // x varies; y and t are uniform.
+            let mut lanes = Lanes::new(&p, &[false, true, true]);
+            for (y, t) in [(0.3f32, 0.0f32), (-1.7, 2.5), (0.0, -0.25)] {
+                lanes.set_uniform(&p, &[0.0, y, t]);
+                for n in [1, 7, LANES] {
+                    let xs: Vec<f32> = (0..n).map(|k| -1.3 + 0.071 * k as f32).collect();
+                    lanes.eval(&p, n, |_| &xs);
+                    for (k, &x) in xs.iter().enumerate() {
+                        let one = p.eval_f32::<1>(&[x, y, t])[0];
+                        let got = lanes.output(&p, 0)[k];
+                        assert!(
+                            got.to_bits() == one.to_bits() || (got.is_nan() && one.is_nan()),
+                            "{source} at ({x}, {y}, {t}): {got} vs {one}"
+                        );
+                    }
+                }
+            }
+        }
+        // A cost and its derivative, nothing uniform but the constants.
+        let p = cost("1 - exp(-x / 0.3) + 0.1 * sqrt(x + 0.01) + x^3").unwrap();
+        let mut lanes = Lanes::new(&p, &[false]);
+        lanes.set_uniform(&p, &[0.0]);
+        let xs: Vec<f32> = (0..LANES).map(|k| 0.013 * k as f32).collect();
+        lanes.eval(&p, LANES, |_| &xs);
+        for (k, &x) in xs.iter().enumerate() {
+            let one = p.eval_f32::<2>(&[x]);
+            assert_eq!(
+                [lanes.output(&p, 0)[k], lanes.output(&p, 1)[k]],
+                one,
+                "at {x}"
+            );
+        }
     }
 
     #[test]
