@@ -361,7 +361,8 @@ fn every_l2_problem_takes_the_fast_path() {
                             match (s.problem.density.is_static(), cost.contains("\"squared\"")) {
                                 (true, true) => Reduction::Moments,
                                 (true, false) => Reduction::StaticCells,
-                                (false, _) => Reduction::TimedCells,
+                                (false, true) => Reduction::TimedMoments,
+                                (false, false) => Reduction::TimedCells,
                             };
                         assert_eq!(fast.reduction(), expected, "{what}");
                         assert_eq!(cpu.name(), "cpu (spans)", "{what}");
@@ -509,4 +510,107 @@ fn cpu_results_do_not_depend_on_the_thread_count() {
         };
         assert_eq!(on(1), on(2), "{cost}: 1 thread against 2");
     }
+}
+
+/// Every cost kind (expression costs with their derived f' included) over the two densities
+/// that change in time, under L2, at several times, on the domains with and without
+/// obstacles: the CPU's batched reductions (`TimedMoments` for the squared cost,
+/// `TimedCells` otherwise, checked) and every other backend against the reference.
+#[test]
+fn every_cost_over_a_moving_density_matches_the_reference_at_several_times() {
+    use covgrid::cpu::spans::Reduction;
+    use covgrid::cpu::Strategy;
+    let mut rng = SplitMix64::new(41);
+    let costs = COSTS.iter().chain(&NEW_COSTS).enumerate();
+    for (c, cost) in costs {
+        for (d, density) in [VARIED_DENSITIES[1], VARIED_DENSITIES[3]]
+            .iter()
+            .enumerate()
+        {
+            let k = 2 * c + d;
+            let domain = k % 3;
+            let s = scenario(&format!(
+                "[domain]\n{}\n[grid]\nresolution = {}\n[density]\n{}\n[cost]\n{cost}\n[vehicles]\ncount = {}\nseed = {k}\n",
+                DOMAINS[domain],
+                40 + 4 * (k as u32 % 4),
+                place(density, ORIGINS[domain]),
+                [2, 7, 19][k % 3]
+            ));
+            let expected = if cost.contains("\"squared\"") {
+                Reduction::TimedMoments
+            } else {
+                Reduction::TimedCells
+            };
+            match CpuBackend::new(&s.problem, s.positions.len()).strategy() {
+                Strategy::FastPath(fast) => assert_eq!(fast.reduction(), expected, "case {k}"),
+                Strategy::Twin => panic!("case {k}: the twins, not the fast path"),
+            }
+            let lattice = awkward(&s, &mut rng);
+            for time in [0.0, 0.4, 1.7] {
+                matches_reference(
+                    "every_cost_over_a_moving_density_matches_the_reference",
+                    k,
+                    &s,
+                    &lattice,
+                    time,
+                );
+            }
+        }
+    }
+}
+
+/// A density that turns negative, or grows past what the sums can hold (so that φ·f
+/// does), at t = 1 in the middle of a row: the fast path's block-wide checks find the same lowest cell as the
+/// twins' cell-by-cell ones, and give the same error, under the squared cost (moments per
+/// run) and the distance cost (blocks of cells), with and without obstacles.
+#[test]
+fn a_cell_that_fails_in_a_block_is_the_one_the_twins_name() {
+    let mut checked = 0;
+    for density in [
+        "1 - 3 * t * exp(-((x - X0.53)^2 + (y - Y0.41)^2) / 0.002)",
+        "1 + t * 1e36 * exp(-((x - X0.61)^2 + (y - Y0.37)^2) / 0.002)",
+    ] {
+        for cost in ["squared", "distance"] {
+            for domain in [0, 1] {
+                let s = scenario(&format!(
+                    "[domain]\n{}\n[grid]\nresolution = 150\n[density]\nkind = \"expression\"\nexpr = \"{}\"\n[cost]\nkind = \"{cost}\"\n[vehicles]\ncount = 5\nseed = 3\n",
+                    DOMAINS[domain],
+                    place(density, ORIGINS[domain])
+                ));
+                let lattice: Vec<LatticePoint> = s
+                    .positions
+                    .iter()
+                    .map(|&p| s.problem.grid.snap(p))
+                    .collect();
+                let mut fast = CpuBackend::new(&s.problem, lattice.len());
+                assert_eq!(fast.name(), "cpu (spans)");
+                let mut twin = CpuBackend::twin(&s.problem);
+                for b in [&mut fast as &mut dyn Backend, &mut twin] {
+                    b.set_time(0.0);
+                    b.evaluate(&lattice).expect("fine at t = 0");
+                    b.set_time(1.0);
+                }
+                let (f, t) = (
+                    fast.evaluate(&lattice).unwrap_err(),
+                    twin.evaluate(&lattice).unwrap_err(),
+                );
+                assert_eq!(
+                    f.to_string(),
+                    t.to_string(),
+                    "{density}, {cost}, domain {domain}"
+                );
+                // Negative: a density error; too large: past the cost's sums first.
+                let negative = density.starts_with("1 - ");
+                assert!(
+                    matches!(
+                        (&f, negative),
+                        (covgrid::Error::Density(_), true) | (covgrid::Error::Cost(_), false)
+                    ),
+                    "{f}"
+                );
+                checked += 1;
+            }
+        }
+    }
+    assert_eq!(checked, 8);
 }

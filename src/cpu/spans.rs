@@ -17,11 +17,16 @@
 //! envelopes; how a run of cells is reduced depends on the density and the cost
 //! ([`Reduction`]):
 //! - the squared cost over a static density: from the density's moments (below);
-//! - any other cost, or a density that changes in time: over the run's cells in blocks of
+//! - the squared cost over a density that changes in time: each row's densities first
+//!   (`density::density_row`, at the iteration's time), then each run's moments cell by
+//!   cell in `f64` (no block moments), checked by a bound: the row's largest density
+//!   times the run's farthest offsets against each quantity's limit, the row's densities
+//!   finite and not negative; a row or run that fails it takes the blocks of cells below;
+//! - any other cost (over any density): over the run's cells in blocks of
 //!   up to [`LANES`] cells, structure of arrays ([`cells`]), with the twin's `f32` values
 //!   per cell (`cell_values`). The density is read from its values made once per
 //!   simulation when static; when it changes in time, each row's densities are evaluated
-//!   first, at the iteration's time, a row at a time (`density::density_row`: a Gaussian
+//!   first, at the iteration's time (`density::density_row`: a Gaussian
 //!   from per-column and per-row factors, an expression over blocks with its `y`- and
 //!   `t`-only operations once per row). Then per block: the offsets and squared
 //!   distances, the cost kernel and its derivative in one call (`cost::cost_kernels`, one
@@ -82,8 +87,15 @@ pub enum Reduction {
     /// Any other cost over a static density: in blocks of cells, the density read from its
     /// values made once per simulation.
     StaticCells,
-    /// A density that changes in time, any cost: in blocks of cells, the density evaluated at
-    /// the iteration's time.
+    /// A density that changes in time with the squared cost: each row's density evaluated
+    /// at the iteration's time, then each run's sums from its moments, as [`Moments`]
+    /// does (a run whose values could leave their range, by a bound from the row's largest
+    /// density and the run's farthest cell, in blocks of cells instead).
+    ///
+    /// [`Moments`]: Reduction::Moments
+    TimedMoments,
+    /// A density that changes in time, any other cost: in blocks of cells, the density
+    /// evaluated at the iteration's time.
     TimedCells,
 }
 
@@ -96,7 +108,8 @@ impl Reduction {
         ) {
             (true, true) => Reduction::Moments,
             (true, false) => Reduction::StaticCells,
-            (false, _) => Reduction::TimedCells,
+            (false, true) => Reduction::TimedMoments,
+            (false, false) => Reduction::TimedCells,
         }
     }
 }
@@ -164,7 +177,7 @@ impl FastPath {
         let width = params.width as usize;
         let reduction = Reduction::of(problem);
         let mut w = Vec::new();
-        if reduction != Reduction::TimedCells {
+        if problem.density.is_static() {
             w = vec![0f32; owners.len()];
             w.par_chunks_mut(width).enumerate().for_each(|(j, row)| {
                 let inside = &owners[j * width..][..width];
@@ -265,30 +278,54 @@ impl FastPath {
         merge_ranks(candidates.below(j), candidates.above(j), merged);
         let y = Grid::centre_lattice(j);
         row_envelope(merged, sites, y, i0.into(), i1.into(), hull, runs);
-        if self.reduction != Reduction::Moments {
-            let Scratch {
-                row_w: timed_w,
-                block,
-                density_lanes,
-                cost_lanes,
-            } = scratch;
-            let row_w = if self.reduction == Reduction::TimedCells {
-                timed_w.resize(self.width, 0.0);
-                density_row(
-                    params,
-                    &problem.density,
-                    &self.columns,
-                    density_lanes.as_mut(),
-                    j,
-                    i0 as usize,
-                    i1 as usize,
-                    timed_w,
-                );
-                &timed_w[..]
-            } else {
-                &self.w[j as usize * self.width..][..self.width]
-            };
-            let mut cost = problem.cost.program.as_ref().zip(cost_lanes.as_mut());
+        let Scratch {
+            row_w: timed_w,
+            block,
+            density_lanes,
+            cost_lanes,
+        } = scratch;
+        let timed = !problem.density.is_static();
+        let row_w = if timed {
+            timed_w.resize(self.width, 0.0);
+            density_row(
+                params,
+                &problem.density,
+                &self.columns,
+                density_lanes.as_mut(),
+                j,
+                i0 as usize,
+                i1 as usize,
+                timed_w,
+            );
+            if !solid {
+                // 0 outside the domain, as the static densities (for the moments).
+                for (w, &o) in timed_w[i0 as usize..i1 as usize]
+                    .iter_mut()
+                    .zip(&row[i0 as usize..i1 as usize])
+                {
+                    if o == OUTSIDE {
+                        *w = 0.0;
+                    }
+                }
+            }
+            &timed_w[..]
+        } else {
+            &self.w[j as usize * self.width..][..self.width]
+        };
+        let mut cost = problem.cost.program.as_ref().zip(cost_lanes.as_mut());
+        // The timed moments need the row's densities finite and not negative (outside
+        // cells are 0), and its largest for the bound of each run's values.
+        let mut largest_w = 0f64;
+        let by_moments = match self.reduction {
+            Reduction::Moments => true,
+            Reduction::TimedMoments => {
+                let (sum, largest, smallest) = range_f64(&row_w[i0 as usize..i1 as usize]);
+                largest_w = f64::from(largest);
+                sum.is_finite() && smallest >= 0.0
+            }
+            Reduction::StaticCells | Reduction::TimedCells => false,
+        };
+        if !by_moments {
             for &(a, b, line) in runs.iter() {
                 let (a, b, v) = (a as usize, b as usize, line.v);
                 if write_owners {
@@ -309,8 +346,8 @@ impl FastPath {
             }
             return;
         }
-        let row_w = &self.w[j as usize * self.width..][..self.width];
-        let row_blocks = &self.blocks[j as usize * self.blocks_per_row..][..self.blocks_per_row];
+        let row_blocks = (self.reduction == Reduction::Moments)
+            .then(|| &self.blocks[j as usize * self.blocks_per_row..][..self.blocks_per_row]);
         let sub = SUBCELL as f64;
         for &(a, b, line) in runs.iter() {
             let (a, b, v) = (a as usize, b as usize, line.v);
@@ -336,11 +373,37 @@ impl FastPath {
             if cells == 0 {
                 continue;
             }
-            let [m0, m1, m2] = run_moments(row_w, row_blocks, a, b);
             let p = sites[line.rank as usize];
             // Offsets in cells: o_x = m + dx for column m of the run, o_y = dy.
             let dx = a as f64 + 0.5 - f64::from(p.x) / sub;
             let dy = f64::from(j) + 0.5 - f64::from(p.y) / sub;
+            let [m0, m1, m2] = match row_blocks {
+                Some(blocks) => run_moments(row_w, blocks, a, b),
+                None => {
+                    // Every value of the run within its limit, by the bound |w·o| ≤ W·|o|
+                    // with the largest offsets at the run's ends (and room for the f32
+                    // roundings of the twin's values); otherwise the run in blocks of
+                    // cells, which checks each cell.
+                    let x = dx.abs().max((dx + (b - a - 1) as f64).abs());
+                    let y = dy.abs();
+                    let w = largest_w * (1.0 + 1e-6);
+                    let bounds = [
+                        w,
+                        w * x,
+                        w * y,
+                        w * (x * x + y * y),
+                        2.0 * w * x,
+                        2.0 * w * y,
+                    ];
+                    if bounds.iter().zip(&block.limits).any(|(v, l)| v >= l) {
+                        let (values, n) =
+                            self::cells(params, flags, row, row_w, solid, j, a, b, p, block, None);
+                        sums.add(line.rank, values, n);
+                        continue;
+                    }
+                    add_cells([0.0; 3], &row_w[a..b], 0.0)
+                }
+            };
             let mx = m1 + dx * m0;
             let my = dy * m0;
             let cost = m2 + 2.0 * dx * m1 + (dx * dx + dy * dy) * m0;
@@ -398,28 +461,6 @@ struct Block {
     limits: [f64; SUM_COUNT],
 }
 
-/// Partial sums per value in [`sum_f64`].
-const SUM_LANES: usize = 4;
-
-/// The sum of `v` (a multiple of [`SUM_LANES`] long) in `f64`, and its largest magnitude
-/// (meaningful when the sum is finite): [`SUM_LANES`] partial sums of every
-/// [`SUM_LANES`]-th value, then added pairwise, an order fixed by the length.
-fn sum_f64(v: &[f32]) -> (f64, f32) {
-    let mut lanes = [0f64; SUM_LANES];
-    let mut largest = [0f32; SUM_LANES];
-    for chunk in v.chunks_exact(SUM_LANES) {
-        for ((s, m), &x) in lanes.iter_mut().zip(&mut largest).zip(chunk) {
-            *s += f64::from(x);
-            *m = m.max(x.abs());
-        }
-    }
-    let sum = (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
-    (
-        sum,
-        largest[0].max(largest[1]).max(largest[2].max(largest[3])),
-    )
-}
-
 impl Block {
     fn new(params: &Params) -> Block {
         Block {
@@ -435,6 +476,43 @@ impl Block {
     }
 }
 
+/// The `f64` sum of `v`, its largest and its smallest value (both meaningful when the sum
+/// is finite).
+fn range_f64(v: &[f32]) -> (f64, f32, f32) {
+    let (mut sum, mut largest, mut smallest) = (0f64, 0f32, 0f32);
+    for &x in v {
+        sum += f64::from(x);
+        largest = if x > largest { x } else { largest };
+        smallest = if x < smallest { x } else { smallest };
+    }
+    (sum, largest, smallest)
+}
+
+/// Partial sums per value in [`sum_f64`].
+const SUM_LANES: usize = 4;
+
+/// The sum of `v` (a multiple of [`SUM_LANES`] long) in `f64`, its largest magnitude and
+/// its smallest value (both meaningful when the sum is finite): [`SUM_LANES`] partial sums
+/// of every [`SUM_LANES`]-th value, then added pairwise, an order fixed by the length.
+fn sum_f64(v: &[f32]) -> (f64, f32, f32) {
+    let mut lanes = [0f64; SUM_LANES];
+    let mut largest = [0f32; SUM_LANES];
+    let mut smallest = [0f32; SUM_LANES];
+    for chunk in v.chunks_exact(SUM_LANES) {
+        for l in 0..SUM_LANES {
+            let x = chunk[l];
+            lanes[l] += f64::from(x);
+            // Plain comparisons (not `f32::max`, which orders NaN): NaN is told by the sum.
+            let a = x.abs();
+            largest[l] = if a > largest[l] { a } else { largest[l] };
+            smallest[l] = if x < smallest[l] { x } else { smallest[l] };
+        }
+    }
+    let sum = (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
+    let fold = |m: [f32; SUM_LANES], f: fn(f32, f32) -> f32| f(f(m[0], m[1]), f(m[2], m[3]));
+    (sum, fold(largest, f32::max), fold(smallest, f32::min))
+}
+
 /// The sums of the inside cells of columns `[a, b)` of row `j` (`row` its owner grid,
 /// read for which cells are inside unless `solid`; `row_w` its densities) owned by the
 /// vehicle at `p`, in blocks of up to [`LANES`] cells: the block's offsets and squared
@@ -445,6 +523,7 @@ impl Block {
 /// for a bad density or a negative cost; only a block that fails is checked again cell by
 /// cell, to note its lowest failing cells in `flags`.
 #[allow(clippy::too_many_arguments)]
+#[inline(never)]
 fn cells(
     params: &Params,
     flags: &mut CellFlags,
@@ -520,16 +599,19 @@ fn cells(
         // finite (no sum of finite f32 values leaves f64), so beside the sums only the
         // largest magnitudes (against each quantity's 2^L) and the smallest density and
         // cost (negative?) are needed.
-        let mut unfit = false;
+        let (mut unfit, mut bad) = (false, false);
         for (q, v) in blk.values.iter_mut().enumerate() {
             v[n..padded].fill(0.0);
-            let (sum, largest) = sum_f64(&v[..padded]);
+            let (sum, largest, smallest) = sum_f64(&v[..padded]);
             acc[q] += sum;
             unfit |= !(sum.is_finite() && f64::from(largest) < limits[q]);
+            // A negative density (v0 = w), or a negative cost.
+            match q {
+                0 => bad = smallest < 0.0,
+                crate::shader_data::sum::COST => unfit |= smallest < 0.0,
+                _ => {}
+            }
         }
-        let smallest = |v: &[f32]| v.iter().fold(0f32, |m, &v| m.min(v));
-        let bad = smallest(&blk.w[..n]) < 0.0;
-        let unfit = unfit || smallest(&blk.values[crate::shader_data::sum::COST][..n]) < 0.0;
         if bad || unfit {
             for k in 0..n {
                 let values: [f32; SUM_COUNT] = std::array::from_fn(|q| blk.values[q][k]);
@@ -733,7 +815,7 @@ pub fn assign_reduce(
     let start = std::time::Instant::now();
     fast.candidates.build(positions, width, params.height);
     fast.sweep_ms = start.elapsed().as_secs_f64() * 1e3;
-    if fast.reduction == Reduction::TimedCells {
+    if !problem.density.is_static() {
         gaussian_columns(params, &problem.density, &mut fast.columns);
     }
     let fast = &*fast;
