@@ -333,8 +333,8 @@ fn varied_kinds_match_the_reference_definitions_on_every_backend() {
 }
 
 /// Every density and cost kind under L2 runs the CPU's fast path (row envelopes), with the
-/// reduction its density and cost call for, and L1 and L∞ the twins: a silent fallback to
-/// the twins fails here.
+/// reduction its density and cost call for, and L1 and L∞ the twins' assignment with sums
+/// per run (`cpu::runs`): a silent fallback to the twins fails here.
 #[test]
 fn every_l2_problem_takes_the_fast_path() {
     use covgrid::backend::Backend;
@@ -367,7 +367,7 @@ fn every_l2_problem_takes_the_fast_path() {
                         assert_eq!(fast.reduction(), expected, "{what}");
                         assert_eq!(cpu.name(), "cpu (spans)", "{what}");
                     }
-                    ("l1" | "linf", Strategy::Twin) => assert_eq!(cpu.name(), "cpu (twin)"),
+                    ("l1" | "linf", Strategy::Runs(_)) => assert_eq!(cpu.name(), "cpu (runs)"),
                     _ => panic!("{what}: {}", cpu.name()),
                 }
             }
@@ -487,10 +487,18 @@ fn comparators_fail_on_results_that_differ() {
 
 #[test]
 fn cpu_results_do_not_depend_on_the_thread_count() {
-    // The fast path (squared cost) and the twins (distance cost), each on 1 and 2 threads.
-    for (k, cost) in [(3usize, "squared"), (4, "distance")] {
+    // The fast path (its moments and its blocks of cells, over a static and a moving
+    // density) and the per-run sums under L1 and L∞, each on 1 and 2 threads.
+    let moving = place(VARIED_DENSITIES[3], ORIGINS[1]);
+    for (k, cost, norm, density) in [
+        (3usize, "squared", "l2", "kind = \"uniform\""),
+        (4, "distance", "l2", "kind = \"uniform\""),
+        (5, "squared", "l2", moving.as_str()),
+        (6, "distance", "l1", moving.as_str()),
+        (7, "squared", "linf", "kind = \"uniform\""),
+    ] {
         let s = scenario(&format!(
-            "[domain]\n{}\n[grid]\nresolution = 200\n[cost]\nkind = \"{cost}\"\n[vehicles]\ncount = 300\nseed = {k}\n",
+            "[domain]\n{}\n[grid]\nresolution = 200\n[density]\n{density}\n[cost]\nkind = \"{cost}\"\n[metric]\nnorm = \"{norm}\"\n[vehicles]\ncount = 300\nseed = {k}\n",
             DOMAINS[1]
         ));
         let lattice: Vec<LatticePoint> = s
@@ -505,10 +513,11 @@ fn cpu_results_do_not_depend_on_the_thread_count() {
                 .unwrap();
             pool.install(|| {
                 let mut cpu = CpuBackend::new(&s.problem, lattice.len());
+                cpu.set_time(0.8);
                 (cpu.evaluate(&lattice).unwrap(), cpu.owners().unwrap())
             })
         };
-        assert_eq!(on(1), on(2), "{cost}: 1 thread against 2");
+        assert_eq!(on(1), on(2), "{cost}, {norm}: 1 thread against 2");
     }
 }
 
@@ -543,7 +552,7 @@ fn every_cost_over_a_moving_density_matches_the_reference_at_several_times() {
             };
             match CpuBackend::new(&s.problem, s.positions.len()).strategy() {
                 Strategy::FastPath(fast) => assert_eq!(fast.reduction(), expected, "case {k}"),
-                Strategy::Twin => panic!("case {k}: the twins, not the fast path"),
+                _ => panic!("case {k}: not the fast path"),
             }
             let lattice = awkward(&s, &mut rng);
             for time in [0.0, 0.4, 1.7] {

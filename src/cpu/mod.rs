@@ -6,12 +6,13 @@
 //! `reduce.wgsl`. `sweep.rs` and `spans.rs` are the fast path for every problem under the
 //! L2 metric: each row's candidates from two carried envelopes, the same exact owners by
 //! row envelopes over them, and sums per run of cells (from the density's moments for the
-//! squared cost over a static density, in blocks of cells otherwise). Nothing here needs a
-//! device.
+//! squared cost over a static density, in blocks of cells otherwise). Under L1 and L∞,
+//! `runs.rs` sums the twins' owners per run of cells in `f64`. Nothing here needs a device.
 
 pub mod assign;
 pub mod rasterize;
 pub mod reduce;
+pub mod runs;
 pub mod spans;
 pub mod sweep;
 
@@ -38,6 +39,8 @@ pub enum Strategy {
     /// Row envelopes and per-run sums (`spans.rs`, `sweep.rs`): the L2 metric, any
     /// density and cost.
     FastPath(Box<spans::FastPath>),
+    /// The twins' assignment and per-run `f64` sums (`runs.rs`): the L1 and L∞ norms.
+    Runs(Box<runs::Runs>),
 }
 
 /// The CPU backend: owns the owner grid (and, on the fast path, the density per cell).
@@ -64,6 +67,10 @@ impl CpuBackend {
             let params = problem.params(vehicles as u32);
             let fast = spans::FastPath::new(&params, problem, &backend.owners);
             backend.strategy = Strategy::FastPath(Box::new(fast));
+        } else {
+            let params = problem.params(vehicles as u32);
+            let runs = runs::Runs::new(&params, problem, &backend.owners);
+            backend.strategy = Strategy::Runs(Box::new(runs));
         }
         backend
     }
@@ -114,6 +121,7 @@ impl Backend for CpuBackend {
         let how = match self.strategy {
             Strategy::Twin => "twin",
             Strategy::FastPath(_) => "spans",
+            Strategy::Runs(_) => "runs",
         };
         // No thread count: results, and so summaries, do not depend on it.
         format!("cpu ({how})")
@@ -151,6 +159,20 @@ impl Backend for CpuBackend {
                     (None, None) => return Ok(reduced.sums),
                 };
                 Err(self.unsummable(why, positions, self.time))
+            }
+            Strategy::Runs(runs) => {
+                let buckets = Buckets::build(positions);
+                buckets.apply(&mut params);
+                let built = Instant::now();
+                assign::assign(&params, &mut self.owners, positions, &buckets);
+                let assigned = Instant::now();
+                let reduced = runs.reduce(&params, &self.problem, &self.owners, positions);
+                self.stage_times = vec![
+                    ("buckets", ms(start, built)),
+                    ("assign", ms(built, assigned)),
+                    ("reduce", ms(assigned, Instant::now())),
+                ];
+                reduced.map_err(|why| self.unsummable(why, positions, self.time))
             }
             Strategy::FastPath(fast) => {
                 let done = spans::assign_reduce(
@@ -208,6 +230,7 @@ impl Backend for CpuBackend {
         match &self.strategy {
             // The twins rebuild their buckets and sums each iteration.
             Strategy::Twin => (owners, 0),
+            Strategy::Runs(runs) => (owners + runs.state_bytes(), 0),
             Strategy::FastPath(fast) => {
                 let (grid, vehicles) = fast.state_bytes();
                 let positions = (self.last_positions.capacity() * size_of::<LatticePoint>()) as u64;

@@ -54,11 +54,24 @@ pub fn cell_values(
     i: u32,
     j: u32,
 ) -> [f32; SUM_COUNT] {
+    let w = density_at(params, &problem.density, i, j);
+    cell_values_with(params, problem, p, i, j, w)
+}
+
+/// [`cell_values`] with the cell's density `w` given (as `density_at` gives it).
+#[inline]
+pub fn cell_values_with(
+    params: &Params,
+    problem: &Problem,
+    p: LatticePoint,
+    i: u32,
+    j: u32,
+    w: f32,
+) -> [f32; SUM_COUNT] {
     let dx = Grid::centre_lattice(i) - p[0];
     let dy = Grid::centre_lattice(j) - p[1];
     let ox = dx as f32 / SUBCELL as f32;
     let oy = dy as f32 / SUBCELL as f32;
-    let w = density_at(params, &problem.density, i, j);
     let kernel = |d2: f32| {
         problem
             .cost

@@ -890,6 +890,16 @@ pub fn assign_reduce(
         }
         t.1 += n;
     }
+    fixed_sums(params, total)
+}
+
+/// Each vehicle's `f64` sums (cell units) and cells, converted once to the fixed-point
+/// format with the scales of `params`; `Err` names the lowest vehicle whose total passes
+/// the 128-bit range of its scale.
+pub(crate) fn fixed_sums(
+    params: &Params,
+    total: Vec<([f64; SUM_COUNT], u32)>,
+) -> Result<Vec<FixedCellSums>, Unsummable> {
     total
         .into_par_iter()
         .map(|(sums, cells)| {
