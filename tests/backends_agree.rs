@@ -571,7 +571,8 @@ fn every_cost_over_a_moving_density_matches_the_reference_at_several_times() {
 /// A density that turns negative, or grows past what the sums can hold (so that φ·f
 /// does), at t = 1 in the middle of a row: the fast path's block-wide checks find the same lowest cell as the
 /// twins' cell-by-cell ones, and give the same error, under the squared cost (moments per
-/// run) and the distance cost (blocks of cells), with and without obstacles.
+/// run) and the distance cost (blocks of cells), and under L∞ (`cpu::runs`), with and
+/// without obstacles.
 #[test]
 fn a_cell_that_fails_in_a_block_is_the_one_the_twins_name() {
     let mut checked = 0;
@@ -579,10 +580,10 @@ fn a_cell_that_fails_in_a_block_is_the_one_the_twins_name() {
         "1 - 3 * t * exp(-((x - X0.53)^2 + (y - Y0.41)^2) / 0.002)",
         "1 + t * 1e36 * exp(-((x - X0.61)^2 + (y - Y0.37)^2) / 0.002)",
     ] {
-        for cost in ["squared", "distance"] {
+        for (cost, norm) in [("squared", "l2"), ("distance", "l2"), ("squared", "linf")] {
             for domain in [0, 1] {
                 let s = scenario(&format!(
-                    "[domain]\n{}\n[grid]\nresolution = 150\n[density]\nkind = \"expression\"\nexpr = \"{}\"\n[cost]\nkind = \"{cost}\"\n[vehicles]\ncount = 5\nseed = 3\n",
+                    "[domain]\n{}\n[grid]\nresolution = 150\n[density]\nkind = \"expression\"\nexpr = \"{}\"\n[cost]\nkind = \"{cost}\"\n[metric]\nnorm = \"{norm}\"\n[vehicles]\ncount = 5\nseed = 3\n",
                     DOMAINS[domain],
                     place(density, ORIGINS[domain])
                 ));
@@ -592,7 +593,12 @@ fn a_cell_that_fails_in_a_block_is_the_one_the_twins_name() {
                     .map(|&p| s.problem.grid.snap(p))
                     .collect();
                 let mut fast = CpuBackend::new(&s.problem, lattice.len());
-                assert_eq!(fast.name(), "cpu (spans)");
+                let name = if norm == "l2" {
+                    "cpu (spans)"
+                } else {
+                    "cpu (runs)"
+                };
+                assert_eq!(fast.name(), name);
                 let mut twin = CpuBackend::twin(&s.problem);
                 for b in [&mut fast as &mut dyn Backend, &mut twin] {
                     b.set_time(0.0);
@@ -606,7 +612,7 @@ fn a_cell_that_fails_in_a_block_is_the_one_the_twins_name() {
                 assert_eq!(
                     f.to_string(),
                     t.to_string(),
-                    "{density}, {cost}, domain {domain}"
+                    "{density}, {cost}, {norm}, domain {domain}"
                 );
                 // Negative: a density error; too large: past the cost's sums first.
                 let negative = density.starts_with("1 - ");
@@ -621,5 +627,5 @@ fn a_cell_that_fails_in_a_block_is_the_one_the_twins_name() {
             }
         }
     }
-    assert_eq!(checked, 8);
+    assert_eq!(checked, 12);
 }

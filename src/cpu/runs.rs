@@ -3,19 +3,27 @@
 //! along each row in `f64`, converted to fixed point once per vehicle, as the fast path
 //! does (`spans.rs`), instead of a 128-bit conversion per cell and value (`reduce.rs`).
 //!
-//! Each cell's values are the twin's (`reduce::cell_values_with`), the density read from
+//! Each run is reduced in blocks of up to `LANES` cells (`Block::run`): the lattice
+//! distance under the norm, the cost kernel and its derivative per block
+//! (`cost::cost_kernels`), the twin's six `f32` values per cell (as
+//! `reduce::cell_values_with` computes them), `f64` block sums. The density is read from
 //! its values made once per run when it is static, evaluated per cell at the iteration's
-//! time otherwise; each is checked as the twin checks it (`density_is_bad`,
-//! `values_fit`), and the lowest failing cells are the twin's. Rows are taken in bands of
+//! time otherwise. The twin's checks (`density_is_bad`, `values_fit`) are made per block
+//! from the sums, maxima and minima; a block that fails them is checked cell by cell, so
+//! the lowest failing cells are the twin's. Rows are taken in bands of
 //! `spans::BAND`, in parallel; each band's runs are kept in row order and the bands are
 //! added in band order, so the sums do not depend on the thread count.
 
 use rayon::prelude::*;
 
-use crate::cpu::reduce::{cell_values_with, values_fit};
-use crate::cpu::spans::{fixed_sums, Unsummable, BAND};
+use crate::cost::cost_kernels;
+use crate::cpu::reduce::{cell_values_with, direction, values_fit};
+use crate::cpu::spans::{fixed_sums, sum_f64, Unsummable, BAND, SUM_LANES};
 use crate::density::{density_at, density_is_bad};
-use crate::grid::LatticePoint;
+use crate::expr::{Lanes, LANES};
+use crate::fixed::QUANTITY_OF_SUM;
+use crate::grid::{Grid, LatticePoint, SUBCELL};
+use crate::metric;
 use crate::problem::{FixedCellSums, Problem};
 use crate::shader_data::{Params, OUTSIDE, SUM_COUNT};
 
@@ -66,46 +74,37 @@ impl Runs {
             .par_chunks(BAND as usize * width)
             .enumerate()
             .map(|(b, band)| {
-                let (mut runs, mut bad, mut unfit) = (Vec::<Run>::new(), u32::MAX, u32::MAX);
+                let mut block = Block::new(params, problem);
+                let (mut runs, mut flags) = (Vec::<Run>::new(), [u32::MAX; 2]);
                 for (r, row) in band.chunks(width).enumerate() {
                     let j = b * BAND as usize + r;
-                    // A run does not continue onto the next row.
-                    let mut current = OUTSIDE;
-                    for (i, &owner) in row.iter().enumerate() {
+                    // Runs of one owner along the row (a run does not continue onto the
+                    // next row), each reduced in blocks of cells.
+                    let mut i = 0;
+                    while i < width {
+                        let owner = row[i];
                         if owner as usize >= n {
+                            i += 1;
                             continue;
                         }
-                        if owner != current {
-                            runs.push((owner, [0.0; SUM_COUNT], 0));
-                            current = owner;
+                        let start = i;
+                        while i < width && row[i] == owner {
+                            i += 1;
                         }
-                        let k = j * width + i;
-                        let w = match self.w.get(k) {
-                            Some(&w) => w,
-                            None => density_at(params, &problem.density, i as u32, j as u32),
-                        };
-                        let values = cell_values_with(
+                        let sums = block.run(
                             params,
                             problem,
+                            &self.w,
                             positions[owner as usize],
-                            i as u32,
                             j as u32,
-                            w,
+                            start,
+                            i,
+                            &mut flags,
                         );
-                        if density_is_bad(values[0]) {
-                            bad = bad.min(k as u32);
-                        }
-                        if !values_fit(params, &values) {
-                            unfit = unfit.min(k as u32);
-                        }
-                        let run = runs.last_mut().expect("a run");
-                        for (s, v) in run.1.iter_mut().zip(values) {
-                            *s += f64::from(v);
-                        }
-                        run.2 += 1;
+                        runs.push((owner, sums, (i - start) as u32));
                     }
                 }
-                (runs, bad, unfit)
+                (runs, flags[0], flags[1])
             })
             .collect();
         let bad = bands.iter().map(|b| b.1).min().unwrap_or(u32::MAX);
@@ -127,5 +126,136 @@ impl Runs {
             }
         }
         fixed_sums(params, total)
+    }
+}
+
+/// One block of up to [`LANES`] cells of a run, structure of arrays, and a cost
+/// expression's evaluator.
+struct Block {
+    w: [f32; LANES],
+    dx: [i32; LANES],
+    d: [f32; LANES],
+    d2: [f32; LANES],
+    kf: [f32; LANES],
+    kg: [f32; LANES],
+    values: [[f32; LANES]; SUM_COUNT],
+    /// Each value's limit `2^L`: a finite value fits below it.
+    limits: [f64; SUM_COUNT],
+    cost_lanes: Option<Lanes>,
+}
+
+impl Block {
+    fn new(params: &Params, problem: &Problem) -> Block {
+        let cost_lanes = problem.cost.program.as_ref().map(|p| {
+            let mut lanes = Lanes::new(p, &[false]);
+            lanes.set_uniform(p, &[0.0]);
+            lanes
+        });
+        Block {
+            w: [0.0; LANES],
+            dx: [0; LANES],
+            d: [0.0; LANES],
+            d2: [0.0; LANES],
+            kf: [0.0; LANES],
+            kg: [0.0; LANES],
+            values: [[0.0; LANES]; SUM_COUNT],
+            limits: std::array::from_fn(|q| 2f64.powi(params.limit_bits[QUANTITY_OF_SUM[q]])),
+            cost_lanes,
+        }
+    }
+
+    /// The sums of the cells `[a, b)` of row `j` (all inside, one owner at `p`), in blocks:
+    /// the lattice distance under the norm, the cost kernel per block
+    /// (`cost::cost_kernels`), the twin's six values (`reduce::cell_values_with`), `f64`
+    /// block sums, and the twin's checks per block; a block that fails them is checked
+    /// cell by cell, its lowest bad-density and unfit cells noted in `flags`.
+    #[allow(clippy::too_many_arguments)]
+    fn run(
+        &mut self,
+        params: &Params,
+        problem: &Problem,
+        static_w: &[f32],
+        p: LatticePoint,
+        j: u32,
+        a: usize,
+        b: usize,
+        flags: &mut [u32; 2],
+    ) -> [f64; SUM_COUNT] {
+        let width = params.width as usize;
+        let dy = Grid::centre_lattice(j) - p[1];
+        let oy = dy as f32 / SUBCELL as f32;
+        let l1 = params.metric == metric::kind::L1;
+        let mut acc = [0f64; SUM_COUNT];
+        let mut start = a;
+        while start < b {
+            let n = LANES.min(b - start);
+            let row_start = j as usize * width;
+            match static_w.get(row_start + start..row_start + start + n) {
+                Some(w) => self.w[..n].copy_from_slice(w),
+                None => {
+                    for (k, w) in self.w[..n].iter_mut().enumerate() {
+                        *w = density_at(params, &problem.density, (start + k) as u32, j);
+                    }
+                }
+            }
+            for k in 0..n {
+                let dx = Grid::centre_lattice((start + k) as u32) - p[0];
+                let (ax, ay) = (dx.unsigned_abs(), dy.unsigned_abs());
+                let lattice = if l1 { ax + ay } else { ax.max(ay) };
+                let d = lattice as f32 / SUBCELL as f32;
+                self.dx[k] = dx;
+                self.d[k] = d;
+                self.d2[k] = d * d;
+            }
+            let expression = problem.cost.program.as_ref().zip(self.cost_lanes.as_mut());
+            let (kind, ca, cb) = (params.cost_kind, params.cost_a, params.cost_b);
+            cost_kernels(
+                kind,
+                ca,
+                cb,
+                expression,
+                &self.d2[..n],
+                &mut self.kf,
+                &mut self.kg,
+            );
+            for k in 0..n {
+                let (w, dx) = (self.w[k], self.dx[k]);
+                let ox = dx as f32 / SUBCELL as f32;
+                let wg = w * (self.kg[k] * self.d[k]);
+                let (ux, uy) = direction(params.metric, dx, dy);
+                let v = [w, w * ox, w * oy, w * self.kf[k], wg * ux, wg * uy];
+                for (q, v) in v.into_iter().enumerate() {
+                    self.values[q][k] = v;
+                }
+            }
+            let padded = n.next_multiple_of(SUM_LANES);
+            let (mut unfit, mut bad) = (false, false);
+            for (q, v) in self.values.iter_mut().enumerate() {
+                v[n..padded].fill(0.0);
+                let (sum, largest, smallest) = sum_f64(&v[..padded]);
+                acc[q] += sum;
+                unfit |= !(sum.is_finite() && f64::from(largest) < self.limits[q]);
+                match q {
+                    0 => bad = smallest < 0.0,
+                    crate::shader_data::sum::COST => unfit |= smallest < 0.0,
+                    _ => {}
+                }
+            }
+            if bad || unfit {
+                for k in 0..n {
+                    let i = (start + k) as u32;
+                    let values = cell_values_with(params, problem, p, i, j, self.w[k]);
+                    let index = j * params.width + i;
+                    if density_is_bad(values[0]) {
+                        flags[0] = flags[0].min(index);
+                    }
+                    if !values_fit(params, &values) {
+                        flags[1] = flags[1].min(index);
+                    }
+                }
+            }
+            start += n;
+        }
+        acc
     }
 }

@@ -489,12 +489,12 @@ fn range_f64(v: &[f32]) -> (f64, f32, f32) {
 }
 
 /// Partial sums per value in [`sum_f64`].
-const SUM_LANES: usize = 4;
+pub(crate) const SUM_LANES: usize = 4;
 
 /// The sum of `v` (a multiple of [`SUM_LANES`] long) in `f64`, its largest magnitude and
 /// its smallest value (both meaningful when the sum is finite): [`SUM_LANES`] partial sums
 /// of every [`SUM_LANES`]-th value, then added pairwise, an order fixed by the length.
-fn sum_f64(v: &[f32]) -> (f64, f32, f32) {
+pub(crate) fn sum_f64(v: &[f32]) -> (f64, f32, f32) {
     let mut lanes = [0f64; SUM_LANES];
     let mut largest = [0f32; SUM_LANES];
     let mut smallest = [0f32; SUM_LANES];
