@@ -333,8 +333,8 @@ fn varied_kinds_match_the_reference_definitions_on_every_backend() {
 }
 
 /// Every density and cost kind under L2 runs the CPU's fast path (row envelopes), with the
-/// reduction its density and cost call for, and L1 and L∞ the twins: a silent fallback to
-/// the twins fails here.
+/// reduction its density and cost call for, and L1 and L∞ the twins' assignment with sums
+/// per run (`cpu::runs`): a silent fallback to the twins fails here.
 #[test]
 fn every_l2_problem_takes_the_fast_path() {
     use covgrid::backend::Backend;
@@ -361,12 +361,13 @@ fn every_l2_problem_takes_the_fast_path() {
                             match (s.problem.density.is_static(), cost.contains("\"squared\"")) {
                                 (true, true) => Reduction::Moments,
                                 (true, false) => Reduction::StaticCells,
-                                (false, _) => Reduction::TimedCells,
+                                (false, true) => Reduction::TimedMoments,
+                                (false, false) => Reduction::TimedCells,
                             };
                         assert_eq!(fast.reduction(), expected, "{what}");
                         assert_eq!(cpu.name(), "cpu (spans)", "{what}");
                     }
-                    ("l1" | "linf", Strategy::Twin) => assert_eq!(cpu.name(), "cpu (twin)"),
+                    ("l1" | "linf", Strategy::Runs(_)) => assert_eq!(cpu.name(), "cpu (runs)"),
                     _ => panic!("{what}: {}", cpu.name()),
                 }
             }
@@ -486,10 +487,18 @@ fn comparators_fail_on_results_that_differ() {
 
 #[test]
 fn cpu_results_do_not_depend_on_the_thread_count() {
-    // The fast path (squared cost) and the twins (distance cost), each on 1 and 2 threads.
-    for (k, cost) in [(3usize, "squared"), (4, "distance")] {
+    // The fast path (its moments and its blocks of cells, over a static and a moving
+    // density) and the per-run sums under L1 and L∞, each on 1 and 2 threads.
+    let moving = place(VARIED_DENSITIES[3], ORIGINS[1]);
+    for (k, cost, norm, density) in [
+        (3usize, "squared", "l2", "kind = \"uniform\""),
+        (4, "distance", "l2", "kind = \"uniform\""),
+        (5, "squared", "l2", moving.as_str()),
+        (6, "distance", "l1", moving.as_str()),
+        (7, "squared", "linf", "kind = \"uniform\""),
+    ] {
         let s = scenario(&format!(
-            "[domain]\n{}\n[grid]\nresolution = 200\n[cost]\nkind = \"{cost}\"\n[vehicles]\ncount = 300\nseed = {k}\n",
+            "[domain]\n{}\n[grid]\nresolution = 200\n[density]\n{density}\n[cost]\nkind = \"{cost}\"\n[metric]\nnorm = \"{norm}\"\n[vehicles]\ncount = 300\nseed = {k}\n",
             DOMAINS[1]
         ));
         let lattice: Vec<LatticePoint> = s
@@ -504,9 +513,119 @@ fn cpu_results_do_not_depend_on_the_thread_count() {
                 .unwrap();
             pool.install(|| {
                 let mut cpu = CpuBackend::new(&s.problem, lattice.len());
+                cpu.set_time(0.8);
                 (cpu.evaluate(&lattice).unwrap(), cpu.owners().unwrap())
             })
         };
-        assert_eq!(on(1), on(2), "{cost}: 1 thread against 2");
+        assert_eq!(on(1), on(2), "{cost}, {norm}: 1 thread against 2");
     }
+}
+
+/// Every cost kind (expression costs with their derived f' included) over the two densities
+/// that change in time, under L2, at several times, on the domains with and without
+/// obstacles: the CPU's batched reductions (`TimedMoments` for the squared cost,
+/// `TimedCells` otherwise, checked) and every other backend against the reference.
+#[test]
+fn every_cost_over_a_moving_density_matches_the_reference_at_several_times() {
+    use covgrid::cpu::spans::Reduction;
+    use covgrid::cpu::Strategy;
+    let mut rng = SplitMix64::new(41);
+    let costs = COSTS.iter().chain(&NEW_COSTS).enumerate();
+    for (c, cost) in costs {
+        for (d, density) in [VARIED_DENSITIES[1], VARIED_DENSITIES[3]]
+            .iter()
+            .enumerate()
+        {
+            let k = 2 * c + d;
+            let domain = k % 3;
+            let s = scenario(&format!(
+                "[domain]\n{}\n[grid]\nresolution = {}\n[density]\n{}\n[cost]\n{cost}\n[vehicles]\ncount = {}\nseed = {k}\n",
+                DOMAINS[domain],
+                40 + 4 * (k as u32 % 4),
+                place(density, ORIGINS[domain]),
+                [2, 7, 19][k % 3]
+            ));
+            let expected = if cost.contains("\"squared\"") {
+                Reduction::TimedMoments
+            } else {
+                Reduction::TimedCells
+            };
+            match CpuBackend::new(&s.problem, s.positions.len()).strategy() {
+                Strategy::FastPath(fast) => assert_eq!(fast.reduction(), expected, "case {k}"),
+                _ => panic!("case {k}: not the fast path"),
+            }
+            let lattice = awkward(&s, &mut rng);
+            for time in [0.0, 0.4, 1.7] {
+                matches_reference(
+                    "every_cost_over_a_moving_density_matches_the_reference",
+                    k,
+                    &s,
+                    &lattice,
+                    time,
+                );
+            }
+        }
+    }
+}
+
+/// A density that turns negative, or grows past what the sums can hold (so that φ·f
+/// does), at t = 1 in the middle of a row: the fast path's block-wide checks find the same lowest cell as the
+/// twins' cell-by-cell ones, and give the same error, under the squared cost (moments per
+/// run) and the distance cost (blocks of cells), and under L∞ (`cpu::runs`), with and
+/// without obstacles.
+#[test]
+fn a_cell_that_fails_in_a_block_is_the_one_the_twins_name() {
+    let mut checked = 0;
+    for density in [
+        "1 - 3 * t * exp(-((x - X0.53)^2 + (y - Y0.41)^2) / 0.002)",
+        "1 + t * 1e36 * exp(-((x - X0.61)^2 + (y - Y0.37)^2) / 0.002)",
+    ] {
+        for (cost, norm) in [("squared", "l2"), ("distance", "l2"), ("squared", "linf")] {
+            for domain in [0, 1] {
+                let s = scenario(&format!(
+                    "[domain]\n{}\n[grid]\nresolution = 150\n[density]\nkind = \"expression\"\nexpr = \"{}\"\n[cost]\nkind = \"{cost}\"\n[metric]\nnorm = \"{norm}\"\n[vehicles]\ncount = 5\nseed = 3\n",
+                    DOMAINS[domain],
+                    place(density, ORIGINS[domain])
+                ));
+                let lattice: Vec<LatticePoint> = s
+                    .positions
+                    .iter()
+                    .map(|&p| s.problem.grid.snap(p))
+                    .collect();
+                let mut fast = CpuBackend::new(&s.problem, lattice.len());
+                let name = if norm == "l2" {
+                    "cpu (spans)"
+                } else {
+                    "cpu (runs)"
+                };
+                assert_eq!(fast.name(), name);
+                let mut twin = CpuBackend::twin(&s.problem);
+                for b in [&mut fast as &mut dyn Backend, &mut twin] {
+                    b.set_time(0.0);
+                    b.evaluate(&lattice).expect("fine at t = 0");
+                    b.set_time(1.0);
+                }
+                let (f, t) = (
+                    fast.evaluate(&lattice).unwrap_err(),
+                    twin.evaluate(&lattice).unwrap_err(),
+                );
+                assert_eq!(
+                    f.to_string(),
+                    t.to_string(),
+                    "{density}, {cost}, {norm}, domain {domain}"
+                );
+                // Negative: a density error; too large: past the cost's sums first.
+                let negative = density.starts_with("1 - ");
+                assert!(
+                    matches!(
+                        (&f, negative),
+                        (covgrid::Error::Density(_), true) | (covgrid::Error::Cost(_), false)
+                    ),
+                    "{f}"
+                );
+                checked += 1;
+            }
+        }
+    }
+    assert_eq!(checked, 12);
 }
