@@ -1,8 +1,8 @@
 //! What `covgrid run` leaves in its output folder: complete results and `summary.json` for a
 //! run that ends, interrupted by SIGINT or SIGTERM included; nothing presented as results,
-//! and no older `summary.json`, for a run that fails at load or mid-way. Also inputs that
-//! must neither write outside the folder nor block: names that are paths, FIFOs, folders,
-//! huge thread counts.
+//! and no older `summary.json`, for a run that fails at load or mid-way, or that a second
+//! SIGINT ends at once. Also inputs that must neither write outside the folder nor block:
+//! names that are paths, FIFOs, folders, huge thread counts.
 
 mod common;
 
@@ -156,6 +156,87 @@ fn sigint_ends_a_run_cleanly_with_status_130() {
 #[cfg(unix)]
 fn sigterm_ends_a_run_cleanly_with_status_143() {
     interrupt_with("TERM", 143);
+}
+
+#[test]
+#[cfg(unix)]
+fn a_second_sigint_ends_the_process_at_once_with_status_130() {
+    let tmp = TempDir::new("signal-twice");
+    let file = tmp.join("big.toml");
+    // Figures of 8192 pixels with 64 cells to tint: each takes a while to draw, so the
+    // second signal, sent once the first figure is in place, finds the others undrawn.
+    let scenario =
+        endless("big").replace("count = 8", "count = 64") + "[output]\nframe_size = 8192\n";
+    std::fs::write(&file, scenario).unwrap();
+    let dir = tmp.join("out");
+    let mut child = covgrid(&["run", file.to_str().unwrap(), "--backend", "cpu", "-q"])
+        .arg("--out")
+        .arg(&dir)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start covgrid");
+    let sigint = |child: &Child| {
+        let sent = Command::new("kill")
+            .args(["-INT", &child.id().to_string()])
+            .status()
+            .expect("run kill");
+        assert!(sent.success(), "kill -INT failed");
+    };
+    // Waits (bounded, as a hang guard) until `path` exists; fails if covgrid exits first.
+    let wait_for = |child: &mut Child, path: &Path| {
+        let start = Instant::now();
+        while !path.exists() {
+            if let Some(status) = child.try_wait().expect("poll covgrid") {
+                panic!(
+                    "covgrid exited ({status}) before {} appeared",
+                    path.display()
+                );
+            }
+            if start.elapsed() > Duration::from_secs(300) {
+                let _ = child.kill();
+                let _ = child.wait();
+                panic!("{} did not appear", path.display());
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    };
+    // The handlers are installed and the run is iterating: the first signal ends it after
+    // its iteration, and the end phase draws the figures, paths.png first.
+    wait_for(&mut child, &dir.join(".cost.csv.partial"));
+    sigint(&child);
+    wait_for(&mut child, &dir.join("paths.png"));
+    sigint(&child);
+    let o = wait_bounded(child, Duration::from_secs(300), "second INT");
+    assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
+
+    // The run presented no results: no summary, no CSVs or scenario under their final names
+    // (they are renamed into place only after the figures); what is left is temporary files
+    // and figures that were complete when the process ended.
+    let names = listing(&dir);
+    for name in [
+        "summary.json",
+        "cost.csv",
+        "trajectory.csv",
+        "scenario.toml",
+    ] {
+        assert!(
+            !names.iter().any(|n| n == name),
+            "{name} present: {names:?}"
+        );
+    }
+    let figures: Vec<&String> = names.iter().filter(|n| !n.ends_with(".partial")).collect();
+    assert!(
+        figures.len() < 5,
+        "every figure was drawn, so the second signal came too late: {names:?}"
+    );
+    for name in figures {
+        assert!(name.ends_with(".png"), "unexpected file {name}: {names:?}");
+        let (width, height, _) = covgrid::render::decode_png(&dir.join(name))
+            .unwrap_or_else(|e| panic!("{name} is not a complete PNG: {e}"));
+        assert_eq!(width.max(height), 8192, "{name}");
+    }
 }
 
 #[test]
