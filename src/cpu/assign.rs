@@ -33,7 +33,7 @@ use rayon::prelude::*;
 
 use crate::buckets::Buckets;
 use crate::grid::{Grid, LatticePoint};
-use crate::metric::{self, key, LatticeNorm, Norm};
+use crate::metric::{self, key, LatticeNorm, Norm, L1, L2};
 use crate::shader_data::TILE;
 use crate::shader_data::{Params, OUTSIDE};
 
