@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use image::codecs::gif::{GifEncoder, Repeat};
 use image::{Delay, RgbaImage};
 
-use super::files::{decode_png, encode_error};
+use super::files::{decode_png, encode_error, partial_path};
 use crate::error::{Error, Result};
 use crate::render::options::Animation;
 
@@ -52,15 +52,31 @@ pub fn write(dir: &Path, kind: Animation, frames: &[PathBuf]) -> Result<Option<P
     if frames.is_empty() {
         return Ok(None);
     }
-    let file = File::create(&out).map_err(|source| Error::Write {
-        path: out.clone(),
-        source,
-    })?;
-    let writer = BufWriter::new(file);
-    match kind {
-        Animation::Gif => gif(writer, frames, &out)?,
-        Animation::Apng => apng(writer, frames, &out)?,
-        Animation::None => {}
+    // Encoded under a temporary name and renamed into place, so `out` is never a
+    // half-written animation.
+    let tmp = partial_path(&out);
+    let encoded = File::create(&tmp)
+        .map_err(|source| Error::Write {
+            path: out.clone(),
+            source,
+        })
+        .and_then(|file| {
+            let writer = BufWriter::new(file);
+            match kind {
+                Animation::Gif => gif(writer, frames, &out),
+                Animation::Apng => apng(writer, frames, &out),
+                Animation::None => Ok(()),
+            }
+        })
+        .and_then(|()| {
+            std::fs::rename(&tmp, &out).map_err(|source| Error::Write {
+                path: out.clone(),
+                source,
+            })
+        });
+    if let Err(e) = encoded {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e);
     }
     Ok(Some(out))
 }

@@ -30,23 +30,26 @@ pub fn encode_png(pixmap: &Pixmap) -> Result<Vec<u8>, png::EncodingError> {
     Ok(bytes)
 }
 
-/// Writes `pixmap` as a PNG file.
+/// Writes `pixmap` as a PNG file, atomically ([`write_atomic`]).
 pub fn write_png(path: &Path, pixmap: &Pixmap) -> Result<()> {
     let bytes = encode_png(pixmap).map_err(encode_error(path))?;
-    std::fs::write(path, bytes).map_err(|source| Error::Write {
-        path: path.to_path_buf(),
-        source,
-    })
+    write_atomic(path, &bytes)
+}
+
+/// `dir/.NAME.partial` for `path` = `dir/NAME`: where a file is written before it is
+/// renamed into place.
+pub fn partial_path(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map_or_else(|| "figure".into(), |n| n.to_string_lossy().into_owned());
+    path.with_file_name(format!(".{name}.partial"))
 }
 
 /// Writes `bytes` to `dir/.NAME.partial` and renames it to `path` (`dir/NAME`), so that
 /// `path` is either absent, its old content or all of `bytes`; the temporary file is
 /// removed on failure.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let name = path
-        .file_name()
-        .map_or_else(|| "figure".into(), |n| n.to_string_lossy().into_owned());
-    let tmp = path.with_file_name(format!(".{name}.partial"));
+    let tmp = partial_path(path);
     let err = |source| Error::Write {
         path: path.to_path_buf(),
         source,
