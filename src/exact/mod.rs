@@ -20,6 +20,11 @@
 //! - cells a Voronoi edge crosses, found per iteration with the vehicles whose Voronoi
 //!   cells meet each one, exactly (`split.rs`).
 //!
+//! A special cell's parts are its domain pieces clipped by each candidate's bisectors
+//! against the others; without a domain edge, a cell with one candidate is a whole square
+//! (closed form) and one with two is cut by one bisector, its two parts from the
+//! fixed-size path of `halfsquare.rs`.
+//!
 //! For each special cell the stage subtracts the values the backend added for it (the
 //! centre rule for the owner of its centre when its centre is in the domain, in `f64`:
 //! the values `cpu::reduce::cell_values` rounds to `f32`) and adds each part's exact
@@ -43,6 +48,7 @@
 //! scenario is built.
 
 pub mod coverage;
+pub mod halfsquare;
 pub mod split;
 
 use glam::DVec2;
@@ -350,6 +356,31 @@ impl Exact {
             Some(c) => (&c.boundary, &c.obstacles),
             None => (&square, &[]),
         };
+        if bc.is_none() && candidates.len() == 1 {
+            // A whole square of one vehicle (the stage computes every cell itself).
+            let m = halfsquare::square_moments(local(candidates[0]));
+            out.push((candidates[0], part_values(params, problem, phi, &m), 0.0));
+            return Ok(());
+        }
+        if bc.is_none() && candidates.len() == 2 {
+            // One bisector cuts the square in two: the fixed-size path.
+            let (p, q) = (local(candidates[0]), local(candidates[1]));
+            for (w, m) in [
+                (
+                    candidates[0],
+                    halfsquare::square_part(&HalfPlane::nearer(p, q), p),
+                ),
+                (
+                    candidates[1],
+                    halfsquare::square_part(&HalfPlane::nearer(q, p), q),
+                ),
+            ] {
+                if m.area > 0.0 {
+                    out.push((w, part_values(params, problem, phi, &m), 0.0));
+                }
+            }
+            return Ok(());
+        }
         let mut part = |poly: &[DVec2], halves: &[HalfPlane], o: DVec2| -> Moments {
             a.clear();
             a.extend_from_slice(poly);
