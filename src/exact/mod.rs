@@ -23,7 +23,9 @@
 //! A special cell's parts are its domain pieces clipped by each candidate's bisectors
 //! against the others; without a domain edge, a cell with one candidate is a whole square
 //! (closed form) and one with two is cut by one bisector, its two parts from the
-//! fixed-size path of `halfsquare.rs`.
+//! fixed-size path of `halfsquare.rs`. The owner
+//! of a special cell's centre is searched for only within the distance of the vehicles
+//! walked through it (and a run's, within that of the previous run's owner in its row).
 //!
 //! For each special cell the stage subtracts the values the backend added for it (the
 //! centre rule for the owner of its centre when its centre is in the domain, in `f64`:
@@ -261,6 +263,8 @@ impl Exact {
                 let hi = special.partition_point(|c| c.0 < row.1);
                 let mut out = Vec::new();
                 let mut from = row.0;
+                // The previous run's owner bounds the next one's distance.
+                let mut seed = None;
                 let ends = special[lo..hi].iter().map(|c| c.0).chain([row.1]);
                 for end in ends {
                     if end > from && self.centre_inside(from) {
@@ -269,7 +273,8 @@ impl Exact {
                             i64::from(Grid::centre_lattice(i0)),
                             i64::from(Grid::centre_lattice(j)),
                         ];
-                        let v = buckets.nearest(lattice, centre);
+                        let v = buckets.nearest_from(lattice, centre, seed.as_slice());
+                        seed = Some(v);
                         let p = split::cell_point(lattice[v as usize]);
                         let n = f64::from(n);
                         let u0 = f64::from(i0) + 0.5 - p.x;
@@ -318,7 +323,8 @@ impl Exact {
             i64::from(Grid::centre_lattice(i)),
             i64::from(Grid::centre_lattice(j)),
         ];
-        let owner = buckets.nearest(lattice, centre);
+        // The walkers are near the centre: they bound its owner's distance.
+        let owner = buckets.nearest_from(lattice, centre, &scratch.candidates);
         let phi = density_at(params, &problem.density, i, j);
         if density_is_bad(phi) {
             return Err(crate::Error::Density(

@@ -142,6 +142,35 @@ impl Buckets {
         }
         best.1
     }
+
+    /// The vehicle nearest lattice point `q`, as [`Buckets::nearest`], searching only the
+    /// buckets within the distance of the nearest of `seeds` (any vehicles: the nearer
+    /// they are, the fewer buckets): every vehicle at least as near as the best seed lies
+    /// in them. Falls back to [`Buckets::nearest`] without seeds.
+    pub fn nearest_from(&self, lattice: &[LatticePoint], q: [i64; 2], seeds: &[u32]) -> u32 {
+        let d2 = |v: u32| {
+            let p = lattice[v as usize];
+            let (dx, dy) = (i64::from(p[0]) - q[0], i64::from(p[1]) - q[1]);
+            (dx * dx + dy * dy) as u64
+        };
+        let Some(mut best) = seeds.iter().map(|&v| (d2(v), v)).min() else {
+            return self.nearest(lattice, q);
+        };
+        // Beyond `reach` on either axis a vehicle is farther than the best seed (the `f64`
+        // root of a squared distance below 2^62 is off by far less than the margin of 2).
+        let reach = (best.0 as f64).sqrt() as i64 + 2;
+        let (x0, y0) = self.cell(q[0] - reach, q[1] - reach);
+        let (x1, y1) = self.cell(q[0] + reach, q[1] + reach);
+        for y in y0..=y1 {
+            let row = (y * self.nx) as usize;
+            let members = &self.members[self.starts[row + x0 as usize] as usize
+                ..self.starts[row + x1 as usize + 1] as usize];
+            for &v in members {
+                best = best.min((d2(v), v));
+            }
+        }
+        best.1
+    }
 }
 
 /// Vehicle `v`'s position in cell coordinates.
@@ -286,6 +315,58 @@ mod tests {
         let b = Buckets::new(&lattice, 4, 4, &alive);
         assert_eq!(b.nearest(&lattice, [i64::from(S), 0]), 0);
         assert_eq!(b.nearest(&lattice, [i64::from(S) + 1, 0]), 1);
+        // Seeded by the farther vehicle, or by the coincident one that owns nothing.
+        assert_eq!(b.nearest_from(&lattice, [i64::from(S), 0], &[1]), 0);
+        assert_eq!(b.nearest_from(&lattice, [i64::from(S), 0], &[2]), 0);
+        assert_eq!(b.nearest_from(&lattice, [i64::from(S) + 1, 0], &[0, 2]), 1);
+    }
+
+    #[test]
+    fn seeded_nearest_is_the_exact_nearest() {
+        let mut rng = crate::rng::SplitMix64::new(3);
+        let (w, h) = (64u32, 48u32);
+        let mut coordinate = |n: u32| (rng.next_f64() * f64::from(n) * f64::from(S)) as i32;
+        let mut lattice: Vec<LatticePoint> =
+            (0..300).map(|_| [coordinate(w), coordinate(h)]).collect();
+        lattice.push(lattice[5]);
+        let queries: Vec<[i64; 2]> = (0..3000)
+            .map(|k| {
+                if k % 3 == 0 {
+                    // On a vehicle, or exactly between two (ties).
+                    let (a, b) = (lattice[k % 301], lattice[(k * 7) % 301]);
+                    [
+                        (i64::from(a[0]) + i64::from(b[0])) / 2,
+                        (i64::from(a[1]) + i64::from(b[1])) / 2,
+                    ]
+                } else {
+                    [i64::from(coordinate(w)), i64::from(coordinate(h))]
+                }
+            })
+            .collect();
+        let alive = alive(&lattice);
+        let b = Buckets::new(&lattice, w, h, &alive);
+        let d2 = |v: usize, q: [i64; 2]| {
+            let (dx, dy) = (
+                i64::from(lattice[v][0]) - q[0],
+                i64::from(lattice[v][1]) - q[1],
+            );
+            dx * dx + dy * dy
+        };
+        for (k, &q) in queries.iter().enumerate() {
+            let brute = (0..lattice.len())
+                .filter(|&v| alive[v])
+                .min_by_key(|&v| (d2(v, q), v))
+                .unwrap() as u32;
+            let seeds: Vec<u32> = (0..k % 4)
+                .map(|m| ((k * 13 + m * 101) % 301) as u32)
+                .collect();
+            assert_eq!(
+                b.nearest_from(&lattice, q, &seeds),
+                brute,
+                "{q:?} {seeds:?}"
+            );
+            assert_eq!(b.nearest(&lattice, q), brute, "{q:?}");
+        }
     }
 
     #[test]
