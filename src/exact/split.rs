@@ -277,7 +277,7 @@ pub fn crossings(
     height: u32,
 ) -> Vec<(u32, u32)> {
     // (cell << 32 | vehicle): sorting the keys sorts the pairs.
-    let mut keys: Vec<u64> = (0..lattice.len() as u32)
+    let keys: Vec<u64> = (0..lattice.len() as u32)
         .into_par_iter()
         .filter(|&v| alive[v as usize])
         .flat_map_iter(|v| {
@@ -294,9 +294,33 @@ pub fn crossings(
                 .map(move |c| u64::from(c) << 32 | u64::from(v))
         })
         .collect();
-    keys.par_sort_unstable();
-    keys.dedup();
-    keys.into_iter()
+    // In cell order: a counting pass by row, then each row's few keys sorted.
+    let row = |k: u64| ((k >> 32) as u32 / width) as usize;
+    let mut starts = vec![0usize; height as usize + 1];
+    for &k in &keys {
+        starts[row(k) + 1] += 1;
+    }
+    for r in 1..starts.len() {
+        starts[r] += starts[r - 1];
+    }
+    let mut fill = starts.clone();
+    let mut sorted = vec![0u64; keys.len()];
+    for &k in &keys {
+        let r = row(k);
+        sorted[fill[r]] = k;
+        fill[r] += 1;
+    }
+    let mut rows = Vec::with_capacity(height as usize);
+    let mut rest = &mut sorted[..];
+    for r in 0..height as usize {
+        let (this, next) = std::mem::take(&mut rest).split_at_mut(starts[r + 1] - starts[r]);
+        rows.push(this);
+        rest = next;
+    }
+    rows.par_iter_mut().for_each(|r| r.sort_unstable());
+    sorted.dedup();
+    sorted
+        .into_iter()
         .map(|k| ((k >> 32) as u32, k as u32))
         .collect()
 }
