@@ -20,6 +20,13 @@
 //! - cells a Voronoi edge crosses, found per iteration with the vehicles whose Voronoi
 //!   cells meet each one, exactly (`split.rs`).
 //!
+//! A special cell's parts are its domain pieces clipped by each candidate's bisectors
+//! against the others; without a domain edge, a cell with one candidate is a whole square
+//! (closed form) and one with two is cut by one bisector, its two parts from the
+//! fixed-size path of `halfsquare.rs`. The owner
+//! of a special cell's centre is searched for only within the distance of the vehicles
+//! walked through it (and a run's, within that of the previous run's owner in its row).
+//!
 //! For each special cell the stage subtracts the values the backend added for it (the
 //! centre rule for the owner of its centre when its centre is in the domain, in `f64`:
 //! the values `cpu::reduce::cell_values` rounds to `f32`) and adds each part's exact
@@ -43,6 +50,7 @@
 //! scenario is built.
 
 pub mod coverage;
+pub mod halfsquare;
 pub mod split;
 
 use glam::DVec2;
@@ -255,6 +263,8 @@ impl Exact {
                 let hi = special.partition_point(|c| c.0 < row.1);
                 let mut out = Vec::new();
                 let mut from = row.0;
+                // The previous run's owner bounds the next one's distance.
+                let mut seed = None;
                 let ends = special[lo..hi].iter().map(|c| c.0).chain([row.1]);
                 for end in ends {
                     if end > from && self.centre_inside(from) {
@@ -263,7 +273,8 @@ impl Exact {
                             i64::from(Grid::centre_lattice(i0)),
                             i64::from(Grid::centre_lattice(j)),
                         ];
-                        let v = buckets.nearest(lattice, centre);
+                        let v = buckets.nearest_from(lattice, centre, seed.as_slice());
+                        seed = Some(v);
                         let p = split::cell_point(lattice[v as usize]);
                         let n = f64::from(n);
                         let u0 = f64::from(i0) + 0.5 - p.x;
@@ -312,7 +323,8 @@ impl Exact {
             i64::from(Grid::centre_lattice(i)),
             i64::from(Grid::centre_lattice(j)),
         ];
-        let owner = buckets.nearest(lattice, centre);
+        // The walkers are near the centre: they bound its owner's distance.
+        let owner = buckets.nearest_from(lattice, centre, &scratch.candidates);
         let phi = density_at(params, &problem.density, i, j);
         if density_is_bad(phi) {
             return Err(crate::Error::Density(
@@ -350,6 +362,31 @@ impl Exact {
             Some(c) => (&c.boundary, &c.obstacles),
             None => (&square, &[]),
         };
+        if bc.is_none() && candidates.len() == 1 {
+            // A whole square of one vehicle (the stage computes every cell itself).
+            let m = halfsquare::square_moments(local(candidates[0]));
+            out.push((candidates[0], part_values(params, problem, phi, &m), 0.0));
+            return Ok(());
+        }
+        if bc.is_none() && candidates.len() == 2 {
+            // One bisector cuts the square in two: the fixed-size path.
+            let (p, q) = (local(candidates[0]), local(candidates[1]));
+            for (w, m) in [
+                (
+                    candidates[0],
+                    halfsquare::square_part(&HalfPlane::nearer(p, q), p),
+                ),
+                (
+                    candidates[1],
+                    halfsquare::square_part(&HalfPlane::nearer(q, p), q),
+                ),
+            ] {
+                if m.area > 0.0 {
+                    out.push((w, part_values(params, problem, phi, &m), 0.0));
+                }
+            }
+            return Ok(());
+        }
         let mut part = |poly: &[DVec2], halves: &[HalfPlane], o: DVec2| -> Moments {
             a.clear();
             a.extend_from_slice(poly);
