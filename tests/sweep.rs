@@ -224,7 +224,7 @@ fn bad_sweeps_name_the_file_axis_value_and_run() {
             vec![
                 "axes.\"vehicles.count.x\"",
                 "run 0",
-                "vehicles.count is a integer",
+                "vehicles.count is an integer in the base scenario, not a table",
             ],
         ),
         (
@@ -612,4 +612,170 @@ fn slurm_array_gives_the_local_results() {
         without_seconds(&read(&out.join("results.csv"))),
         without_seconds(&read(&local.join("results.csv")))
     );
+}
+
+/// A sweep over array elements: a density component's field and one coordinate of one
+/// vehicle's position.
+const INDEXED: &str = r#"combine = "zip"
+[base]
+[base.domain]
+boundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
+[base.grid]
+resolution = 32
+[base.density]
+kind = "gaussian"
+components = [
+    { center = [0.3, 0.3], sigma = 0.1, weight = 1.0 },
+    { center = [0.7, 0.7], sigma = 0.2, weight = 2.0 },
+]
+[base.vehicles]
+positions = [[0.125, 0.125], [0.875, 0.875]]
+[base.control]
+iterations = 1
+
+[axes]
+"density.components[1].sigma" = [0.05, 0.3]
+"vehicles.positions[0][1]" = [0.25, 0.5]
+"#;
+
+/// The value at `steps` (keys and indices) in a TOML table.
+fn at<'t>(table: &'t toml::Table, steps: &[&str]) -> &'t toml::Value {
+    let (first, rest) = steps.split_first().expect("a step");
+    let mut node = &table[*first];
+    for step in rest {
+        node = match step.parse::<usize>() {
+            Ok(i) => &node[i],
+            Err(_) => &node[*step],
+        };
+    }
+    node
+}
+
+#[test]
+fn array_elements_are_swept_by_index() {
+    let dir = scratch("indexed");
+    let path = dir.join("i.toml");
+    std::fs::write(&path, INDEXED).unwrap();
+    let runs = dry_run(&path);
+    let values: Vec<&str> = runs.iter().map(|(_, v)| v.as_str()).collect();
+    assert_eq!(
+        values,
+        [
+            "density.components[1].sigma=0.05 vehicles.positions[0][1]=0.25",
+            "density.components[1].sigma=0.3 vehicles.positions[0][1]=0.5",
+        ]
+    );
+    let out = dir.join("out");
+    sweep(&path, &out, &[]);
+    for ((id, _), (sigma, y)) in runs.iter().zip([(0.05, 0.25), (0.3, 0.5)]) {
+        let run = out.join("runs").join(id);
+        let s: toml::Table = toml::from_str(&read(&run.join("scenario.toml"))).unwrap();
+        let float = |steps: &[&str]| at(&s, steps).as_float().unwrap_or(f64::NAN);
+        // The swept element's field, and nothing else of either array, changes.
+        assert_eq!(float(&["density", "components", "1", "sigma"]), sigma);
+        assert_eq!(float(&["density", "components", "1", "weight"]), 2.0);
+        assert_eq!(float(&["density", "components", "1", "center", "0"]), 0.7);
+        assert_eq!(float(&["density", "components", "0", "sigma"]), 0.1);
+        assert_eq!(float(&["vehicles", "positions", "0", "0"]), 0.125);
+        assert_eq!(float(&["vehicles", "positions", "0", "1"]), y);
+        assert_eq!(float(&["vehicles", "positions", "1", "1"]), 0.875);
+        // The run started from that position (on the lattice, which holds it exactly).
+        let start = read(&run.join("trajectory.csv"));
+        assert!(
+            start.lines().any(|l| l == format!("0,0,0.125,{y}")),
+            "{id}: {start}"
+        );
+    }
+}
+
+/// The `line:column:` of the first `needle` in `text`, as messages write it.
+fn line_column(text: &str, needle: &str) -> String {
+    let at = text.find(needle).expect("needle in text");
+    let line = text[..at].matches('\n').count() + 1;
+    let column = text[..at].chars().rev().take_while(|&c| c != '\n').count() + 1;
+    format!(":{line}:{column}:")
+}
+
+#[test]
+fn bad_array_keys_are_located() {
+    let dir = scratch("bad-indexed");
+    let one = "[base.density]\nkind = \"gaussian\"\ncomponents = [{ center = [0.5, 0.5], sigma = 0.1, weight = 1.0 }]\n";
+    // (axis line, where the error points, fragments the message must hold)
+    let cases: Vec<(&str, &str, Vec<&str>)> = vec![
+        (
+            "\"density.components[1].sigma\" = [0.2]",
+            "\"density.components[1]",
+            vec![
+                "axes.\"density.components[1].sigma\"",
+                "run 0",
+                "density.components[1]: index 1 is out of range",
+                "density.components has 1 element in the base scenario",
+            ],
+        ),
+        (
+            "\"vehicles.count[0]\" = [2]",
+            "\"vehicles.count[0]",
+            vec![
+                "axes.\"vehicles.count[0]\"",
+                "vehicles.count is an integer in the base scenario, not an array",
+            ],
+        ),
+        (
+            "\"density.components.0.sigma\" = [0.2]",
+            "\"density.components.0",
+            vec![
+                "density.components is an array in the base scenario, not a table",
+                "density.components[0]",
+            ],
+        ),
+        (
+            "\"formation.pairs[0].i\" = [1]",
+            "\"formation.pairs",
+            vec!["formation.pairs is not in the base scenario"],
+        ),
+        (
+            "\"density.components[x].sigma\" = [0.2]",
+            "\"density.components[x]",
+            vec!["expected a dotted scenario key"],
+        ),
+        (
+            "\"density.components[0.sigma\" = [0.2]",
+            "\"density.components[0.",
+            vec!["expected a dotted scenario key"],
+        ),
+        (
+            "\"[0]\" = [0.2]",
+            "\"[0]",
+            vec!["expected a dotted scenario key"],
+        ),
+        // A value the loader refuses: its message names the element's field, located
+        // at the value.
+        (
+            "\"density.components[0].sigma\" = [0.1, -1.0]",
+            "-1.0",
+            vec![
+                "axes.\"density.components[0].sigma\"",
+                "value -1.0, run 1",
+                "density.components[0].sigma",
+            ],
+        ),
+    ];
+    for (k, (axis, location_of, fragments)) in cases.iter().enumerate() {
+        let text = format!("{}\n[axes]\n{axis}\n", base(5, one));
+        let path = dir.join(format!("bad{k}.toml"));
+        std::fs::write(&path, &text).unwrap();
+        let mut c = covgrid(&["sweep", "--dry-run"]);
+        c.arg(&path);
+        let o = run(c);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "case {k}: {stderr}");
+        let located = format!("bad{k}.toml{}", line_column(&text, location_of));
+        assert!(
+            stderr.contains(&located),
+            "case {k}: {located:?} not in {stderr}"
+        );
+        for f in fragments {
+            assert!(stderr.contains(f), "case {k}: {f:?} not in {stderr}");
+        }
+    }
 }

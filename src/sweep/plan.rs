@@ -240,11 +240,11 @@ pub fn parse(text: &str, path: &Path) -> Result<Sweep> {
                     ))
                 }
             };
-            if key.is_empty() || key.split('.').any(str::is_empty) {
+            if key_steps(key).is_none() {
                 return Err(invalid(
                     &field,
                     Some(k.span().start),
-                    "expected a dotted scenario key such as \"vehicles.count\"".into(),
+                    "expected a dotted scenario key such as \"vehicles.count\" or \"density.components[0].sigma\"".into(),
                 ));
             }
             let offsets = match v.get_ref() {
@@ -262,6 +262,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Sweep> {
     let mut order: Vec<usize> = (0..axes.len()).collect();
     order.sort_by_key(|&i| spans[i].0);
     let axes: Vec<Axis> = order.iter().map(|&i| axes[i].clone()).collect();
+    let key_spans: Vec<usize> = order.iter().map(|&i| spans[i].0).collect();
     let spans: Vec<Vec<usize>> = order.iter().map(|&i| spans[i].1.clone()).collect();
 
     if let Combine::Product = combine {
@@ -334,11 +335,13 @@ pub fn parse(text: &str, path: &Path) -> Result<Sweep> {
         };
         let mut table = base.clone();
         for (a, &k) in axes.iter().zip(combo) {
-            if let Err(message) = set(&mut table, &a.key, a.values[k].clone()) {
+            let steps = key_steps(&a.key).expect("axis keys are checked when read");
+            if let Err(message) = set(&mut table, &steps, a.values[k].clone()) {
+                // About the key's path in the base, not the value: located at the key.
                 let i = axes.iter().position(|b| b.key == a.key).unwrap_or(0);
                 return Err(invalid(
                     &axis_field(&a.key),
-                    spans[i].get(k).copied(),
+                    Some(key_spans[i]),
                     format!("run {index} ({}): {message}", describe()),
                 ));
             }
@@ -413,31 +416,153 @@ fn axis_field(key: &str) -> String {
     format!("axes.\"{key}\"")
 }
 
-/// Sets the value at dotted path `key` in `table`, making the tables on the way that are
-/// missing; an error when a step on the way is not a table.
-fn set(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<(), String> {
-    let mut parts: Vec<&str> = key.split('.').collect();
-    let leaf = parts.pop().expect("split gives one part at least");
-    let mut node = table;
-    let mut walked = String::new();
-    for part in parts {
-        if !walked.is_empty() {
-            walked.push('.');
+/// One step of an axis key: a table's key or an array's index.
+#[derive(Debug, Clone, PartialEq, Eq)]
+enum Step {
+    Key(String),
+    Index(usize),
+}
+
+/// The steps of axis key `key`: names separated by dots, each followed by any number of
+/// `[index]` (`density.components[0].sigma`, `vehicles.positions[2][0]`), the form in which
+/// errors name fields; `None` when `key` is not of that form. An index too large for
+/// `usize` is kept as `usize::MAX` (out of range of every array).
+fn key_steps(key: &str) -> Option<Vec<Step>> {
+    let mut steps = Vec::new();
+    for part in key.split('.') {
+        let (name, mut rest) = part.split_at(part.find('[').unwrap_or(part.len()));
+        if name.is_empty() || name.contains(']') {
+            return None;
         }
-        walked.push_str(part);
-        let next = node
-            .entry(part.to_string())
-            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        node = match next {
-            toml::Value::Table(t) => t,
-            other => {
+        steps.push(Step::Key(name.to_string()));
+        while !rest.is_empty() {
+            let (digits, after) = rest.strip_prefix('[')?.split_once(']')?;
+            if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
+                return None;
+            }
+            steps.push(Step::Index(digits.parse().unwrap_or(usize::MAX)));
+            rest = after;
+        }
+    }
+    Some(steps)
+}
+
+/// A TOML type with its article: "an integer", "a table".
+fn a_type(v: &toml::Value) -> String {
+    let t = v.type_str();
+    let article = if t.starts_with(['a', 'e', 'i', 'o', 'u']) {
+        "an"
+    } else {
+        "a"
+    };
+    format!("{article} {t}")
+}
+
+/// Sets the value at `steps` in `table`, making the tables on the way that are missing
+/// (not arrays: an index needs the base's array, and it must hold that element); an error
+/// naming the path so far when a step does not fit the base.
+fn set(table: &mut toml::Table, steps: &[Step], value: toml::Value) -> Result<(), String> {
+    let mut root = toml::Value::Table(std::mem::take(table));
+    let result = set_in(&mut root, steps, value);
+    if let toml::Value::Table(t) = root {
+        *table = t;
+    }
+    result
+}
+
+fn set_in(root: &mut toml::Value, steps: &[Step], value: toml::Value) -> Result<(), String> {
+    let mut node = root;
+    let mut walked = String::new();
+    for (k, step) in steps.iter().enumerate() {
+        let last = k + 1 == steps.len();
+        node = match (step, node) {
+            (Step::Key(name), toml::Value::Table(t)) => {
+                if last {
+                    t.insert(name.clone(), value);
+                    return Ok(());
+                }
+                if !walked.is_empty() {
+                    walked.push('.');
+                }
+                walked.push_str(name);
+                if !t.contains_key(name) && matches!(steps[k + 1], Step::Index(_)) {
+                    return Err(format!(
+                        "{walked} is not in the base scenario: an index needs its array there"
+                    ));
+                }
+                t.entry(name.clone())
+                    .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            }
+            (Step::Key(name), toml::Value::Array(_)) if name.bytes().all(|b| b.is_ascii_digit()) => {
                 return Err(format!(
-                    "{walked} is a {} in the base scenario, not a table",
-                    other.type_str()
+                    "{walked} is an array in the base scenario, not a table: its element is {walked}[{name}]"
+                ))
+            }
+            (Step::Key(_), other) => {
+                return Err(format!(
+                    "{walked} is {} in the base scenario, not a table",
+                    a_type(other)
+                ))
+            }
+            (Step::Index(i), toml::Value::Array(items)) => {
+                let len = items.len();
+                let Some(item) = items.get_mut(*i) else {
+                    let plural = if len == 1 { "" } else { "s" };
+                    return Err(format!(
+                        "{walked}[{i}]: index {i} is out of range: {walked} has {len} element{plural} in the base scenario"
+                    ));
+                };
+                if last {
+                    *item = value;
+                    return Ok(());
+                }
+                walked.push_str(&format!("[{i}]"));
+                item
+            }
+            (Step::Index(_), other) => {
+                return Err(format!(
+                    "{walked} is {} in the base scenario, not an array",
+                    a_type(other)
                 ))
             }
         };
     }
-    node.insert(leaf.to_string(), value);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_read_as_names_and_indices() {
+        let key = |s: &str| Step::Key(s.into());
+        assert_eq!(
+            key_steps("density.components[0].sigma"),
+            Some(vec![
+                key("density"),
+                key("components"),
+                Step::Index(0),
+                key("sigma")
+            ])
+        );
+        assert_eq!(
+            key_steps("vehicles.positions[12][1]"),
+            Some(vec![
+                key("vehicles"),
+                key("positions"),
+                Step::Index(12),
+                Step::Index(1)
+            ])
+        );
+        assert_eq!(
+            key_steps("a[99999999999999999999999]"),
+            Some(vec![key("a"), Step::Index(usize::MAX)])
+        );
+        for bad in [
+            "", "a..b", ".a", "a.", "a[", "a[]", "a[-1]", "a[1x]", "a]b", "[0]", "a[0]b", "a.[0]",
+        ] {
+            assert_eq!(key_steps(bad), None, "{bad:?}");
+        }
+    }
 }
