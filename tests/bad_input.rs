@@ -152,6 +152,14 @@ fn pair(lambda: &str, distance: &str, weight: &str) -> String {
     ))
 }
 
+/// toml's own wording for a value of the wrong type at an enum field.
+const TOML_ENUM_WORDS: &[&str] = &[
+    "wanted string or table",
+    "wanted exactly 1 element",
+    "variant identifier",
+    "expected table, found",
+];
+
 fn cases() -> Vec<Bad> {
     let long_digits = format!("-1{}.0", "0".repeat(308));
     let long_string = format!("\"{}\"", "a".repeat(1 << 20));
@@ -196,6 +204,103 @@ fn cases() -> Vec<Bad> {
             "density.kind",
             &["unknown variant"],
         ),
+        // An enum field given a value that is not a string: the field and its accepted
+        // values, not toml's "wanted string or table".
+        bad(
+            "law-number",
+            control("law = 3"),
+            Some((6, 7)),
+            "control.law",
+            &["invalid type: integer `3`, expected one of `lloyd`, `gradient`, `relaxed-lloyd`"],
+        )
+        .without(TOML_ENUM_WORDS),
+        bad(
+            "norm-number",
+            square(&format!("[metric]\nnorm = 3\n{VEHICLES}")),
+            Some((4, 8)),
+            "metric.norm",
+            &["invalid type: integer `3`, expected one of `l2`, `l1`, `linf`"],
+        )
+        .without(TOML_ENUM_WORDS),
+        bad(
+            "density-kind-number",
+            square(&format!("[density]\nkind = 3\n{VEHICLES}")),
+            Some((4, 8)),
+            "density.kind",
+            &["invalid type: integer `3`, expected one of `uniform`, `gaussian`, `exponential`, `expression`, `image`"],
+        )
+        .without(TOML_ENUM_WORDS),
+        bad(
+            "cost-kind-boolean",
+            square(&format!("[cost]\nkind = true\n{VEHICLES}")),
+            Some((4, 8)),
+            "cost.kind",
+            &["invalid type: boolean `true`, expected one of `squared`, `distance`, `exponential`, `power`, `expression`"],
+        )
+        .without(TOML_ENUM_WORDS),
+        bad(
+            "init-float",
+            square("[vehicles]\ncount = 3\ninit = 1.5\n"),
+            Some((5, 8)),
+            "vehicles.init",
+            &["invalid type: float `1.5`, expected `random` or `cluster`"],
+        )
+        .without(TOML_ENUM_WORDS),
+        bad(
+            "quadrature-datetime",
+            square(&format!("[grid]\nquadrature = 1979-05-27\n{VEHICLES}")),
+            Some((4, 14)),
+            "grid.quadrature",
+            &["invalid type: datetime `1979-05-27`, expected `centre` or `exact`"],
+        )
+        .without(TOML_ENUM_WORDS),
+        bad(
+            "figure-number",
+            square(&format!("{VEHICLES}[output]\nfigures = [\"png\", 1]\n")),
+            Some((6, 19)),
+            "output.figures[1]",
+            &["invalid type: integer `1`, expected one of `png`, `svg`, `pdf`"],
+        )
+        .without(TOML_ENUM_WORDS),
+        bad(
+            "animation-array",
+            square(&format!("{VEHICLES}[output]\nanimation = [1]\n")),
+            Some((6, 13)),
+            "output.animation",
+            &["invalid type: array, expected one of `none`, `gif`, `apng`"],
+        )
+        .without(TOML_ENUM_WORDS),
+        bad(
+            "law-empty-table",
+            control("law = {}"),
+            Some((6, 7)),
+            "control.law",
+            &["invalid type: table, expected one of `lloyd`, `gradient`, `relaxed-lloyd`"],
+        )
+        .without(TOML_ENUM_WORDS),
+        // toml reads `{ lloyd = {} }` as the variant `lloyd`; refused all the same.
+        bad(
+            "law-variant-table",
+            control("law = { lloyd = {} }"),
+            Some((6, 7)),
+            "control.law",
+            &["invalid type: table, expected one of `lloyd`, `gradient`, `relaxed-lloyd`"],
+        ),
+        bad(
+            "figure-variant-table",
+            square(&format!("{VEHICLES}[output]\nfigures = [\"png\", {{ svg = {{}} }}]\n")),
+            Some((6, 19)),
+            "output.figures[1]",
+            &["invalid type: table, expected one of `png`, `svg`, `pdf`"],
+        ),
+        bad(
+            "law-table",
+            control("law = { lloyd = 1 }"),
+            Some((6, 7)),
+            "control.law",
+            &["invalid type: table, expected one of `lloyd`, `gradient`, `relaxed-lloyd`"],
+        )
+        .without(TOML_ENUM_WORDS),
         bad(
             "missing-boundary",
             format!("[domain]\nobstacles = []\n{VEHICLES}"),

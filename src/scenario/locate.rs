@@ -74,6 +74,19 @@ pub(super) fn field_error(text: &str, path: &Path, tree: &DeValue, e: &toml::de:
             }
         }
     }
+    if TOML_ENUM_WORDS.iter().any(|w| message.contains(w)) {
+        // A value that is not a string at an enum field: the field and the values it takes.
+        if let Some((len, accepted)) = enum_of_wrong_type(tree, &steps) {
+            steps.truncate(len);
+            if let Some((node, span)) = node_at(tree, &steps) {
+                at = span.as_ref().map(|s| s.start);
+                message = format!(
+                    "invalid type: {}, expected {accepted}",
+                    found(text, node, span)
+                );
+            }
+        }
+    }
     let field = field_name(&steps);
     Error::Parse {
         path: path.to_path_buf(),
@@ -83,6 +96,92 @@ pub(super) fn field_error(text: &str, path: &Path, tree: &DeValue, e: &toml::de:
         } else {
             format!("{}: {message}", error::clip(&field))
         },
+    }
+}
+
+/// toml's words for a value of the wrong type at an enum field: a number, boolean, date or
+/// array (`wanted string or table`), a table (`wanted exactly 1 element`, or `expected
+/// table, found` for the value of its one key), an internally tagged enum's tag (`expected
+/// variant identifier`).
+const TOML_ENUM_WORDS: [&str; 4] = [
+    "wanted string or table",
+    "wanted exactly 1 element",
+    "expected table, found",
+    "expected variant identifier",
+];
+
+/// The enum field on `steps` (the length of its path, the deepest first) whose value is
+/// not a string, and serde's list of the values it accepts (``one of `lloyd`, `gradient`,
+/// `relaxed-lloyd` ``), read from the error of the tree with that value replaced by a
+/// string that names no variant. The schema's enums have unit variants only (and tags), so
+/// any value but a string at one is an error.
+fn enum_of_wrong_type(tree: &DeValue, steps: &[PathKey]) -> Option<(usize, String)> {
+    (1..=steps.len()).rev().find_map(|len| {
+        let (node, _) = node_at(tree, &steps[..len])?;
+        if matches!(node, DeValue::String(_)) {
+            return None;
+        }
+        accepted_values(tree, &steps[..len]).map(|accepted| (len, accepted))
+    })
+}
+
+/// The values the enum field at `steps` accepts, as serde lists them, or `None` when the
+/// field is no enum: the error of the tree with the field set to a string that names no
+/// variant.
+fn accepted_values(tree: &DeValue, steps: &[PathKey]) -> Option<String> {
+    const NO_VARIANT: &str = "\u{0}";
+    let unknown = format!("unknown variant `{NO_VARIANT}`, expected ");
+    let mut copy = tree.clone();
+    *node_at_mut(&mut copy, steps)? = DeValue::String(std::borrow::Cow::Borrowed(NO_VARIANT));
+    Some(probe(&copy)?.strip_prefix(&unknown)?.to_string())
+}
+
+/// Refuses an enum field written as a table of its variant, `law = { lloyd = {} }` (or a
+/// `[control.law.lloyd]` header), which toml reads as that unit variant: any value but a
+/// string at an enum field is an error, as [`field_error`] reports the others.
+pub(super) fn check_enum_tables(text: &str, path: &Path, tree: &DeValue) -> Result<()> {
+    let mut tables = Vec::new();
+    sub_tables(tree, &mut Vec::new(), &mut tables);
+    let one_empty_entry = |steps: &[PathKey]| {
+        node_at(tree, steps)
+            .and_then(|(n, _)| table_of(n))
+            .is_some_and(|t| {
+                t.len() == 1
+                    && t.iter()
+                        .all(|(_, v)| table_of(v.get_ref()).is_some_and(|t| t.is_empty()))
+            })
+    };
+    for steps in tables.iter().filter(|s| one_empty_entry(s)) {
+        if let Some(accepted) = accepted_values(tree, steps) {
+            let span = node_at(tree, steps).and_then(|(_, s)| s);
+            return Err(Error::Parse {
+                path: path.to_path_buf(),
+                location: span.map(|s| Location::from_offset(text, s.start)),
+                message: format!(
+                    "{}: invalid type: table, expected {accepted}",
+                    error::clip(&field_name(steps))
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// A value's type as serde's messages name it, with the value as written for scalars:
+/// ``integer `3` ``, `array`.
+fn found(text: &str, node: &DeValue, span: Option<std::ops::Range<usize>>) -> String {
+    let kind = match node {
+        DeValue::String(_) => "string",
+        DeValue::Integer(_) => "integer",
+        DeValue::Float(_) => "float",
+        DeValue::Boolean(_) => "boolean",
+        DeValue::Datetime(_) => "datetime",
+        DeValue::Array(_) => return "array".into(),
+        DeValue::Table(_) => return "table".into(),
+    };
+    match span.and_then(|s| text.get(s)) {
+        Some(written) => format!("{kind} `{}`", error::clip(written.trim())),
+        None => kind.into(),
     }
 }
 

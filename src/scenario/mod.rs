@@ -41,7 +41,7 @@ pub use crate::render::options::{Animation, ColormapScale, OutputSpec, FRAME_SIZ
 pub use schema::{to_toml, DomainSpec, GridSpec, Init, MetricSpec, ScenarioFile, VehicleSpec};
 pub use validate::{DT_MIN, RATE_LIMIT, SCALE_RATIO, SIGMA_MIN, TIME_LIMIT, WORLD_LIMIT};
 
-use locate::{check_finite, field_error, toml_error, Validator};
+use locate::{check_enum_tables, check_finite, field_error, toml_error, Validator};
 
 /// The built-in default scenario (seed Fig. 2), also `examples/paper-fig2.toml`.
 pub const DEFAULT_SCENARIO: &str = include_str!("../../examples/paper-fig2.toml");
@@ -93,6 +93,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Scenario> {
     check_finite(text, path, &tree, &mut String::new(), 0)?;
     let mut file: ScenarioFile =
         toml::from_str(text).map_err(|e| field_error(text, path, &tree, &e))?;
+    check_enum_tables(text, path, &tree)?;
     let v = Validator {
         text,
         path,
