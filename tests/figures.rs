@@ -385,6 +385,106 @@ fn the_figures_key_is_validated_with_its_location() {
     assert_eq!(again.file.output.figures, ok.file.output.figures);
 }
 
+/// The width and height of the root's `viewBox`, which must start at 0 0.
+fn view_box(svg: &str) -> (f32, f32) {
+    let doc = roxmltree::Document::parse(svg).expect("the SVG parses");
+    let numbers: Vec<f32> = doc
+        .root_element()
+        .attribute("viewBox")
+        .expect("a viewBox")
+        .split_whitespace()
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert_eq!(numbers[..2], [0.0, 0.0], "{numbers:?}");
+    (numbers[2], numbers[3])
+}
+
+/// Checks that a figure of `pixels` (its PNG's width and height) is drawn on paper 6.5
+/// inches (468 points) wide at its aspect: the SVG's `width` and `height` in points with
+/// the pixels as its viewBox, and the PDF's MediaBox; returns why not.
+fn check_paper_size(pixels: (u32, u32), svg: &str, pdf: &[u8]) -> Result<(), String> {
+    let want = (468.0, 468.0 * f64::from(pixels.1) / f64::from(pixels.0));
+    let doc = roxmltree::Document::parse(svg).map_err(|e| e.to_string())?;
+    let root = doc.root_element();
+    let view_box = format!("0 0 {} {}", pixels.0, pixels.1);
+    if root.attribute("viewBox") != Some(view_box.as_str()) {
+        return Err(format!("viewBox {:?}", root.attribute("viewBox")));
+    }
+    let points = |name: &str| {
+        root.attribute(name)
+            .and_then(|v| v.strip_suffix("pt"))
+            .and_then(|v| v.parse::<f64>().ok())
+    };
+    match (points("width"), points("height")) {
+        (Some(w), Some(h)) if (w - want.0).abs() < 1e-9 && (h - want.1).abs() < 1e-9 => {}
+        other => return Err(format!("SVG size {other:?} pt, expected {want:?}")),
+    }
+    let doc = lopdf::Document::load_mem(pdf).map_err(|e| format!("PDF: {e}"))?;
+    let page = *doc.get_pages().values().next().ok_or("no page")?;
+    let media_box: Vec<f64> = doc
+        .get_dictionary(page)
+        .and_then(|d| d.get(b"MediaBox"))
+        .and_then(|b| b.as_array())
+        .map_err(|e| format!("MediaBox: {e}"))?
+        .iter()
+        .map(|v| match v {
+            lopdf::Object::Integer(i) => *i as f64,
+            lopdf::Object::Real(r) => f64::from(*r),
+            _ => f64::NAN,
+        })
+        .collect();
+    // PDF reals are written to a few decimals.
+    let close = |a: f64, b: f64| (a - b).abs() < 1e-3;
+    match media_box.as_slice() {
+        [x0, y0, x1, y1]
+            if close(*x0, 0.0) && close(*y0, 0.0) && close(*x1, want.0) && close(*y1, want.1) => {}
+        other => return Err(format!("MediaBox {other:?}, expected {want:?}")),
+    }
+    Ok(())
+}
+
+#[test]
+fn vector_figures_are_six_and_a_half_inches_wide() {
+    let dir = out_dir("paper-size");
+    run(
+        &parse(&scenario_text(
+            2,
+            "frame_size = 200\nfigures = [\"png\", \"svg\", \"pdf\"]",
+        )),
+        &dir,
+    );
+    let file = |name: &str, ext: &str| dir.join(format!("{name}.{ext}"));
+    let size = |name: &str| {
+        let (w, h, _) = render::decode_png(&file(name, "png")).unwrap();
+        (w, h)
+    };
+    let svg = |name: &str| std::fs::read_to_string(file(name, "svg")).unwrap();
+    let pdf = |name: &str| std::fs::read(file(name, "pdf")).unwrap();
+    for name in ["paths", "initial", "final", "cost", "density"] {
+        if let Err(e) = check_paper_size(size(name), &svg(name), &pdf(name)) {
+            panic!("{name}: {e}");
+        }
+    }
+    // The hexagon's box is wider than tall: not a square page.
+    let (w, h) = size("final");
+    assert!(h < w, "{w}×{h}");
+    // The check's negatives: another aspect, and the PDF at one point per pixel.
+    assert!(check_paper_size((w, h + 1), &svg("final"), &pdf("final")).is_err());
+    let pixel_sized = svg("final").replace(r#"width="468pt""#, &format!(r#"width="{w}pt""#));
+    assert!(check_paper_size((w, h), &pixel_sized, &pdf("final")).is_err());
+    let mut doc = lopdf::Document::load_mem(&pdf("final")).unwrap();
+    let page = *doc.get_pages().values().next().unwrap();
+    let pixels: Vec<lopdf::Object> =
+        vec![0.into(), 0.into(), i64::from(w).into(), i64::from(h).into()];
+    doc.get_dictionary_mut(page)
+        .unwrap()
+        .set("MediaBox", pixels);
+    let mut pixel_page = Vec::new();
+    doc.save_to(&mut pixel_page).unwrap();
+    assert!(check_paper_size((w, h), &svg("final"), &pdf("final")).is_ok());
+    assert!(check_paper_size((w, h), &svg("final"), &pixel_page).is_err());
+}
+
 /// `svg` rasterized by resvg (an independent SVG renderer) with DejaVu Sans, as RGB.
 fn resvg_rgb(svg: &str) -> (u32, u32, Vec<u8>) {
     let font = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/fonts/DejaVuSans.ttf");
@@ -392,12 +492,15 @@ fn resvg_rgb(svg: &str) -> (u32, u32, Vec<u8>) {
     options.fontdb_mut().load_font_file(&font).unwrap();
     options.font_family = "DejaVu Sans".into();
     let tree = resvg::usvg::Tree::from_str(svg, &options).expect("the SVG parses");
-    let size = tree.size().to_int_size();
+    // At one pixel per user unit (the viewBox's size), not at its size on paper.
+    let (w, h) = view_box(svg);
+    let size = tiny_skia::IntSize::from_wh(w.round() as u32, h.round() as u32).unwrap();
     let mut pixmap = resvg::tiny_skia::Pixmap::new(size.width(), size.height()).unwrap();
     pixmap.fill(resvg::tiny_skia::Color::WHITE);
+    let (sx, sy) = (w / tree.size().width(), h / tree.size().height());
     resvg::render(
         &tree,
-        resvg::tiny_skia::Transform::identity(),
+        resvg::tiny_skia::Transform::from_scale(sx, sy),
         &mut pixmap.as_mut(),
     );
     let rgb = pixmap

@@ -15,6 +15,10 @@
 //! blended glyph by glyph, images are composited source-over at whole pixels. Frames use
 //! it too, over the pixels their cell pass painted ([`paint`]).
 //!
+//! The SVG document's user units are the picture's pixels (`viewBox="0 0 W H"`); its
+//! `width` and `height` give it a size on paper, [`PAPER_WIDTH_PT`] (6.5 inches) wide at the
+//! picture's aspect, whatever its pixel size: a paper's text width.
+//!
 //! The SVG writer puts world items in a group whose `transform` is the view's affine map,
 //! so their coordinates are the world's, printed exactly (the shortest decimal that reads
 //! back as the same `f64`), with widths divided by the scale; text is `<text>` in DejaVu
@@ -127,6 +131,10 @@ pub enum Item {
     Image { x: i32, y: i32, image: Image },
 }
 
+/// The width of a vector figure on paper, points: 6.5 inches, a page's text width with
+/// 1-inch margins on US Letter (a little under A4's 6.7).
+pub const PAPER_WIDTH_PT: f64 = 468.0;
+
 /// A picture: its size in pixels, background, world→pixel map and items.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scene {
@@ -165,13 +173,20 @@ impl Scene {
         pixmap
     }
 
+    /// The scene's size on paper, points: [`PAPER_WIDTH_PT`] wide, at its aspect.
+    pub fn paper_size(&self) -> (f64, f64) {
+        let (w, h) = (f64::from(self.width.max(1)), f64::from(self.height.max(1)));
+        (PAPER_WIDTH_PT, PAPER_WIDTH_PT * h / w)
+    }
+
     /// The scene as an SVG document (see the module docs).
     pub fn to_svg(&self) -> String {
         let (w, h) = (self.width, self.height);
+        let (paper_w, paper_h) = self.paper_size();
         let mut s = String::with_capacity(4096);
         let _ = writeln!(
             s,
-            r#"<svg xmlns="http://www.w3.org/2000/svg" xmlns:xlink="http://www.w3.org/1999/xlink" version="1.1" width="{w}" height="{h}" viewBox="0 0 {w} {h}">"#
+            r#"<svg xmlns="http://www.w3.org/2000/svg" xmlns:xlink="http://www.w3.org/1999/xlink" version="1.1" width="{paper_w}pt" height="{paper_h}pt" viewBox="0 0 {w} {h}">"#
         );
         let _ = writeln!(
             s,

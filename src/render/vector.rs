@@ -4,8 +4,10 @@
 //! # How it works
 //! The SVG is parsed by `usvg` with a font database that holds only the embedded DejaVu
 //! Sans (no system fonts are looked up, so the output is the same on every machine) and
-//! converted by `svg2pdf` into a one-page PDF, one PDF point per pixel: paths stay paths,
-//! text stays text (DejaVu Sans embedded as a subset), images are embedded images.
+//! converted by `svg2pdf` into a one-page PDF whose page is the SVG's size in points (its
+//! `width` and `height`, [`super::scene::PAPER_WIDTH_PT`] wide), the drawing scaled from
+//! its pixels to fill it: paths stay paths, text stays text (DejaVu Sans embedded as a
+//! subset), images are embedded images.
 
 use std::sync::{Arc, OnceLock};
 
@@ -29,6 +31,9 @@ fn fonts() -> Arc<usvg::fontdb::Database> {
 /// The PDF of the SVG document `svg`, or why it could not be made.
 pub fn svg_to_pdf(svg: &str) -> Result<Vec<u8>, String> {
     let options = usvg::Options {
+        // Points read as one user unit each, which `svg2pdf` (at its 72 per inch) writes
+        // as one PDF point: the page has the SVG's size in points.
+        dpi: 72.0,
         font_family: "DejaVu Sans".into(),
         fontdb: fonts(),
         ..usvg::Options::default()
