@@ -12,7 +12,7 @@
 //! (`--allow-software`) or `WGPU_ADAPTER_NAME` names it, so that a machine without its GPU
 //! driver does not silently benchmark a CPU rasterizer; the report names the adapter, its
 //! driver and device type, and what one iteration moves between the CPU and the device
-//! (`gpu::Traffic`: round trips, maps, bytes up and down).
+//! (`gpu::Traffic`: round trips, maps, uploads, bytes up and down).
 
 use std::time::Instant;
 
@@ -81,6 +81,8 @@ pub struct Transfers {
     pub round_trips: f64,
     pub submissions_waited: f64,
     pub maps: f64,
+    /// Fills of the persistent upload buffer (one per evaluation).
+    pub uploads: f64,
     pub bytes_uploaded: f64,
     pub bytes_downloaded: f64,
 }
@@ -276,6 +278,7 @@ pub fn time_scenario(
                 round_trips: mean(crate::gpu::Traffic::round_trips),
                 submissions_waited: mean(|t| t.submissions_waited),
                 maps: mean(|t| t.maps),
+                uploads: mean(|t| t.uploads),
                 bytes_uploaded: mean(|t| t.bytes_uploaded),
                 bytes_downloaded: mean(|t| t.bytes_downloaded),
             };

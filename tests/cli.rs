@@ -408,6 +408,8 @@ fn check_gpu_report(o: &Output, adapter: &wgpu::AdapterInfo) -> Value {
     assert_eq!(n("submissions_waited"), 1.0, "{r}");
     assert_eq!(n("maps"), 1.0, "{r}");
     assert_eq!(n("round_trips"), n("submissions_waited") + n("maps"), "{r}");
+    // One fill of the persistent upload buffer.
+    assert_eq!(n("uploads"), 1.0, "{r}");
     // At least the positions (8 bytes each) go up; the sums converted on the device (52
     // bytes each), the 3 status words and the 4 timestamps' room (44 bytes) come down.
     assert!(n("bytes_uploaded") >= 8.0 * 8.0, "{r}");

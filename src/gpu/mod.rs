@@ -8,9 +8,12 @@
 //! [`Gpu::int_path`] or [`GpuBackend::with_gpu_path`]) and their bind groups, and runs
 //! `rasterize` to mark inside cells in the owner buffer. Each iteration then:
 //!
-//! 1. uploads the per-iteration constants (the time t among them: a time-varying density
+//! 1. writes the per-iteration constants (the time t among them: a time-varying density
 //!    is re-evaluated from it, nothing else is uploaded), the lattice positions and the
-//!    bucket grid (O(n) words, built on the CPU by `buckets.rs`);
+//!    bucket grid (O(n) words, built on the CPU by `buckets.rs`) into the persistent
+//!    upload buffer, mapped between iterations (`upload.rs`), and records their copies to
+//!    the stages' buffers at the head of the iteration's one command encoder: one upload
+//!    per iteration, no staging buffer made per call ([`Traffic::uploads`]);
 //! 2. clears the accumulators, dispatches `assign` (one workgroup per 8×8 tile) and
 //!    `reduce` (one invocation per 8-cell strip, one workgroup per 64×8 tile, which sums
 //!    its owners in workgroup memory and flushes each once), and copies the accumulators
@@ -29,10 +32,12 @@
 //! With [`GpuBackend::enable_timestamps`] (as `covgrid bench` does), the assign and reduce
 //! passes are timed with timestamp queries, resolved into the tail of the same read-back
 //! buffer: an iteration waits on one submission and maps one buffer, and the sums are
-//! parsed straight from the mapped range.
+//! parsed straight from the mapped range. The upload buffer's map for the next iteration
+//! is asked for before that map and completes in the same wait.
 
 pub mod device;
 pub mod pipelines;
+pub mod upload;
 
 use std::time::Duration;
 
@@ -48,21 +53,29 @@ use crate::{Error, Result};
 
 pub use device::{adapter_report, choose_adapter, Gpu};
 use pipelines::{IntPath, Pipeline, ShaderConfig, ASSIGN, CONVERT, RASTERIZE, REDUCE};
+use upload::Upload;
 
 /// Bytes the GPU backend holds per vehicle across iterations: the lattice position (8),
-/// the bucket list entry and start (8), the accumulator (100) and its values as `f64` (52).
-pub const BYTES_PER_VEHICLE: usize = 8 + 8 + std::mem::size_of::<Accumulator>() + 4 * VALUE_WORDS;
+/// the bucket list entry and start (8), both again in the upload buffer (16), the
+/// accumulator (100) and its values as `f64` (52).
+pub const BYTES_PER_VEHICLE: usize =
+    2 * (8 + 8) + std::mem::size_of::<Accumulator>() + 4 * VALUE_WORDS;
 
 /// What the backend has moved between the CPU and the device since it was made: blocking
-/// waits on the device (a submission waited on, a buffer mapped), and bytes written to
-/// the device and read back. `covgrid bench` reports the difference per iteration.
+/// waits on the device (a submission waited on, a buffer mapped), uploads, and bytes
+/// written to the device and read back. `covgrid bench` reports the difference per
+/// iteration.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct Traffic {
     /// Submissions waited on (`device.poll` until a submission is done).
     pub submissions_waited: u64,
-    /// Buffers mapped for reading and waited on.
+    /// Buffers mapped and waited on: read-backs, and the upload buffer when a fill finds
+    /// its map not yet done by an earlier wait (`upload::Fill::waited`).
     pub maps: u64,
-    /// Bytes passed to `queue.write_buffer`.
+    /// Fills of the persistent upload buffer, each copied to the stages' buffers by the
+    /// command encoder of the submission it belongs to: one per evaluation.
+    pub uploads: u64,
+    /// Bytes written into the upload buffer.
     pub bytes_uploaded: u64,
     /// Bytes of mapped buffers read back.
     pub bytes_downloaded: u64,
@@ -79,6 +92,7 @@ impl Traffic {
         Traffic {
             submissions_waited: self.submissions_waited - earlier.submissions_waited,
             maps: self.maps - earlier.maps,
+            uploads: self.uploads - earlier.uploads,
             bytes_uploaded: self.bytes_uploaded - earlier.bytes_uploaded,
             bytes_downloaded: self.bytes_downloaded - earlier.bytes_downloaded,
         }
@@ -103,12 +117,15 @@ pub struct GpuBackend {
     cells: usize,
     cells_inside: u64,
     buffers: Buffers,
+    /// The persistent upload buffer every iteration's constants, positions and bucket
+    /// grid go through.
+    upload: Upload,
     assign: (Pipeline, wgpu::BindGroup),
     reduce: (Pipeline, wgpu::BindGroup),
     convert: (Pipeline, wgpu::BindGroup),
     timestamps: Option<Timestamps>,
     stage_times: Vec<(&'static str, f64)>,
-    /// Counted by `submit`, `read` and `upload` (a `Cell`: `read` takes `&self`).
+    /// Counted by `submit`, `read` and `iterate` (a `Cell`: `read` takes `&self`).
     traffic: std::cell::Cell<Traffic>,
     /// The stages' 64-bit arithmetic.
     int_path: IntPath,
@@ -370,8 +387,13 @@ impl GpuBackend {
             let [x, y, z] = RASTERIZE.groups(problem.grid.width, problem.grid.height);
             pass.dispatch_workgroups(x, y, z);
         }
+        // The constants, the positions, the bucket starts and the bucket lists, at most.
+        let upload_bytes =
+            std::mem::size_of::<Params>() as u64 + (n * 8) as u64 + bucket_bytes + (n * 4) as u64;
+        let upload = Upload::new(device, upload_bytes, SUBMISSION_TIMEOUT);
         let mut backend = GpuBackend {
             timestamps: None,
+            upload,
             stage_times: Vec::new(),
             traffic: std::cell::Cell::new(Traffic::default()),
             params,
@@ -451,12 +473,6 @@ impl GpuBackend {
         self.traffic.set(t);
     }
 
-    /// `queue.write_buffer`, counted.
-    fn upload(&self, buffer: &wgpu::Buffer, bytes: &[u8]) {
-        self.gpu.queue.write_buffer(buffer, 0, bytes);
-        self.count(|t| t.bytes_uploaded += bytes.len() as u64);
-    }
-
     /// Submits `encoder` and waits for it, turning device errors and hangs into errors.
     fn submit(&self, encoder: wgpu::CommandEncoder) -> Result<()> {
         self.count(|t| t.submissions_waited += 1);
@@ -529,14 +545,26 @@ impl GpuBackend {
         params.time = self.time as f32;
         buckets.apply(&mut params);
         let b = &self.buffers;
-        self.upload(&b.params, bytemuck::bytes_of(&params));
-        self.upload(&b.positions, bytemuck::cast_slice(positions));
-        self.upload(&b.bucket_starts, bytemuck::cast_slice(&buckets.starts));
-        self.upload(&b.bucket_vehicles, bytemuck::cast_slice(&buckets.vehicles));
-
         let device = &self.gpu.device;
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("iteration::encoder"),
+        });
+        // One upload: the parts written into the mapped upload buffer, copied to their
+        // buffers at the head of this submission.
+        let fill = self.upload.fill(
+            device,
+            &mut encoder,
+            &[
+                (&b.params, bytemuck::bytes_of(&params)),
+                (&b.positions, bytemuck::cast_slice(positions)),
+                (&b.bucket_starts, bytemuck::cast_slice(&buckets.starts)),
+                (&b.bucket_vehicles, bytemuck::cast_slice(&buckets.vehicles)),
+            ],
+        )?;
+        self.count(|t| {
+            t.uploads += 1;
+            t.bytes_uploaded += fill.bytes;
+            t.maps += u64::from(fill.waited);
         });
         encoder.clear_buffer(&b.accumulators, 0, None);
         let writes = |begin: u32| {
@@ -624,6 +652,8 @@ impl GpuBackend {
         } else {
             &self.buffers.accumulators_readback
         };
+        // The upload buffer's map, asked for now, completes in the read-back's wait.
+        self.upload.request_map();
         // One map: the results and status words, then the timestamps.
         let (parsed, status, unfit, past_table, ticks) = self.read_with(target, |bytes| {
             let (results, tail) = bytes.split_at(result_bytes);

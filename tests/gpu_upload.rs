@@ -1,0 +1,161 @@
+//! The GPU backend's one upload per iteration (src/gpu/upload.rs): every evaluation fills
+//! the persistent upload buffer once, with exactly the constants, the positions and the
+//! bucket grid, and waits on the device no more than before (the buffer's map for the next
+//! iteration completes in the read-back's wait); a buffer reused across evaluations whose
+//! bucket grids differ in size gives what a fresh backend gives, and the brute force's
+//! owners. Counts come from `GpuBackend::traffic`, not from timing. Needs a GPU adapter
+//! (lavapipe counts); without one each case prints `SKIPPED` (fails with
+//! `COVGRID_REQUIRE_GPU=1`). Both integer paths run where the adapter has 64-bit integers.
+
+mod common;
+
+use covgrid::backend::Backend;
+use covgrid::buckets::Buckets;
+use covgrid::gpu::pipelines::IntPath;
+use covgrid::gpu::{GpuBackend, Traffic};
+use covgrid::grid::LatticePoint;
+use covgrid::problem::FixedCellSums;
+use covgrid::rng::SplitMix64;
+use covgrid::scenario::Scenario;
+use covgrid::shader_data::Params;
+
+use common::{compare_owners, reference_owners, scenario, shared_gpu, skip};
+
+fn case(n: u32) -> Scenario {
+    scenario(&format!(
+        "[domain]\nboundary = [[0.0, 0.0], [2.0, 0.0], [2.0, 0.5], [0.8, 0.6], [1.1, 1.2], [0.0, 1.3]]\nobstacles = [[[0.2, 0.2], [0.5, 0.2], [0.4, 0.5]]]\n[grid]\nresolution = 96\n[density]\nkind = \"gaussian\"\ncomponents = [{{ center = [0.3, 0.4], sigma = 0.25, weight = 2.0, velocity = [0.1, 0.0] }}]\n[vehicles]\ncount = {n}\nseed = 3\n"
+    ))
+}
+
+/// Lattice positions of kinds whose bucket grids differ: the scenario's (spread), a tight
+/// cluster, all at one point, and spread again with a third moved onto others.
+fn lattices(s: &Scenario) -> Vec<Vec<LatticePoint>> {
+    let grid = &s.problem.grid;
+    let spread: Vec<LatticePoint> = s.positions.iter().map(|&p| grid.snap(p)).collect();
+    let n = spread.len();
+    let mut rng = SplitMix64::new(41);
+    let centre = spread[0];
+    let cluster: Vec<LatticePoint> = (0..n)
+        .map(|_| {
+            let d = |r: &mut SplitMix64| (r.next_u64() % 4001) as i32 - 2000;
+            [centre[0] + d(&mut rng), centre[1] + d(&mut rng)]
+        })
+        .collect();
+    let coincident = vec![centre; n];
+    let mut crowded = spread.clone();
+    for c in crowded.iter_mut().take(n / 3) {
+        *c = spread[(rng.next_u64() % n as u64) as usize];
+    }
+    vec![spread, cluster, coincident, crowded]
+}
+
+/// The bytes one evaluation at `lattice` must upload: the constants, the positions, the
+/// bucket starts and the bucket lists `Buckets::build` makes.
+fn upload_bytes(lattice: &[LatticePoint]) -> u64 {
+    let b = Buckets::build(lattice);
+    (std::mem::size_of::<Params>() + 8 * lattice.len() + 4 * b.starts.len() + 4 * b.vehicles.len())
+        as u64
+}
+
+/// What one evaluation returned, bit for bit.
+#[derive(Debug, PartialEq)]
+enum Sums {
+    Fixed(Vec<FixedCellSums>),
+    /// Each vehicle's values as `f64` bits, and its cell count.
+    Values(Vec<(Vec<u64>, u32)>),
+}
+
+/// One evaluation (the fixed sums, or the values converted on the device), with what it
+/// moved.
+fn evaluate(b: &mut GpuBackend, lattice: &[LatticePoint], values: bool) -> (Sums, Traffic) {
+    let before = b.traffic();
+    let sums = if values {
+        let v = b
+            .evaluate_values(lattice)
+            .unwrap()
+            .expect("the GPU converts");
+        Sums::Values(
+            v.iter()
+                .map(|v| (v.values.iter().map(|x| x.to_bits()).collect(), v.cells))
+                .collect(),
+        )
+    } else {
+        Sums::Fixed(b.evaluate(lattice).unwrap())
+    };
+    (sums, b.traffic().since(&before))
+}
+
+#[test]
+fn every_evaluation_is_one_upload_of_exactly_its_constants_positions_and_buckets() {
+    let test = "every_evaluation_is_one_upload_of_exactly_its_constants_positions_and_buckets";
+    let gpu = match shared_gpu() {
+        Ok(gpu) => gpu,
+        Err(e) => return skip(test, &e),
+    };
+    let mut paths = vec![IntPath::Emulated];
+    if gpu.has_int64() {
+        paths.push(IntPath::Native);
+    }
+    for n in [1u32, 300] {
+        let s = case(n);
+        let lattices = lattices(&s);
+        for &path in &paths {
+            let mut reused = GpuBackend::with_gpu_path(gpu.clone(), &s.problem, n as usize, path)
+                .unwrap_or_else(|e| panic!("{path:?}: {e}"));
+            // Twice round the kinds, so each follows one with a grid of another size.
+            for (k, lattice) in lattices.iter().chain(&lattices).enumerate() {
+                let values = k % 2 == 1;
+                let at = format!("{test}: {path:?}, {n} vehicles, lattice {k}");
+                reused.set_time(0.1 * k as f64);
+                let (got, t) = evaluate(&mut reused, lattice, values);
+                assert_eq!(t.uploads, 1, "{at}: {t:?}");
+                assert_eq!(t.bytes_uploaded, upload_bytes(lattice), "{at}: {t:?}");
+                // One submission waited on and one map: the upload buffer's own map
+                // completed in the read-back's wait.
+                assert_eq!((t.submissions_waited, t.maps), (1, 1), "{at}: {t:?}");
+
+                let mut fresh =
+                    GpuBackend::with_gpu_path(gpu.clone(), &s.problem, n as usize, path).unwrap();
+                fresh.set_time(0.1 * k as f64);
+                let (want, _) = evaluate(&mut fresh, lattice, values);
+                assert_eq!(got, want, "{at}: the reused upload buffer changed the sums");
+                compare_owners(
+                    &reused.owners().unwrap(),
+                    &reference_owners(&s.problem, lattice),
+                    s.problem.grid.width as usize,
+                )
+                .unwrap_or_else(|e| panic!("{at}: {e}"));
+            }
+        }
+    }
+}
+
+#[test]
+fn traffic_since_subtracts_every_counter() {
+    let later = Traffic {
+        submissions_waited: 5,
+        maps: 7,
+        uploads: 3,
+        bytes_uploaded: 1000,
+        bytes_downloaded: 2000,
+    };
+    let earlier = Traffic {
+        submissions_waited: 2,
+        maps: 3,
+        uploads: 1,
+        bytes_uploaded: 400,
+        bytes_downloaded: 500,
+    };
+    let d = later.since(&earlier);
+    assert_eq!(
+        d,
+        Traffic {
+            submissions_waited: 3,
+            maps: 4,
+            uploads: 2,
+            bytes_uploaded: 600,
+            bytes_downloaded: 1500,
+        }
+    );
+    assert_eq!(d.round_trips(), 7);
+}
