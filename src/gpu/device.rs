@@ -11,11 +11,13 @@
 //! A device is opened with timestamp queries and with native 64-bit integers and 64-bit
 //! atomics (`pipelines::INT64_FEATURES`) where the adapter has them; the stages then use
 //! the native arithmetic unless `COVGRID_GPU_INT64=0` asks for the emulated one
-//! ([`Gpu::int_path`]).
+//! ([`Gpu::int_path`]). It is opened with `f64` arithmetic too where the adapter has it
+//! and 64-bit integers (`pipelines::UPDATE_FEATURES`, the update stage's;
+//! [`Gpu::has_update`]).
 
 use std::sync::{Arc, Mutex};
 
-use crate::gpu::pipelines::{IntPath, INT64_FEATURES};
+use crate::gpu::pipelines::{IntPath, INT64_FEATURES, UPDATE_FEATURES};
 use crate::{Error, Result};
 
 /// The adapters this process can see, honouring `WGPU_BACKEND`.
@@ -131,6 +133,9 @@ impl Gpu {
         if offered.contains(INT64_FEATURES) {
             features |= INT64_FEATURES;
         }
+        if offered.contains(UPDATE_FEATURES) {
+            features |= UPDATE_FEATURES;
+        }
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("covgrid::device"),
             required_features: features,
@@ -156,6 +161,12 @@ impl Gpu {
     /// `name (backend, device type)`.
     pub fn describe(&self) -> String {
         describe(&self.adapter.get_info())
+    }
+
+    /// Whether the device was opened with `f64` arithmetic and 64-bit integers, which the
+    /// update stage needs (`pipelines::UPDATE_FEATURES`).
+    pub fn has_update(&self) -> bool {
+        self.device.features().contains(UPDATE_FEATURES)
     }
 
     /// Whether the device was opened with native 64-bit integers and atomics.

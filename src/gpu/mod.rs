@@ -29,6 +29,10 @@
 //!    and checks the device's error sink.
 //!
 //! The owner grid is copied back only when [`Backend::owners`] asks (frames, neighbours).
+//! After an `evaluate_values`, [`GpuBackend::update_on_device`] (`update.rs`) computes the
+//! plain Lloyd or gradient law's next lattice positions on the device, bit for bit the
+//! CPU's `simulation::update`, where the device has `f64`; the simulation loop does not
+//! call it yet (its update is the CPU's).
 //! With [`GpuBackend::enable_timestamps`] (as `covgrid bench` does), the assign and reduce
 //! passes are timed with timestamp queries, resolved into the tail of the same read-back
 //! buffer: an iteration waits on one submission and maps one buffer, and the sums are
@@ -37,6 +41,7 @@
 
 pub mod device;
 pub mod pipelines;
+pub mod update;
 pub mod upload;
 
 use std::time::Duration;
@@ -53,6 +58,7 @@ use crate::{Error, Result};
 
 pub use device::{adapter_report, choose_adapter, Gpu};
 use pipelines::{IntPath, Pipeline, ShaderConfig, ASSIGN, CONVERT, RASTERIZE, REDUCE};
+use update::{DeviceLaw, DeviceUpdate, Moved};
 use upload::Upload;
 
 /// Bytes the GPU backend holds per vehicle across iterations: the lattice position (8),
@@ -131,6 +137,11 @@ pub struct GpuBackend {
     int_path: IntPath,
     /// Runs the last evaluation's reduce added past a full table (the third status word).
     runs_past_table: u32,
+    /// Whether the positions and values buffers hold the last `evaluate_values`' lattice
+    /// and sums, which the device update reads.
+    values_current: bool,
+    /// The update stage, made on the first [`GpuBackend::update_on_device`].
+    device_update: Option<DeviceUpdate>,
 }
 
 /// GPU timestamps around the assign and reduce passes (when the adapter has them and
@@ -409,6 +420,8 @@ impl GpuBackend {
             gpu,
             int_path,
             runs_past_table: 0,
+            values_current: false,
+            device_update: None,
         };
         backend.submit(encoder)?;
         backend.cells_inside = backend.owners()?.iter().filter(|&&o| o != OUTSIDE).count() as u64;
@@ -540,6 +553,7 @@ impl GpuBackend {
             self.n,
             "the vehicle count is fixed per run"
         );
+        self.values_current = false;
         let buckets = Buckets::build(positions);
         let mut params = self.params;
         params.time = self.time as f32;
@@ -634,6 +648,7 @@ impl GpuBackend {
             );
         }
         self.submit(encoder)?;
+        self.values_current = values;
         Ok(result_bytes as usize)
     }
 
@@ -689,6 +704,48 @@ impl GpuBackend {
             ));
         }
         Ok(parsed)
+    }
+}
+
+impl GpuBackend {
+    /// The next lattice position and step of every vehicle under `law`, computed on the
+    /// device from the positions and values of the last [`Backend::evaluate_values`]
+    /// (`update.rs`): one submission and one map of 16 bytes per vehicle. `None` when the
+    /// device lacks `f64` or 64-bit integers; an error when the last evaluation was not
+    /// `evaluate_values`.
+    pub fn update_on_device(&mut self, law: DeviceLaw) -> Result<Option<Moved>> {
+        if !self.gpu.has_update() {
+            return Ok(None);
+        }
+        if !self.values_current {
+            return Err(Error::Gpu(
+                "the device update needs the values of an evaluate_values first".into(),
+            ));
+        }
+        if self.device_update.as_ref().is_none_or(|u| u.law() != law) {
+            let b = &self.buffers;
+            self.device_update = Some(DeviceUpdate::new(
+                &self.gpu.device,
+                &self.problem,
+                law,
+                self.n,
+                [&b.params, &b.positions, &b.values],
+            )?);
+        }
+        let u = self.device_update.as_ref().expect("just made");
+        let mut encoder = self
+            .gpu
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("update::encoder"),
+            });
+        u.encode(&mut encoder, self.n);
+        self.submit(encoder)?;
+        let n = self.n;
+        let u = self.device_update.as_ref().expect("just made");
+        Ok(Some(self.read_with(u.readback(), |bytes| {
+            DeviceUpdate::parse(bytes, n)
+        })?))
     }
 }
 

@@ -114,6 +114,26 @@ pub const CONVERT: Stage = Stage {
 /// Every stage, in the order an iteration runs them.
 pub const STAGES: [Stage; 4] = [RASTERIZE, ASSIGN, REDUCE, CONVERT];
 
+/// The control law's update on the device, one invocation per vehicle (sized by
+/// `groups(vehicles, 1)`), after `convert`. Not among [`STAGES`]: it computes in `f64` and
+/// needs [`UPDATE_FEATURES`], so it is built only on a device that has them
+/// (`GpuBackend::update_on_device`) and validated with naga's `FLOAT64` capability
+/// (`tests/gpu_update.rs`).
+pub const UPDATE: Stage = Stage {
+    name: "update",
+    source: include_str!("../../shaders/update.wgsl"),
+    // params, constants, positions, values, moved
+    bindings: &[P, R(WORD), R(POINT), R(WORD), W(WORD)],
+    workgroup: [64, 1],
+    cells_per_invocation: [1, 1],
+    blocks: &[],
+};
+
+/// What the update stage needs: `f64` arithmetic, and 64-bit integers to assemble `f64`
+/// values from 32-bit words.
+pub const UPDATE_FEATURES: wgpu::Features =
+    wgpu::Features::SHADER_F64.union(wgpu::Features::SHADER_INT64);
+
 impl Stage {
     /// Workgroups to dispatch over a `width × height` grid.
     pub fn groups(&self, width: u32, height: u32) -> [u32; 3] {

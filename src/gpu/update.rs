@@ -1,0 +1,189 @@
+//! The control law on the device (`shaders/update.wgsl`): each vehicle's next lattice
+//! position and step length from the values `convert` left on the device, the same bits
+//! as the CPU's `simulation::update` for the plain Lloyd and gradient laws.
+//!
+//! # How it works
+//! `GpuBackend::update_on_device` runs after an [`Backend::evaluate_values`]: the
+//! positions buffer still holds that evaluation's lattice positions and the values buffer
+//! its sums as `f64`. The update stage reads both, with the law's constants (made on the
+//! CPU in `f64`, once per law: [`constants`]), and writes each vehicle's lattice point and
+//! step (16 bytes), which one submission copies to a read-back buffer and one map brings
+//! back. The laws it covers are [`DeviceLaw`]'s: Lloyd's (not over-relaxed, whose accept
+//! test needs the cost on the CPU) and the gradient law, without a formation or a speed
+//! limit. It needs `f64` and 64-bit integers on the device (`pipelines::UPDATE_FEATURES`);
+//! elsewhere it answers `None` and the CPU updates. It is not yet wired into the
+//! simulation loop: the loop's update is the CPU's, and this is its tested twin.
+//!
+//! [`Backend::evaluate_values`]: crate::backend::Backend::evaluate_values
+
+use wgpu::util::DeviceExt;
+
+use crate::grid::LatticePoint;
+use crate::problem::Problem;
+use crate::{Error, Result};
+
+use super::pipelines::{Pipeline, ShaderConfig, UPDATE};
+
+/// A control law the update stage computes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum DeviceLaw {
+    /// `p + gain (C − p)`.
+    Lloyd { gain: f64 },
+    /// `p − dt ∇H`.
+    Gradient { dt: f64 },
+}
+
+/// The update stage's `f64` constants as (lo, hi) words, in the order `update.wgsl` names
+/// them (origin x, y, lattice unit, cell side, gain, dt, the gradient's scale, the
+/// lattice's extent x, y, the law: 0 Lloyd, 1 gradient), then zero words: the first of
+/// them is the shader's contraction barrier, which must read 0.
+pub fn constants(problem: &Problem, law: DeviceLaw) -> Vec<u32> {
+    let grid = &problem.grid;
+    let h = grid.cell_size;
+    // As Problem::integrals_of scales the gradient: g_scale · (h · h · bound).
+    let area = h * h * problem.density.bound;
+    let (_, g_scale) = problem.cost.scales(h);
+    let [ex, ey] = grid.lattice_extent();
+    let (gain, dt, code) = match law {
+        DeviceLaw::Lloyd { gain } => (gain, 0.0, 0.0),
+        DeviceLaw::Gradient { dt } => (0.0, dt, 1.0),
+    };
+    let values = [
+        grid.origin.x,
+        grid.origin.y,
+        grid.unit(),
+        h,
+        gain,
+        dt,
+        g_scale * area,
+        f64::from(ex),
+        f64::from(ey),
+        code,
+    ];
+    let mut words: Vec<u32> = values
+        .iter()
+        .flat_map(|v| {
+            let b = v.to_bits();
+            [b as u32, (b >> 32) as u32]
+        })
+        .collect();
+    words.resize(words.len() + 4, 0);
+    words
+}
+
+/// What the update stage gives back: each vehicle's next lattice point and the length of
+/// its step (world units), as `simulation::step` measures it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Moved {
+    pub lattice: Vec<LatticePoint>,
+    pub steps: Vec<f64>,
+}
+
+impl Moved {
+    /// The largest step (0 without vehicles).
+    pub fn max_step(&self) -> f64 {
+        self.steps.iter().fold(0.0f64, |m, &s| m.max(s))
+    }
+}
+
+/// The update stage's pipeline and buffers, made on the first call for a law.
+pub struct DeviceUpdate {
+    law: DeviceLaw,
+    pipeline: Pipeline,
+    group: wgpu::BindGroup,
+    moved: wgpu::Buffer,
+    readback: wgpu::Buffer,
+}
+
+/// Bytes the update stage writes per vehicle.
+const MOVED_BYTES: u64 = 16;
+
+impl DeviceUpdate {
+    /// The stage for `law` over `n` vehicles, bound to the backend's constants (`params`),
+    /// lattice positions and values.
+    pub fn new(
+        device: &wgpu::Device,
+        problem: &Problem,
+        law: DeviceLaw,
+        n: usize,
+        [params, positions, values]: [&wgpu::Buffer; 3],
+    ) -> Result<DeviceUpdate> {
+        let pipeline = Pipeline::build(device, &UPDATE, &ShaderConfig::default())?;
+        let constants = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("update::constants"),
+            contents: bytemuck::cast_slice(&constants(problem, law)),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        let size = (n as u64 * MOVED_BYTES).max(16);
+        let moved = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("update::moved"),
+            size,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        let readback = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("update::readback"),
+            size,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let group = pipeline.bind(
+            device,
+            &UPDATE,
+            &[params, &constants, positions, values, &moved],
+        );
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Gpu(format!("binding the update stage: {e}")));
+        }
+        Ok(DeviceUpdate {
+            law,
+            pipeline,
+            group,
+            moved,
+            readback,
+        })
+    }
+
+    /// The law it computes.
+    pub fn law(&self) -> DeviceLaw {
+        self.law
+    }
+
+    /// Records the stage over `n` vehicles and the copy of its output to the read-back
+    /// buffer.
+    pub fn encode(&self, encoder: &mut wgpu::CommandEncoder, n: usize) {
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("update::pass"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&self.pipeline.pipeline);
+            pass.set_bind_group(0, &self.group, &[]);
+            let [x, y, z] = UPDATE.groups(n as u32, 1);
+            pass.dispatch_workgroups(x, y, z);
+        }
+        let bytes = n as u64 * MOVED_BYTES;
+        encoder.copy_buffer_to_buffer(&self.moved, 0, &self.readback, 0, Some(bytes));
+    }
+
+    /// The buffer [`DeviceUpdate::encode`] copies the output to.
+    pub fn readback(&self) -> &wgpu::Buffer {
+        &self.readback
+    }
+
+    /// `n` vehicles' output from the read-back buffer's bytes.
+    pub fn parse(bytes: &[u8], n: usize) -> Moved {
+        let word = |k: usize| bytemuck::pod_read_unaligned::<u32>(&bytes[4 * k..4 * k + 4]);
+        Moved {
+            lattice: (0..n)
+                .map(|v| [word(4 * v) as i32, word(4 * v + 1) as i32])
+                .collect(),
+            steps: (0..n)
+                .map(|v| {
+                    f64::from_bits(u64::from(word(4 * v + 2)) | u64::from(word(4 * v + 3)) << 32)
+                })
+                .collect(),
+        }
+    }
+}

@@ -1,0 +1,216 @@
+//! The control law on the device (shaders/update.wgsl, `GpuBackend::update_on_device`):
+//! over 50 iterations of the Lloyd and gradient laws, each fed its own last positions, the
+//! device's next lattice positions and largest step are the CPU's `simulation::update`
+//! bit for bit, on both integer paths of the stages before it. The stage validates with
+//! naga's `f64` capability (and not without it). Needs a GPU adapter with `f64` (lavapipe
+//! has it); without one each case prints `SKIPPED` (fails with `COVGRID_REQUIRE_GPU=1`).
+
+mod common;
+
+use covgrid::backend::{cell_integrals, Backend};
+use covgrid::control::Law;
+use covgrid::gpu::pipelines::{IntPath, ShaderConfig, UPDATE};
+use covgrid::gpu::update::DeviceLaw;
+use covgrid::gpu::GpuBackend;
+use covgrid::grid::LatticePoint;
+use covgrid::scenario::Scenario;
+use covgrid::simulation;
+
+use common::{scenario, shared_gpu, skip};
+
+fn validate(capabilities: naga::valid::Capabilities) -> Result<(), String> {
+    let wgsl = UPDATE
+        .wgsl(&ShaderConfig::default())
+        .map_err(|e| e.to_string())?;
+    let module = naga::front::wgsl::parse_str(&wgsl).map_err(|e| e.emit_to_string(&wgsl))?;
+    naga::valid::Validator::new(naga::valid::ValidationFlags::all(), capabilities)
+        .validate(&module)
+        .map(|_| ())
+        .map_err(|e| e.emit_to_string(&wgsl))
+}
+
+#[test]
+fn the_update_stage_validates_with_f64_and_only_with_it() {
+    use naga::valid::Capabilities as C;
+    validate(C::FLOAT64 | C::SHADER_INT64).unwrap();
+    assert!(validate(C::SHADER_INT64).is_err(), "validated without f64");
+}
+
+/// A scenario under `control` (the `[control]` table's body), with `density` and `cost`.
+fn case(control: &str, density: &str, cost: &str, n: u32) -> Scenario {
+    scenario(&format!(
+        "[domain]\nboundary = [[0.0, 0.0], [1.5, 0.0], [1.5, 0.4], [0.7, 0.5], [0.9, 1.0], [0.0, 1.1]]\nobstacles = [[[0.2, 0.2], [0.4, 0.2], [0.3, 0.4]]]\n[grid]\nresolution = 96\n[density]\n{density}\n[cost]\n{cost}\n[control]\n{control}\ntolerance = 0.0\n[vehicles]\ncount = {n}\nseed = 5\n"
+    ))
+}
+
+fn device_law(s: &Scenario) -> DeviceLaw {
+    let c = &s.file.control;
+    match c.law {
+        Law::Lloyd => DeviceLaw::Lloyd { gain: c.gain },
+        Law::Gradient => DeviceLaw::Gradient { dt: c.dt },
+        Law::RelaxedLloyd => unreachable!("not a device law"),
+    }
+}
+
+/// Runs `iterations` updates of `s` from its snapped start, the device's against the
+/// CPU's `simulation::update` of the same sums; `law` is what the device is told (the
+/// scenario's own for the real test). Returns the first mismatch, and how many iterations
+/// moved a vehicle.
+fn compare(
+    b: &mut GpuBackend,
+    s: &Scenario,
+    law: DeviceLaw,
+    iterations: u32,
+) -> (Option<String>, u32) {
+    let grid = &s.problem.grid;
+    let mut lattice: Vec<LatticePoint> = s.positions.iter().map(|&p| grid.snap(p)).collect();
+    let mut moving = 0;
+    for k in 0..iterations {
+        b.set_time(f64::from(k) * s.file.control.dt);
+        let sums = cell_integrals(b, &s.problem, &lattice).unwrap();
+        let world: Vec<_> = lattice.iter().map(|&l| grid.to_world(l)).collect();
+        let (next, max_step) = simulation::update(s, &world, &sums);
+        let want: Vec<LatticePoint> = next.iter().map(|&p| grid.snap(p)).collect();
+        let got = b
+            .update_on_device(law)
+            .unwrap()
+            .expect("the device has f64");
+        if let Some(v) = (0..want.len()).find(|&v| got.lattice[v] != want[v]) {
+            let m = format!(
+                "iteration {k}, vehicle {v}: device {:?}, CPU {:?}",
+                got.lattice[v], want[v]
+            );
+            return (Some(m), moving);
+        }
+        if got.max_step().to_bits() != max_step.to_bits() {
+            let m = format!(
+                "iteration {k}: largest step {:e} on the device, {max_step:e} on the CPU",
+                got.max_step()
+            );
+            return (Some(m), moving);
+        }
+        moving += u32::from(max_step > 0.0);
+        lattice = got.lattice;
+    }
+    (None, moving)
+}
+
+#[test]
+fn the_device_update_equals_the_cpus_bit_for_bit_over_50_iterations() {
+    let test = "the_device_update_equals_the_cpus_bit_for_bit_over_50_iterations";
+    let gpu = match shared_gpu() {
+        Ok(gpu) => gpu,
+        Err(e) => return skip(test, &e),
+    };
+    if !gpu.has_update() {
+        return skip(test, &format!("{} has no f64 arithmetic", gpu.describe()));
+    }
+    let gaussian = "kind = \"gaussian\"\ncomponents = [{ center = [0.3, 0.7], sigma = 0.2, weight = 2.0, velocity = [0.05, -0.02] }]";
+    let cases = [
+        (
+            "law = \"lloyd\"\ngain = 1.0",
+            "kind = \"uniform\"",
+            "kind = \"squared\"",
+            40,
+        ),
+        (
+            "law = \"lloyd\"\ngain = 0.7",
+            gaussian,
+            "kind = \"squared\"",
+            25,
+        ),
+        (
+            "law = \"gradient\"\ndt = 2.0",
+            gaussian,
+            "kind = \"squared\"",
+            30,
+        ),
+        (
+            "law = \"gradient\"\ndt = 1.5",
+            "kind = \"uniform\"",
+            "kind = \"distance\"",
+            20,
+        ),
+    ];
+    let mut paths = vec![IntPath::Emulated];
+    if gpu.has_int64() {
+        paths.push(IntPath::Native);
+    }
+    for (control, density, cost, n) in cases {
+        let s = case(control, density, cost, n);
+        for &path in &paths {
+            let mut b =
+                GpuBackend::with_gpu_path(gpu.clone(), &s.problem, n as usize, path).unwrap();
+            let (mismatch, moving) = compare(&mut b, &s, device_law(&s), 50);
+            let at = format!("{test}: {control:?}, {cost}, {path:?}");
+            assert_eq!(mismatch, None, "{at}");
+            assert!(
+                moving >= 10,
+                "{at}: only {moving} iterations moved a vehicle"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_device_update_under_another_law_is_caught() {
+    let test = "a_device_update_under_another_law_is_caught";
+    let gpu = match shared_gpu() {
+        Ok(gpu) => gpu,
+        Err(e) => return skip(test, &e),
+    };
+    if !gpu.has_update() {
+        return skip(test, &format!("{} has no f64 arithmetic", gpu.describe()));
+    }
+    let s = case(
+        "law = \"lloyd\"\ngain = 1.0",
+        "kind = \"uniform\"",
+        "kind = \"squared\"",
+        30,
+    );
+    for wrong in [
+        DeviceLaw::Lloyd { gain: 0.9 },
+        DeviceLaw::Gradient { dt: 1.0 },
+    ] {
+        let mut b =
+            GpuBackend::with_gpu_path(gpu.clone(), &s.problem, 30, IntPath::Emulated).unwrap();
+        let (mismatch, _) = compare(&mut b, &s, wrong, 3);
+        assert!(
+            mismatch.is_some(),
+            "{test}: {wrong:?} matched Lloyd's gain 1"
+        );
+    }
+}
+
+#[test]
+fn the_device_update_needs_values_first() {
+    let test = "the_device_update_needs_values_first";
+    let gpu = match shared_gpu() {
+        Ok(gpu) => gpu,
+        Err(e) => return skip(test, &e),
+    };
+    if !gpu.has_update() {
+        return skip(test, &format!("{} has no f64 arithmetic", gpu.describe()));
+    }
+    let s = case(
+        "law = \"lloyd\"",
+        "kind = \"uniform\"",
+        "kind = \"squared\"",
+        5,
+    );
+    let lattice: Vec<LatticePoint> = s
+        .positions
+        .iter()
+        .map(|&p| s.problem.grid.snap(p))
+        .collect();
+    let mut b = GpuBackend::with_gpu_path(gpu.clone(), &s.problem, 5, IntPath::Emulated).unwrap();
+    let law = DeviceLaw::Lloyd { gain: 1.0 };
+    assert!(
+        b.update_on_device(law).is_err(),
+        "{test}: before any evaluation"
+    );
+    b.evaluate(&lattice).unwrap();
+    assert!(b.update_on_device(law).is_err(), "{test}: after evaluate");
+    b.evaluate_values(&lattice).unwrap();
+    assert!(b.update_on_device(law).unwrap().is_some(), "{test}");
+}
