@@ -404,8 +404,8 @@ fn check_gpu_report(o: &Output, adapter: &wgpu::AdapterInfo) -> Value {
     );
     let t = &r["transfers_per_iteration"];
     let n = |k: &str| t[k].as_f64().unwrap_or_else(|| panic!("{k} in {r}"));
-    // One submission waited on and one map: the sums with the timestamps at their tail.
-    assert_eq!(n("submissions_waited"), 1.0, "{r}");
+    // One map, which waits for the submission: the sums with the timestamps at their tail.
+    assert_eq!(n("submissions_waited"), 0.0, "{r}");
     assert_eq!(n("maps"), 1.0, "{r}");
     assert_eq!(n("round_trips"), n("submissions_waited") + n("maps"), "{r}");
     // One fill of the persistent upload buffer.

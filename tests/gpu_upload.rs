@@ -1,9 +1,9 @@
 //! The GPU backend's one upload per iteration (src/gpu/upload.rs): every evaluation fills
 //! the persistent upload buffer once, with exactly the constants, the positions and the
-//! bucket grid, and waits on the device no more than before (the buffer's map for the next
-//! iteration completes in the read-back's wait); a buffer reused across evaluations whose
-//! bucket grids differ in size gives what a fresh backend gives, and the brute force's
-//! owners. Counts come from `GpuBackend::traffic`, not from timing. Needs a GPU adapter
+//! bucket grid, and waits on the device once (the read-back's map, which waits for the
+//! submission; the upload buffer's map for the next iteration completes in that wait); a
+//! buffer reused across evaluations whose bucket grids differ in size gives what a fresh
+//! backend gives, and the brute force's owners. Counts come from `GpuBackend::traffic`, not from timing. Needs a GPU adapter
 //! (lavapipe counts); without one each case prints `SKIPPED` (fails with
 //! `COVGRID_REQUIRE_GPU=1`). Both integer paths run where the adapter has 64-bit integers.
 
@@ -110,9 +110,9 @@ fn every_evaluation_is_one_upload_of_exactly_its_constants_positions_and_buckets
                 let (got, t) = evaluate(&mut reused, lattice, values);
                 assert_eq!(t.uploads, 1, "{at}: {t:?}");
                 assert_eq!(t.bytes_uploaded, upload_bytes(lattice), "{at}: {t:?}");
-                // One submission waited on and one map: the upload buffer's own map
-                // completed in the read-back's wait.
-                assert_eq!((t.submissions_waited, t.maps), (1, 1), "{at}: {t:?}");
+                // One round trip: the read-back's map, which waits for the submission;
+                // the upload buffer's own map completed in that wait.
+                assert_eq!((t.submissions_waited, t.maps), (0, 1), "{at}: {t:?}");
 
                 let mut fresh =
                     GpuBackend::with_gpu_path(gpu.clone(), &s.problem, n as usize, path).unwrap();

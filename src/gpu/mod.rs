@@ -25,8 +25,10 @@
 //!    the `f64` bits of `fixed::to_f64`, and copies those instead (52 bytes per vehicle)
 //!    with the status words; [`Backend::evaluate`] copies the exact fixed-point sums. That
 //!    copy is the only data that comes back;
-//! 3. waits for the submission (with a timeout, so a hung device is an error, not a hang),
-//!    and checks the device's error sink.
+//! 3. maps the read-back buffer, which waits for the submission (with a timeout, so a
+//!    hung device is an error, not a hang), and checks the device's error sink: one
+//!    round trip per iteration ([`Traffic::round_trips`]; the submission is not waited on
+//!    by itself).
 //!
 //! The owner grid is copied back only when [`Backend::owners`] asks (frames, neighbours).
 //! After an `evaluate_values`, [`GpuBackend::update_on_device`] (`update.rs`) computes the
@@ -35,9 +37,9 @@
 //! call it yet (its update is the CPU's).
 //! With [`GpuBackend::enable_timestamps`] (as `covgrid bench` does), the assign and reduce
 //! passes are timed with timestamp queries, resolved into the tail of the same read-back
-//! buffer: an iteration waits on one submission and maps one buffer, and the sums are
-//! parsed straight from the mapped range. The upload buffer's map for the next iteration
-//! is asked for before that map and completes in the same wait.
+//! buffer: an iteration maps one buffer, and the sums are parsed straight from the
+//! mapped range. The upload buffer's map for the next iteration is asked for before that
+//! map and completes in the same wait.
 
 pub mod device;
 pub mod pipelines;
@@ -73,7 +75,9 @@ pub const BYTES_PER_VEHICLE: usize =
 /// iteration.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct Traffic {
-    /// Submissions waited on (`device.poll` until a submission is done).
+    /// Submissions waited on by themselves (`device.poll` until a submission is done: the
+    /// backend's creation). A submission whose results are read back is waited on by
+    /// that map instead, and counted there.
     pub submissions_waited: u64,
     /// Buffers mapped and waited on: read-backs, and the upload buffer when a fill finds
     /// its map not yet done by an earlier wait (`upload::Fill::waited`).
@@ -500,6 +504,13 @@ impl GpuBackend {
         self.gpu.errors.check()
     }
 
+    /// Submits `encoder` without waiting for it: the map of the buffer it copies into
+    /// ([`GpuBackend::read_with`]) waits for it, within the same limit, and checks the
+    /// device's errors, so a submission and its read-back are one round trip.
+    fn submit_for_read(&self, encoder: wgpu::CommandEncoder) {
+        self.gpu.queue.submit(Some(encoder.finish()));
+    }
+
     /// Maps `buffer`, copies its bytes out, unmaps it.
     fn read(&self, buffer: &wgpu::Buffer) -> Result<Vec<u8>> {
         self.read_with(buffer, <[u8]>::to_vec)
@@ -647,7 +658,7 @@ impl GpuBackend {
                 Some(TIMESTAMP_BYTES),
             );
         }
-        self.submit(encoder)?;
+        self.submit_for_read(encoder);
         self.values_current = values;
         Ok(result_bytes as usize)
     }
@@ -710,7 +721,7 @@ impl GpuBackend {
 impl GpuBackend {
     /// The next lattice position and step of every vehicle under `law`, computed on the
     /// device from the positions and values of the last [`Backend::evaluate_values`]
-    /// (`update.rs`): one submission and one map of 16 bytes per vehicle. `None` when the
+    /// (`update.rs`): one round trip, a map of 16 bytes per vehicle. `None` when the
     /// device lacks `f64` or 64-bit integers; an error when the last evaluation was not
     /// `evaluate_values`.
     pub fn update_on_device(&mut self, law: DeviceLaw) -> Result<Option<Moved>> {
@@ -740,7 +751,7 @@ impl GpuBackend {
                 label: Some("update::encoder"),
             });
         u.encode(&mut encoder, self.n);
-        self.submit(encoder)?;
+        self.submit_for_read(encoder);
         let n = self.n;
         let u = self.device_update.as_ref().expect("just made");
         Ok(Some(self.read_with(u.readback(), |bytes| {
@@ -829,7 +840,7 @@ impl Backend for GpuBackend {
                 label: Some("owners::encoder"),
             });
         encoder.copy_buffer_to_buffer(&self.buffers.owners, 0, target, 0, Some(size));
-        self.submit(encoder)?;
+        self.submit_for_read(encoder);
         let target = self.buffers.owners_readback.as_ref().expect("just made");
         let bytes = self.read(target)?;
         Ok(bytemuck::cast_slice::<u8, u32>(&bytes)[..self.cells].to_vec())
