@@ -11,9 +11,9 @@
 // Exactness: every product that feeds a sum goes through `unfused`, a select on a word
 // that is always zero, so a compiler cannot contract it into a fused multiply-add (naga
 // emits no NoContraction). Each division is corrected to the correctly rounded quotient
-// with its exact residual `fma(−q, b, a)` (`divide`), which assumes a fused f64 fma; the
-// square root is the device's own (correctly rounded on lavapipe; Vulkan does not
-// promise it). Needs SHADER_F64 and SHADER_INT64 (f64 values are assembled from u32 words
+// with its exact residual `fma(−q, b, a)` (`divide`), and each square root likewise
+// (`square_root`); both assume a fused f64 fma (Vulkan promises neither a correctly
+// rounded f64 division or square root nor a fused fma). Needs SHADER_F64 and SHADER_INT64 (f64 values are assembled from u32 words
 // with u64 bitcasts). One invocation per vehicle; it writes 4 words: the new lattice x
 // and y, and the step's f64 bits as (lo, hi).
 
@@ -107,6 +107,31 @@ fn divide(a: f64, b: f64) -> f64 {
     return q;
 }
 
+// sqrt(x) correctly rounded: the device's root moved to a neighbour while x lies beyond
+// the midpoint between them. With e = x − s² (exact by fma) and u the gap to the next f64
+// up (d down), x > (s + u/2)² exactly when e > s·u, and x < (s − d/2)² exactly when
+// e ≤ −s·d: e, s·u and s·d are multiples of the square of the gap, and x never equals a
+// midpoint's square.
+fn square_root(x: f64) -> f64 {
+    var s = sqrt(x);
+    if (!(x > 0.0lf) || !is_finite(x) || !is_finite(s)) {
+        return s;
+    }
+    for (var k = 0; k < 4; k++) {
+        let e = fma(-s, s, x);
+        let up = step_bits(s, true);
+        let down = step_bits(s, false);
+        if (e > s * (up - s)) {
+            s = up;
+        } else if (e <= -(s * (s - down))) {
+            s = down;
+        } else {
+            break;
+        }
+    }
+    return s;
+}
+
 // Rust's f64::round: half away from zero.
 fn round_half_away(x: f64) -> f64 {
     let t = trunc(x);
@@ -174,7 +199,7 @@ fn update(@builtin(global_invocation_id) id: vec3<u32>) {
     let qy = snap(ty, oy, constant(EXTENT_Y));
     let dx = to_world(qx, ox) - px;
     let dy = to_world(qy, oy) - py;
-    let length = sqrt(unfused(dx, dx) + unfused(dy, dy));
+    let length = square_root(unfused(dx, dx) + unfused(dy, dy));
     let bits = bitcast<u64>(length);
     moved[4u * v] = bitcast<u32>(qx);
     moved[4u * v + 1u] = bitcast<u32>(qy);

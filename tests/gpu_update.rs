@@ -1,7 +1,7 @@
 //! The control law on the device (shaders/update.wgsl, `GpuBackend::update_on_device`):
 //! over 50 iterations of the Lloyd and gradient laws, each fed its own last positions, the
-//! device's next lattice positions and largest step are the CPU's `simulation::update`
-//! bit for bit, on both integer paths of the stages before it. The stage validates with
+//! device's next lattice positions, each vehicle's step and the largest step are the
+//! CPU's `simulation::update` bit for bit, on both integer paths of the stages before it. The stage validates with
 //! naga's `f64` capability (and not without it). Needs a GPU adapter with `f64` (lavapipe
 //! has it); without one each case prints `SKIPPED` (fails with `COVGRID_REQUIRE_GPU=1`).
 
@@ -79,6 +79,17 @@ fn compare(
             let m = format!(
                 "iteration {k}, vehicle {v}: device {:?}, CPU {:?}",
                 got.lattice[v], want[v]
+            );
+            return (Some(m), moving);
+        }
+        // Each vehicle's step as simulation::step measures it: |snapped − p|.
+        if let Some(v) = (0..want.len()).find(|&v| {
+            let step = (grid.to_world(want[v]) - world[v]).length();
+            got.steps[v].to_bits() != step.to_bits()
+        }) {
+            let m = format!(
+                "iteration {k}, vehicle {v}: step {:e} on the device",
+                got.steps[v]
             );
             return (Some(m), moving);
         }
