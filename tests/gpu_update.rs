@@ -225,3 +225,48 @@ fn the_device_update_needs_values_first() {
     b.evaluate_values(&lattice).unwrap();
     assert!(b.update_on_device(law).unwrap().is_some(), "{test}");
 }
+
+#[test]
+fn covgrid_info_says_whether_each_adapter_has_f64() {
+    let test = "covgrid_info_says_whether_each_adapter_has_f64";
+    let gpu = match shared_gpu() {
+        Ok(gpu) => gpu,
+        Err(e) => return skip(test, &e),
+    };
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_covgrid"))
+        .arg("info")
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "{test}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let text = String::from_utf8_lossy(&o.stdout);
+    // The shared device's adapter's block: its name line, then its indented lines.
+    let name = gpu.describe();
+    let block: Vec<&str> = text
+        .lines()
+        .skip_while(|l| *l != name)
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .collect();
+    let line = block
+        .iter()
+        .find(|l| l.starts_with("  f64 arithmetic: "))
+        .unwrap_or_else(|| panic!("{test}: no f64 line for {name} in\n{text}"));
+    let has = gpu
+        .adapter
+        .features()
+        .contains(covgrid::gpu::pipelines::UPDATE_FEATURES);
+    assert_eq!(
+        line.starts_with("  f64 arithmetic: yes"),
+        has,
+        "{test}: {line}"
+    );
+    assert_eq!(
+        gpu.has_update(),
+        has,
+        "{test}: the device was opened with what it offers"
+    );
+}

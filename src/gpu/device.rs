@@ -221,7 +221,7 @@ pub fn adapter_report() -> String {
         let info = a.get_info();
         let l = a.limits();
         out.push_str(&format!(
-            "{}\n  driver: {} {}\n  max storage binding: {} MiB, max buffer: {} MiB, max workgroups per dimension: {}\n  timestamp queries: {}\n  64-bit integers and atomics: {}\n",
+            "{}\n  driver: {} {}\n  max storage binding: {} MiB, max buffer: {} MiB, max workgroups per dimension: {}\n  timestamp queries: {}\n  64-bit integers and atomics: {}\n  f64 arithmetic: {}\n",
             describe(&info),
             info.driver,
             info.driver_info,
@@ -234,6 +234,11 @@ pub fn adapter_report() -> String {
                 (true, Ok(false)) => "yes (not used: COVGRID_GPU_INT64=0)",
                 (true, Err(_)) => "yes (COVGRID_GPU_INT64 is neither 0 nor 1)",
                 (false, _) => "no (the stages emulate them)",
+            },
+            if a.features().contains(UPDATE_FEATURES) {
+                "yes (the control law can run on the device: GpuBackend::update_on_device; runs update on the CPU)"
+            } else {
+                "no (the control law runs on the CPU)"
             },
         ));
     }
