@@ -469,13 +469,19 @@ fn exact_quadrature_is_refused_under_another_norm() {
 fn the_sums_do_not_depend_on_the_thread_count() {
     let mut rng = SplitMix64::new(21);
     let domain = random_domain(&mut rng);
-    let s = exact_scenario(
-        &domain,
-        90,
-        "count = 40\nseed = 7",
+    // A Gaussian density (the special cells' corrections) and a uniform one (the
+    // per-vehicle polygons).
+    for density in [
         "[density]\nkind = \"gaussian\"\ncomponents = [{ center = [0.4, 0.5], sigma = 0.2, weight = 1.0 }]\n",
-    );
-    let l = lattice(&s);
+        "",
+    ] {
+        let s = exact_scenario(&domain, 90, "count = 40\nseed = 7", density);
+        same_sums_for_any_thread_count(&s);
+    }
+}
+
+fn same_sums_for_any_thread_count(s: &Scenario) {
+    let l = lattice(s);
     let sums = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)

@@ -125,6 +125,23 @@ fn counter_clockwise(mut poly: Vec<DVec2>) -> Vec<DVec2> {
     poly
 }
 
+/// `problem`'s polygons in cell coordinates (exact: lattice / 2^16), counter-clockwise,
+/// the boundary first, then the obstacles.
+pub fn polygons(problem: &Problem) -> Vec<Vec<DVec2>> {
+    let starts = &problem.polygon_starts;
+    (0..starts.len() - 1)
+        .map(|k| {
+            let edges: &[Edge] = &problem.edges[starts[k] as usize..starts[k + 1] as usize];
+            counter_clockwise(
+                edges
+                    .iter()
+                    .map(|e| DVec2::new(f64::from(e.a[0]), f64::from(e.a[1])) / SUBCELL as f64)
+                    .collect(),
+            )
+        })
+        .collect()
+}
+
 impl Coverage {
     /// The crossed cells of `problem`'s lattice-snapped domain.
     pub fn new(problem: &Problem) -> Coverage {
@@ -141,19 +158,7 @@ impl Coverage {
             .collect();
         indices.par_sort_unstable();
         indices.dedup();
-        // Each polygon in cell coordinates (exact: lattice / 2^16), counter-clockwise.
-        let starts = &problem.polygon_starts;
-        let polygons: Vec<Vec<DVec2>> = (0..starts.len() - 1)
-            .map(|k| {
-                let edges: &[Edge] = &problem.edges[starts[k] as usize..starts[k + 1] as usize];
-                counter_clockwise(
-                    edges
-                        .iter()
-                        .map(|e| DVec2::new(f64::from(e.a[0]), f64::from(e.a[1])) / SUBCELL as f64)
-                        .collect(),
-                )
-            })
-            .collect();
+        let polygons = polygons(problem);
         let cells = indices
             .par_iter()
             .map(|&index| {

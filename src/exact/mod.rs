@@ -40,15 +40,17 @@
 //! fast path. The work is O(perimeter) per iteration: the domain's and the Voronoi
 //! diagram's.
 //!
-//! With a uniform density and f = x² the stage computes every cell itself instead
-//! (`Exact::runs`: the cells between special cells of a row, by closed forms), so the
-//! result does not carry the `f32` rounding of the backends' per-cell cost (the GPU's and
-//! the CPU twins') and is the same bits on every backend.
+//! With a uniform density and f = x² the stage computes every vehicle's sums itself
+//! instead, from polygons (`clipped.rs`): its Voronoi cell clipped to the domain, whose
+//! moments are the sum of its parts of the cells. The result then does not carry the
+//! `f32` rounding of the backends' per-cell cost (the GPU's and the CPU twins') and is the
+//! same bits on every backend; the crossed cells and the inside mask are not built.
 //!
 //! Only the L2 norm is supported (the Voronoi cells of L1 and L∞ are not polygons of
 //! bisector half-planes); `Problem::quadrature` is refused with another norm when the
 //! scenario is built.
 
+pub mod clipped;
 pub mod coverage;
 pub mod halfsquare;
 pub mod split;
@@ -85,6 +87,8 @@ pub struct Exact {
     coverage: Coverage,
     /// One bit per cell: the centre is in the domain.
     inside: Vec<u64>,
+    /// The domain's polygons, for the per-vehicle path (a uniform density and f = x²).
+    domain: clipped::Domain,
 }
 
 /// What one special cell contributes: `(vehicle, values)` to add (negative for the
@@ -99,8 +103,21 @@ impl Exact {
                 "grid.quadrature = \"exact\" needs metric.norm = \"l2\"".into(),
             ));
         }
-        let mask =
-            rasterize::rasterize(&problem.params(0), &problem.edges, &problem.polygon_starts);
+        let params = problem.params(0);
+        if whole(&params) {
+            // The per-vehicle path needs neither the crossed cells nor the inside mask.
+            return Ok(Exact {
+                problem: problem.clone(),
+                coverage: Coverage::default(),
+                inside: Vec::new(),
+                domain: clipped::Domain::new(
+                    coverage::polygons(problem),
+                    problem.grid.width,
+                    problem.grid.height,
+                ),
+            });
+        }
+        let mask = rasterize::rasterize(&params, &problem.edges, &problem.polygon_starts);
         let mut inside = vec![0u64; mask.len().div_ceil(64)];
         for (k, &o) in mask.iter().enumerate() {
             if o != OUTSIDE {
@@ -111,6 +128,11 @@ impl Exact {
             problem: problem.clone(),
             coverage: Coverage::new(problem),
             inside,
+            domain: clipped::Domain::new(
+                coverage::polygons(problem),
+                problem.grid.width,
+                problem.grid.height,
+            ),
         })
     }
 
@@ -136,7 +158,62 @@ impl Exact {
         params.time = time as f32;
         let alive = split::alive(lattice);
         let buckets = split::Buckets::new(lattice, grid.width, grid.height, &alive);
-        let pairs = split::crossings(lattice, &alive, &buckets, grid.width, grid.height);
+        let whole = whole(&params);
+        let deltas = if whole {
+            // Every vehicle's Voronoi cell clipped to the domain, from polygons.
+            clipped::vehicle_moments(&self.domain, lattice, &alive, &buckets)
+                .iter()
+                .map(|m| Delta {
+                    sums: part_values(&params, problem, 1.0, m),
+                    special_mass: 0.0,
+                })
+                .collect()
+        } else {
+            self.grid_deltas(&params, lattice, &alive, &buckets, time)?
+        };
+        let squared = params.cost_kind == cost_kind::SQUARED;
+        let bits = |k: usize| problem.scales[QUANTITY_OF_SUM[k]].fraction_bits;
+        fixed
+            .iter()
+            .zip(&deltas)
+            .enumerate()
+            .map(|(v, (f, d))| {
+                let mut out = *f;
+                let inner = |k: usize| to_f64(f.sums[k], bits(k));
+                for k in 0..SUM_COUNT {
+                    let mut s = if whole {
+                        d.sums[k]
+                    } else {
+                        inner(k) + d.sums[k]
+                    };
+                    if k == sum::COST && squared && !whole {
+                        // The unsplit cells' second moments about their centres.
+                        s += (inner(sum::MASS) - d.special_mass) / 6.0;
+                    }
+                    // Within the 128-bit range with room to spare, as the backends' sums.
+                    let limit = 2f64.powi(126 - bits(k));
+                    if !s.is_finite() || s.abs() >= limit {
+                        return Err(problem.sums_out_of_range(v as u32));
+                    }
+                    out.sums[k] = to_fixed_f64(s, bits(k));
+                }
+                Ok(out)
+            })
+            .collect()
+    }
+
+    /// Each vehicle's corrections from the special cells: the domain's crossed cells and
+    /// the cells Voronoi edges cross, each with its walkers.
+    fn grid_deltas(
+        &self,
+        params: &Params,
+        lattice: &[LatticePoint],
+        alive: &[bool],
+        buckets: &split::Buckets,
+        time: f64,
+    ) -> Result<Vec<Delta>> {
+        let grid = &self.problem.grid;
+        let pairs = split::crossings(lattice, alive, buckets, grid.width, grid.height);
         // The special cells: the domain's crossed cells and the Voronoi edges' cells, merged
         // by index, each with its walkers (a range of `pairs`).
         let bcs = &self.coverage.cells;
@@ -168,9 +245,9 @@ impl Exact {
                         .candidates
                         .extend(pairs[start..end].iter().map(|q| q.1));
                     self.cell_delta(
-                        &params,
+                        params,
                         lattice,
-                        &buckets,
+                        buckets,
                         cell,
                         bc.map(|k| &bcs[k]),
                         time,
@@ -191,110 +268,7 @@ impl Exact {
                 d.special_mass += special_mass;
             }
         }
-        let squared = params.cost_kind == cost_kind::SQUARED;
-        if self.whole(&params) {
-            // The other cells, run by run: whole squares of one owner.
-            let runs = self.runs(lattice, &buckets, &special);
-            for (v, values) in runs {
-                let d = &mut deltas[v as usize];
-                for (s, x) in d.sums.iter_mut().zip(values) {
-                    *s += x;
-                }
-            }
-        }
-        let whole = self.whole(&params);
-        let bits = |k: usize| problem.scales[QUANTITY_OF_SUM[k]].fraction_bits;
-        fixed
-            .iter()
-            .zip(&deltas)
-            .enumerate()
-            .map(|(v, (f, d))| {
-                let mut out = *f;
-                let inner = |k: usize| to_f64(f.sums[k], bits(k));
-                for k in 0..SUM_COUNT {
-                    let mut s = if whole {
-                        d.sums[k]
-                    } else {
-                        inner(k) + d.sums[k]
-                    };
-                    if k == sum::COST && squared && !whole {
-                        // The unsplit cells' second moments about their centres.
-                        s += (inner(sum::MASS) - d.special_mass) / 6.0;
-                    }
-                    // Within the 128-bit range with room to spare, as the backends' sums.
-                    let limit = 2f64.powi(126 - bits(k));
-                    if !s.is_finite() || s.abs() >= limit {
-                        return Err(problem.sums_out_of_range(v as u32));
-                    }
-                    out.sums[k] = to_fixed_f64(s, bits(k));
-                }
-                Ok(out)
-            })
-            .collect()
-    }
-
-    /// Whether the stage computes every cell's values itself (a uniform density and the
-    /// squared cost: the unsplit cells' sums are closed forms over runs of cells), instead
-    /// of correcting the backend's sums (which, on the GPU and the CPU's twins, carry each
-    /// cell's `f32` rounding of `|c − p|²`).
-    fn whole(&self, params: &Params) -> bool {
-        params.density_kind == density_kind::UNIFORM && params.cost_kind == cost_kind::SQUARED
-    }
-
-    /// The values of the cells that are not special, for a uniform density (φ = 1) and the
-    /// squared cost, in row order: each row's cells between two special cells have one
-    /// owner and are all inside or all outside (an owner or the inside test can change
-    /// between two neighbours only across a Voronoi or domain edge that crosses one of
-    /// them, which makes it special), so each such run adds closed forms: its cell count,
-    /// Σ(c − p), Σ|c − p|² + n/6 (cell units) and twice Σ(c − p).
-    fn runs(
-        &self,
-        lattice: &[LatticePoint],
-        buckets: &split::Buckets,
-        special: &[(u32, Option<usize>, usize, usize)],
-    ) -> Vec<(u32, [f64; SUM_COUNT])> {
-        let grid = &self.problem.grid;
-        let (w, h) = (grid.width, grid.height);
-        let rows: Vec<Vec<(u32, [f64; SUM_COUNT])>> = (0..h)
-            .into_par_iter()
-            .map(|j| {
-                let row = (j * w, (j + 1) * w);
-                let lo = special.partition_point(|c| c.0 < row.0);
-                let hi = special.partition_point(|c| c.0 < row.1);
-                let mut out = Vec::new();
-                let mut from = row.0;
-                // The previous run's owner bounds the next one's distance.
-                let mut seed = None;
-                let ends = special[lo..hi].iter().map(|c| c.0).chain([row.1]);
-                for end in ends {
-                    if end > from && self.centre_inside(from) {
-                        let (i0, n) = (from - row.0, end - from);
-                        let centre = [
-                            i64::from(Grid::centre_lattice(i0)),
-                            i64::from(Grid::centre_lattice(j)),
-                        ];
-                        let v = buckets.nearest_from(lattice, centre, seed.as_slice());
-                        seed = Some(v);
-                        let p = split::cell_point(lattice[v as usize]);
-                        let n = f64::from(n);
-                        let u0 = f64::from(i0) + 0.5 - p.x;
-                        let uy = f64::from(j) + 0.5 - p.y;
-                        let sx = n * u0 + n * (n - 1.0) / 2.0;
-                        let sxx = n * u0 * u0
-                            + u0 * n * (n - 1.0)
-                            + (n - 1.0) * n * (2.0 * n - 1.0) / 6.0;
-                        let (mx, my) = (sx, n * uy);
-                        out.push((
-                            v,
-                            [n, mx, my, sxx + n * uy * uy + n / 6.0, 2.0 * mx, 2.0 * my],
-                        ));
-                    }
-                    from = end + 1;
-                }
-                out
-            })
-            .collect();
-        rows.into_iter().flatten().collect()
+        Ok(deltas)
     }
 
     /// The corrections of one special cell, appended to `out`: the centre rule taken out,
@@ -341,12 +315,11 @@ impl Exact {
         candidates.push(owner);
         candidates.sort_unstable();
         candidates.dedup();
-        let whole = self.whole(params);
-        if bc.is_none() && candidates.len() == 1 && !whole {
+        if bc.is_none() && candidates.len() == 1 {
             // A whole square of its centre's owner: the unsplit cells' rule holds.
             return Ok(());
         }
-        if centre_inside && !whole {
+        if centre_inside {
             let values = centre_values(params, problem, phi, lattice[owner as usize], i, j);
             out.push((owner, values.map(|x| -x), values[0]));
         }
@@ -362,12 +335,6 @@ impl Exact {
             Some(c) => (&c.boundary, &c.obstacles),
             None => (&square, &[]),
         };
-        if bc.is_none() && candidates.len() == 1 {
-            // A whole square of one vehicle (the stage computes every cell itself).
-            let m = halfsquare::square_moments(local(candidates[0]));
-            out.push((candidates[0], part_values(params, problem, phi, &m), 0.0));
-            return Ok(());
-        }
         if bc.is_none() && candidates.len() == 2 {
             // One bisector cuts the square in two: the fixed-size path.
             let (p, q) = (local(candidates[0]), local(candidates[1]));
@@ -419,6 +386,14 @@ impl Exact {
         }
         Ok(())
     }
+}
+
+/// Whether the stage computes every vehicle's sums itself (a uniform density and the
+/// squared cost: the moments of its clipped Voronoi cell, `clipped.rs`), instead of
+/// correcting the backend's sums (which, on the GPU and the CPU's twins, carry each
+/// cell's `f32` rounding of `|c − p|²`).
+fn whole(params: &Params) -> bool {
+    params.density_kind == density_kind::UNIFORM && params.cost_kind == cost_kind::SQUARED
 }
 
 /// Buffers one worker reuses from cell to cell.
@@ -546,7 +521,8 @@ impl<B: Backend + ?Sized> Backend for ExactBackend<B> {
 
     fn state_bytes(&self, cells: usize, vehicles: usize) -> (u64, u64) {
         let (c, v) = self.inner.state_bytes(cells, vehicles);
-        // The inside mask (a bit per cell); the crossed cells are O(perimeter).
+        // The inside mask (a bit per cell, built unless the stage takes the per-vehicle
+        // path); the crossed cells are O(perimeter).
         (c + cells.div_ceil(8) as u64, v)
     }
 }

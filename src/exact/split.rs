@@ -200,6 +200,20 @@ pub fn voronoi_cell(
     width: u32,
     height: u32,
 ) -> Vec<DVec2> {
+    voronoi_cell_with(v, lattice, buckets, width, height, |_| {})
+}
+
+/// [`voronoi_cell`], calling `cut` with each bisector half-plane that cut the cell when it
+/// was applied (a vertex on its far side): the cell is the box inside all of them, since a
+/// half-plane that cut nothing held the cell then and so holds it at the end.
+pub fn voronoi_cell_with(
+    v: u32,
+    lattice: &[LatticePoint],
+    buckets: &Buckets,
+    width: u32,
+    height: u32,
+    mut cut: impl FnMut(&HalfPlane),
+) -> Vec<DVec2> {
     let p = cell_point(lattice[v as usize]);
     let (w, h) = (f64::from(width) + 1.0, f64::from(height) + 1.0);
     let mut poly = vec![
@@ -223,14 +237,18 @@ pub fn voronoi_cell(
         if r > 0 && (r - 1) as f64 * side > 2.0 * reach * (1.0 + 1e-12) + PAD {
             break;
         }
+        // A vehicle farther than that from `p` (the reach only shrinks within the ring).
+        let far = 2.0 * reach * (1.0 + 1e-12) + PAD;
         let more = buckets.ring(bx, by, r, |u| {
-            if u != v && lattice[u as usize] != q && !poly.is_empty() {
-                clip(
-                    &poly,
-                    &HalfPlane::nearer(p, cell_point(lattice[u as usize])),
-                    &mut next,
-                );
-                std::mem::swap(&mut poly, &mut next);
+            let pu = cell_point(lattice[u as usize]);
+            if u != v && lattice[u as usize] != q && !poly.is_empty() && (pu - p).length() <= far {
+                let half = HalfPlane::nearer(p, pu);
+                // A half-plane with every vertex inside leaves the cell as it is.
+                if poly.iter().any(|&c| half.side(c) > 0.0) {
+                    clip(&poly, &half, &mut next);
+                    std::mem::swap(&mut poly, &mut next);
+                    cut(&half);
+                }
             }
         });
         if !more {

@@ -1,0 +1,376 @@
+//! Uniform density and f = x²: each vehicle's sums are the moments of its Voronoi cell
+//! clipped to the lattice-snapped domain (within the grid), computed per vehicle from
+//! polygons, independent of the resolution.
+//!
+//! # Why this is the grid's answer
+//! Exact geometry gives every cell `S` its part inside the domain, divided among the
+//! vehicles whose Voronoi cells meet it; with φ = 1 and f = x² each part adds its area,
+//! first moment and second moment about its vehicle. Summed over the cells, a vehicle's
+//! parts tile its Voronoi cell ∩ domain ∩ grid (the cells tile the grid, and each cell's
+//! parts its domain part), and moments add over a tiling. So the sums are those of one
+//! polygon per vehicle: the domain's boundary polygon clipped by the grid's rectangle and
+//! the vehicle's bisector half-planes, minus each obstacle clipped the same way (the
+//! obstacles lie inside the boundary and apart from each other). The grid adds nothing
+//! else: cells wholly outside the domain and the outer parts of crossed cells carry no
+//! area of it.
+//!
+//! # How
+//! The vehicle's Voronoi cell is built as in `split.rs` ([`split::voronoi_cell_with`]),
+//! keeping the bisector half-planes that cut it. A polygon of the domain whose edges all
+//! miss the cell's bounding box (widened by [`split::PAD`]) holds the cell wholly or not at
+//! all, which one point-in-polygon test of an inner point of the cell tells: the moments
+//! are then the cell's own or zero. Otherwise the polygon is clipped by the grid's four
+//! sides and the kept bisectors (Sutherland–Hodgman, `geometry::clip`; a non-convex
+//! polygon may come out with zero-area edges along a bisector, which bound no area), and
+//! its moments are taken about the vehicle. Clipping by the bisectors themselves, not by
+//! the cell's edges, keeps every line well defined: an edge between two vertices that
+//! rounding put almost on one point has no reliable direction, a bisector always has one.
+//!
+//! The work is O(neighbours) per vehicle plus O(vertices) per domain polygon near it, and
+//! one vehicle's sums depend on the positions only: the same on every backend and for any
+//! thread count.
+
+use glam::DVec2;
+use rayon::prelude::*;
+
+use crate::geometry::{bounding_box, clip, contains, HalfPlane, Moments};
+use crate::grid::LatticePoint;
+
+use super::split::{self, Buckets, PAD};
+
+/// The lattice-snapped domain in cell coordinates: the boundary polygon first, then the
+/// obstacles, each counter-clockwise, with their bounding boxes.
+#[derive(Debug, Clone)]
+pub struct Domain {
+    polygons: Vec<Vec<DVec2>>,
+    boxes: Vec<(DVec2, DVec2)>,
+    width: u32,
+    height: u32,
+}
+
+/// The four half-planes of the rectangle `[0, width] × [0, height]`.
+fn grid_halves(width: u32, height: u32) -> [HalfPlane; 4] {
+    let far = DVec2::new(f64::from(width), f64::from(height));
+    [
+        HalfPlane {
+            point: DVec2::ZERO,
+            normal: DVec2::new(-1.0, 0.0),
+        },
+        HalfPlane {
+            point: DVec2::ZERO,
+            normal: DVec2::new(0.0, -1.0),
+        },
+        HalfPlane {
+            point: far,
+            normal: DVec2::new(1.0, 0.0),
+        },
+        HalfPlane {
+            point: far,
+            normal: DVec2::new(0.0, 1.0),
+        },
+    ]
+}
+
+/// Whether some edge of `poly` has a bounding box that meets the box `[lo, hi]`: false
+/// only when no edge meets the box.
+fn edges_near(poly: &[DVec2], lo: DVec2, hi: DVec2) -> bool {
+    let n = poly.len();
+    (0..n).any(|k| {
+        let (a, b) = (poly[k], poly[(k + 1) % n]);
+        a.x.min(b.x) <= hi.x && a.x.max(b.x) >= lo.x && a.y.min(b.y) <= hi.y && a.y.max(b.y) >= lo.y
+    })
+}
+
+/// `poly` inside every one of `halves`, with two buffers.
+fn clip_into(poly: &[DVec2], halves: &[HalfPlane], a: &mut Vec<DVec2>, b: &mut Vec<DVec2>) {
+    a.clear();
+    a.extend_from_slice(poly);
+    for half in halves {
+        if a.is_empty() {
+            break;
+        }
+        clip(a, half, b);
+        std::mem::swap(a, b);
+    }
+}
+
+impl Domain {
+    /// The domain of a `width` × `height` grid from its polygons (cell coordinates,
+    /// counter-clockwise, the boundary first).
+    pub fn new(polygons: Vec<Vec<DVec2>>, width: u32, height: u32) -> Domain {
+        let boxes = polygons.iter().map(|p| bounding_box(p)).collect();
+        Domain {
+            polygons,
+            boxes,
+            width,
+            height,
+        }
+    }
+
+    /// The moments about `o` of the convex polygon `cell` (counter-clockwise: the part of
+    /// the plane inside every one of `halves`, the grid's sides among them) intersected
+    /// with the domain.
+    pub fn moments(
+        &self,
+        cell: &[DVec2],
+        halves: &[HalfPlane],
+        o: DVec2,
+        scratch: &mut (Vec<DVec2>, Vec<DVec2>),
+    ) -> Moments {
+        let whole = Moments::of_polygon(cell, o);
+        if cell.len() < 3 || whole.area <= 0.0 {
+            return Moments::default();
+        }
+        let (lo, hi) = bounding_box(cell);
+        let (lo, hi) = (lo - PAD, hi + PAD);
+        // An inner point: the mean of the vertices of a convex polygon with area.
+        let inner = cell.iter().copied().sum::<DVec2>() / cell.len() as f64;
+        let (a, b) = scratch;
+        let mut total = Moments::default();
+        for (k, (poly, &(plo, phi))) in self.polygons.iter().zip(&self.boxes).enumerate() {
+            let m = if plo.x > hi.x || phi.x < lo.x || plo.y > hi.y || phi.y < lo.y {
+                // The polygon lies beside the cell's box: neither holds the other.
+                Moments::default()
+            } else if !edges_near(poly, lo, hi) {
+                if contains(poly, inner) {
+                    whole
+                } else {
+                    Moments::default()
+                }
+            } else {
+                clip_into(poly, halves, a, b);
+                Moments::of_polygon(a, o)
+            };
+            total = if k == 0 { m } else { total - m };
+        }
+        total
+    }
+}
+
+/// Each vehicle's moments (cell units, about the vehicle) of its Voronoi cell clipped to
+/// `domain`; zero for a vehicle at the same lattice point as a lower index (`alive`).
+pub fn vehicle_moments(
+    domain: &Domain,
+    lattice: &[LatticePoint],
+    alive: &[bool],
+    buckets: &Buckets,
+) -> Vec<Moments> {
+    let (w, h) = (domain.width, domain.height);
+    (0..lattice.len() as u32)
+        .into_par_iter()
+        .map_init(
+            || (Vec::new(), (Vec::new(), Vec::new())),
+            |(halves, scratch), v| {
+                if !alive[v as usize] {
+                    return Moments::default();
+                }
+                halves.clear();
+                let cell =
+                    split::voronoi_cell_with(v, lattice, buckets, w, h, |half| halves.push(*half));
+                halves.extend(grid_halves(w, h));
+                // The Voronoi cell within the grid.
+                let (mut a, mut b) = (cell, Vec::new());
+                for half in &grid_halves(w, h) {
+                    clip(&a, half, &mut b);
+                    std::mem::swap(&mut a, &mut b);
+                }
+                let o = split::cell_point(lattice[v as usize]);
+                domain.moments(&a, halves, o, scratch)
+            },
+        )
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::clip_all;
+    use crate::grid::SUBCELL;
+    use crate::rng::SplitMix64;
+
+    /// A star-shaped boundary about the grid's middle and a pentagon hole in it, cell
+    /// coordinates, counter-clockwise.
+    fn star_domain(rng: &mut SplitMix64, w: u32, h: u32) -> Vec<Vec<DVec2>> {
+        let c = DVec2::new(f64::from(w), f64::from(h)) / 2.0;
+        let r = f64::from(w.min(h)) / 2.0;
+        let ring = |rng: &mut SplitMix64, k: usize, lo: f64, hi: f64| -> Vec<DVec2> {
+            (0..k)
+                .map(|m| {
+                    let a = std::f64::consts::TAU * (m as f64 + 0.4 * rng.next_f64()) / k as f64;
+                    let s = lo + (hi - lo) * rng.next_f64();
+                    c + DVec2::new(a.cos(), a.sin()) * s * r
+                })
+                .collect()
+        };
+        vec![ring(rng, 9, 0.55, 0.98), ring(rng, 5, 0.08, 0.2)]
+    }
+
+    /// Brute force: every polygon clipped by the grid and the bisectors against every
+    /// other vehicle, the holes subtracted.
+    fn brute(
+        polys: &[Vec<DVec2>],
+        points: &[DVec2],
+        v: usize,
+        w: u32,
+        h: u32,
+        skip: Option<usize>,
+    ) -> Moments {
+        let p = points[v];
+        let halves: Vec<HalfPlane> = points
+            .iter()
+            .enumerate()
+            .filter(|&(u, &q)| u != v && q != p && Some(u) != skip)
+            .map(|(_, &q)| HalfPlane::nearer(p, q))
+            .chain(grid_halves(w, h))
+            .collect();
+        let part = |poly: &[DVec2]| Moments::of_polygon(&clip_all(poly, halves.clone()), p);
+        polys[1..]
+            .iter()
+            .fold(part(&polys[0]), |m, hole| m - part(hole))
+    }
+
+    fn close(a: &Moments, b: &Moments, scale: f64) -> bool {
+        (a.area - b.area).abs() <= 1e-10 * scale
+            && (a.first - b.first).length() <= 1e-10 * scale * scale
+            && (a.second - b.second).abs() <= 1e-10 * scale * scale * scale
+    }
+
+    #[test]
+    fn per_vehicle_cells_match_brute_force_clipping() {
+        let mut rng = SplitMix64::new(11);
+        let (w, h) = (40u32, 31u32);
+        let polys = star_domain(&mut rng, w, h);
+        let domain = Domain::new(polys.clone(), w, h);
+        let mut lattice: Vec<LatticePoint> = (0..60)
+            .map(|_| {
+                [
+                    (rng.next_f64() * f64::from(w) * SUBCELL as f64) as i32,
+                    (rng.next_f64() * f64::from(h) * SUBCELL as f64) as i32,
+                ]
+            })
+            .collect();
+        // A coincident pair (the second owns nothing) and a vehicle on a cell corner.
+        lattice.push(lattice[3]);
+        lattice.push([7 * SUBCELL as i32, 9 * SUBCELL as i32]);
+        let alive = split::alive(&lattice);
+        let buckets = Buckets::new(&lattice, w, h, &alive);
+        let got = vehicle_moments(&domain, &lattice, &alive, &buckets);
+        let points: Vec<DVec2> = lattice.iter().map(|&l| split::cell_point(l)).collect();
+        let scale = f64::from(w.max(h));
+        let mut total = 0.0;
+        for v in 0..lattice.len() {
+            let want = if alive[v] {
+                brute(&polys, &points, v, w, h, None)
+            } else {
+                Moments::default()
+            };
+            assert!(
+                close(&got[v], &want, scale),
+                "{v}: {:?} vs {want:?}",
+                got[v]
+            );
+            total += got[v].area;
+        }
+        // The cells tile the domain.
+        let area = Moments::of_polygon(&polys[0], DVec2::ZERO).area
+            - Moments::of_polygon(&polys[1], DVec2::ZERO).area;
+        assert!((total - area).abs() <= 1e-9 * area, "{total} vs {area}");
+        // Every path was taken: cells beside the boundary's box are not possible here, but
+        // cells wholly inside, cut by the boundary and holding part of the hole are.
+        let inside = (0..lattice.len())
+            .filter(|&v| {
+                alive[v] && {
+                    let mut halves = Vec::new();
+                    let cell = split::voronoi_cell_with(v as u32, &lattice, &buckets, w, h, |x| {
+                        halves.push(*x)
+                    });
+                    let cell = clip_all(&cell, grid_halves(w, h));
+                    let (lo, hi) = bounding_box(&cell);
+                    !edges_near(&polys[0], lo - PAD, hi + PAD)
+                        && !edges_near(&polys[1], lo - PAD, hi + PAD)
+                }
+            })
+            .count();
+        assert!(inside > 5 && inside < 55, "{inside} cells wholly inside");
+    }
+
+    #[test]
+    fn the_comparison_sees_a_missing_bisector_or_a_wrong_origin() {
+        // Negative check: a vehicle's brute-force cell without its nearest neighbour's
+        // bisector, or its moments about a shifted origin, are told apart.
+        let mut rng = SplitMix64::new(4);
+        let (w, h) = (24u32, 24u32);
+        let polys = star_domain(&mut rng, w, h);
+        let points = [
+            DVec2::new(12.3, 11.1),
+            DVec2::new(13.9, 12.4),
+            DVec2::new(8.0, 15.5),
+        ];
+        let lattice: Vec<LatticePoint> = points
+            .iter()
+            .map(|p| [(p.x * SUBCELL as f64) as i32, (p.y * SUBCELL as f64) as i32])
+            .collect();
+        let points: Vec<DVec2> = lattice.iter().map(|&l| split::cell_point(l)).collect();
+        let alive = split::alive(&lattice);
+        let buckets = Buckets::new(&lattice, w, h, &alive);
+        let got = vehicle_moments(
+            &Domain::new(polys.clone(), w, h),
+            &lattice,
+            &alive,
+            &buckets,
+        );
+        let want = brute(&polys, &points, 0, w, h, None);
+        assert!(close(&got[0], &want, 24.0));
+        assert!(!close(
+            &got[0],
+            &brute(&polys, &points, 0, w, h, Some(1)),
+            24.0
+        ));
+        assert!(!close(&got[0], &want.shifted(DVec2::new(1e-6, 0.0)), 24.0));
+    }
+
+    #[test]
+    fn a_polygon_that_misses_the_cell_holds_it_wholly_or_not_at_all() {
+        // One vehicle: its cell is the grid. A square domain covering the grid gives the
+        // grid's moments; a hole beside the cell's box removes nothing; a hole wholly
+        // around the box (impossible as an obstacle, but the test is the point) takes all.
+        let (w, h) = (10u32, 10u32);
+        let lattice = [[3 * SUBCELL as i32, 4 * SUBCELL as i32]];
+        let alive = split::alive(&lattice);
+        let buckets = Buckets::new(&lattice, w, h, &alive);
+        let grid = vec![
+            DVec2::new(0.0, 0.0),
+            DVec2::new(10.0, 0.0),
+            DVec2::new(10.0, 10.0),
+            DVec2::new(0.0, 10.0),
+        ];
+        let o = DVec2::new(3.0, 4.0);
+        let m = vehicle_moments(
+            &Domain::new(vec![grid.clone()], w, h),
+            &lattice,
+            &alive,
+            &buckets,
+        );
+        assert!(close(&m[0], &Moments::of_polygon(&grid, o), 10.0), "{m:?}");
+        let far: Vec<DVec2> = grid.iter().map(|&c| c * 0.1 + DVec2::splat(20.0)).collect();
+        let m = vehicle_moments(
+            &Domain::new(vec![grid.clone(), far], w, h),
+            &lattice,
+            &alive,
+            &buckets,
+        );
+        assert!(close(&m[0], &Moments::of_polygon(&grid, o), 10.0), "{m:?}");
+        let around: Vec<DVec2> = grid.iter().map(|&c| c * 3.0 - DVec2::splat(10.0)).collect();
+        let m = vehicle_moments(
+            &Domain::new(vec![grid.clone(), around], w, h),
+            &lattice,
+            &alive,
+            &buckets,
+        );
+        assert!(close(&m[0], &Moments::default(), 10.0), "{m:?}");
+        // A boundary that misses the cell's box, beside it: nothing.
+        let beside: Vec<DVec2> = grid.iter().map(|&c| c + DVec2::splat(30.0)).collect();
+        let m = vehicle_moments(&Domain::new(vec![beside], w, h), &lattice, &alive, &buckets);
+        assert_eq!(m[0], Moments::default());
+    }
+}
