@@ -22,10 +22,10 @@
 //!
 //! A special cell's parts are its domain pieces clipped by each candidate's bisectors
 //! against the others; without a domain edge, a cell with one candidate is a whole square
-//! (closed form) and one with two is cut by one bisector, its two parts from the
-//! fixed-size path of `halfsquare.rs`. The owner
-//! of a special cell's centre is searched for only within the distance of the vehicles
-//! walked through it (and a run's, within that of the previous run's owner in its row).
+//! of its centre's owner (the unsplit cells' rule below) and one with two is cut by one
+//! bisector, its two parts from the fixed-size path of `halfsquare.rs`. The owner of a
+//! special cell's centre is searched for only within the distance of the vehicles walked
+//! through it.
 //!
 //! For each special cell the stage subtracts the values the backend added for it (the
 //! centre rule for the owner of its centre when its centre is in the domain, in `f64`:
@@ -173,6 +173,8 @@ impl Exact {
         };
         let squared = params.cost_kind == cost_kind::SQUARED;
         let bits = |k: usize| problem.scales[QUANTITY_OF_SUM[k]].fraction_bits;
+        // Within the 128-bit range with room to spare, as the backends' sums.
+        let limits: [f64; SUM_COUNT] = std::array::from_fn(|k| 2f64.powi(126 - bits(k)));
         fixed
             .iter()
             .zip(&deltas)
@@ -180,7 +182,7 @@ impl Exact {
             .map(|(v, (f, d))| {
                 let mut out = *f;
                 let inner = |k: usize| to_f64(f.sums[k], bits(k));
-                for k in 0..SUM_COUNT {
+                for (k, &limit) in limits.iter().enumerate() {
                     let mut s = if whole {
                         d.sums[k]
                     } else {
@@ -190,8 +192,6 @@ impl Exact {
                         // The unsplit cells' second moments about their centres.
                         s += (inner(sum::MASS) - d.special_mass) / 6.0;
                     }
-                    // Within the 128-bit range with room to spare, as the backends' sums.
-                    let limit = 2f64.powi(126 - bits(k));
                     if !s.is_finite() || s.abs() >= limit {
                         return Err(problem.sums_out_of_range(v as u32));
                     }
