@@ -396,6 +396,83 @@ fn time_varying_densities_match_the_reference_at_several_times() {
     }
 }
 
+/// L1 and L∞ on the CPU's row walks (`cpu::norm_rows`), the twin and the GPU: random,
+/// clustered, coincident and collinear vehicles, odd resolutions, every domain (two with
+/// holes), every density and cost; twice per case, so that the second evaluation seeds
+/// from the first one's owners. The walk must be the path taken: its scans are counted.
+#[test]
+fn l1_and_linf_row_walks_match_the_reference() {
+    use covgrid::cpu::Strategy;
+    let mut rng = SplitMix64::new(41);
+    for k in 0..24 {
+        let norm = ["l1", "linf"][k % 2];
+        let domain = k / 2 % 3;
+        let (n, resolution) = ([1, 7, 40, 250][k / 6 % 4], [33, 45, 57][k % 3]);
+        let density = place(DENSITIES[k % 3], ORIGINS[domain]);
+        let s = scenario(&format!(
+            "[domain]\n{}\n[grid]\nresolution = {resolution}\n[density]\n{density}\n[cost]\n{}\n[metric]\nnorm = \"{norm}\"\n[vehicles]\ncount = {n}\nseed = {}\n",
+            DOMAINS[domain],
+            COSTS[k / 3 % 4],
+            k + 5
+        ));
+        let mut lattice = awkward(&s, &mut rng);
+        let first = lattice[0];
+        let step = SUBCELL as i32;
+        let grid = &s.problem.grid;
+        let (w, h) = ((grid.width << 16) as i32, (grid.height << 16) as i32);
+        for (v, p) in lattice.iter_mut().enumerate().skip(1) {
+            let v = v as i32;
+            match k % 4 {
+                // Clustered within three cells of the first vehicle.
+                1 => {
+                    *p = [
+                        first[0] + v * 7919 % (3 * step),
+                        first[1] + v * 104_729 % (3 * step),
+                    ]
+                }
+                // Collinear: along the first vehicle's row, column and diagonal.
+                2 => {
+                    *p = match v % 3 {
+                        0 => [p[0], first[1]],
+                        1 => [first[0], p[1]],
+                        _ => [first[0] + v * step / 2, first[1] + v * step / 2],
+                    }
+                }
+                // Half of them at two points.
+                3 if v % 2 == 0 => *p = [first, lattice_point(&s, 0.5)][v as usize % 4 / 2],
+                _ => {}
+            }
+            *p = [p[0].clamp(0, w), p[1].clamp(0, h)];
+        }
+        // The second evaluation: every vehicle a cell to the right (or at the edge).
+        let moved: Vec<LatticePoint> = lattice
+            .iter()
+            .map(|&[x, y]| [(x + step).min(w), y])
+            .collect();
+        for (step, lattice) in [&lattice, &moved].into_iter().enumerate() {
+            matches_reference("l1_and_linf_row_walks", k, &s, lattice, 0.0);
+            let mut cpu = CpuBackend::new(&s.problem, lattice.len());
+            cpu.evaluate(lattice).expect("evaluate");
+            let Strategy::Runs(runs) = cpu.strategy() else {
+                panic!("case {k}: {} instead of the row walks", cpu.name());
+            };
+            let cells = s.problem.grid.width * s.problem.grid.height;
+            assert!(
+                runs.scans() > 0 && runs.scans() <= u64::from(cells),
+                "case {k} step {step}: {} scans for {cells} cells",
+                runs.scans()
+            );
+        }
+    }
+}
+
+/// The lattice point at fraction `t` of the way across the grid, on both axes.
+fn lattice_point(s: &Scenario, t: f64) -> LatticePoint {
+    let g = &s.problem.grid;
+    let at = |cells: u32| (f64::from(cells << 16) * t) as i32;
+    [at(g.width), at(g.height)]
+}
+
 #[test]
 fn gpu_equals_cpu_for_the_varied_kinds() {
     let mut rng = SplitMix64::new(23);

@@ -7,9 +7,11 @@
 //! L2 metric: each row's candidates from two carried envelopes, the same exact owners by
 //! row envelopes over them, and sums per run of cells (from the density's moments for the
 //! squared cost over a static density, in blocks of cells otherwise). Under L1 and L∞,
-//! `runs.rs` sums the twins' owners per run of cells in `f64`. Nothing here needs a device.
+//! `norm_rows.rs` finds the same owners as the twin by walking each row from owner to
+//! owner, and `runs.rs` sums them per run of cells in `f64`. Nothing here needs a device.
 
 pub mod assign;
+pub mod norm_rows;
 pub mod rasterize;
 pub mod reduce;
 pub mod runs;
@@ -39,7 +41,8 @@ pub enum Strategy {
     /// Row envelopes and per-run sums (`spans.rs`, `sweep.rs`): the L2 metric, any
     /// density and cost.
     FastPath(Box<spans::FastPath>),
-    /// The twins' assignment and per-run `f64` sums (`runs.rs`): the L1 and L∞ norms.
+    /// Row walks over bucket-searched candidates (`norm_rows.rs`) and per-run `f64` sums
+    /// (`runs.rs`): the L1 and L∞ norms.
     Runs(Box<runs::Runs>),
 }
 
@@ -164,7 +167,7 @@ impl Backend for CpuBackend {
                 let buckets = Buckets::build(positions);
                 buckets.apply(&mut params);
                 let built = Instant::now();
-                assign::assign(&params, &mut self.owners, positions, &buckets);
+                runs.assign(&params, &mut self.owners, positions, &buckets);
                 let assigned = Instant::now();
                 let reduced = runs.reduce(&params, &self.problem, &self.owners, positions);
                 self.stage_times = vec![

@@ -1,9 +1,10 @@
-//! The CPU backend under the L1 and L∞ norms: the twins' exact assignment (`assign.rs`,
-//! buckets and tiles, the same owners as `assign.wgsl`), then sums per run of one owner
-//! along each row in `f64`, converted to fixed point once per vehicle, as the fast path
-//! does (`spans.rs`), instead of a 128-bit conversion per cell and value (`reduce.rs`).
+//! The CPU backend under the L1 and L∞ norms: the exact assignment by row walks
+//! (`norm_rows.rs`, the same owners as the twin `assign.rs` and `assign.wgsl`), then sums
+//! per run of one owner along each row in `f64`, converted to fixed point once per
+//! vehicle, as the fast path does (`spans.rs`), instead of a 128-bit conversion per cell
+//! and value (`reduce.rs`).
 //!
-//! Each run is reduced in blocks of up to `LANES` cells (`Block::run`): the lattice
+//! Each run is reduced in blocks of up to `LANES` cells (`RunBlock::run`): the lattice
 //! distance under the norm, the cost kernel and its derivative per block
 //! (`cost::cost_kernels`), the twin's six `f32` values per cell (as
 //! `reduce::cell_values_with` computes them), `f64` block sums. The density is read from
@@ -16,12 +17,13 @@
 
 use rayon::prelude::*;
 
+use crate::buckets::Buckets;
 use crate::cost::cost_kernels;
+use crate::cpu::norm_rows;
 use crate::cpu::reduce::{cell_values_with, direction, values_fit};
-use crate::cpu::spans::{fixed_sums, sum_f64, Unsummable, BAND, SUM_LANES};
+use crate::cpu::spans::{fixed_sums, sum_f64, Block, Unsummable, BAND, SUM_LANES};
 use crate::density::{density_at, density_is_bad};
 use crate::expr::{Lanes, LANES};
-use crate::fixed::QUANTITY_OF_SUM;
 use crate::grid::{Grid, LatticePoint, SUBCELL};
 use crate::metric;
 use crate::problem::{FixedCellSums, Problem};
@@ -31,6 +33,8 @@ use crate::shader_data::{Params, OUTSIDE, SUM_COUNT};
 pub struct Runs {
     /// φ per cell (0 outside), when static; empty otherwise.
     w: Vec<f32>,
+    /// The candidate scans of the last assignment (`norm_rows::assign`).
+    scans: u64,
 }
 
 /// One run's owner, sums (cell units) and cells.
@@ -51,7 +55,24 @@ impl Runs {
                 }
             });
         }
-        Runs { w }
+        Runs { w, scans: 0 }
+    }
+
+    /// Writes the owner of every inside cell of `owners` (`norm_rows::assign`).
+    pub fn assign(
+        &mut self,
+        params: &Params,
+        owners: &mut [u32],
+        positions: &[LatticePoint],
+        buckets: &Buckets,
+    ) {
+        self.scans = norm_rows::assign(params, owners, positions, buckets);
+    }
+
+    /// The candidate scans the last [`Runs::assign`] made: one per step of its row walks,
+    /// 0 before the first (and under L2, where it runs the twin).
+    pub fn scans(&self) -> u64 {
+        self.scans
     }
 
     /// Bytes held beside the owner grid.
@@ -74,7 +95,7 @@ impl Runs {
             .par_chunks(BAND as usize * width)
             .enumerate()
             .map(|(b, band)| {
-                let mut block = Block::new(params, problem);
+                let mut block = RunBlock::new(params, problem);
                 let (mut runs, mut flags) = (Vec::<Run>::new(), [u32::MAX; 2]);
                 for (r, row) in band.chunks(width).enumerate() {
                     let j = b * BAND as usize + r;
@@ -129,37 +150,26 @@ impl Runs {
     }
 }
 
-/// One block of up to [`LANES`] cells of a run, structure of arrays, and a cost
-/// expression's evaluator.
-struct Block {
-    w: [f32; LANES],
-    dx: [i32; LANES],
+/// One block of up to [`LANES`] cells of a run: the fast path's block (`spans::Block`,
+/// whose `cols`, `w`, `ox`, `d2`, kernels, values and limits serve as they are), beside it
+/// the distance under the norm (which the L2 block does not keep: `d2` serves there), and
+/// a cost expression's evaluator.
+struct RunBlock {
+    cells: Block,
     d: [f32; LANES],
-    d2: [f32; LANES],
-    kf: [f32; LANES],
-    kg: [f32; LANES],
-    values: [[f32; LANES]; SUM_COUNT],
-    /// Each value's limit `2^L`: a finite value fits below it.
-    limits: [f64; SUM_COUNT],
     cost_lanes: Option<Lanes>,
 }
 
-impl Block {
-    fn new(params: &Params, problem: &Problem) -> Block {
+impl RunBlock {
+    fn new(params: &Params, problem: &Problem) -> RunBlock {
         let cost_lanes = problem.cost.program.as_ref().map(|p| {
             let mut lanes = Lanes::new(p, &[false]);
             lanes.set_uniform(p, &[0.0]);
             lanes
         });
-        Block {
-            w: [0.0; LANES],
-            dx: [0; LANES],
+        RunBlock {
+            cells: Block::new(params),
             d: [0.0; LANES],
-            d2: [0.0; LANES],
-            kf: [0.0; LANES],
-            kg: [0.0; LANES],
-            values: [[0.0; LANES]; SUM_COUNT],
-            limits: std::array::from_fn(|q| 2f64.powi(params.limit_bits[QUANTITY_OF_SUM[q]])),
             cost_lanes,
         }
     }
@@ -186,26 +196,29 @@ impl Block {
         let oy = dy as f32 / SUBCELL as f32;
         let l1 = params.metric == metric::kind::L1;
         let mut acc = [0f64; SUM_COUNT];
+        let blk = &mut self.cells;
         let mut start = a;
         while start < b {
             let n = LANES.min(b - start);
             let row_start = j as usize * width;
             match static_w.get(row_start + start..row_start + start + n) {
-                Some(w) => self.w[..n].copy_from_slice(w),
+                Some(w) => blk.w[..n].copy_from_slice(w),
                 None => {
-                    for (k, w) in self.w[..n].iter_mut().enumerate() {
+                    for (k, w) in blk.w[..n].iter_mut().enumerate() {
                         *w = density_at(params, &problem.density, (start + k) as u32, j);
                     }
                 }
             }
             for k in 0..n {
-                let dx = Grid::centre_lattice((start + k) as u32) - p[0];
+                let col = (start + k) as u32;
+                let dx = Grid::centre_lattice(col) - p[0];
                 let (ax, ay) = (dx.unsigned_abs(), dy.unsigned_abs());
                 let lattice = if l1 { ax + ay } else { ax.max(ay) };
                 let d = lattice as f32 / SUBCELL as f32;
-                self.dx[k] = dx;
+                blk.cols[k] = col;
+                blk.ox[k] = dx as f32 / SUBCELL as f32;
                 self.d[k] = d;
-                self.d2[k] = d * d;
+                blk.d2[k] = d * d;
             }
             let expression = problem.cost.program.as_ref().zip(self.cost_lanes.as_mut());
             let (kind, ca, cb) = (params.cost_kind, params.cost_a, params.cost_b);
@@ -214,27 +227,27 @@ impl Block {
                 ca,
                 cb,
                 expression,
-                &self.d2[..n],
-                &mut self.kf,
-                &mut self.kg,
+                &blk.d2[..n],
+                &mut blk.kf,
+                &mut blk.kg,
             );
             for k in 0..n {
-                let (w, dx) = (self.w[k], self.dx[k]);
-                let ox = dx as f32 / SUBCELL as f32;
-                let wg = w * (self.kg[k] * self.d[k]);
+                let (w, ox) = (blk.w[k], blk.ox[k]);
+                let dx = Grid::centre_lattice(blk.cols[k]) - p[0];
+                let wg = w * (blk.kg[k] * self.d[k]);
                 let (ux, uy) = direction(params.metric, dx, dy);
-                let v = [w, w * ox, w * oy, w * self.kf[k], wg * ux, wg * uy];
+                let v = [w, w * ox, w * oy, w * blk.kf[k], wg * ux, wg * uy];
                 for (q, v) in v.into_iter().enumerate() {
-                    self.values[q][k] = v;
+                    blk.values[q][k] = v;
                 }
             }
             let padded = n.next_multiple_of(SUM_LANES);
             let (mut unfit, mut bad) = (false, false);
-            for (q, v) in self.values.iter_mut().enumerate() {
+            for (q, v) in blk.values.iter_mut().enumerate() {
                 v[n..padded].fill(0.0);
                 let (sum, largest, smallest) = sum_f64(&v[..padded]);
                 acc[q] += sum;
-                unfit |= !(sum.is_finite() && f64::from(largest) < self.limits[q]);
+                unfit |= !(sum.is_finite() && f64::from(largest) < blk.limits[q]);
                 match q {
                     0 => bad = smallest < 0.0,
                     crate::shader_data::sum::COST => unfit |= smallest < 0.0,
@@ -244,7 +257,7 @@ impl Block {
             if bad || unfit {
                 for k in 0..n {
                     let i = (start + k) as u32;
-                    let values = cell_values_with(params, problem, p, i, j, self.w[k]);
+                    let values = cell_values_with(params, problem, p, i, j, blk.w[k]);
                     let index = j * params.width + i;
                     if density_is_bad(values[0]) {
                         flags[0] = flags[0].min(index);

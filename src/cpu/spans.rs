@@ -448,21 +448,22 @@ impl Scratch {
 
 /// One block of up to [`LANES`] cells of a run, structure of arrays: columns, density,
 /// x offsets (cell units), squared distances and the cost kernel `(k_f, k_g)`.
-struct Block {
-    cols: [u32; LANES],
-    w: [f32; LANES],
-    ox: [f32; LANES],
-    d2: [f32; LANES],
-    kf: [f32; LANES],
-    kg: [f32; LANES],
+/// Also the L1 and L∞ reduction's block (`cpu::runs`).
+pub(crate) struct Block {
+    pub(crate) cols: [u32; LANES],
+    pub(crate) w: [f32; LANES],
+    pub(crate) ox: [f32; LANES],
+    pub(crate) d2: [f32; LANES],
+    pub(crate) kf: [f32; LANES],
+    pub(crate) kg: [f32; LANES],
     /// The six values per cell, in the order of `shader_data::sum`.
-    values: [[f32; LANES]; SUM_COUNT],
+    pub(crate) values: [[f32; LANES]; SUM_COUNT],
     /// Each value's limit `2^L` (`Params::limit_bits`): a finite value fits below it.
-    limits: [f64; SUM_COUNT],
+    pub(crate) limits: [f64; SUM_COUNT],
 }
 
 impl Block {
-    fn new(params: &Params) -> Block {
+    pub(crate) fn new(params: &Params) -> Block {
         Block {
             limits: std::array::from_fn(|q| 2f64.powi(params.limit_bits[QUANTITY_OF_SUM[q]])),
             cols: [0; LANES],
