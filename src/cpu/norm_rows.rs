@@ -23,16 +23,23 @@
 //!    units per cell, `Grid::centre_lattice`). At a cell `X` one scan of the candidates
 //!    gives the owner `o` (the smallest `(k_v(X), v)`) and each other candidate's margin
 //!    `m_b = k_b(X) − k_o(X) − [b < o]` (at least 0: a lower index that ties would have
-//!    won). Both keys change by at most `|ΔX|` when `X` moves by `ΔX` (`|X − px|` does, and
-//!    so do a sum with a constant and a maximum with one), so their difference by at most
-//!    `2|ΔX|`: `o` still beats `b` (strictly, or on a tie with `b > o`) at every `X + ΔX`
-//!    with `2|ΔX| ≤ m_b`. Hence `o` owns the next `min_b m_b / (2S)` cells (integer
-//!    division: whole cells) as well, without looking at them, and the walk scans again at
-//!    the first cell after those. Between two vehicles whose Vs slope against each other
-//!    the margin shrinks at exactly `2S` per cell, so the walk lands on the boundary in one
-//!    step; where it shrinks at `S` per cell (an L∞ flat bottom against a side), it halves
-//!    the distance left each step. A row of a segment costs a scan per step, a few steps
-//!    per run of one owner, and a write per cell.
+//!    won); `o` keeps beating `b` (strictly, or on a tie with `b > o`) at `X + t` while
+//!    `h_b = k_b − k_o` has fallen by at most `m_b` from `X` to `X + t`. Two bounds give a
+//!    `t_b` up to which that holds for every `t ≤ t_b`:
+//!    - *Lipschitz*: each key changes by at most `t` when `X` moves by `t` (`|X − px|`
+//!      does, and so do a sum with a constant and a maximum with one), so `h_b` by at most
+//!      `2t`: it holds for `t ≤ m_b / 2`.
+//!    - *Pieces*: each key is linear, with slope −1, 0 or 1, between its breakpoints
+//!      (L1: `px`; L∞: `px ± |Y − py|`), so `h_b` is linear with slope `s` up to the first
+//!      breakpoint `E` of either key after `X`: it holds for `t ≤ E − X` when `s ≥ 0`,
+//!      and for `t ≤ min(E − X, m_b / |s|)` otherwise.
+//!
+//!    `t_b` is the larger of the two (integer divisions round down, so both stay within
+//!    what holds). Hence `o` owns the next `min_b t_b / S` cells as well, without looking
+//!    at them, and the walk scans again at the first cell after those: at the next
+//!    breakpoint where two Vs run parallel, at the boundary itself where they slope
+//!    against each other. A row of a segment costs a scan per step, a few steps per run
+//!    of one owner, and a write per cell.
 //!
 //! Only inside cells are written; the walk itself does not look at which cells are inside
 //! (a run may cross outside cells, which keep `OUTSIDE`). All arithmetic is on `u64` and
@@ -44,7 +51,7 @@ use rayon::prelude::*;
 use crate::buckets::Buckets;
 use crate::cpu::assign::{candidates, seed};
 use crate::grid::{Grid, LatticePoint, SUBCELL};
-use crate::metric::{self, key, LatticeNorm, Linf, L1};
+use crate::metric::{self, key, LatticeNorm, Linf, Norm, L1};
 use crate::shader_data::{Params, OUTSIDE, TILE};
 
 /// Rows per segment: the unit of parallel work.
@@ -152,35 +159,79 @@ fn assign_with<N: LatticeNorm + 'static>(
 
 /// Step 3 along one row: the owners of cells `[i0, i1)` among `row`, written into the
 /// inside cells of `out` (the whole row); returns the scans made.
+#[inline(never)]
 fn walk<N: LatticeNorm>(row: &[Candidate], i0: u32, i1: u32, out: &mut [u32]) -> u64 {
     let mut scans = 0;
+    let Some(&first) = row.first() else {
+        // No candidate (never so for a vehicle in the buckets): no owner, as the twin says.
+        for cell in &mut out[i0 as usize..i1 as usize] {
+            if *cell != OUTSIDE {
+                *cell = u32::MAX;
+            }
+        }
+        return scans;
+    };
     let mut i = i0;
     while i < i1 {
         let x = i64::from(Grid::centre_lattice(i));
         let key_at = |c: &Candidate| N::key((x - c.px).unsigned_abs(), c.dy);
-        let (mut best_key, mut owner) = (u64::MAX, u32::MAX);
-        for c in row {
-            let k = key_at(c);
-            if (k, c.v) < (best_key, owner) {
-                (best_key, owner) = (k, c.v);
+        let (mut best_key, mut o) = (key_at(&first), first);
+        for c in &row[1..] {
+            let key = key_at(c);
+            if (key, c.v) < (best_key, o.v) {
+                (best_key, o) = (key, *c);
             }
         }
-        let mut margin = u64::MAX;
-        for c in row.iter().filter(|c| c.v != owner) {
-            // k > best_key when c.v < owner (else c would own the cell), so no underflow.
-            margin = margin.min(key_at(c) - best_key - u64::from(c.v < owner));
+        let (slope_o, end_o) = piece::<N>(&o, x);
+        // How far right of x (lattice units) the owner keeps beating every rival.
+        let mut reach = i64::MAX;
+        for c in row.iter().filter(|c| c.v != o.v) {
+            // key > best_key when c.v < o.v (else c would own the cell): no underflow.
+            let margin = (key_at(c) - best_key - u64::from(c.v < o.v)) as i64;
+            if margin / 2 >= reach {
+                // The Lipschitz bound alone reaches as far: c cannot shorten the reach.
+                continue;
+            }
+            let (slope_c, end_c) = piece::<N>(c, x);
+            let (slope, end) = (slope_c - slope_o, end_c.min(end_o) - x);
+            let along = if slope >= 0 {
+                end
+            } else {
+                end.min(margin / -slope)
+            };
+            reach = reach.min(along.max(margin / 2));
         }
         scans += 1;
-        let more = margin / (2 * SUBCELL as u64);
+        let more = (reach / SUBCELL) as u64;
         let end = (u64::from(i) + 1 + more).min(u64::from(i1)) as u32;
         for cell in &mut out[i as usize..end as usize] {
             if *cell != OUTSIDE {
-                *cell = owner;
+                *cell = o.v;
             }
         }
         i = end;
     }
     scans
+}
+
+/// The slope of `c`'s key along the row just right of `x` (−1, 0 or 1) and where that
+/// linear piece ends: the key's next breakpoint after `x` (`i64::MAX` for none). L1: the
+/// V's bottom `px`; L∞: the flat bottom's ends `px ± dy`.
+fn piece<N: LatticeNorm>(c: &Candidate, x: i64) -> (i64, i64) {
+    let (u, dy) = (x - c.px, c.dy as i64);
+    if N::NORM == Norm::Linf {
+        if u >= dy {
+            (1, i64::MAX)
+        } else if u >= -dy {
+            (0, c.px + dy)
+        } else {
+            (-1, c.px - dy)
+        }
+    } else if u >= 0 {
+        (1, i64::MAX)
+    } else {
+        (-1, c.px)
+    }
 }
 
 #[cfg(test)]
@@ -295,8 +346,8 @@ mod tests {
 
     #[test]
     fn long_runs_take_few_scans() {
-        // Two vehicles on a 200 × 200 grid: every row is two runs, a handful of scans
-        // each (the walk halves the distance left under L∞), far fewer than its cells.
+        // Two vehicles on a 200 × 200 grid: every row is two runs, a few scans each, far
+        // fewer than its cells.
         for metric in [metric::kind::L1, metric::kind::LINF] {
             let (w, h) = (200, 200);
             let params = Params {

@@ -180,6 +180,7 @@ impl RunBlock {
     /// block sums, and the twin's checks per block; a block that fails them is checked
     /// cell by cell, its lowest bad-density and unfit cells noted in `flags`.
     #[allow(clippy::too_many_arguments)]
+    #[inline(never)]
     fn run(
         &mut self,
         params: &Params,
