@@ -352,20 +352,25 @@ pub fn cost_kernels(
 mod tests {
     use super::*;
 
-    #[test]
-    fn kernels_times_scales_give_f_and_its_derivative() {
-        let h = 0.01;
-        let costs = [
+    /// Every kind of cost, the power on both sides of 1, and an expression with `exp`
+    /// (the CPU evaluators' own kernel), a square root and a kink.
+    fn every_cost() -> [Cost; 6] {
+        [
             Cost::Squared,
             Cost::Distance,
             Cost::Exponential { scale: 0.3 },
             Cost::Power { exponent: 1.5 },
             Cost::Power { exponent: 0.5 },
             Cost::Expression {
-                expr: "x^2 + sqrt(x)".into(),
+                expr: "x^2 + sqrt(x + 0.01) + abs(x - 0.2) * 3 + exp(-x / 0.3)".into(),
             },
-        ];
-        for c in costs {
+        ]
+    }
+
+    #[test]
+    fn kernels_times_scales_give_f_and_its_derivative() {
+        let h = 0.01;
+        for c in every_cost() {
             let c = PackedCost::new(&c).unwrap().for_diameter(300.0);
             let (k, a, b) = c.code(h);
             let (fs, gs) = c.scales(h);
@@ -392,16 +397,6 @@ mod tests {
     #[test]
     fn block_kernels_equal_the_kernel_lane_by_lane() {
         let h = 0.01;
-        let costs = [
-            Cost::Squared,
-            Cost::Distance,
-            Cost::Exponential { scale: 0.3 },
-            Cost::Power { exponent: 1.5 },
-            Cost::Power { exponent: 0.5 },
-            Cost::Expression {
-                expr: "x^2 + sqrt(x + 0.01) + abs(x - 0.2) * 3".into(),
-            },
-        ];
         // Zero, lattice-pitch and cell-scale squared distances, a full block and a short one.
         let d2: Vec<f32> = (0..expr::LANES)
             .map(|k| match k % 4 {
@@ -410,7 +405,7 @@ mod tests {
                 _ => 0.37 * k as f32 * k as f32,
             })
             .collect();
-        for c in costs {
+        for c in every_cost() {
             let c = PackedCost::new(&c).unwrap().for_diameter(300.0);
             let (k, a, b) = c.code(h);
             let mut lanes = c.program.as_ref().map(|p| {

@@ -4,7 +4,9 @@
 //! evaluator: the same primitives, operation by operation over the block).
 
 use super::program::{apply, Op, Program, Slot};
-use super::real::{pow, powi, sign, Real};
+use super::real::{
+    cos_f32, cos_reduced, exp_f32, pow, powi, sign, sin_cos_fast, sin_f32, sin_reduced, Real,
+};
 use std::cell::RefCell;
 
 thread_local! {
@@ -126,13 +128,13 @@ impl Lanes {
                 Op::Div(a, b) => map2(out, v(a), v(b), |x, y| x / y),
                 Op::PowI(a, p) => map1(out, v(a), |x| powi(x, p)),
                 Op::Pow(a, b) => map2(out, v(a), v(b), pow),
-                Op::Exp(a) => map1(out, v(a), Real::exp),
+                Op::Exp(a) => map1(out, v(a), exp_f32),
                 Op::Ln(a) => map1(out, v(a), Real::ln),
                 Op::Sqrt(a) => map1(out, v(a), Real::sqrt),
                 Op::Abs(a) => map1(out, v(a), Real::abs),
                 Op::Sign(a) => map1(out, v(a), sign),
-                Op::Sin(a) => map1(out, v(a), Real::sin),
-                Op::Cos(a) => map1(out, v(a), Real::cos),
+                Op::Sin(a) => sin_cos_lanes(out, v(a), sin_reduced, sin_f32),
+                Op::Cos(a) => sin_cos_lanes(out, v(a), cos_reduced, cos_f32),
                 Op::Tan(a) => map1(out, v(a), Real::tan),
                 Op::Atan2(a, b) => map2(out, v(a), v(b), Real::atan2),
                 Op::Min(a, b) => map2(out, v(a), v(b), Real::min),
@@ -156,6 +158,24 @@ impl Lanes {
 fn map1(out: &mut [f32], a: &[f32], f: impl Fn(f32) -> f32) {
     for (o, &a) in out.iter_mut().zip(a) {
         *o = f(a);
+    }
+}
+
+/// `sin` or `cos` over the lanes: the branch-free `fast` on every lane (a loop that
+/// vectorizes), then `full` again on the lanes outside its range (`sin_cos_fast`), which
+/// gives each lane exactly `full`'s value.
+fn sin_cos_lanes(out: &mut [f32], a: &[f32], fast: impl Fn(f32) -> f32, full: fn(f32) -> f32) {
+    let mut slow = false;
+    for (o, &a) in out.iter_mut().zip(a) {
+        *o = fast(a);
+        slow |= !sin_cos_fast(a);
+    }
+    if slow {
+        for (o, &a) in out.iter_mut().zip(a) {
+            if !sin_cos_fast(a) {
+                *o = full(a);
+            }
+        }
     }
 }
 

@@ -43,7 +43,7 @@ mod wgsl;
 pub use eval::{Lanes, LANES};
 pub use parse::{parse, Func, MAX_DEPTH};
 pub use program::{Op, Program, Slot, LOG10_E, MAX_INTEGER_POWER, MAX_OPS};
-pub use real::{pow, powi, sign, Real};
+pub use real::{cos_f32, exp_f32, pow, powi, sign, sin_f32, Real, SIN_COS_FAST_LIMIT};
 pub use wgsl::literal;
 
 use crate::Result;
