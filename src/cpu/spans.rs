@@ -516,12 +516,14 @@ pub(crate) fn sum_f64(v: &[f32]) -> (f64, f32, f32) {
 /// The sums of the inside cells of columns `[a, b)` of row `j` (`row` its owner grid,
 /// read for which cells are inside unless `solid`; `row_w` its densities) owned by the
 /// vehicle at `p`, in blocks of up to [`LANES`] cells: the block's offsets and squared
-/// distances, its cost kernels in one call (`cost::cost_kernels`), then the six products,
-/// each summed over the block in `f64` ([`sum_f64`]) and added to the run's sums. Each cell's values are the twin's
-/// (`cpu::reduce::cell_values` under L2). They are checked as the twin checks them, once
-/// per block: the largest exponent of each value against its quantity's limit, and flags
-/// for a bad density or a negative cost; only a block that fails is checked again cell by
-/// cell, to note its lowest failing cells in `flags`.
+/// distances, its cost kernels in one call (`cost::cost_kernels`), then its sums and
+/// checks in one pass ([`block_sums`]: `f32` partial sums of five products, bounds of the
+/// values from the block's largest factors). A block that pass cannot vouch for takes the
+/// exact path: the twin's six values per cell (`cpu::reduce::cell_values` under L2), each
+/// summed over the block in `f64` ([`sum_f64`]) and checked as the twin checks them, the
+/// largest exponent of each value against its quantity's limit and flags for a bad density
+/// or a negative cost; a block that fails is checked again cell by cell, to note its
+/// lowest failing cells in `flags`.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
 fn cells(
@@ -567,17 +569,33 @@ fn cells(
         if n == 0 {
             continue;
         }
+        // Padded to a multiple of the partial sums' lanes with copies of the last cell of
+        // density 0, which add nothing and raise no bound (`block_sums`).
+        let m = n.next_multiple_of(PARTIAL_LANES);
+        const _: () = assert!(LANES % PARTIAL_LANES == 0);
+        for k in n..m {
+            blk.cols[k] = blk.cols[n - 1];
+            blk.w[k] = 0.0;
+        }
         // Grid::centre_lattice(c) − p.x in i32 (lattice coordinates are below 2^30), and
         // the division by SUBCELL = 2^16 as an exact multiplication.
         const _: () = assert!(SUBCELL == 1 << 16);
         let from = (1i32 << 15) - p.x;
-        for ((o, d2), &c) in blk.ox[..n].iter_mut().zip(&mut blk.d2[..n]).zip(&blk.cols) {
+        for ((o, d2), &c) in blk.ox[..m].iter_mut().zip(&mut blk.d2[..m]).zip(&blk.cols) {
             let ox = (((c as i32) << 16) + from) as f32 * (1.0 / 65536.0);
             *o = ox;
             *d2 = ox * ox + oy * oy;
         }
         let e = expression.as_mut().map(|(p, l)| (*p, &mut **l));
-        cost_kernels(kind, ca, cb, e, &blk.d2[..n], &mut blk.kf, &mut blk.kg);
+        cost_kernels(kind, ca, cb, e, &blk.d2[..m], &mut blk.kf, &mut blk.kg);
+        cells += n as u32;
+        let (w, ox, kf, kg) = (&blk.w[..m], &blk.ox[..m], &blk.kf[..m], &blk.kg[..m]);
+        if let Some(sums) = block_sums(w, ox, kf, kg, oy, limits) {
+            for (a, s) in acc.iter_mut().zip(sums) {
+                *a += s;
+            }
+            continue;
+        }
         // The six values per cell (the twin's `cell_values`), padded with zeros to a
         // multiple of the summing lanes.
         let padded = n.next_multiple_of(SUM_LANES);
@@ -624,9 +642,110 @@ fn cells(
                 }
             }
         }
-        cells += n as u32;
     }
     (acc, cells)
+}
+
+/// Lanes of the partial sums in [`block_sums`].
+const PARTIAL_LANES: usize = 8;
+
+/// The six sums of one block of cells (densities `w`, x offsets `ox`, the cost kernel `kf`,
+/// `kg`, all as long, a multiple of [`PARTIAL_LANES`]; the y offset `oy` shared), in
+/// `f64`, when every cell's six values (`cell_values`) surely fit their `limits`, are
+/// finite, the densities not negative and the costs not negative; `None` otherwise, and
+/// then the caller sums the block value by value and checks its cells one by one.
+///
+/// Vectorizable: the products `w`, `w·ox`, `w·k_f`, `w·k_g`, `w·k_g·ox` are summed in `f32`
+/// over [`PARTIAL_LANES`] partial sums, each of at most 8 cells of a 64-cell block, whose
+/// halves are added in `f32` and the four results in `f64` (within 9 roundings of 2^-24 of
+/// the sum of the magnitudes, in an order fixed by the length); the `y` moments are `oy`
+/// times the first and fourth. The checks bound each value by the block's largest `w`,
+/// `|k_g|`, `k_f` and `|ox|` (the columns ascend, so `|ox|` is largest at an end) with room
+/// for the `f32` roundings; sums that are not finite (a value that is not, or `f32` partial
+/// sums past their range) and negative smallest `w` or `k_f` send the block to the exact
+/// path, which then decides.
+#[inline(always)]
+fn block_sums(
+    w: &[f32],
+    ox: &[f32],
+    kf: &[f32],
+    kg: &[f32],
+    oy: f32,
+    limits: &[f64; SUM_COUNT],
+) -> Option<[f64; SUM_COUNT]> {
+    const L: usize = PARTIAL_LANES;
+    let n = w.len();
+    debug_assert!(n % L == 0 && n > 0);
+    let (ox, kf, kg) = (&ox[..n], &kf[..n], &kg[..n]);
+    let mut s = [[0f32; L]; 5];
+    let (mut w_max, mut w_min, mut kf_max, mut kf_min, mut kg_max) =
+        ([0f32; L], [0f32; L], [0f32; L], [0f32; L], [0f32; L]);
+    for (((w, ox), kf), kg) in w
+        .chunks_exact(L)
+        .zip(ox.chunks_exact(L))
+        .zip(kf.chunks_exact(L))
+        .zip(kg.chunks_exact(L))
+    {
+        for l in 0..L {
+            let (w, ox, kf, kg) = (w[l], ox[l], kf[l], kg[l]);
+            let wg = w * kg;
+            s[0][l] += w;
+            s[1][l] += w * ox;
+            s[2][l] += w * kf;
+            s[3][l] += wg;
+            s[4][l] += wg * ox;
+            // Plain comparisons: NaN is told by the sums.
+            let g = kg.abs();
+            w_max[l] = if w > w_max[l] { w } else { w_max[l] };
+            w_min[l] = if w < w_min[l] { w } else { w_min[l] };
+            kf_max[l] = if kf > kf_max[l] { kf } else { kf_max[l] };
+            kf_min[l] = if kf < kf_min[l] { kf } else { kf_min[l] };
+            kg_max[l] = if g > kg_max[l] { g } else { kg_max[l] };
+        }
+    }
+    #[inline(always)]
+    fn total(v: &[f32; L]) -> f64 {
+        let h: [f32; 4] = std::array::from_fn(|l| v[l] + v[l + 4]);
+        (f64::from(h[0]) + f64::from(h[1])) + (f64::from(h[2]) + f64::from(h[3]))
+    }
+    #[inline(always)]
+    fn fold(v: &[f32; L], pick: impl Fn(f32, f32) -> f32) -> f32 {
+        let h: [f32; 4] = std::array::from_fn(|l| pick(v[l], v[l + 4]));
+        pick(pick(h[0], h[1]), pick(h[2], h[3]))
+    }
+    let larger = |a: f32, b: f32| if a > b { a } else { b };
+    let smaller = |a: f32, b: f32| if a < b { a } else { b };
+    let (sw, swg) = (total(&s[0]), total(&s[3]));
+    let sums = [
+        sw,
+        total(&s[1]),
+        f64::from(oy) * sw,
+        total(&s[2]),
+        total(&s[4]),
+        f64::from(oy) * swg,
+    ];
+    let finite = sums.iter().fold(0.0, |a, &v| a + v * 0.0) == 0.0;
+    if !finite || fold(&w_min, smaller) < 0.0 || fold(&kf_min, smaller) < 0.0 {
+        return None;
+    }
+    let x = f64::from(ox[0].abs().max(ox[n - 1].abs()));
+    let y = f64::from(oy.abs());
+    // Two f32 roundings at most per value: (1 + 2^-24)^2 < 1 + 1e-6.
+    let w = f64::from(fold(&w_max, larger)) * (1.0 + 1e-6);
+    let g = w * f64::from(fold(&kg_max, larger));
+    let bounds = [
+        w,
+        w * x,
+        w * y,
+        w * f64::from(fold(&kf_max, larger)),
+        g * x,
+        g * y,
+    ];
+    let fit = bounds
+        .iter()
+        .zip(limits)
+        .fold(true, |all, (b, l)| all & (b < l));
+    fit.then_some(sums)
 }
 
 /// Columns per block of precomputed density moments.
