@@ -30,10 +30,13 @@
 //!   from per-column and per-row factors, an expression over blocks with its `y`- and
 //!   `t`-only operations once per row). Then per block: the offsets and squared
 //!   distances, the cost kernel and its derivative in one call (`cost::cost_kernels`, one
-//!   match on the kind per block; an expression cost over the block), the six products,
-//!   their `f64` block sums and the checks of the twin (`density_is_bad`, `values_fit`)
-//!   as block-wide sums, maxima and minima; a block that fails them is checked again cell
-//!   by cell, so the error names the same lowest cell as the twin's.
+//!   match on the kind per block; an expression cost over the block), then in one pass
+//!   ([`block_sums`]) five products summed in `f32` over 8 partial lanes (each at most 8
+//!   cells) and added in `f64`, and the twin's checks (`density_is_bad`, `values_fit`) as
+//!   bounds from the block's largest density, kernel values and offsets. A block those
+//!   bounds cannot vouch for takes the twin's six values per cell, their `f64` sums and
+//!   checks; one that fails them is checked again cell by cell, so the error names the
+//!   same lowest cell as the twin's.
 //!
 //! For the squared cost each run of cells `[a, b)` of one owner needs `Σw`, `Σw·o` and
 //! `Σw·|o|²` (o the cell's offset from the vehicle, cell units). From the run's moments
