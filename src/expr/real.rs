@@ -358,6 +358,9 @@ mod tests {
             worst_cos.0,
             worst_cos.1
         );
+        // The comparator sees a relative error of 4e-7 (6 ulp at sin 0.5).
+        let wrong = f64::from(sin_f32(0.5) * (1.0 + 4e-7));
+        assert!((wrong - 0.5f64.sin()).abs() / ulp(0.5f64.sin()) > 2.5);
         for x in [f32::INFINITY, f32::NEG_INFINITY, f32::NAN] {
             assert!(sin_f32(x).is_nan() && cos_f32(x).is_nan(), "{x}");
         }
