@@ -4,20 +4,23 @@
 // 1. seed: among the previous iteration's owners of the tile's cells (still in `owners`),
 //    the one nearest the tile's centre by an f32 key, one atomicMin over the lanes;
 //    without one (the first iteration), a ring search of the bucket grid on one lane,
-//    within a budget of bucket visits;
+//    within a budget of bucket visits, then a walk towards the grid's middle bucket;
 // 2. bound: the seed's exact keys to the tile's four corners;
-// 3. gather, the bucket rows split over the lanes: each row the bound reaches, cut to the
-//    columns its band can hold a candidate in (one contiguous run of `bucket_vehicles`),
-//    each vehicle of the run tested (an f32 test that never rejects a true candidate)
-//    and kept with its position in workgroup memory, up to CAPACITY;
-// 4. pick: each lane scans the list for its cell, an f32 pre-filter first and the exact
-//    64-bit key only for a candidate that may be as near as the best so far. When the
-//    tile had more than CAPACITY candidates, the best of the list bounds the lane's own
-//    search: the bucket rows within that distance of its cell, each cut to the cell's
-//    disc (a short walk: the list's best is near). No lane scans all buckets in range.
-// Every loop is bounded by the candidates near one tile or cell, not by the vehicle
-// count: Mesa's lavapipe ends every loop of an invocation after 65,535 iterations in all
-// (later loops then run once), which silently gives wrong owners.
+// 3. gather, the bucket rows split over the lanes, nearest the tile's centre first: each
+//    row the bound reaches, cut to the columns its band can hold a candidate in (one
+//    contiguous run of `bucket_vehicles`, read outward from the centre's column),
+//    each vehicle of the run tested (f32 tests that never reject a true candidate) and
+//    kept with its position in workgroup memory, CAPACITY at a time (a round);
+// 4. pick: each lane scans the round's list for its cell, an f32 pre-filter first and the
+//    exact 64-bit key only for a candidate that may be as near as the best so far; then
+//    the bounds tighten for the next round (the worst lane's best so far bounds every
+//    owner's distance to the tile, and the lane's best nearest to the farthest corner
+//    replaces the seed when its corner keys are smaller; each lane cuts the rest of the
+//    row it is reading to them), until no lane has rows or a candidate left.
+// Every loop is bounded by the candidates near one tile, not by the vehicle count (a lane
+// runs one scan iteration per candidate of its tile and its share of the reads): Mesa's
+// lavapipe ends every loop of an invocation after 65,535 iterations in all (later loops
+// then run once), which silently gives wrong owners.
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> positions: array<vec2<i32>>;
@@ -40,6 +43,10 @@ var<workgroup> any_inside: atomic<u32>;
 // The seed: the f32 key's bits with the lane in the low byte, then the vehicle.
 var<workgroup> seed_key: atomic<u32>;
 var<workgroup> seed_vehicle: atomic<u32>;
+// Set by a lane with rows or a candidate left for the next round.
+var<workgroup> pending: atomic<u32>;
+// The bits of the largest of the inside lanes' best f32 keys (times MARGIN).
+var<workgroup> reach_key: atomic<u32>;
 
 // Bucket column (axis 0) or row (axis 1) of lattice coordinate x, clamped.
 // Twin: Buckets::coordinate.
@@ -77,10 +84,8 @@ fn bucket_above(x: i32, r: u32, axis: u32) -> u32 {
     return min(reach / u32(params.bucket_size), last);
 }
 
-// The norm's key between a and b in f32, within a relative 2^-21 of the exact key
-// (|a - b| < 2^31 per axis).
-fn approx_key(a: vec2<i32>, b: vec2<i32>) -> f32 {
-    let d = abs(vec2<f32>(a - b));
+// The norm's key of the offset d (non-negative) in f32.
+fn approx_norm(d: vec2<f32>) -> f32 {
     if (params.metric == METRIC_L1) {
         return d.x + d.y;
     }
@@ -88,6 +93,32 @@ fn approx_key(a: vec2<i32>, b: vec2<i32>) -> f32 {
         return max(d.x, d.y);
     }
     return d.x * d.x + d.y * d.y;
+}
+
+// The norm's key between a and b in f32, within a relative 2^-21 of the exact key
+// (|a - b| < 2^31 per axis).
+fn approx_key(a: vec2<i32>, b: vec2<i32>) -> f32 {
+    return approx_norm(abs(vec2<f32>(a - b)));
+}
+
+// The f32 key of the distance from p to the rectangle [lo, hi], as approx_key.
+fn gap_key(p: vec2<i32>, lo: vec2<i32>, hi: vec2<i32>) -> f32 {
+    return approx_norm(vec2<f32>(max(max(lo - p, p - hi), vec2<i32>(0))));
+}
+
+// The largest of four exact keys.
+fn max_key(a: vec2<u32>, b: vec2<u32>, c: vec2<u32>, d: vec2<u32>) -> vec2<u32> {
+    var m = a;
+    if (less64(m, b)) {
+        m = b;
+    }
+    if (less64(m, c)) {
+        m = c;
+    }
+    if (less64(m, d)) {
+        m = d;
+    }
+    return m;
 }
 
 // An exact 64-bit key in f32 (relative error below 2^-23).
@@ -105,6 +136,15 @@ fn key_to_rect(p: vec2<i32>, lo: vec2<i32>, hi: vec2<i32>) -> vec2<u32> {
 fn sqrt_upper(d2: vec2<u32>) -> u32 {
     let approx = sqrt(f32(d2.y) * 4294967296.0 + f32(d2.x));
     return u32(min(approx * (1.0 + 1e-5) + 2.0, 2147483648.0));
+}
+
+// The distance along one axis an f32 key can stand for, never smaller (at most 2^31).
+fn reach_radius(f: f32) -> u32 {
+    var r = f;
+    if (params.metric != METRIC_L1 && params.metric != METRIC_LINF) {
+        r = sqrt(f);
+    }
+    return u32(min(r * (1.0 + 1e-5) + 2.0, 2147483648.0));
 }
 
 // The distance along one axis a key can stand for, never smaller: the key itself for L1
@@ -188,12 +228,6 @@ fn row_columns(by: u32, lo: vec2<i32>, hi: vec2<i32>, k0: vec2<u32>, k1: vec2<u3
     return hull(c, disc_columns(hi, k3, by));
 }
 
-// The bucket columns of row `by` within the key `key` of the point c: for L2 its disc,
-// for L1 and L∞ its diamond or square (the bound of a one-point rectangle).
-fn cell_columns(c: vec2<i32>, key: vec2<u32>, by: u32) -> vec2<u32> {
-    return row_columns(by, c, c, key, key, key, key, key);
-}
-
 // Step 3's test, never false for a vehicle that can own a cell of the tile: for L2, as
 // near as the seed to some corner (the difference of two squared distances is affine, so
 // a vehicle nearer than the seed to some cell is to some corner), within MARGIN in f32;
@@ -204,6 +238,17 @@ fn may_own(p: vec2<i32>, lo: vec2<i32>, hi: vec2<i32>, keys: vec4<f32>, bound: v
     }
     return approx_key(p, lo) <= keys.x || approx_key(p, vec2<i32>(lo.x, hi.y)) <= keys.y
         || approx_key(p, vec2<i32>(hi.x, lo.y)) <= keys.z || approx_key(p, hi) <= keys.w;
+}
+
+// The columns of row `by` that can hold a candidate (row_columns), cut to those within
+// `reach` (an axis distance) of the rectangle [lo, hi]; (1, 0) for none.
+// Twin: assign::cut_columns.
+fn cut_columns(by: u32, lo: vec2<i32>, hi: vec2<i32>, k0: vec2<u32>, k1: vec2<u32>, k2: vec2<u32>, k3: vec2<u32>, bound: vec2<u32>, reach: u32) -> vec2<u32> {
+    if (band_gap(lo.y, hi.y, by) > reach) {
+        return vec2<u32>(1u, 0u);
+    }
+    let cols = row_columns(by, lo, hi, k0, k1, k2, k3, bound);
+    return vec2<u32>(max(cols.x, bucket_below(lo.x, reach, 0u)), min(cols.y, bucket_above(hi.x, reach, 0u)));
 }
 
 // Bucket (bx, by) of ring r around (cx, cy), q-th of its 8r (1 for r = 0).
@@ -227,8 +272,9 @@ fn ring_bucket(cx: i32, cy: i32, r: i32, q: i32) -> vec2<i32> {
 
 // Step 1 without previous owners: the nearest vehicle (by f32 key) in the first ring of
 // buckets around the target's that holds one, within a budget of SEED_BUDGET bucket
-// visits (then the first listed vehicle: any vehicle gives an exact bound, a far one a
-// slower tile). Twin: assign::seed.
+// visits, else the nearest in the first bucket holding one on the straight walk to the
+// grid's middle bucket, else the first listed vehicle (any vehicle gives an exact bound,
+// a far one slower first rounds). Twin: assign::seed.
 fn ring_seed(target_point: vec2<i32>) -> u32 {
     let cx = i32(bucket_coordinate(target_point.x, 0u));
     let cy = i32(bucket_coordinate(target_point.y, 1u));
@@ -257,31 +303,28 @@ fn ring_seed(target_point: vec2<i32>) -> u32 {
             break;
         }
     }
-    return select(best_v, bucket_vehicles[0], best_v == NONE);
-}
-
-// The nearest of the vehicles in `bucket_vehicles[first, end)` to c, folded into best.
-fn scan_slots(first: u32, end: u32, c: vec2<i32>, best: ptr<function, vec4<u32>>) {
-    var best_d = (*best).xy;
-    var best_v = (*best).z;
-    var best_f = bitcast<f32>((*best).w);
-    for (var k = first; k < end; k++) {
-        let v = bucket_vehicles[k];
-        let p = positions[v];
-        let f = approx_key(p, c);
-        if (f <= best_f * MARGIN) {
-            let d = dist_key(params.metric, p, c);
-            if (nearer(d, v, best_d, best_v)) {
+    // Past the budget: the first bucket that holds a vehicle on the way from the target's
+    // bucket to the grid's middle one (a vehicle on the near side of a far cluster).
+    let mid = vec2<i32>(cols / 2, rows / 2);
+    let dx = mid.x - cx;
+    let dy = mid.y - cy;
+    let steps = max(abs(dx), abs(dy));
+    for (var s = 0; s <= steps && best_v == NONE; s++) {
+        let b = vec2<i32>(cx + select(0, dx * s / steps, steps > 0), cy + select(0, dy * s / steps, steps > 0));
+        let bucket = u32(b.y) * params.bucket_cols + u32(b.x);
+        for (var k = bucket_starts[bucket]; k < bucket_starts[bucket + 1u]; k++) {
+            let v = bucket_vehicles[k];
+            let d = approx_key(positions[v], target_point);
+            if (d < best_d || (d == best_d && v < best_v)) {
                 best_d = d;
                 best_v = v;
-                best_f = f;
             }
         }
     }
-    *best = vec4<u32>(best_d, best_v, bitcast<u32>(best_f));
+    return select(best_v, bucket_vehicles[0], best_v == NONE);
 }
 
-// Step 4 over the list's first `count` entries, for the cell centred at c.
+// Step 4 over the chunk's first `count` entries, for the cell centred at c.
 fn scan(count: u32, c: vec2<i32>, best: ptr<function, vec4<u32>>) {
     // best: (key lo, key hi, vehicle, f32 key bits)
     var best_d = (*best).xy;
@@ -329,6 +372,8 @@ fn assign(
         atomicStore(&seed_vehicle, NONE);
         atomicStore(&cand_count, 0u);
         atomicStore(&any_inside, 0u);
+        atomicStore(&pending, 0u);
+        atomicStore(&reach_key, 0u);
     }
     workgroupBarrier();
 
@@ -354,66 +399,167 @@ fn assign(
         atomicStore(&seed_vehicle, ring_seed(centre));
     }
     let v0 = workgroupUniformLoad(&seed_vehicle);
+    if (lane == 0u) {
+        atomicStore(&seed_key, NONE);
+    }
 
     // Step 2: the bound, the seed's keys to the corners.
-    let p0 = positions[v0];
-    let k0 = dist_key(params.metric, p0, lo);
-    let k1 = dist_key(params.metric, p0, vec2<i32>(lo.x, hi.y));
-    let k2 = dist_key(params.metric, p0, vec2<i32>(hi.x, lo.y));
-    let k3 = dist_key(params.metric, p0, hi);
-    var bound = k0;
-    for (var q = 0u; q < 3u; q++) {
-        let d = select(select(k1, k2, q == 1u), k3, q == 2u);
-        if (less64(bound, d)) {
-            bound = d;
-        }
-    }
-    let keys = vec4<f32>(key_f32(k0), key_f32(k1), key_f32(k2), key_f32(k3)) * MARGIN;
+    var v_seed = v0;
+    var p0 = positions[v0];
+    var k0 = dist_key(params.metric, p0, lo);
+    var k1 = dist_key(params.metric, p0, vec2<i32>(lo.x, hi.y));
+    var k2 = dist_key(params.metric, p0, vec2<i32>(hi.x, lo.y));
+    var k3 = dist_key(params.metric, p0, hi);
+    var bound = max_key(k0, k1, k2, k3);
+    var keys = vec4<f32>(key_f32(k0), key_f32(k1), key_f32(k2), key_f32(k3)) * MARGIN;
     let r = key_radius(bound);
     let row0 = bucket_below(lo.y, r, 1u);
     let row1 = bucket_above(hi.y, r, 1u);
 
-    // Step 3: gather, the rows split over the lanes.
-    for (var row = row0 + lane; row <= row1; row += LANES) {
-        let cols = row_columns(row, lo, hi, k0, k1, k2, k3, bound);
-        if (cols.x <= cols.y) {
-            let end = bucket_starts[row * params.bucket_cols + cols.y + 1u];
-            for (var k = bucket_starts[row * params.bucket_cols + cols.x]; k < end; k++) {
-                let v = bucket_vehicles[k];
-                let p = positions[v];
-                if (may_own(p, lo, hi, keys, bound)) {
-                    let slot = atomicAdd(&cand_count, 1u);
-                    if (slot < CAPACITY) {
-                        cand_v[slot] = v;
-                        cand_p[slot] = p;
-                    }
-                }
-            }
-        }
-    }
-    workgroupBarrier();
-
-    // Step 4: each lane picks its cell's owner among the candidates; when there were more
-    // than CAPACITY, the best of the first CAPACITY bounds the cell's own search: the rows
-    // within that distance of the cell, each cut to its disc.
-    if (!inside) {
-        return;
-    }
+    // Steps 3 and 4 in rounds: the lanes gather (each its own bucket rows) until the
+    // workgroup's list holds CAPACITY candidates or the rows are done, then every inside
+    // lane scans the list for its cell; a candidate that found the list full is taken
+    // again in the next round. After each round the bound tightens: the worst cell's best
+    // so far bounds every cell's owner (`reach`: a candidate lies within it of the tile),
+    // and the lane's best whose farthest corner is nearest replaces the seed when its keys
+    // are smaller. Twin: assign::tile_owners.
     let c = vec2<i32>(centre_lattice(i), centre_lattice(j));
     var best = vec4<u32>(NONE, NONE, NONE, bitcast<u32>(3.4e38));
-    let count = atomicLoad(&cand_count);
-    scan(min(count, CAPACITY), c, &best);
-    if (count > CAPACITY) {
-        let own = best.xy;
-        let reach = key_radius(own);
-        for (var row = bucket_below(c.y, reach, 1u); row <= bucket_above(c.y, reach, 1u); row++) {
-            let cols = cell_columns(c, own, row);
-            if (cols.x <= cols.y) {
-                let first = bucket_starts[row * params.bucket_cols + cols.x];
-                let end = bucket_starts[row * params.bucket_cols + cols.y + 1u];
-                scan_slots(first, end, c, &best);
+    var reach_f = 3.4e38;
+    var reach_r = 2147483648u;
+    // The rows in order of their distance from the centre's (the lanes take every LANES-th
+    // of that order), each read outward from the centre's column, alternately to the right
+    // and to the left: near candidates come in the first rounds and tighten the bounds.
+    let row_c = clamp(bucket_coordinate(centre.y, 1u), row0, row1);
+    let turns = 2u * max(row_c - row0, row1 - row_c) + 1u;
+    let col_c = bucket_coordinate(centre.x, 0u);
+    var turn = lane;
+    var row = 0u;
+    // Forward run [k, end) and backward run [low, top) of the row being read.
+    var k = 0u;
+    var end = 0u;
+    var low = 0u;
+    var top = 0u;
+    var left = false;
+    loop {
+        // Gather.
+        loop {
+            if (k >= end && top <= low) {
+                if (turn >= turns) {
+                    break;
+                }
+                let up = (turn & 1u) == 1u;
+                let offset = (turn + 1u) / 2u;
+                turn += LANES;
+                if ((up && offset > row1 - row_c) || (!up && offset > row_c - row0)) {
+                    continue;
+                }
+                row = select(row_c - offset, row_c + offset, up);
+                let cols = cut_columns(row, lo, hi, k0, k1, k2, k3, bound, reach_r);
+                if (cols.x <= cols.y) {
+                    let split = clamp(col_c, cols.x, cols.y);
+                    low = bucket_starts[row * params.bucket_cols + cols.x];
+                    k = bucket_starts[row * params.bucket_cols + split];
+                    top = k;
+                    end = bucket_starts[row * params.bucket_cols + cols.y + 1u];
+                }
+                continue;
+            }
+            left = !left;
+            if (k >= end) {
+                left = true;
+            } else if (top <= low) {
+                left = false;
+            }
+            let at = select(k, top - 1u, left);
+            let v = bucket_vehicles[at];
+            let p = positions[v];
+            if (may_own(p, lo, hi, keys, bound) && gap_key(p, lo, hi) <= reach_f) {
+                let slot = atomicAdd(&cand_count, 1u);
+                if (slot >= CAPACITY) {
+                    // Taken again in the next round.
+                    left = !left;
+                    break;
+                }
+                cand_v[slot] = v;
+                cand_p[slot] = p;
+            }
+            if (left) {
+                top -= 1u;
+            } else {
+                k++;
             }
         }
+        if (k < end || top > low || turn < turns) {
+            atomicStore(&pending, 1u);
+        }
+        workgroupBarrier();
+        // Pick, and propose the bounds of the next round.
+        let count = min(atomicLoad(&cand_count), CAPACITY);
+        if (inside) {
+            scan(count, c, &best);
+            var worst = 3.4e38;
+            if (best.z != NONE) {
+                worst = key_f32(best.xy) * MARGIN;
+                let pb = positions[best.z];
+                let score = max(max(approx_key(pb, lo), approx_key(pb, vec2<i32>(lo.x, hi.y))),
+                    max(approx_key(pb, vec2<i32>(hi.x, lo.y)), approx_key(pb, hi)));
+                atomicMin(&seed_key, (bitcast<u32>(score) & 0xffffff00u) | lane);
+            }
+            atomicMax(&reach_key, bitcast<u32>(worst));
+        }
+        if (workgroupUniformLoad(&pending) == 0u) {
+            break;
+        }
+        let proposal = atomicLoad(&seed_key);
+        if (proposal != NONE && (proposal & 0xffu) == lane) {
+            atomicStore(&seed_vehicle, best.z);
+        }
+        reach_f = bitcast<f32>(atomicLoad(&reach_key));
+        workgroupBarrier();
+        if (lane == 0u) {
+            atomicStore(&cand_count, 0u);
+            atomicStore(&pending, 0u);
+            atomicStore(&seed_key, NONE);
+            atomicStore(&reach_key, 0u);
+        }
+        reach_r = reach_radius(reach_f);
+        let v1 = atomicLoad(&seed_vehicle);
+        if (v1 != v_seed && proposal != NONE) {
+            let p1 = positions[v1];
+            let q0 = dist_key(params.metric, p1, lo);
+            let q1 = dist_key(params.metric, p1, vec2<i32>(lo.x, hi.y));
+            let q2 = dist_key(params.metric, p1, vec2<i32>(hi.x, lo.y));
+            let q3 = dist_key(params.metric, p1, hi);
+            let b1 = max_key(q0, q1, q2, q3);
+            if (less64(b1, bound)) {
+                v_seed = v1;
+                k0 = q0;
+                k1 = q1;
+                k2 = q2;
+                k3 = q3;
+                bound = b1;
+                keys = vec4<f32>(key_f32(k0), key_f32(k1), key_f32(k2), key_f32(k3)) * MARGIN;
+            }
+        }
+        // The rest of the row being read, cut to the tightened bounds.
+        if (k < end || top > low) {
+            let cols = cut_columns(row, lo, hi, k0, k1, k2, k3, bound, reach_r);
+            if (cols.x <= cols.y) {
+                let first = bucket_starts[row * params.bucket_cols + cols.x];
+                let last = bucket_starts[row * params.bucket_cols + cols.y + 1u];
+                k = max(k, first);
+                end = min(end, last);
+                low = max(low, first);
+                top = min(top, last);
+            } else {
+                k = end;
+                top = low;
+            }
+        }
+        workgroupBarrier();
     }
-    owners[j * params.width + i] = best.z;
+    if (inside) {
+        owners[j * params.width + i] = best.z;
+    }
 }

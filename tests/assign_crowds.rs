@@ -1,7 +1,7 @@
 //! Crowded inputs for the assign stage on every backend: vehicles in a disc (tiles with
-//! far more candidates than the shader's workgroup list holds: 20,000 at 128², and
-//! 100,000 at 1024², which lavapipe on the development VM is too slow for, so ignored by
-//! default) and 1,000 vehicles at one point (a 1×1 bucket grid). Owners are checked
+//! far more candidates than one round of the shader's workgroup list holds: 20,000 at
+//! 128², and 100,000 at 1024², about 2 minutes on lavapipe on the development VM, so
+//! ignored by default) and 1,000 vehicles at one point (a 1×1 bucket grid). Owners are checked
 //! against a brute force (nearest by exact squared distance, ties to the lowest index) on
 //! every cell or a sample, and the backends against each other on every cell. Each case
 //! is evaluated twice more: once as it is (seeded from the previous owners) and once with
@@ -117,7 +117,7 @@ fn disc_case(test: &str, resolution: u32, n: usize, radius: f64, step: usize) {
             }
         })
         .collect();
-    // More vehicles in one 8×8 tile than a tile's candidate list holds (256).
+    // More vehicles in one 8×8 tile than a round of the tile's candidate list holds (256).
     let tile = s.problem.grid.snap(glam::DVec2::new(0.4, 0.55));
     let side = 8 * SUB;
     let in_tile = lattice
@@ -142,7 +142,7 @@ fn twenty_thousand_in_a_disc_get_brute_force_owners() {
 }
 
 #[test]
-#[ignore = "on lavapipe one GPU evaluation of this case passes the 300 s submission limit (2-vCPU VM, shared); run with --ignored on a GPU"]
+#[ignore = "about 2 minutes on lavapipe on the shared 2-vCPU VM (112 s measured); run with --ignored"]
 fn a_hundred_thousand_in_a_small_disc_get_brute_force_owners() {
     disc_case(
         "a_hundred_thousand_in_a_small_disc",
