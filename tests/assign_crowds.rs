@@ -136,8 +136,8 @@ fn disc_case(test: &str, resolution: u32, n: usize, radius: f64, step: usize) {
 
 #[test]
 fn twenty_thousand_in_a_disc_get_brute_force_owners() {
-    // Every tile of the disc overflows the shader's list: its cells search the rows near
-    // them. Small enough for lavapipe (see ARCHITECTURE.md, Limits).
+    // Every tile of the disc overflows one round of the shader's list: it gathers in
+    // several rounds. Small enough for lavapipe (see ARCHITECTURE.md, Limits).
     disc_case("twenty_thousand_in_a_disc", 128, 20_000, 0.1, 1);
 }
 
@@ -151,6 +151,43 @@ fn a_hundred_thousand_in_a_small_disc_get_brute_force_owners() {
         0.05,
         97,
     );
+}
+
+/// The CPU twin's work per tile for 100,000 vehicles in a disc of radius 0.05 at 1024²,
+/// first without previous owners (the ring search and its walk), then seeded from them
+/// after the vehicles moved: every lane of a shader tile scans each of its tile's
+/// candidates and reads a share of its bucket lists, and lavapipe silently cuts an
+/// invocation's loops after 65,535 iterations, so each tile must stay far below that.
+/// The disc's tiles do need several rounds (the bound is not met by gathering little).
+#[test]
+fn the_tiles_of_a_dense_disc_gather_few_candidates() {
+    use covgrid::buckets::Buckets;
+    use covgrid::cpu::assign::assign_counted;
+    let s = scenario(&format!(
+        "[domain]\n{SQUARE}\n[grid]\nresolution = 1024\n[vehicles]\ncount = 100000\ninit = \"cluster\"\ncenter = [0.4, 0.55]\nradius = 0.05\nseed = 7\n"
+    ));
+    let grid = s.problem.grid;
+    let lattice: Vec<LatticePoint> = s.positions.iter().map(|&p| grid.snap(p)).collect();
+    let moved: Vec<LatticePoint> = lattice
+        .iter()
+        .rev()
+        .map(|&[x, y]| [x + 3 * SUB + 5, y - 2 * SUB])
+        .collect();
+    let mut owners = vec![covgrid::shader_data::UNASSIGNED; grid.cells()];
+    for (step, points) in [&lattice, &moved].into_iter().enumerate() {
+        let buckets = Buckets::build(points);
+        let mut params = s.problem.params(points.len() as u32);
+        buckets.apply(&mut params);
+        let work = assign_counted(&params, &mut owners, points, &buckets);
+        assert_eq!(work.len(), grid.cells() / 64);
+        let most = work.iter().map(|w| w.candidates + w.reads).max().unwrap();
+        let rounds = work.iter().map(|w| w.rounds).max().unwrap();
+        assert!(
+            most < 8_192,
+            "evaluation {step}: a tile gathered and read {most} vehicles"
+        );
+        assert!(rounds > 2, "evaluation {step}: at most {rounds} rounds");
+    }
 }
 
 #[test]
