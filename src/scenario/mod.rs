@@ -18,10 +18,13 @@
 //! - `locate.rs`: the field path, line and column of an error (the TOML span locator);
 //! - `validate.rs`: the checks of single fields and tables;
 //! - `build.rs`: the polygons, the grid, φ and f resolved into the [`Problem`];
-//! - `placement.rs`: the vehicles' start positions.
+//! - `placement.rs`: the vehicles' start positions;
+//! - `path.rs` (not used by [`parse`]): field paths as keys, set in a scenario's TOML table
+//!   (sweep axes, the Python binding's `Scenario.replace`).
 
 mod build;
 mod locate;
+pub mod path;
 mod placement;
 mod schema;
 mod validate;

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use toml::de::{DeTable, DeValue};
 
 use crate::error::{Error, Location, Result};
-use crate::scenario::{self, Scenario};
+use crate::scenario::{self, path, Scenario};
 
 /// How the axes combine into runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -240,7 +240,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Sweep> {
                     ))
                 }
             };
-            if key_steps(key).is_none() {
+            if path::steps(key).is_none() {
                 return Err(invalid(
                     &field,
                     Some(k.span().start),
@@ -335,8 +335,10 @@ pub fn parse(text: &str, path: &Path) -> Result<Sweep> {
         };
         let mut table = base.clone();
         for (a, &k) in axes.iter().zip(combo) {
-            let steps = key_steps(&a.key).expect("axis keys are checked when read");
-            if let Err(message) = set(&mut table, &steps, a.values[k].clone()) {
+            let steps = path::steps(&a.key).expect("axis keys are checked when read");
+            if let Err(message) =
+                path::set(&mut table, &steps, a.values[k].clone(), "the base scenario")
+            {
                 // About the key's path in the base, not the value: located at the key.
                 let i = axes.iter().position(|b| b.key == a.key).unwrap_or(0);
                 return Err(invalid(
@@ -414,155 +416,4 @@ pub const MAX_RUNS: usize = 100_000;
 /// The field path of axis `key` in messages: `axes."vehicles.count"`.
 fn axis_field(key: &str) -> String {
     format!("axes.\"{key}\"")
-}
-
-/// One step of an axis key: a table's key or an array's index.
-#[derive(Debug, Clone, PartialEq, Eq)]
-enum Step {
-    Key(String),
-    Index(usize),
-}
-
-/// The steps of axis key `key`: names separated by dots, each followed by any number of
-/// `[index]` (`density.components[0].sigma`, `vehicles.positions[2][0]`), the form in which
-/// errors name fields; `None` when `key` is not of that form. An index too large for
-/// `usize` is kept as `usize::MAX` (out of range of every array).
-fn key_steps(key: &str) -> Option<Vec<Step>> {
-    let mut steps = Vec::new();
-    for part in key.split('.') {
-        let (name, mut rest) = part.split_at(part.find('[').unwrap_or(part.len()));
-        if name.is_empty() || name.contains(']') {
-            return None;
-        }
-        steps.push(Step::Key(name.to_string()));
-        while !rest.is_empty() {
-            let (digits, after) = rest.strip_prefix('[')?.split_once(']')?;
-            if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
-                return None;
-            }
-            steps.push(Step::Index(digits.parse().unwrap_or(usize::MAX)));
-            rest = after;
-        }
-    }
-    Some(steps)
-}
-
-/// A TOML type with its article: "an integer", "a table".
-fn a_type(v: &toml::Value) -> String {
-    let t = v.type_str();
-    let article = if t.starts_with(['a', 'e', 'i', 'o', 'u']) {
-        "an"
-    } else {
-        "a"
-    };
-    format!("{article} {t}")
-}
-
-/// Sets the value at `steps` in `table`, making the tables on the way that are missing
-/// (not arrays: an index needs the base's array, and it must hold that element); an error
-/// naming the path so far when a step does not fit the base.
-fn set(table: &mut toml::Table, steps: &[Step], value: toml::Value) -> Result<(), String> {
-    let mut root = toml::Value::Table(std::mem::take(table));
-    let result = set_in(&mut root, steps, value);
-    if let toml::Value::Table(t) = root {
-        *table = t;
-    }
-    result
-}
-
-fn set_in(root: &mut toml::Value, steps: &[Step], value: toml::Value) -> Result<(), String> {
-    let mut node = root;
-    let mut walked = String::new();
-    for (k, step) in steps.iter().enumerate() {
-        let last = k + 1 == steps.len();
-        node = match (step, node) {
-            (Step::Key(name), toml::Value::Table(t)) => {
-                if last {
-                    t.insert(name.clone(), value);
-                    return Ok(());
-                }
-                if !walked.is_empty() {
-                    walked.push('.');
-                }
-                walked.push_str(name);
-                if !t.contains_key(name) && matches!(steps[k + 1], Step::Index(_)) {
-                    return Err(format!(
-                        "{walked} is not in the base scenario: an index needs its array there"
-                    ));
-                }
-                t.entry(name.clone())
-                    .or_insert_with(|| toml::Value::Table(toml::Table::new()))
-            }
-            (Step::Key(name), toml::Value::Array(_)) if name.bytes().all(|b| b.is_ascii_digit()) => {
-                return Err(format!(
-                    "{walked} is an array in the base scenario, not a table: its element is {walked}[{name}]"
-                ))
-            }
-            (Step::Key(_), other) => {
-                return Err(format!(
-                    "{walked} is {} in the base scenario, not a table",
-                    a_type(other)
-                ))
-            }
-            (Step::Index(i), toml::Value::Array(items)) => {
-                let len = items.len();
-                let Some(item) = items.get_mut(*i) else {
-                    let plural = if len == 1 { "" } else { "s" };
-                    return Err(format!(
-                        "{walked}[{i}]: index {i} is out of range: {walked} has {len} element{plural} in the base scenario"
-                    ));
-                };
-                if last {
-                    *item = value;
-                    return Ok(());
-                }
-                walked.push_str(&format!("[{i}]"));
-                item
-            }
-            (Step::Index(_), other) => {
-                return Err(format!(
-                    "{walked} is {} in the base scenario, not an array",
-                    a_type(other)
-                ))
-            }
-        };
-    }
-    Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn keys_read_as_names_and_indices() {
-        let key = |s: &str| Step::Key(s.into());
-        assert_eq!(
-            key_steps("density.components[0].sigma"),
-            Some(vec![
-                key("density"),
-                key("components"),
-                Step::Index(0),
-                key("sigma")
-            ])
-        );
-        assert_eq!(
-            key_steps("vehicles.positions[12][1]"),
-            Some(vec![
-                key("vehicles"),
-                key("positions"),
-                Step::Index(12),
-                Step::Index(1)
-            ])
-        );
-        assert_eq!(
-            key_steps("a[99999999999999999999999]"),
-            Some(vec![key("a"), Step::Index(usize::MAX)])
-        );
-        for bad in [
-            "", "a..b", ".a", "a.", "a[", "a[]", "a[-1]", "a[1x]", "a]b", "[0]", "a[0]b", "a.[0]",
-        ] {
-            assert_eq!(key_steps(bad), None, "{bad:?}");
-        }
-    }
 }
