@@ -12,6 +12,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 
 use covgrid::scenario;
+use covgrid::scenario::path::{self, Step};
 
 use crate::errors::{to_py, to_py_in};
 
@@ -149,8 +150,11 @@ impl Scenario {
         py_value(py, &toml::Value::Table(table))
     }
 
-    /// A new scenario with the values of dotted keys replaced (`{"vehicles.count": 64,
-    /// "grid.resolution": 256}`), validated again. Setting `vehicles.count` drops
+    /// A new scenario with the values of keys replaced, validated again. A key is a field
+    /// path as errors name fields (`{"vehicles.count": 64, "density.components[0].sigma":
+    /// 0.1, "vehicles.positions[2][1]": 0.5}`), read and set as sweep axes set theirs
+    /// (`covgrid::scenario::path`): missing tables on the way are made, an index must be
+    /// that of an element the scenario's array has. Setting `vehicles.count` drops
     /// `vehicles.positions` and setting `vehicles.positions` drops `count`, `init`, `center`
     /// and `radius`, since a scenario takes one or the other.
     fn replace(&self, changes: &Bound<'_, PyDict>) -> PyResult<Self> {
@@ -161,36 +165,27 @@ impl Scenario {
                 .extract()
                 .map_err(|_| PyTypeError::new_err("replace: keys must be dotted strings"))?;
             let value = toml_value(&value, &key)?;
-            let parts: Vec<&str> = key.split('.').collect();
-            if parts.iter().any(|p| p.is_empty()) {
-                return Err(PyValueError::new_err(format!(
-                    "replace: {key:?} is not a dotted key"
-                )));
-            }
-            let (last, tables) = parts.split_last().expect("split gives one part");
-            let mut node = &mut table;
-            for (k, part) in tables.iter().enumerate() {
-                let entry = node
-                    .entry(part.to_string())
-                    .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-                node = entry.as_table_mut().ok_or_else(|| {
-                    PyValueError::new_err(format!(
-                        "replace: {} is not a table",
-                        parts[..=k].join(".")
-                    ))
-                })?;
-            }
-            if tables == ["vehicles"] {
-                let drop: &[&str] = match *last {
+            let steps = path::steps(&key).ok_or_else(|| {
+                PyValueError::new_err(format!(
+                    "replace: {key:?} is not a field path such as \"vehicles.count\" or \"density.components[0].sigma\""
+                ))
+            })?;
+            if let [Step::Key(table_key), Step::Key(last)] = steps.as_slice() {
+                let drop: &[&str] = match last.as_str() {
                     "count" => &["positions"],
                     "positions" => &["count", "init", "center", "radius"],
                     _ => &[],
                 };
-                for k in drop {
-                    node.remove(*k);
+                if table_key == "vehicles" {
+                    if let Some(toml::Value::Table(vehicles)) = table.get_mut("vehicles") {
+                        for k in drop {
+                            vehicles.remove(*k);
+                        }
+                    }
                 }
             }
-            node.insert(last.to_string(), value);
+            path::set(&mut table, &steps, value, "the scenario")
+                .map_err(|message| PyValueError::new_err(format!("replace: {key:?}: {message}")))?;
         }
         let inner = parse_table(&table, &self.inner.path)?;
         Ok(Scenario { inner })

@@ -391,6 +391,65 @@ def test_scenarios_from_dicts_text_and_replacements_agree():
     assert info.value.field == "grid.resolution"
 
 
+def test_replace_takes_field_paths_with_indices_as_sweep_axes_do():
+    density = (
+        '[density]\nkind = "gaussian"\n'
+        "components = [{ center = [0.3, 0.3], sigma = 0.2, weight = 1.0 },"
+        " { center = [0.7, 0.7], sigma = 0.3, weight = 2.0 }]\n"
+    )
+    points = [[0.125, 0.125], [0.5, 0.5], [0.875, 0.25]]  # on the lattice
+    a = covgrid.Scenario.from_str(unit_square(32, positions=points, extra=density))
+    b = a.replace({"density.components[1].sigma": 0.125, "vehicles.positions[2][1]": 0.75})
+    components = b.to_dict()["density"]["components"]
+    assert [c["sigma"] for c in components] == [0.2, 0.125]
+    assert [c["weight"] for c in components] == [1.0, 2.0]
+    np.testing.assert_array_equal(b.positions, [[0.125, 0.125], [0.5, 0.5], [0.875, 0.75]])
+    # The same scenario as one written with those values.
+    edited = points[:2] + [[0.875, 0.75]]
+    c = covgrid.Scenario.from_str(
+        unit_square(32, positions=edited, extra=density.replace("sigma = 0.3", "sigma = 0.125"))
+    )
+    assert b.to_toml() == c.to_toml()
+    # A whole element, and the array itself, still replace.
+    d = b.replace({"vehicles.positions[0]": [0.25, 0.5]})
+    np.testing.assert_array_equal(d.positions[0], [0.25, 0.5])
+    # The replaced value is validated with the loader's field path.
+    with pytest.raises(covgrid.ScenarioError) as info:
+        a.replace({"density.components[0].sigma": -1.0})
+    assert info.value.field == "density.components[0].sigma"
+
+
+@pytest.mark.parametrize(
+    "key, message",
+    [
+        ("vehicles.positions[3]", "vehicles.positions[3]: index 3 is out of range: "
+         "vehicles.positions has 3 elements in the scenario"),
+        ("vehicles.positions[0][2]", "index 2 is out of range: vehicles.positions[0] has 2"),
+        ("grid.resolution[0]", "grid.resolution is an integer in the scenario, not an array"),
+        ("grid.resolution.x", "grid.resolution is an integer in the scenario, not a table"),
+        ("vehicles.positions.0", "vehicles.positions is an array in the scenario, not a table: "
+         "its element is vehicles.positions[0]"),
+        ("formation.pairs[0]", "formation.pairs is not in the scenario: an index needs its array"),
+    ],
+)
+def test_replace_refuses_a_field_path_that_does_not_fit_the_scenario(key, message):
+    a = covgrid.Scenario.from_str(unit_square(32, positions=[[0.1, 0.1], [0.5, 0.5], [0.9, 0.2]]))
+    with pytest.raises(ValueError) as info:
+        a.replace({key: 0.5})
+    assert not isinstance(info.value, covgrid.ScenarioError)
+    assert str(info.value).startswith(f"replace: {key!r}: ".replace("'", '"'))
+    assert message in str(info.value)
+
+
+@pytest.mark.parametrize("key", ["", "a..b", "vehicles.", "vehicles.positions[]",
+                                 "vehicles.positions[-1]", "vehicles.positions[0]x", "[0]"])
+def test_replace_refuses_a_key_that_is_not_a_field_path(key):
+    a = covgrid.Scenario.from_str(unit_square(32, count=3))
+    with pytest.raises(ValueError, match="is not a field path") as info:
+        a.replace({key: 1})
+    assert not isinstance(info.value, covgrid.ScenarioError)
+
+
 # --- threads ------------------------------------------------------------------------------
 
 
