@@ -104,11 +104,11 @@ fn an_iteration_on_a_lost_device_is_the_backends_error() {
     for attempt in 0..2 {
         match backend.evaluate(&lattice) {
             Err(e @ Error::Gpu(_)) => {
-                // wgpu refuses the submission on a destroyed device, so the wait for it is
-                // what fails (the lost-device callback's message is not the one returned).
+                // wgpu refuses the submission on a destroyed device; the error names the
+                // cause the device reported, not the failed wait.
                 let message = e.to_string();
                 assert!(
-                    message.contains("waiting for the device"),
+                    message.contains("device lost"),
                     "attempt {attempt}: {message}"
                 );
                 assert_eq!(e.exit_code(), 1);
@@ -140,7 +140,7 @@ fn a_run_on_a_lost_device_fails_with_exit_1_and_leaves_no_summary() {
     let result = run_to_folder(&s, &dir, &mut backend, &mut (), &AtomicBool::new(false));
     match result {
         Err(e @ Error::Gpu(_)) => {
-            assert!(e.to_string().contains("waiting for the device"), "{e}");
+            assert!(e.to_string().contains("device lost"), "{e}");
             assert_eq!(e.exit_code(), 1);
         }
         Err(e) => panic!("expected a GPU error, got {e}"),

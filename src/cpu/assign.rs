@@ -201,6 +201,42 @@ fn corner_bound<N: LatticeNorm>(
     (corner_keys, bound)
 }
 
+/// Every vehicle that can own a cell whose centre lies in `[lo, hi]`, from the seed `v0`, in
+/// one list: those within the seed's bound of some corner (L2) or of the rectangle (L1,
+/// L∞), from the bucket rows and columns that bound reaches. The L1/L∞ row walks
+/// (`cpu::norm_rows`) scan it per segment; the tiles of [`tile_owners`] gather the same
+/// vehicles in rounds that tighten the bound.
+pub fn candidates<N: LatticeNorm + 'static>(
+    buckets: &Buckets,
+    positions: &[LatticePoint],
+    lo: LatticePoint,
+    hi: LatticePoint,
+    v0: u32,
+    out: &mut Vec<u32>,
+) {
+    out.clear();
+    let (corner_keys, bound) = corner_bound::<N>(positions[v0 as usize], lo, hi);
+    let reach = N::radius(bound);
+    let l2 = N::NORM == Norm::L2;
+    let by0 = buckets.coordinate(i64::from(lo[1]) - reach, 1);
+    let by1 = buckets.coordinate(i64::from(hi[1]) + reach, 1);
+    for by in by0..=by1 {
+        let Some((bx0, bx1)) = row_columns::<N>(buckets, by, lo, hi, &corner_keys, bound) else {
+            continue;
+        };
+        for bx in bx0..=bx1 {
+            out.extend(buckets.bucket(bx, by).iter().filter(|&&v| {
+                let p = positions[v as usize];
+                if l2 {
+                    corner_keys.iter().any(|&(c, k)| key::<N>(p, c) <= k)
+                } else {
+                    key_to_rect::<N>(p, lo, hi) <= bound
+                }
+            }));
+        }
+    }
+}
+
 /// What [`tile_owners`] did for one tile.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct TileWork {

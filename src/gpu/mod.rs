@@ -500,8 +500,19 @@ impl GpuBackend {
                 submission_index: Some(index),
                 timeout: Some(SUBMISSION_TIMEOUT),
             })
-            .map_err(|e| Error::Gpu(format!("waiting for the device: {e}")))?;
+            .map_err(|e| self.device_error("waiting for the device", e))?;
         self.gpu.errors.check()
+    }
+
+    /// The error of a failed wait or map: what the device reported (a lost device, a
+    /// validation error) when it reported something, since that is the cause; else `e`.
+    fn reported_or(&self, e: Error) -> Error {
+        self.gpu.errors.check().err().unwrap_or(e)
+    }
+
+    /// [`GpuBackend::reported_or`] of `what: e`.
+    fn device_error(&self, what: &str, e: impl std::fmt::Display) -> Error {
+        self.reported_or(Error::Gpu(format!("{what}: {e}")))
     }
 
     /// Submits `encoder` without waiting for it: the map of the buffer it copies into
@@ -533,12 +544,12 @@ impl GpuBackend {
                 submission_index: None,
                 timeout: Some(SUBMISSION_TIMEOUT),
             })
-            .map_err(|e| Error::Gpu(format!("waiting for a read-back: {e}")))?;
+            .map_err(|e| self.device_error("waiting for a read-back", e))?;
         // On a device shared by several backends another thread's poll may be the one that
         // runs this callback, after this poll has returned: wait for it, within the limit.
         match receiver.recv_timeout(SUBMISSION_TIMEOUT) {
             Ok(Ok(())) => {}
-            Ok(Err(e)) => return Err(Error::Gpu(format!("mapping {}: {e}", "a read-back buffer"))),
+            Ok(Err(e)) => return Err(self.device_error("mapping a read-back buffer", e)),
             Err(_) => return Err(Error::Gpu("a read-back never completed".into())),
         }
         let parsed = {
@@ -576,16 +587,19 @@ impl GpuBackend {
         });
         // One upload: the parts written into the mapped upload buffer, copied to their
         // buffers at the head of this submission.
-        let fill = self.upload.fill(
-            device,
-            &mut encoder,
-            &[
-                (&b.params, bytemuck::bytes_of(&params)),
-                (&b.positions, bytemuck::cast_slice(positions)),
-                (&b.bucket_starts, bytemuck::cast_slice(&buckets.starts)),
-                (&b.bucket_vehicles, bytemuck::cast_slice(&buckets.vehicles)),
-            ],
-        )?;
+        let fill = self
+            .upload
+            .fill(
+                device,
+                &mut encoder,
+                &[
+                    (&b.params, bytemuck::bytes_of(&params)),
+                    (&b.positions, bytemuck::cast_slice(positions)),
+                    (&b.bucket_starts, bytemuck::cast_slice(&buckets.starts)),
+                    (&b.bucket_vehicles, bytemuck::cast_slice(&buckets.vehicles)),
+                ],
+            )
+            .map_err(|e| self.reported_or(e))?;
         self.count(|t| {
             t.uploads += 1;
             t.bytes_uploaded += fill.bytes;
