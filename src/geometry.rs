@@ -186,6 +186,42 @@ pub fn clip_all(poly: &[DVec2], halves: impl IntoIterator<Item = HalfPlane>) -> 
     cur
 }
 
+/// [`clip_all`] into `a`, with `b` as scratch, so a loop over many polygons reuses two
+/// buffers.
+pub fn clip_all_into(poly: &[DVec2], halves: &[HalfPlane], a: &mut Vec<DVec2>, b: &mut Vec<DVec2>) {
+    a.clear();
+    a.extend_from_slice(poly);
+    for half in halves {
+        if a.is_empty() {
+            break;
+        }
+        clip(a, half, b);
+        std::mem::swap(a, b);
+    }
+}
+
+/// The four half-planes of the box `[lo, hi]`: its left, bottom, right and top sides.
+pub fn box_halves(lo: DVec2, hi: DVec2) -> [HalfPlane; 4] {
+    [
+        HalfPlane {
+            point: lo,
+            normal: DVec2::new(-1.0, 0.0),
+        },
+        HalfPlane {
+            point: lo,
+            normal: DVec2::new(0.0, -1.0),
+        },
+        HalfPlane {
+            point: hi,
+            normal: DVec2::new(1.0, 0.0),
+        },
+        HalfPlane {
+            point: hi,
+            normal: DVec2::new(0.0, 1.0),
+        },
+    ]
+}
+
 /// Exact integrals over a region, about an origin `o`: `area = ∫ dq`,
 /// `first = ∫ (q − o) dq`, `second = ∫ |q − o|² dq`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -412,5 +448,32 @@ mod tests {
         assert!(close(m.area, 0.5) && m.first.length() < 1e-12);
         // About its centroid a 1/2 × 1 rectangle has (1/2)·(1/4 + 1)/12.
         assert!(close(m.second, 0.5 * 1.25 / 12.0));
+    }
+
+    #[test]
+    fn a_box_clips_to_itself_and_clip_all_into_is_clip_all() {
+        // A triangle over the box [1, 3] × [−1, 2] (vertices outside it on three sides).
+        let tri = [
+            DVec2::new(0.0, -2.0),
+            DVec2::new(5.0, 0.0),
+            DVec2::new(1.5, 4.0),
+        ];
+        let (lo, hi) = (DVec2::new(1.0, -1.0), DVec2::new(3.0, 2.0));
+        let halves = box_halves(lo, hi);
+        let whole = clip_all(&tri, halves);
+        let (mut a, mut b) = (vec![DVec2::ONE; 7], Vec::new());
+        clip_all_into(&tri, &halves, &mut a, &mut b);
+        assert_eq!(a, whole, "the buffers' old contents must not leak in");
+        // Every kept vertex lies in the box; the big square over it clips to the box itself.
+        assert!(whole
+            .iter()
+            .all(|p| p.x >= lo.x && p.x <= hi.x && p.y >= lo.y && p.y <= hi.y));
+        let big = square().iter().map(|&p| p * 10.0 - 5.0).collect::<Vec<_>>();
+        let m = Moments::of_polygon(&clip_all(&big, halves), lo);
+        assert!(close(m.area, 6.0), "{m:?}");
+        assert!(close(m.first.x, 6.0) && close(m.first.y, 9.0), "{m:?}");
+        // A box that misses the polygon leaves nothing.
+        clip_all_into(&tri, &box_halves(hi + 1.0, hi + 2.0), &mut a, &mut b);
+        assert!(a.is_empty());
     }
 }

@@ -33,7 +33,9 @@
 use glam::DVec2;
 use rayon::prelude::*;
 
-use crate::geometry::{bounding_box, clip, contains, HalfPlane, Moments};
+use crate::geometry::{
+    bounding_box, box_halves, clip, clip_all_into, contains, HalfPlane, Moments,
+};
 use crate::grid::LatticePoint;
 
 use super::split::{self, Buckets, PAD};
@@ -50,25 +52,7 @@ pub struct Domain {
 
 /// The four half-planes of the rectangle `[0, width] × [0, height]`.
 fn grid_halves(width: u32, height: u32) -> [HalfPlane; 4] {
-    let far = DVec2::new(f64::from(width), f64::from(height));
-    [
-        HalfPlane {
-            point: DVec2::ZERO,
-            normal: DVec2::new(-1.0, 0.0),
-        },
-        HalfPlane {
-            point: DVec2::ZERO,
-            normal: DVec2::new(0.0, -1.0),
-        },
-        HalfPlane {
-            point: far,
-            normal: DVec2::new(1.0, 0.0),
-        },
-        HalfPlane {
-            point: far,
-            normal: DVec2::new(0.0, 1.0),
-        },
-    ]
+    box_halves(DVec2::ZERO, DVec2::new(f64::from(width), f64::from(height)))
 }
 
 /// Whether some edge of `poly` has a bounding box that meets the box `[lo, hi]`: false
@@ -79,19 +63,6 @@ fn edges_near(poly: &[DVec2], lo: DVec2, hi: DVec2) -> bool {
         let (a, b) = (poly[k], poly[(k + 1) % n]);
         a.x.min(b.x) <= hi.x && a.x.max(b.x) >= lo.x && a.y.min(b.y) <= hi.y && a.y.max(b.y) >= lo.y
     })
-}
-
-/// `poly` inside every one of `halves`, with two buffers.
-fn clip_into(poly: &[DVec2], halves: &[HalfPlane], a: &mut Vec<DVec2>, b: &mut Vec<DVec2>) {
-    a.clear();
-    a.extend_from_slice(poly);
-    for half in halves {
-        if a.is_empty() {
-            break;
-        }
-        clip(a, half, b);
-        std::mem::swap(a, b);
-    }
 }
 
 impl Domain {
@@ -138,7 +109,7 @@ impl Domain {
                     Moments::default()
                 }
             } else {
-                clip_into(poly, halves, a, b);
+                clip_all_into(poly, halves, a, b);
                 Moments::of_polygon(a, o)
             };
             total = if k == 0 { m } else { total - m };

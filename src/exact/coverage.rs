@@ -13,7 +13,7 @@
 use glam::DVec2;
 use rayon::prelude::*;
 
-use crate::geometry::{clip_all, signed_area, HalfPlane, Moments};
+use crate::geometry::{box_halves, clip_all, signed_area, Moments};
 use crate::grid::SUBCELL;
 use crate::problem::Problem;
 use crate::shader_data::Edge;
@@ -46,28 +46,6 @@ impl BoundaryCell {
 #[derive(Debug, Clone, Default)]
 pub struct Coverage {
     pub cells: Vec<BoundaryCell>,
-}
-
-/// The four half-planes of the unit square `[0, 1]²`.
-pub fn unit_square_halves() -> [HalfPlane; 4] {
-    [
-        HalfPlane {
-            point: DVec2::ZERO,
-            normal: DVec2::new(-1.0, 0.0),
-        },
-        HalfPlane {
-            point: DVec2::ZERO,
-            normal: DVec2::new(0.0, -1.0),
-        },
-        HalfPlane {
-            point: DVec2::ONE,
-            normal: DVec2::new(1.0, 0.0),
-        },
-        HalfPlane {
-            point: DVec2::ONE,
-            normal: DVec2::new(0.0, 1.0),
-        },
-    ]
 }
 
 /// `floor(num / den)` for `den > 0`.
@@ -166,7 +144,7 @@ impl Coverage {
                 let corner = DVec2::new(f64::from(i), f64::from(j));
                 let piece = |poly: &Vec<DVec2>| {
                     let local: Vec<DVec2> = poly.iter().map(|&p| p - corner).collect();
-                    clip_all(&local, unit_square_halves())
+                    clip_all(&local, box_halves(DVec2::ZERO, DVec2::ONE))
                 };
                 let boundary = piece(&polygons[0]);
                 let obstacles = if boundary.is_empty() {

@@ -64,7 +64,7 @@ use crate::cpu::rasterize;
 use crate::density::kind as density_kind;
 use crate::density::{density_at, density_is_bad};
 use crate::fixed::{to_f64, to_fixed_f64, QUANTITY_OF_SUM};
-use crate::geometry::{clip, HalfPlane, Moments};
+use crate::geometry::{clip_all_into, HalfPlane, Moments};
 use crate::grid::{Grid, LatticePoint};
 use crate::metric::Norm;
 use crate::problem::{FixedCellSums, Problem};
@@ -355,15 +355,7 @@ impl Exact {
             return Ok(());
         }
         let mut part = |poly: &[DVec2], halves: &[HalfPlane], o: DVec2| -> Moments {
-            a.clear();
-            a.extend_from_slice(poly);
-            for half in halves {
-                if a.is_empty() {
-                    break;
-                }
-                clip(a, half, b);
-                std::mem::swap(a, b);
-            }
+            clip_all_into(poly, halves, a, b);
             Moments::of_polygon(a, o)
         };
         for &w in candidates.iter() {
