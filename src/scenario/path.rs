@@ -201,6 +201,8 @@ mod tests {
                 "a.0",
                 "a is an array in the table, not a table: its element is a[0]",
             ),
+            // A name that is not a number gets no `[index]` hint.
+            ("a.x", "a is an array in the table, not a table"),
             (
                 "h[0]",
                 "h is not in the table: an index needs its array there",
