@@ -159,3 +159,90 @@ fn traffic_since_subtracts_every_counter() {
     );
     assert_eq!(d.round_trips(), 7);
 }
+
+/// The upload buffer on its own: parts that fill it exactly are taken, parts past its size
+/// or of a length that is not a multiple of 4 are refused before anything is written, and
+/// a fill that follows a fill with no map asked for in between (as after an error between a
+/// fill and its read-back) maps the buffer itself and says that it waited, with the bytes
+/// it was given arriving in the parts' buffers.
+#[test]
+fn the_upload_buffer_takes_what_fits_and_maps_itself_when_nobody_asked() {
+    use covgrid::gpu::upload::Upload;
+    let test = "the_upload_buffer_takes_what_fits_and_maps_itself_when_nobody_asked";
+    let gpu = match shared_gpu() {
+        Ok(gpu) => gpu,
+        Err(e) => return skip(test, &e),
+    };
+    let device = &gpu.device;
+    let target = |label| {
+        device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size: 64,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        })
+    };
+    let (a, b) = (target("a"), target("b"));
+    let mut upload = Upload::new(device, 32, std::time::Duration::from_secs(60));
+    assert_eq!(upload.size(), 32);
+    let encoder = || device.create_command_encoder(&wgpu::CommandEncoderDescriptor::default());
+    let first: Vec<u8> = (0..16).collect();
+    let second: Vec<u8> = (100..116).collect();
+
+    let mut e = encoder();
+    let fill = upload
+        .fill(device, &mut e, &[(&a, &first), (&b, &second)])
+        .expect("32 bytes fill a 32-byte buffer");
+    assert_eq!((fill.bytes, fill.waited), (32, false), "mapped at creation");
+    gpu.queue.submit(Some(e.finish()));
+
+    for (parts, why) in [
+        (
+            vec![(&a, &first[..]), (&b, &second[..]), (&a, &first[..4])],
+            "36 bytes",
+        ),
+        (vec![(&a, &first[..6])], "a 6-byte part"),
+        (vec![(&a, &first[..4]), (&b, &second[..3])], "a 3-byte part"),
+    ] {
+        let err = upload
+            .fill(device, &mut encoder(), &parts)
+            .expect_err(why)
+            .to_string();
+        assert!(
+            err.contains("does not fit the 32-byte upload buffer"),
+            "{why}: {err}"
+        );
+    }
+
+    // No map asked for since the first fill: this one must map and wait.
+    let third: Vec<u8> = (200..216).collect();
+    let mut e = encoder();
+    let fill = upload
+        .fill(device, &mut e, &[(&b, &third)])
+        .expect("a fill after a fill maps the buffer");
+    assert_eq!((fill.bytes, fill.waited), (16, true));
+    let read = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("read"),
+        size: 32,
+        usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+        mapped_at_creation: false,
+    });
+    e.copy_buffer_to_buffer(&a, 0, &read, 0, Some(16));
+    e.copy_buffer_to_buffer(&b, 0, &read, 16, Some(16));
+    gpu.queue.submit(Some(e.finish()));
+    let slice = read.slice(..);
+    slice.map_async(wgpu::MapMode::Read, |r| r.expect("the read-back maps"));
+    device
+        .poll(wgpu::PollType::Wait {
+            submission_index: None,
+            timeout: Some(std::time::Duration::from_secs(60)),
+        })
+        .expect("the device finishes");
+    let bytes = slice.get_mapped_range().expect("mapped").to_vec();
+    assert_eq!(&bytes[..16], &first[..], "the first fill's part a");
+    assert_eq!(
+        &bytes[16..],
+        &third[..],
+        "the third fill's part b replaced the first's"
+    );
+}
