@@ -39,7 +39,7 @@ pack)
         cargo build --release --bin covgrid
         cp target/release/covgrid "$dir/bin/"
     fi
-    for t in backends_agree gpu_errors; do
+    for t in backends_agree gpu_errors gpu_upload gpu_update; do
         exe=$(cargo test --no-run --test "$t" --message-format=json 2>/dev/null |
             sed -n 's/.*"executable":"\([^"]*\)".*/\1/p' | tail -1)
         [ -n "$exe" ] || { echo "gpu-check: no executable for test $t" >&2; exit 1; }
@@ -148,6 +148,8 @@ printf '{"check":"start","date":%s,"scale":%s,"budget_s":%s,"host":%s,"vk_driver
     "$(date -u +%FT%TZ | json_string)" "$scale" "$budget" "$(uname -nm | json_string)" \
     "$(printf %s "${VK_DRIVER_FILES:-}" | json_string)" >>"$out"
 step "info" 5 "$covgrid" info
+# A test that runs the CLI finds it through COVGRID_BIN (its build path is not here).
+export COVGRID_BIN=$covgrid
 for t in "$dir"/tests/*; do
     [ -x "$t" ] && step "test $(basename "$t")" 30 "$t" --test-threads 1
 done

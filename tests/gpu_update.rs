@@ -233,7 +233,11 @@ fn covgrid_info_says_whether_each_adapter_has_f64() {
         Ok(gpu) => gpu,
         Err(e) => return skip(test, &e),
     };
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_covgrid"))
+    // `COVGRID_BIN` where the test executable was carried to another machine
+    // (scripts/gpu-check.sh), else the binary built beside it.
+    let bin =
+        std::env::var_os("COVGRID_BIN").unwrap_or_else(|| env!("CARGO_BIN_EXE_covgrid").into());
+    let o = std::process::Command::new(bin)
         .arg("info")
         .output()
         .unwrap();
