@@ -11,7 +11,7 @@ use covgrid::backend::{cell_integrals, Backend};
 use covgrid::control::Law;
 use covgrid::gpu::pipelines::{IntPath, ShaderConfig, UPDATE};
 use covgrid::gpu::update::DeviceLaw;
-use covgrid::gpu::GpuBackend;
+use covgrid::gpu::{Gpu, GpuBackend};
 use covgrid::grid::LatticePoint;
 use covgrid::scenario::Scenario;
 use covgrid::simulation;
@@ -37,6 +37,23 @@ fn the_update_stage_validates_with_f64_and_only_with_it() {
 }
 
 /// A scenario under `control` (the `[control]` table's body), with `density` and `cost`.
+/// The shared device when it can run the update stage; otherwise `None`, with the skip
+/// reported (a failure with `COVGRID_REQUIRE_GPU=1`).
+fn update_gpu(test: &str) -> Option<Gpu> {
+    let gpu = match shared_gpu() {
+        Ok(gpu) => gpu,
+        Err(e) => {
+            skip(test, &e);
+            return None;
+        }
+    };
+    if !gpu.has_update() {
+        skip(test, &format!("{} has no f64 arithmetic", gpu.describe()));
+        return None;
+    }
+    Some(gpu)
+}
+
 fn case(control: &str, density: &str, cost: &str, n: u32) -> Scenario {
     scenario(&format!(
         "[domain]\nboundary = [[0.0, 0.0], [1.5, 0.0], [1.5, 0.4], [0.7, 0.5], [0.9, 1.0], [0.0, 1.1]]\nobstacles = [[[0.2, 0.2], [0.4, 0.2], [0.3, 0.4]]]\n[grid]\nresolution = 96\n[density]\n{density}\n[cost]\n{cost}\n[control]\n{control}\ntolerance = 0.0\n[vehicles]\ncount = {n}\nseed = 5\n"
@@ -109,13 +126,9 @@ fn compare(
 #[test]
 fn the_device_update_equals_the_cpus_bit_for_bit_over_50_iterations() {
     let test = "the_device_update_equals_the_cpus_bit_for_bit_over_50_iterations";
-    let gpu = match shared_gpu() {
-        Ok(gpu) => gpu,
-        Err(e) => return skip(test, &e),
+    let Some(gpu) = update_gpu(test) else {
+        return;
     };
-    if !gpu.has_update() {
-        return skip(test, &format!("{} has no f64 arithmetic", gpu.describe()));
-    }
     let gaussian = "kind = \"gaussian\"\ncomponents = [{ center = [0.3, 0.7], sigma = 0.2, weight = 2.0, velocity = [0.05, -0.02] }]";
     let cases = [
         (
@@ -166,13 +179,9 @@ fn the_device_update_equals_the_cpus_bit_for_bit_over_50_iterations() {
 #[test]
 fn a_device_update_under_another_law_is_caught() {
     let test = "a_device_update_under_another_law_is_caught";
-    let gpu = match shared_gpu() {
-        Ok(gpu) => gpu,
-        Err(e) => return skip(test, &e),
+    let Some(gpu) = update_gpu(test) else {
+        return;
     };
-    if !gpu.has_update() {
-        return skip(test, &format!("{} has no f64 arithmetic", gpu.describe()));
-    }
     let s = case(
         "law = \"lloyd\"\ngain = 1.0",
         "kind = \"uniform\"",
@@ -196,13 +205,9 @@ fn a_device_update_under_another_law_is_caught() {
 #[test]
 fn the_device_update_needs_values_first() {
     let test = "the_device_update_needs_values_first";
-    let gpu = match shared_gpu() {
-        Ok(gpu) => gpu,
-        Err(e) => return skip(test, &e),
+    let Some(gpu) = update_gpu(test) else {
+        return;
     };
-    if !gpu.has_update() {
-        return skip(test, &format!("{} has no f64 arithmetic", gpu.describe()));
-    }
     let s = case(
         "law = \"lloyd\"",
         "kind = \"uniform\"",
