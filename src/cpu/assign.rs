@@ -155,16 +155,7 @@ fn row_columns<N: LatticeNorm + 'static>(
 ) -> Option<(u32, u32)> {
     let columns = |x0: i64, x1: i64| (buckets.coordinate(x0, 0), buckets.coordinate(x1, 0));
     if N::NORM != Norm::L2 {
-        let size = i64::from(buckets.size);
-        let band0 = i64::from(buckets.origin[1]) + i64::from(by) * size;
-        let band1 = band0 + size - 1;
-        let gap = if by + 1 < buckets.rows && i64::from(lo[1]) > band1 {
-            (i64::from(lo[1]) - band1) as u64
-        } else if by > 0 && i64::from(hi[1]) < band0 {
-            (band0 - i64::from(hi[1])) as u64
-        } else {
-            0
-        };
+        let gap = row_gap_to_band(buckets, lo, hi, by);
         if gap > bound {
             return None;
         }
