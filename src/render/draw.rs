@@ -59,18 +59,24 @@ pub fn decimate(view: &View, points: &[DVec2]) -> Vec<DVec2> {
     out
 }
 
+/// A paint of one colour, `alpha` clamped to [0, 1] and rounded to 8 bits.
+pub fn solid(rgb: [u8; 3], alpha: f32, anti_alias: bool) -> Paint<'static> {
+    let mut paint = Paint::default();
+    paint.set_color(Color::from_rgba8(
+        rgb[0],
+        rgb[1],
+        rgb[2],
+        (alpha.clamp(0.0, 1.0) * 255.0).round() as u8,
+    ));
+    paint.anti_alias = anti_alias;
+    paint
+}
+
 /// Fills the pixel rectangle `[x0, x1) × [y0, y1)` with `rgb` at `alpha`, not
 /// anti-aliased.
 pub fn rect_px(pixmap: &mut Pixmap, x0: f32, y0: f32, x1: f32, y1: f32, rgb: [u8; 3], alpha: f32) {
     if let Some(r) = tiny_skia::Rect::from_ltrb(x0, y0, x1, y1) {
-        let mut paint = Paint::default();
-        paint.set_color(Color::from_rgba8(
-            rgb[0],
-            rgb[1],
-            rgb[2],
-            (alpha.clamp(0.0, 1.0) * 255.0).round() as u8,
-        ));
-        paint.anti_alias = false;
+        let paint = solid(rgb, alpha, false);
         pixmap.fill_rect(r, &paint, Transform::identity(), None);
     }
 }

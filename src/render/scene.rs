@@ -521,16 +521,9 @@ pub fn paint(pixmap: &mut Pixmap, view: Option<&View>, items: &[Item]) {
     }
 }
 
+/// An anti-aliased paint of one colour ([`draw::solid`]).
 fn solid(rgb: [u8; 3], alpha: f32) -> Paint<'static> {
-    let mut paint = Paint::default();
-    paint.set_color(Color::from_rgba8(
-        rgb[0],
-        rgb[1],
-        rgb[2],
-        (alpha.clamp(0.0, 1.0) * 255.0).round() as u8,
-    ));
-    paint.anti_alias = true;
-    paint
+    draw::solid(rgb, alpha, true)
 }
 
 /// Appends the path through `points` to `pb`: world points mapped and decimated to a
