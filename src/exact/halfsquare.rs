@@ -60,6 +60,42 @@ pub fn square_part(half: &HalfPlane, o: DVec2) -> Moments {
     Moments::of_polygon(&poly[..n], o)
 }
 
+/// The most half-planes [`square_clipped`] takes: each adds at most two vertices (one to a
+/// convex polygon; two where rounding left it slightly non-convex) to the square's four.
+pub const MAX_HALVES: usize = 6;
+
+/// The moments about `o` of the part of the unit square inside every one of `halves` (at
+/// most [`MAX_HALVES`]), as `geometry::clip_all` followed by `Moments::of_polygon`, in
+/// fixed-size arrays.
+pub fn square_clipped(halves: &[HalfPlane], o: DVec2) -> Moments {
+    assert!(halves.len() <= MAX_HALVES, "{} half-planes", halves.len());
+    const N: usize = 4 + 2 * MAX_HALVES;
+    let (mut a, mut b) = ([DVec2::ZERO; N], [DVec2::ZERO; N]);
+    a[..4].copy_from_slice(&CORNERS);
+    let mut n = 4;
+    for half in halves {
+        let mut m = 0;
+        for k in 0..n {
+            let (p, q) = (a[k], a[(k + 1) % n]);
+            let (sp, sq) = (half.side(p), half.side(q));
+            if sp <= 0.0 {
+                b[m] = p;
+                m += 1;
+            }
+            if (sp < 0.0 && sq > 0.0) || (sp > 0.0 && sq < 0.0) {
+                b[m] = p + (q - p) * (sp / (sp - sq));
+                m += 1;
+            }
+        }
+        std::mem::swap(&mut a, &mut b);
+        n = m;
+        if n == 0 {
+            return Moments::default();
+        }
+    }
+    Moments::of_polygon(&a[..n], o)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -113,6 +149,37 @@ mod tests {
             cut > 1000 && whole > 1000 && empty > 1000,
             "{cut} {whole} {empty}"
         );
+    }
+
+    #[test]
+    fn several_lines_match_clipping_and_moments() {
+        let mut rng = SplitMix64::new(19);
+        let (mut cut, mut empty) = (0, 0);
+        for k in 0..5000 {
+            // Up to MAX_HALVES bisectors of a vehicle near the cell against others around
+            // it, as at a Voronoi vertex.
+            let p = DVec2::new(uniform(&mut rng, -1.0, 2.0), uniform(&mut rng, -1.0, 2.0));
+            let halves: Vec<HalfPlane> = (0..=k % MAX_HALVES)
+                .map(|_| {
+                    let q = DVec2::new(uniform(&mut rng, -2.0, 3.0), uniform(&mut rng, -2.0, 3.0));
+                    HalfPlane::nearer(p, q)
+                })
+                .collect();
+            let got = square_clipped(&halves, p);
+            let want = Moments::of_polygon(&crate::geometry::clip_all(&CORNERS, halves.clone()), p);
+            assert!(close(&got, &want), "{halves:?}: {got:?} vs {want:?}");
+            if got.area == 0.0 {
+                empty += 1;
+            } else if got.area < 1.0 {
+                cut += 1;
+            }
+        }
+        assert!(cut > 1000 && empty > 500, "{cut} {empty}");
+        // No half-plane: the square.
+        assert!(close(
+            &square_clipped(&[], DVec2::ZERO),
+            &square_moments(DVec2::ZERO)
+        ));
     }
 
     #[test]

@@ -18,9 +18,20 @@
 //! - cells the domain's boundary or an obstacle crosses, found once per simulation with
 //!   their clipped pieces (`coverage.rs`), and
 //! - cells a Voronoi edge crosses, found per iteration with the vehicles whose Voronoi
-//!   cells meet each one, exactly (`split.rs`).
+//!   cells meet each one, exactly (`split.rs`, `edges.rs`).
 //!
-//! A special cell's parts are its domain pieces clipped by each candidate's bisectors
+//! Under f = x² the split cells are found by walking each Voronoi edge once (`edges.rs`):
+//! a cell that one edge alone crosses, wholly inside the domain, is corrected there in
+//! closed form (the part beyond the bisector moves from the owner of its centre to the
+//! other vehicle); the cells at Voronoi vertices, the degenerate lines and the domain's
+//! crossed cells go to the per-cell path below, with the vehicles of the edges that met
+//! them. Other costs, and [`SplitPath::PerCell`] (the tests' reference), take every
+//! special cell by the per-cell path, its walkers from every Voronoi polygon's edges
+//! (`split::crossings`). φ at the centre comes from a table made once per simulation for
+//! a static density under f = x², and is evaluated per special cell otherwise.
+//!
+//! The per-cell path: a special cell's parts are its domain pieces clipped by each
+//! candidate's bisectors
 //! against the others; without a domain edge, a cell with one candidate is a whole square
 //! of its centre's owner (the unsplit cells' rule below) and one with two is cut by one
 //! bisector, its two parts from the fixed-size path of `halfsquare.rs`. The owner of a
@@ -38,7 +49,8 @@
 //! are corrected in `f64` (cell units, the backend's fixed-point scales) and converted back
 //! to fixed point with the same scales; a sum that leaves its range is an error, as on the
 //! fast path. The work is O(perimeter) per iteration: the domain's and the Voronoi
-//! diagram's.
+//! diagram's. Crossed cells whose domain part is the whole square (a domain edge along a
+//! side) or empty are not special.
 //!
 //! With a uniform density and f = x² the stage computes every vehicle's sums itself
 //! instead, from polygons (`clipped.rs`): its Voronoi cell clipped to the domain, whose
@@ -52,8 +64,11 @@
 
 pub mod clipped;
 pub mod coverage;
+pub mod edges;
 pub mod halfsquare;
 pub mod split;
+
+use std::sync::Mutex;
 
 use glam::DVec2;
 use rayon::prelude::*;
@@ -81,14 +96,52 @@ struct Delta {
     special_mass: f64,
 }
 
+/// How the stage finds and corrects the split cells of a density that is not uniform.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SplitPath {
+    /// Under f = x², each Voronoi edge walked once and the cells it alone crosses
+    /// corrected in closed form (`edges.rs`), the rest cell by cell; the per-cell path
+    /// for other costs.
+    Walk,
+    /// Every special cell by the per-cell path (the reference the tests hold the walk to).
+    PerCell,
+}
+
+/// How many special cells the last correction took by each path (a uniform density and
+/// f = x² take neither: the per-vehicle polygons).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct PathCounts {
+    /// Cells one Voronoi edge crosses, corrected in closed form along the walk.
+    pub clean: usize,
+    /// Cells taken by the per-cell path (Voronoi vertices, domain edges, degenerate lines).
+    pub per_cell: usize,
+}
+
 /// The exact-geometry stage of one problem: its crossed cells and the inside mask.
 pub struct Exact {
     problem: Problem,
+    /// The cells the domain's edges cross whose domain part is neither the whole square
+    /// nor empty (those behave as inside and outside cells).
     coverage: Coverage,
     /// One bit per cell: the centre is in the domain.
     inside: Vec<u64>,
+    /// One bit per cell: a cell of `coverage`.
+    boundary: Vec<u64>,
+    /// φ per cell for a static density under f = x² (the walk's clean cells), tiled
+    /// (`edges::tiled`); empty otherwise (φ evaluated per cell).
+    phi: Vec<f32>,
+    /// One byte per cell, tiled, zero between iterations: the walk's edge counts.
+    marks: Mutex<Vec<u8>>,
+    path: SplitPath,
+    counts: Mutex<PathCounts>,
+    /// Every vehicle's sums from its polygon (a uniform density and f = x²).
+    per_vehicle: bool,
     /// The domain's polygons, for the per-vehicle path (a uniform density and f = x²).
     domain: clipped::Domain,
+}
+
+fn bit(bits: &[u64], k: u32) -> bool {
+    bits[k as usize / 64] >> (k % 64) & 1 == 1
 }
 
 /// What one special cell contributes: `(vehicle, values)` to add (negative for the
@@ -98,18 +151,41 @@ type CellDelta = Vec<(u32, [f64; SUM_COUNT], f64)>;
 impl Exact {
     /// The stage for `problem` (L2 only).
     pub fn new(problem: &Problem) -> Result<Exact> {
+        Exact::with_path(problem, SplitPath::Walk)
+    }
+
+    /// The stage for `problem` taking its split cells by `path`.
+    pub fn with_path(problem: &Problem, path: SplitPath) -> Result<Exact> {
+        let params = problem.params(0);
+        Exact::build(problem, path, whole(&params))
+    }
+
+    /// The stage for `problem` correcting the backend's sums cell by cell, by `path`, even
+    /// for a uniform density under f = x² (whose sums [`Exact::new`] takes from polygons
+    /// instead): for the tests, which hold these paths to the polygon formulas.
+    pub fn on_the_grid(problem: &Problem, path: SplitPath) -> Result<Exact> {
+        Exact::build(problem, path, false)
+    }
+
+    fn build(problem: &Problem, path: SplitPath, per_vehicle: bool) -> Result<Exact> {
         if problem.metric != Norm::L2 {
             return Err(crate::Error::Cost(
                 "grid.quadrature = \"exact\" needs metric.norm = \"l2\"".into(),
             ));
         }
         let params = problem.params(0);
-        if whole(&params) {
+        if per_vehicle {
             // The per-vehicle path needs neither the crossed cells nor the inside mask.
             return Ok(Exact {
                 problem: problem.clone(),
                 coverage: Coverage::default(),
                 inside: Vec::new(),
+                boundary: Vec::new(),
+                phi: Vec::new(),
+                marks: Mutex::new(Vec::new()),
+                path,
+                counts: Mutex::new(PathCounts::default()),
+                per_vehicle,
                 domain: clipped::Domain::new(
                     coverage::polygons(problem),
                     problem.grid.width,
@@ -124,10 +200,59 @@ impl Exact {
                 inside[k / 64] |= 1 << (k % 64);
             }
         }
+        let bit_of = |k: u32| inside[k as usize / 64] >> (k % 64) & 1 == 1;
+        let mut coverage = Coverage::new(problem);
+        // A crossed cell whose domain part is the whole square (a domain edge along its
+        // side) is an inside cell like any other, one with none of it an outside cell.
+        coverage.cells.retain(|c| {
+            let area = c.moments(DVec2::ZERO).area;
+            if bit_of(c.index) {
+                area < 1.0 - 1e-12
+            } else {
+                area > 1e-12
+            }
+        });
+        let mut boundary = vec![0u64; inside.len()];
+        for c in &coverage.cells {
+            boundary[c.index as usize / 64] |= 1 << (c.index % 64);
+        }
+        let walk = path == SplitPath::Walk && params.cost_kind == cost_kind::SQUARED;
+        let (w, h) = (problem.grid.width, problem.grid.height);
+        let phi = if walk && problem.density.is_static() {
+            // Tiled (`edges::tiled`): the walk reads it along the edges.
+            let side = edges::TILE as usize;
+            let tiles_x = w.div_ceil(edges::TILE) as usize;
+            let mut phi = vec![0f32; edges::tiled_len(w, h)];
+            phi.par_chunks_mut(side * side)
+                .enumerate()
+                .for_each(|(t, values)| {
+                    for (k, value) in values.iter_mut().enumerate() {
+                        let i = ((t % tiles_x) * side + k % side) as u32;
+                        let j = ((t / tiles_x) * side + k / side) as u32;
+                        if i < w && j < h {
+                            *value = density_at(&params, &problem.density, i, j);
+                        }
+                    }
+                });
+            phi
+        } else {
+            Vec::new()
+        };
+        let marks = if walk {
+            vec![0u8; edges::tiled_len(w, h)]
+        } else {
+            Vec::new()
+        };
         Ok(Exact {
             problem: problem.clone(),
-            coverage: Coverage::new(problem),
+            coverage,
             inside,
+            boundary,
+            phi,
+            marks: Mutex::new(marks),
+            path,
+            counts: Mutex::new(PathCounts::default()),
+            per_vehicle,
             domain: clipped::Domain::new(
                 coverage::polygons(problem),
                 problem.grid.width,
@@ -137,12 +262,42 @@ impl Exact {
     }
 
     fn centre_inside(&self, k: u32) -> bool {
-        self.inside[k as usize / 64] >> (k % 64) & 1 == 1
+        bit(&self.inside, k)
     }
 
-    /// The cells the domain's edges cross.
+    /// The cells the domain's edges cross, but those whose domain part is the whole square
+    /// or empty.
     pub fn coverage(&self) -> &Coverage {
         &self.coverage
+    }
+
+    /// The bytes of the per-cell tables held across iterations: the inside and boundary
+    /// bits, φ (4 bytes per cell) and the walk's counts (1), as far as built.
+    pub fn cell_bytes(&self) -> u64 {
+        let marks = self.marks.lock().unwrap_or_else(|e| e.into_inner()).len();
+        (8 * (self.inside.len() + self.boundary.len()) + 4 * self.phi.len() + marks) as u64
+    }
+
+    /// How many special cells the last [`Exact::correct`] took by each path.
+    pub fn path_counts(&self) -> PathCounts {
+        *self.counts.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// φ at the centre of `cell` at `time`, from the table when there is one; an error when
+    /// it is negative or not finite.
+    fn phi_at(&self, params: &Params, cell: u32, time: f64) -> Result<f64> {
+        let problem = &self.problem;
+        let w = problem.grid.width;
+        let phi = match self.phi.get(edges::tiled(cell, w)) {
+            Some(&phi) => phi,
+            None => density_at(params, &problem.density, cell % w, cell / w),
+        };
+        if density_is_bad(phi) {
+            return Err(crate::Error::Density(
+                problem.bad_cell(cell, time).to_string(),
+            ));
+        }
+        Ok(f64::from(phi))
     }
 
     /// The exact sums from a backend's centre-rule sums `fixed` for `lattice` at `time`.
@@ -158,7 +313,7 @@ impl Exact {
         params.time = time as f32;
         let alive = split::alive(lattice);
         let buckets = split::Buckets::new(lattice, grid.width, grid.height, &alive);
-        let whole = whole(&params);
+        let whole = self.per_vehicle;
         let deltas = if whole {
             // Every vehicle's Voronoi cell clipped to the domain, from polygons.
             clipped::vehicle_moments(&self.domain, lattice, &alive, &buckets)
@@ -168,8 +323,15 @@ impl Exact {
                     special_mass: 0.0,
                 })
                 .collect()
+        } else if self.path == SplitPath::Walk && params.cost_kind == cost_kind::SQUARED {
+            self.walk_deltas(&params, lattice, &alive, &buckets, time)?
         } else {
-            self.grid_deltas(&params, lattice, &alive, &buckets, time)?
+            let pairs = split::crossings(lattice, &alive, &buckets, grid.width, grid.height);
+            let mut deltas = vec![Delta::default(); lattice.len()];
+            let per_cell =
+                self.grid_deltas(&params, lattice, &buckets, time, &pairs, &mut deltas)?;
+            self.set_counts(PathCounts { clean: 0, per_cell });
+            deltas
         };
         let squared = params.cost_kind == cost_kind::SQUARED;
         let bits = |k: usize| problem.scales[QUANTITY_OF_SUM[k]].fraction_bits;
@@ -202,9 +364,13 @@ impl Exact {
             .collect()
     }
 
-    /// Each vehicle's corrections from the special cells: the domain's crossed cells and
-    /// the cells Voronoi edges cross, each with its walkers.
-    fn grid_deltas(
+    fn set_counts(&self, counts: PathCounts) {
+        *self.counts.lock().unwrap_or_else(|e| e.into_inner()) = counts;
+    }
+
+    /// Each vehicle's corrections by the walk (`edges.rs`, f = x²): the clean cells in
+    /// closed form, then the others and the domain's crossed cells by the per-cell path.
+    fn walk_deltas(
         &self,
         params: &Params,
         lattice: &[LatticePoint],
@@ -212,8 +378,61 @@ impl Exact {
         buckets: &split::Buckets,
         time: f64,
     ) -> Result<Vec<Delta>> {
-        let grid = &self.problem.grid;
-        let pairs = split::crossings(lattice, alive, buckets, grid.width, grid.height);
+        let problem = &self.problem;
+        let grid = &problem.grid;
+        let mut deltas = vec![Delta::default(); lattice.len()];
+        let mut clean = 0;
+        let place = |c: u32| {
+            if bit(&self.boundary, c) {
+                edges::Place::Boundary
+            } else if self.centre_inside(c) {
+                edges::Place::Inside
+            } else {
+                edges::Place::Outside
+            }
+        };
+        let pairs = {
+            let mut marks = self.marks.lock().unwrap_or_else(|e| e.into_inner());
+            edges::walk_edges(
+                lattice,
+                alive,
+                buckets,
+                grid.width,
+                grid.height,
+                &mut marks,
+                place,
+                |c| {
+                    let phi = self.phi_at(params, c.cell, time)?;
+                    let take = part_values(params, problem, phi, &c.about_owner);
+                    let give = part_values(params, problem, phi, &c.about_other);
+                    for (s, x) in deltas[c.owner as usize].sums.iter_mut().zip(take) {
+                        *s -= x;
+                    }
+                    for (s, x) in deltas[c.other as usize].sums.iter_mut().zip(give) {
+                        *s += x;
+                    }
+                    clean += 1;
+                    Ok(())
+                },
+            )?
+        };
+        let per_cell = self.grid_deltas(params, lattice, buckets, time, &pairs, &mut deltas)?;
+        self.set_counts(PathCounts { clean, per_cell });
+        Ok(deltas)
+    }
+
+    /// Adds to `deltas` each vehicle's corrections from the special cells: the domain's
+    /// crossed cells and the cells of `pairs` (`(cell, vehicle)` for each vehicle walked
+    /// through the cell, sorted), each with its walkers. Returns how many cells it took.
+    fn grid_deltas(
+        &self,
+        params: &Params,
+        lattice: &[LatticePoint],
+        buckets: &split::Buckets,
+        time: f64,
+        pairs: &[(u32, u32)],
+        deltas: &mut [Delta],
+    ) -> Result<usize> {
         // The special cells: the domain's crossed cells and the Voronoi edges' cells, merged
         // by index, each with its walkers (a range of `pairs`).
         let bcs = &self.coverage.cells;
@@ -258,7 +477,6 @@ impl Exact {
                 Ok(out)
             })
             .collect();
-        let mut deltas = vec![Delta::default(); lattice.len()];
         for chunk in per_chunk {
             for (v, values, special_mass) in chunk? {
                 let d = &mut deltas[v as usize];
@@ -268,7 +486,7 @@ impl Exact {
                 d.special_mass += special_mass;
             }
         }
-        Ok(deltas)
+        Ok(special.len())
     }
 
     /// The corrections of one special cell, appended to `out`: the centre rule taken out,
@@ -299,13 +517,7 @@ impl Exact {
         ];
         // The walkers are near the centre: they bound its owner's distance.
         let owner = buckets.nearest_from(lattice, centre, &scratch.candidates);
-        let phi = density_at(params, &problem.density, i, j);
-        if density_is_bad(phi) {
-            return Err(crate::Error::Density(
-                problem.bad_cell(cell, time).to_string(),
-            ));
-        }
-        let phi = f64::from(phi);
+        let phi = self.phi_at(params, cell, time)?;
         let Scratch {
             candidates,
             halves,
@@ -367,10 +579,16 @@ impl Exact {
                     .filter(|&&u| u != w)
                     .map(|&u| HalfPlane::nearer(p, local(u))),
             );
-            let mut m = part(boundary, halves, p);
-            for piece in obstacles {
-                m = m - part(piece, halves, p);
-            }
+            let m = if bc.is_none() && halves.len() <= halfsquare::MAX_HALVES {
+                // The square alone: in fixed-size arrays.
+                halfsquare::square_clipped(halves, p)
+            } else {
+                obstacles
+                    .iter()
+                    .fold(part(boundary, halves, p), |m, piece| {
+                        m - part(piece, halves, p)
+                    })
+            };
             if m.area <= 0.0 {
                 continue;
             }
@@ -513,8 +731,8 @@ impl<B: Backend + ?Sized> Backend for ExactBackend<B> {
 
     fn state_bytes(&self, cells: usize, vehicles: usize) -> (u64, u64) {
         let (c, v) = self.inner.state_bytes(cells, vehicles);
-        // The inside mask (a bit per cell, built unless the stage takes the per-vehicle
-        // path); the crossed cells are O(perimeter).
-        (c + cells.div_ceil(8) as u64, v)
+        // The per-cell tables (none on the per-vehicle path); the crossed cells are
+        // O(perimeter).
+        (c + self.exact.cell_bytes(), v)
     }
 }

@@ -28,7 +28,7 @@
 use glam::DVec2;
 use rayon::prelude::*;
 
-use crate::geometry::{clip, HalfPlane};
+use crate::geometry::HalfPlane;
 use crate::grid::{LatticePoint, SUBCELL};
 
 /// How far (in cells) beyond a Voronoi edge the walk still marks cells.
@@ -212,6 +212,22 @@ pub fn voronoi_cell_with(
     buckets: &Buckets,
     width: u32,
     height: u32,
+    cut: impl FnMut(&HalfPlane),
+) -> Vec<DVec2> {
+    let mut labels = Vec::new();
+    voronoi_cell_labelled(v, lattice, buckets, width, height, &mut labels, cut)
+}
+
+/// [`voronoi_cell_with`], with each edge's neighbour into `labels`: `labels[k]` is the
+/// vehicle whose bisector with `v` bounds the edge from vertex `k` to vertex `k + 1`,
+/// [`BOX_SIDE`] for a side of the box.
+pub fn voronoi_cell_labelled(
+    v: u32,
+    lattice: &[LatticePoint],
+    buckets: &Buckets,
+    width: u32,
+    height: u32,
+    labels: &mut Vec<u32>,
     mut cut: impl FnMut(&HalfPlane),
 ) -> Vec<DVec2> {
     let p = cell_point(lattice[v as usize]);
@@ -222,7 +238,10 @@ pub fn voronoi_cell_with(
         DVec2::new(w, h),
         DVec2::new(-1.0, h),
     ];
+    labels.clear();
+    labels.extend([BOX_SIDE; 4]);
     let mut next = Vec::with_capacity(16);
+    let mut next_labels = Vec::with_capacity(16);
     let q = lattice[v as usize];
     let (bx, by) = buckets.cell(i64::from(q[0]), i64::from(q[1]));
     let side = buckets.side as f64 / SUBCELL as f64;
@@ -245,8 +264,9 @@ pub fn voronoi_cell_with(
                 let half = HalfPlane::nearer(p, pu);
                 // A half-plane with every vertex inside leaves the cell as it is.
                 if poly.iter().any(|&c| half.side(c) > 0.0) {
-                    clip(&poly, &half, &mut next);
+                    clip_labelled(&poly, labels, &half, u, &mut next, &mut next_labels);
                     std::mem::swap(&mut poly, &mut next);
+                    std::mem::swap(labels, &mut next_labels);
                     cut(&half);
                 }
             }
@@ -256,6 +276,44 @@ pub fn voronoi_cell_with(
         }
     }
     poly
+}
+
+/// The label of a Voronoi cell's edge along the box around the grid (no neighbour).
+pub const BOX_SIDE: u32 = u32::MAX;
+
+/// `geometry::clip` of `poly` by `half` (the bisector against vehicle `label`), carrying
+/// each edge's label (`labels[k]`: the edge from vertex `k`): an edge kept wholly or in
+/// part keeps its label, and the edge the clip adds along the line gets `label`.
+fn clip_labelled(
+    poly: &[DVec2],
+    labels: &[u32],
+    half: &HalfPlane,
+    label: u32,
+    out: &mut Vec<DVec2>,
+    out_labels: &mut Vec<u32>,
+) {
+    out.clear();
+    out_labels.clear();
+    let n = poly.len();
+    for k in 0..n {
+        let (a, b) = (poly[k], poly[(k + 1) % n]);
+        let (sa, sb) = (half.side(a), half.side(b));
+        if sa <= 0.0 {
+            out.push(a);
+            // From a vertex on the line towards an outer one, the next output vertex is
+            // where the polygon comes back in: along the line.
+            out_labels.push(if sa == 0.0 && sb > 0.0 {
+                label
+            } else {
+                labels[k]
+            });
+        }
+        if (sa < 0.0 && sb > 0.0) || (sa > 0.0 && sb < 0.0) {
+            out.push(a + (b - a) * (sa / (sa - sb)));
+            // Leaving: the line follows; coming in: the rest of the edge.
+            out_labels.push(if sa < 0.0 { label } else { labels[k] });
+        }
+    }
 }
 
 /// The cells `(i, j)` inside a `width` × `height` grid that the segment `a b` (cell

@@ -1,0 +1,304 @@
+//! `[grid] quadrature = "exact"` with a density that is not uniform, under f = x²: the
+//! walk of the Voronoi edges (`exact/edges.rs`, the cells one edge crosses in closed form)
+//! against the per-cell path it replaces (`SplitPath::PerCell`, every special cell clipped
+//! on its own), on random non-convex domains with holes, several densities and
+//! resolutions, degenerate placements and a density that moves. The comparator is shown to
+//! fail on a pair that differs, and the walk is shown to be the path taken.
+
+mod common;
+
+use covgrid::backend::Backend;
+use covgrid::exact::{Exact, PathCounts, SplitPath};
+use covgrid::fixed::{to_f64, QUANTITY_OF_SUM};
+use covgrid::grid::{LatticePoint, SUBCELL};
+use covgrid::problem::FixedCellSums;
+use covgrid::rng::SplitMix64;
+use covgrid::scenario::Scenario;
+
+use common::scenario;
+
+const GAUSSIANS: &str = "[density]\nkind = \"gaussian\"\ncomponents = [{ center = [0.3, 0.6], sigma = 0.15, weight = 2.0 }, { center = [0.7, 0.3], sigma = 0.25, weight = 1.0 }]\n";
+const EXPRESSION: &str =
+    "[density]\nkind = \"expression\"\nexpr = \"1.5 + sin(9 * x) * cos(7 * y) + x * y\"\n";
+const EXPONENTIAL: &str = "[density]\nkind = \"exponential\"\ncenter = [0.45, 0.55]\nrate = 3.0\n";
+/// A Gaussian that moves: re-evaluated at each time.
+const MOVING: &str = "[density]\nkind = \"gaussian\"\ncomponents = [{ center = [0.4, 0.5], sigma = 0.2, weight = 1.0, velocity = [0.3, -0.2] }]\n";
+
+/// A random star-shaped (non-convex) boundary about `(0.5, 0.5)` with a random hole around
+/// its centre and a square hole beside it.
+fn random_domain(rng: &mut SplitMix64) -> String {
+    let k = 7 + (rng.next_u64() % 6) as usize;
+    let point = |r: f64, a: f64| format!("[{:?}, {:?}]", 0.5 + r * a.cos(), 0.5 + r * a.sin());
+    let boundary: Vec<String> = (0..k)
+        .map(|m| {
+            let a = std::f64::consts::TAU * (m as f64 + 0.3 * rng.next_f64()) / k as f64;
+            point(0.3 + 0.2 * rng.next_f64(), a)
+        })
+        .collect();
+    let hole: Vec<String> = (0..5)
+        .map(|m| {
+            let a = std::f64::consts::TAU * (m as f64 + 0.5 * rng.next_f64()) / 5.0;
+            point(0.04 + 0.05 * rng.next_f64(), a)
+        })
+        .collect();
+    format!(
+        "[domain]\nboundary = [{}]\nobstacles = [[{}], [[0.62, 0.5], [0.7, 0.5], [0.7, 0.56], [0.62, 0.56]]]\n",
+        boundary.join(", "),
+        hole.join(", ")
+    )
+}
+
+fn exact_scenario(domain: &str, resolution: u32, vehicles: &str, extra: &str) -> Scenario {
+    scenario(&format!(
+        "{domain}[grid]\nresolution = {resolution}\nquadrature = \"exact\"\n[vehicles]\n{vehicles}\n{extra}"
+    ))
+}
+
+fn lattice(s: &Scenario) -> Vec<LatticePoint> {
+    s.positions
+        .iter()
+        .map(|&p| s.problem.grid.snap(p))
+        .collect()
+}
+
+/// The six sums of every vehicle as `f64` (cell units).
+fn values(s: &Scenario, fixed: &[FixedCellSums]) -> Vec<[f64; 6]> {
+    let bits = |k: usize| s.problem.scales[QUANTITY_OF_SUM[k]].fraction_bits;
+    fixed
+        .iter()
+        .map(|f| std::array::from_fn(|k| to_f64(f.sums[k], bits(k))))
+        .collect()
+}
+
+/// The centre rule's sums (the CPU backend) at time `t`, corrected by `path`, with the
+/// path's counts.
+fn corrected(
+    s: &Scenario,
+    l: &[LatticePoint],
+    t: f64,
+    path: SplitPath,
+) -> (Vec<[f64; 6]>, PathCounts) {
+    corrected_by(s, l, t, &Exact::with_path(&s.problem, path).unwrap())
+}
+
+/// The centre rule's sums at time `t` corrected by `exact`, with its counts.
+fn corrected_by(
+    s: &Scenario,
+    l: &[LatticePoint],
+    t: f64,
+    exact: &Exact,
+) -> (Vec<[f64; 6]>, PathCounts) {
+    let mut cpu = covgrid::cpu::CpuBackend::new(&s.problem, l.len());
+    cpu.set_time(t);
+    let fixed = cpu.evaluate(l).unwrap();
+    let out = exact.correct(&fixed, l, t).unwrap();
+    (values(s, &out), exact.path_counts())
+}
+
+/// Every sum of every vehicle within `tol` of `want`, relative to the larger of its own
+/// size and the mean size of that sum over the vehicles (first moments and gradients can
+/// be near zero).
+fn compare(got: &[[f64; 6]], want: &[[f64; 6]], tol: f64) -> Result<(), String> {
+    let n = want.len() as f64;
+    for k in 0..6 {
+        let mean = want.iter().map(|w| w[k].abs()).sum::<f64>() / n;
+        for (v, (g, w)) in got.iter().zip(want).enumerate() {
+            // Written so that a NaN fails.
+            let within = (g[k] - w[k]).abs() <= tol * w[k].abs().max(mean);
+            if !within {
+                return Err(format!("vehicle {v}, sum {k}: {} vs {}", g[k], w[k]));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The walk against the per-cell path at time `t`; the walk takes cells in closed form.
+fn walk_matches_per_cell(s: &Scenario, l: &[LatticePoint], t: f64, what: &str) -> PathCounts {
+    let (walk, counts) = corrected(s, l, t, SplitPath::Walk);
+    let (cells, reference_counts) = corrected(s, l, t, SplitPath::PerCell);
+    compare(&walk, &cells, 1e-12).unwrap_or_else(|e| panic!("{what}: {e}"));
+    assert_eq!(reference_counts.clean, 0, "{what}");
+    counts
+}
+
+#[test]
+fn the_walk_matches_the_per_cell_path_on_random_domains() {
+    let mut rng = SplitMix64::new(17);
+    let mut clean = 0;
+    for seed in 0..3u64 {
+        let domain = random_domain(&mut rng);
+        for (r, resolution) in [37u32, 64, 101, 160].into_iter().enumerate() {
+            for (d, density) in [GAUSSIANS, EXPRESSION, EXPONENTIAL].into_iter().enumerate() {
+                let n = [3, 12, 30, 60][(seed as usize + r + d) % 4];
+                let s = exact_scenario(
+                    &domain,
+                    resolution,
+                    &format!("count = {n}\nseed = {}", seed + 1),
+                    density,
+                );
+                let what =
+                    format!("seed {seed}, resolution {resolution}, density {d}, {n} vehicles");
+                clean += walk_matches_per_cell(&s, &lattice(&s), 0.0, &what).clean;
+            }
+        }
+    }
+    assert!(clean > 1000, "{clean} clean cells in all");
+}
+
+#[test]
+fn the_walk_matches_the_per_cell_path_for_a_moving_density() {
+    let mut rng = SplitMix64::new(23);
+    let domain = random_domain(&mut rng);
+    let s = exact_scenario(&domain, 90, "count = 25\nseed = 5", MOVING);
+    let l = lattice(&s);
+    for t in [0.0, 0.35, 1.2] {
+        let counts = walk_matches_per_cell(&s, &l, t, &format!("t = {t}"));
+        assert!(counts.clean > 0, "{counts:?}");
+    }
+    // The density moved: the sums at two times differ (so the time reached φ).
+    let (a, _) = corrected(&s, &l, 0.0, SplitPath::Walk);
+    let (b, _) = corrected(&s, &l, 1.2, SplitPath::Walk);
+    assert!(compare(&a, &b, 1e-6).is_err());
+}
+
+#[test]
+fn degenerate_placements_match_the_per_cell_path() {
+    let h = 1.0 / 16.0;
+    let square = "[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\nobstacles = [[[0.25, 0.25], [0.5, 0.25], [0.5, 0.5], [0.25, 0.5]]]\n";
+    let cases: [(&str, Vec<[f64; 2]>); 7] = [
+        (
+            "a vehicle on a cell corner",
+            vec![[5.0 * h, 11.0 * h], [0.7, 0.3], [0.8, 0.8]],
+        ),
+        (
+            "two vehicles in one cell",
+            vec![[0.71, 0.72], [0.73, 0.74], [0.1, 0.1]],
+        ),
+        (
+            "three regions in one cell",
+            vec![[0.52, 0.72], [0.82, 0.8932], [0.82, 0.5468]],
+        ),
+        (
+            "coincident vehicles",
+            vec![[0.8, 0.2], [0.2, 0.8], [0.8, 0.2]],
+        ),
+        (
+            "a bisector along a cell side",
+            vec![[0.75 - 2.0 * h, 0.8], [0.75 + 2.0 * h, 0.8]],
+        ),
+        (
+            "a bisector through cell corners",
+            vec![[3.0 * h, 13.0 * h], [5.0 * h, 15.0 * h], [0.8, 0.1]],
+        ),
+        (
+            "vehicles on cell centres in a row",
+            vec![[8.5 * h, 2.5 * h], [10.5 * h, 2.5 * h], [12.5 * h, 2.5 * h]],
+        ),
+    ];
+    for (what, points) in cases {
+        let list: Vec<String> = points
+            .iter()
+            .map(|p| format!("[{:?}, {:?}]", p[0], p[1]))
+            .collect();
+        for resolution in [16, 33] {
+            let s = exact_scenario(
+                square,
+                resolution,
+                &format!("positions = [{}]", list.join(", ")),
+                GAUSSIANS,
+            );
+            walk_matches_per_cell(&s, &lattice(&s), 0.0, &format!("{what}, {resolution}"));
+        }
+    }
+    // The corner case is on the corner after snapping.
+    let s = exact_scenario(square, 16, "positions = [[0.3125, 0.6875], [0.7, 0.3]]", "");
+    assert_eq!(lattice(&s)[0], [5 * SUBCELL as i32, 11 * SUBCELL as i32]);
+}
+
+#[test]
+fn the_comparator_fails_on_a_wrong_pair() {
+    let mut rng = SplitMix64::new(31);
+    let domain = random_domain(&mut rng);
+    let s = exact_scenario(&domain, 64, "count = 12\nseed = 3", GAUSSIANS);
+    let l = lattice(&s);
+    let (walk, _) = corrected(&s, &l, 0.0, SplitPath::Walk);
+    let (cells, _) = corrected(&s, &l, 0.0, SplitPath::PerCell);
+    compare(&walk, &cells, 1e-12).unwrap();
+    // One vehicle moved by one lattice unit for the reference: caught.
+    let mut moved = l.clone();
+    moved[4][0] += 1;
+    let (other, _) = corrected(&s, &moved, 0.0, SplitPath::PerCell);
+    assert!(compare(&walk, &other, 1e-12).is_err());
+    // The centre rule's sums: caught.
+    let mut cpu = covgrid::cpu::CpuBackend::new(&s.problem, l.len());
+    let centre = values(&s, &cpu.evaluate(&l).unwrap());
+    assert!(compare(&centre, &cells, 1e-12).is_err());
+    // One sum of one vehicle off by 1e-11 of its size: caught.
+    let mut off = walk.clone();
+    off[7][3] *= 1.0 + 1e-11;
+    assert!(compare(&off, &cells, 1e-12).is_err());
+    // A NaN is not within any tolerance.
+    off[7][3] = f64::NAN;
+    assert!(compare(&off, &cells, 1.0).is_err());
+}
+
+#[test]
+fn the_walk_is_taken_for_a_density_that_is_not_uniform_under_the_squared_cost() {
+    let square = "[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\n";
+    let s = exact_scenario(square, 256, "count = 100\nseed = 2", GAUSSIANS);
+    let l = lattice(&s);
+    let counts = walk_matches_per_cell(&s, &l, 0.0, "256², 100 vehicles");
+    // Nearly every split cell is clean: the per-cell path takes the cells at Voronoi
+    // vertices (about two per vehicle, a few cells each). The square's edges run along
+    // cell sides: no crossed cell has a partial domain part.
+    assert!(
+        counts.clean > 8 * counts.per_cell && counts.per_cell > 0,
+        "{counts:?}"
+    );
+    // Another cost keeps the per-cell path.
+    let other = exact_scenario(
+        square,
+        64,
+        "count = 10\nseed = 2",
+        &format!("{GAUSSIANS}[cost]\nkind = \"exponential\"\nscale = 0.1\n"),
+    );
+    let (_, counts) = corrected(&other, &lattice(&other), 0.0, SplitPath::Walk);
+    assert_eq!(counts.clean, 0);
+    assert!(counts.per_cell > 0);
+}
+
+#[test]
+fn on_the_grid_a_uniform_density_gives_the_polygon_formulas() {
+    // Both grid paths, forced for a uniform density, against the stage's per-vehicle
+    // polygons (which tests/exact_geometry.rs holds to its own polygon reference): the
+    // clean cells' closed form and the per-cell path each checked against the geometry
+    // itself, not only against each other.
+    let mut rng = SplitMix64::new(41);
+    for seed in 0..3u64 {
+        let domain = random_domain(&mut rng);
+        for resolution in [29u32, 64, 127] {
+            let n = [5, 20, 45][seed as usize];
+            let s = exact_scenario(
+                &domain,
+                resolution,
+                &format!("count = {n}\nseed = {seed}"),
+                "",
+            );
+            let l = lattice(&s);
+            let (polygons, _) = corrected_by(&s, &l, 0.0, &Exact::new(&s.problem).unwrap());
+            for path in [SplitPath::Walk, SplitPath::PerCell] {
+                let exact = Exact::on_the_grid(&s.problem, path).unwrap();
+                let (got, counts) = corrected_by(&s, &l, 0.0, &exact);
+                compare(&got, &polygons, 1e-9).unwrap_or_else(|e| {
+                    panic!("seed {seed}, resolution {resolution}, {path:?}: {e}")
+                });
+                assert_eq!(counts.clean > 0, path == SplitPath::Walk, "{counts:?}");
+            }
+            // The centre rule alone is not the polygons' answer.
+            let mut cpu = covgrid::cpu::CpuBackend::new(&s.problem, l.len());
+            let centre = values(&s, &cpu.evaluate(&l).unwrap());
+            assert!(compare(&centre, &polygons, 1e-9).is_err());
+        }
+    }
+}
