@@ -27,6 +27,8 @@
 @group(0) @binding(2) var<storage, read> bucket_starts: array<u32>;
 @group(0) @binding(3) var<storage, read> bucket_vehicles: array<u32>;
 @group(0) @binding(4) var<storage, read_write> owners: array<u32>;
+// The bucket grid's shape, from the device's build (buckets.wgsl), like the lists above.
+@group(0) @binding(5) var<storage, read> bucket_grid: BucketGrid;
 
 const LANES: u32 = WORKGROUP_X * WORKGROUP_Y;
 const CAPACITY: u32 = 256u;
@@ -51,27 +53,27 @@ var<workgroup> reach_key: atomic<u32>;
 // Bucket column (axis 0) or row (axis 1) of lattice coordinate x, clamped.
 // Twin: Buckets::coordinate.
 fn bucket_coordinate(x: i32, axis: u32) -> u32 {
-    let last = select(params.bucket_rows, params.bucket_cols, axis == 0u) - 1u;
-    let rel = x - params.bucket_origin[axis];
+    let last = select(bucket_grid.rows, bucket_grid.cols, axis == 0u) - 1u;
+    let rel = x - bucket_grid.origin[axis];
     if (rel < 0) {
         return 0u;
     }
-    return min(u32(rel) / u32(params.bucket_size), last);
+    return min(u32(rel) / u32(bucket_grid.size), last);
 }
 
 // Bucket of x - r and of x + r (r <= 2^31), clamped, without overflow.
 fn bucket_below(x: i32, r: u32, axis: u32) -> u32 {
-    let rel = x - params.bucket_origin[axis];
+    let rel = x - bucket_grid.origin[axis];
     if (rel < 0 || u32(rel) <= r) {
         return 0u;
     }
-    let last = select(params.bucket_rows, params.bucket_cols, axis == 0u) - 1u;
-    return min((u32(rel) - r) / u32(params.bucket_size), last);
+    let last = select(bucket_grid.rows, bucket_grid.cols, axis == 0u) - 1u;
+    return min((u32(rel) - r) / u32(bucket_grid.size), last);
 }
 
 fn bucket_above(x: i32, r: u32, axis: u32) -> u32 {
-    let rel = x - params.bucket_origin[axis];
-    let last = select(params.bucket_rows, params.bucket_cols, axis == 0u) - 1u;
+    let rel = x - bucket_grid.origin[axis];
+    let last = select(bucket_grid.rows, bucket_grid.cols, axis == 0u) - 1u;
     var reach = 0u;
     if (rel < 0) {
         if (u32(-rel) > r) {
@@ -81,7 +83,7 @@ fn bucket_above(x: i32, r: u32, axis: u32) -> u32 {
     } else {
         reach = u32(rel) + r;
     }
-    return min(reach / u32(params.bucket_size), last);
+    return min(reach / u32(bucket_grid.size), last);
 }
 
 // The norm's key of the offset d (non-negative) in f32.
@@ -159,8 +161,8 @@ fn key_radius(key: vec2<u32>) -> u32 {
 // The gap along y between lattice coordinate y and bucket row `by` (rows 0 and the last
 // reach without end: every vehicle lies in some row). Twin: assign::row_gap.
 fn row_gap(y: i32, by: u32) -> u32 {
-    let rel = y - params.bucket_origin.y;
-    let size = u32(params.bucket_size);
+    let rel = y - bucket_grid.origin.y;
+    let size = u32(bucket_grid.size);
     if (rel < 0) {
         return select(0u, by * size + u32(-rel), by > 0u);
     }
@@ -168,7 +170,7 @@ fn row_gap(y: i32, by: u32) -> u32 {
     if (by > 0u && r < by * size) {
         return by * size - r;
     }
-    if (by + 1u < params.bucket_rows && r >= (by + 1u) * size) {
+    if (by + 1u < bucket_grid.rows && r >= (by + 1u) * size) {
         return r - ((by + 1u) * size - 1u);
     }
     return 0u;
@@ -198,10 +200,10 @@ fn hull(a: vec2<u32>, b: vec2<u32>) -> vec2<u32> {
 
 // The gap along y between bucket row `by` and the rows [lo.y, hi.y] of the tile.
 fn band_gap(lo_y: i32, hi_y: i32, by: u32) -> u32 {
-    let size = u32(params.bucket_size);
-    let rel_lo = lo_y - params.bucket_origin.y;
-    let rel_hi = hi_y - params.bucket_origin.y;
-    if (by + 1u < params.bucket_rows && rel_lo >= 0 && u32(rel_lo) >= (by + 1u) * size) {
+    let size = u32(bucket_grid.size);
+    let rel_lo = lo_y - bucket_grid.origin.y;
+    let rel_hi = hi_y - bucket_grid.origin.y;
+    if (by + 1u < bucket_grid.rows && rel_lo >= 0 && u32(rel_lo) >= (by + 1u) * size) {
         return row_gap(lo_y, by);
     }
     if (by > 0u && (rel_hi < 0 || u32(rel_hi) < by * size)) {
@@ -278,8 +280,8 @@ fn ring_bucket(cx: i32, cy: i32, r: i32, q: i32) -> vec2<i32> {
 fn ring_seed(target_point: vec2<i32>) -> u32 {
     let cx = i32(bucket_coordinate(target_point.x, 0u));
     let cy = i32(bucket_coordinate(target_point.y, 1u));
-    let cols = i32(params.bucket_cols);
-    let rows = i32(params.bucket_rows);
+    let cols = i32(bucket_grid.cols);
+    let rows = i32(bucket_grid.rows);
     var best_d = 3.4e38;
     var best_v = NONE;
     var visits = 0u;
@@ -287,7 +289,7 @@ fn ring_seed(target_point: vec2<i32>) -> u32 {
         for (var q = 0; q < max(8 * r, 1); q++) {
             let b = ring_bucket(cx, cy, r, q);
             if (b.x >= 0 && b.x < cols && b.y >= 0 && b.y < rows) {
-                let bucket = u32(b.y) * params.bucket_cols + u32(b.x);
+                let bucket = u32(b.y) * bucket_grid.cols + u32(b.x);
                 for (var k = bucket_starts[bucket]; k < bucket_starts[bucket + 1u]; k++) {
                     let v = bucket_vehicles[k];
                     let d = approx_key(positions[v], target_point);
@@ -311,7 +313,7 @@ fn ring_seed(target_point: vec2<i32>) -> u32 {
     let steps = max(abs(dx), abs(dy));
     for (var s = 0; s <= steps && best_v == NONE; s++) {
         let b = vec2<i32>(cx + select(0, dx * s / steps, steps > 0), cy + select(0, dy * s / steps, steps > 0));
-        let bucket = u32(b.y) * params.bucket_cols + u32(b.x);
+        let bucket = u32(b.y) * bucket_grid.cols + u32(b.x);
         for (var k = bucket_starts[bucket]; k < bucket_starts[bucket + 1u]; k++) {
             let v = bucket_vehicles[k];
             let d = approx_key(positions[v], target_point);
@@ -458,10 +460,10 @@ fn assign(
                 let cols = cut_columns(row, lo, hi, k0, k1, k2, k3, bound, reach_r);
                 if (cols.x <= cols.y) {
                     let split = clamp(col_c, cols.x, cols.y);
-                    low = bucket_starts[row * params.bucket_cols + cols.x];
-                    k = bucket_starts[row * params.bucket_cols + split];
+                    low = bucket_starts[row * bucket_grid.cols + cols.x];
+                    k = bucket_starts[row * bucket_grid.cols + split];
                     top = k;
-                    end = bucket_starts[row * params.bucket_cols + cols.y + 1u];
+                    end = bucket_starts[row * bucket_grid.cols + cols.y + 1u];
                 }
                 continue;
             }
@@ -546,8 +548,8 @@ fn assign(
         if (k < end || top > low) {
             let cols = cut_columns(row, lo, hi, k0, k1, k2, k3, bound, reach_r);
             if (cols.x <= cols.y) {
-                let first = bucket_starts[row * params.bucket_cols + cols.x];
-                let last = bucket_starts[row * params.bucket_cols + cols.y + 1u];
+                let first = bucket_starts[row * bucket_grid.cols + cols.x];
+                let last = bucket_starts[row * bucket_grid.cols + cols.y + 1u];
                 k = max(k, first);
                 end = min(end, last);
                 low = max(low, first);

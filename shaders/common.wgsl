@@ -34,17 +34,23 @@ struct Params {
     cost_kind: u32,
     cost_a: f32,
     cell_size: f32,
-    bucket_size: i32,
-    bucket_cols: u32,
-    bucket_rows: u32,
-    bucket_origin: vec2<i32>,
     polygon_count: u32,
     time: f32,
     metric: u32,
     cost_b: f32,
+    _pad: u32,
     origin: vec2<f32>,
     fraction_bits: vec4<i32>,
     limit_bits: vec4<i32>,
+}
+
+// The bucket grid's shape: written by buckets.wgsl, read by assign.wgsl.
+struct BucketGrid {
+    origin: vec2<i32>,
+    size: i32,
+    cols: u32,
+    rows: u32,
+    _pad: u32,
 }
 
 struct DensityTerm {

@@ -67,14 +67,6 @@ pub struct Params {
     pub cost_a: f32,
     /// Cell side in world units (f32 for density evaluation).
     pub cell_size: f32,
-    /// Side of a vehicle bucket, lattice units.
-    pub bucket_size: i32,
-    /// Buckets along x.
-    pub bucket_cols: u32,
-    /// Buckets along y.
-    pub bucket_rows: u32,
-    /// Lattice coordinates of the bucket grid's lower-left corner.
-    pub bucket_origin: [i32; 2],
     /// Number of polygons (the boundary first, then the obstacles).
     pub polygon_count: u32,
     /// Time t = iteration × dt, for time-varying densities.
@@ -84,12 +76,47 @@ pub struct Params {
     /// The cost kernel's second parameter (the power kernel's distance scale, a power of
     /// two).
     pub cost_b: f32,
+    /// Padding: `origin` is 8-byte aligned in WGSL.
+    pub _pad: u32,
     /// World coordinates of the grid's lower-left corner (f32, for density expressions).
     pub origin: [f32; 2],
     /// Fraction bits of each `fixed::Quantity`'s sums (`fixed::Scale`).
     pub fraction_bits: [i32; 4],
     /// A cell's value of each `fixed::Quantity` must be below `2^limit_bits`.
     pub limit_bits: [i32; 4],
+}
+
+/// The bucket grid's shape, written on the device by `shaders/buckets.wgsl` and read by
+/// `shaders/assign.wgsl` (the CPU's is [`crate::buckets::Buckets`]). Keep in sync with
+/// `struct BucketGrid` in shaders/common.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct BucketGrid {
+    /// Lattice coordinates of the lower-left corner of bucket (0, 0).
+    pub origin: [i32; 2],
+    /// Bucket side, lattice units.
+    pub size: i32,
+    /// Buckets along x.
+    pub cols: u32,
+    /// Buckets along y.
+    pub rows: u32,
+    /// Padding to the struct's 8-byte alignment in WGSL.
+    pub _pad: u32,
+}
+
+/// The bucket grid build's constants, one per radix pass (`gpu::buckets`, made once per
+/// run). Keep in sync with `struct BucketConfig` in shaders/buckets.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct BucketConfig {
+    /// Vehicles.
+    pub vehicles: u32,
+    /// Blocks of 256 vehicles.
+    pub blocks: u32,
+    /// Bit offset of the radix pass's digit.
+    pub shift: u32,
+    /// Slots of the hash table of lattice points minus one (a power of two minus one).
+    pub table_mask: u32,
 }
 
 /// One packed density term. Keep in sync with `struct DensityTerm` in shaders/common.wgsl.

@@ -7,9 +7,9 @@
 //! (shaders/native64.wgsl spliced in) with naga's 64-bit integer and atomic capabilities.
 
 use covgrid::gpu::pipelines::{
-    prelude, Binding, IntPath, ShaderConfig, Stage, NATIVE64_BLOCKS, REDUCE, STAGES,
+    prelude, Binding, IntPath, ShaderConfig, Stage, BUCKETS, NATIVE64_BLOCKS, REDUCE, STAGES,
 };
-use covgrid::shader_data::{DensityTerm, Edge, Params};
+use covgrid::shader_data::{BucketConfig, BucketGrid, DensityTerm, Edge, Params};
 
 fn module(wgsl: &str) -> Result<naga::Module, String> {
     module_with(wgsl, naga::valid::Capabilities::empty())
@@ -125,7 +125,7 @@ fn every_stage_has_its_entry_point_and_bindings() {
 
 /// How `m`'s bindings differ from `stage`'s table: each binding's address space and access
 /// (uniform, read-only or read-write storage) and size (the uniform's struct, the storage
-/// array's element stride).
+/// array's element stride or the storage struct's size).
 fn binding_mismatches(stage: &Stage, m: &naga::Module) -> Vec<String> {
     let mut found = Vec::new();
     for (_, var) in m.global_variables.iter() {
@@ -138,6 +138,7 @@ fn binding_mismatches(stage: &Stage, m: &naga::Module) -> Vec<String> {
             naga::AddressSpace::Storage { access } => {
                 let stride = match inner {
                     naga::TypeInner::Array { stride, .. } => *stride,
+                    naga::TypeInner::Struct { span, .. } => *span,
                     _ => 0,
                 };
                 if access.contains(naga::StorageAccess::STORE) {
@@ -200,6 +201,36 @@ fn every_binding_has_the_kind_and_size_of_the_stage_table() {
         })
         .collect();
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn the_bucket_stage_validates_with_its_entry_points_and_bindings() {
+    // It uses 32-bit integers only: the same source on both integer paths.
+    let m = module(&BUCKETS.wgsl(&ShaderConfig::default()).unwrap()).unwrap();
+    let failures = binding_mismatches(&BUCKETS, &m);
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    let names: Vec<&str> = m.entry_points.iter().map(|e| e.name.as_str()).collect();
+    for name in [
+        "bucket_bounds",
+        "bucket_shape",
+        "bucket_mark",
+        "bucket_keys",
+        "bucket_count",
+        "bucket_scan",
+        "bucket_scan_totals",
+        "bucket_scatter",
+        "bucket_starts",
+    ] {
+        assert!(names.contains(&name), "no entry point {name}: {names:?}");
+    }
+    // The grid's shape is one struct of BucketGrid's size (binding 3).
+    let mut bindings = BUCKETS.bindings.to_vec();
+    bindings[3] = Binding::ReadWrite(20);
+    let wrong = Stage {
+        bindings: Box::leak(bindings.into_boxed_slice()),
+        ..BUCKETS
+    };
+    assert_eq!(binding_mismatches(&wrong, &m).len(), 1);
 }
 
 #[test]
@@ -303,6 +334,18 @@ fn shared_structs_have_the_same_size_in_wgsl_and_rust() {
         std::mem::size_of::<DensityTerm>()
     );
     assert_eq!(size_of("Edge") as usize, std::mem::size_of::<Edge>());
+    assert_eq!(
+        size_of("BucketGrid") as usize,
+        std::mem::size_of::<BucketGrid>()
+    );
+    let m = module(&BUCKETS.wgsl(&ShaderConfig::default()).unwrap()).unwrap();
+    let config = m
+        .types
+        .iter()
+        .find(|(_, t)| t.name.as_deref() == Some("BucketConfig"))
+        .map(|(_, t)| t.inner.size(m.to_ctx()))
+        .expect("struct BucketConfig in buckets.wgsl");
+    assert_eq!(config as usize, std::mem::size_of::<BucketConfig>());
 }
 
 #[test]

@@ -52,6 +52,8 @@ pub struct CpuBackend {
     owners: Vec<u32>,
     cells_inside: u64,
     strategy: Strategy,
+    /// The bucket grid of the twins and the row walks, rebuilt in place each iteration.
+    buckets: Buckets,
     /// The positions of the last evaluation, and whether `owners` still lacks their owners
     /// (the fast path writes them only when asked for).
     last_positions: Vec<LatticePoint>,
@@ -88,6 +90,7 @@ impl CpuBackend {
             owners,
             cells_inside,
             strategy: Strategy::Twin,
+            buckets: Buckets::default(),
             last_positions: Vec::new(),
             last_time: 0.0,
             owners_stale: false,
@@ -145,10 +148,9 @@ impl Backend for CpuBackend {
         let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
         match &mut self.strategy {
             Strategy::Twin => {
-                let buckets = Buckets::build(positions);
-                buckets.apply(&mut params);
+                self.buckets.build_into(positions);
                 let built = Instant::now();
-                assign::assign(&params, &mut self.owners, positions, &buckets);
+                assign::assign(&params, &mut self.owners, positions, &self.buckets);
                 let assigned = Instant::now();
                 let reduced = reduce::reduce(&params, &self.problem, &self.owners, positions);
                 self.stage_times = vec![
@@ -164,10 +166,9 @@ impl Backend for CpuBackend {
                 Err(self.unsummable(why, positions, self.time))
             }
             Strategy::Runs(runs) => {
-                let buckets = Buckets::build(positions);
-                buckets.apply(&mut params);
+                self.buckets.build_into(positions);
                 let built = Instant::now();
-                runs.assign(&params, &mut self.owners, positions, &buckets);
+                runs.assign(&params, &mut self.owners, positions, &self.buckets);
                 let assigned = Instant::now();
                 let reduced = runs.reduce(&params, &self.problem, &self.owners, positions);
                 self.stage_times = vec![
@@ -230,10 +231,12 @@ impl Backend for CpuBackend {
 
     fn state_bytes(&self, _cells: usize, _vehicles: usize) -> (u64, u64) {
         let owners = (self.owners.capacity() * 4) as u64;
+        let buckets =
+            ((self.buckets.starts.capacity() + self.buckets.vehicles.capacity()) * 4) as u64;
         match &self.strategy {
-            // The twins rebuild their buckets and sums each iteration.
-            Strategy::Twin => (owners, 0),
-            Strategy::Runs(runs) => (owners + runs.state_bytes(), 0),
+            // The twins keep their bucket grid and make their sums each iteration.
+            Strategy::Twin => (owners, buckets),
+            Strategy::Runs(runs) => (owners + runs.state_bytes(), buckets),
             Strategy::FastPath(fast) => {
                 let (grid, vehicles) = fast.state_bytes();
                 let positions = (self.last_positions.capacity() * size_of::<LatticePoint>()) as u64;

@@ -9,12 +9,14 @@
 //! `rasterize` to mark inside cells in the owner buffer. Each iteration then:
 //!
 //! 1. writes the per-iteration constants (the time t among them: a time-varying density
-//!    is re-evaluated from it, nothing else is uploaded), the lattice positions and the
-//!    bucket grid (O(n) words, built on the CPU by `buckets.rs`) into the persistent
-//!    upload buffer, mapped between iterations (`upload.rs`), and records their copies to
-//!    the stages' buffers at the head of the iteration's one command encoder: one upload
-//!    per iteration, no staging buffer made per call ([`Traffic::uploads`]);
-//! 2. clears the accumulators, dispatches `assign` (one workgroup per 8×8 tile) and
+//!    is re-evaluated from it, nothing else is uploaded) and the lattice positions into
+//!    the persistent upload buffer, mapped between iterations (`upload.rs`), and records
+//!    their copies to the stages' buffers at the head of the iteration's one command
+//!    encoder: one upload per iteration, no staging buffer made per call
+//!    ([`Traffic::uploads`]);
+//! 2. builds the bucket grid from the positions on the device (`buckets.rs`: its shape,
+//!    starts and lists, which `assign` reads; nothing of it is made on the CPU), clears
+//!    the accumulators, dispatches `assign` (one workgroup per 8×8 tile) and
 //!    `reduce` (one invocation per 8-cell strip, one workgroup per 64×8 tile, which sums
 //!    its owners in workgroup memory and flushes each once), and copies the accumulators
 //!    (100 bytes per vehicle, and three status words: the first cell with a bad density,
@@ -36,11 +38,12 @@
 //! CPU's `simulation::update`, where the device has `f64`; the simulation loop does not
 //! call it yet (its update is the CPU's).
 //! With [`GpuBackend::enable_timestamps`] (as `covgrid bench` does), the assign and reduce
-//! passes are timed with timestamp queries, resolved into the tail of the same read-back
+//! passes and the bucket grid's build are timed with timestamp queries, resolved into the tail of the same read-back
 //! buffer: an iteration maps one buffer, and the sums are parsed straight from the
 //! mapped range. The upload buffer's map for the next iteration is asked for before that
 //! map and completes in the same wait.
 
+pub mod buckets;
 pub mod device;
 pub mod pipelines;
 pub mod update;
@@ -51,23 +54,23 @@ use std::time::Duration;
 use wgpu::util::DeviceExt;
 
 use crate::backend::interface::Backend;
-use crate::buckets::Buckets;
 use crate::grid::LatticePoint;
 use crate::problem::Problem;
 use crate::problem::{FixedCellSums, SumValues};
 use crate::shader_data::{Accumulator, Params, OUTSIDE, STATUS_WORDS, SUM_COUNT, VALUE_WORDS};
 use crate::{Error, Result};
 
+use buckets::GpuBuckets;
 pub use device::{adapter_report, choose_adapter, Gpu};
 use pipelines::{IntPath, Pipeline, ShaderConfig, ASSIGN, CONVERT, RASTERIZE, REDUCE};
 use update::{DeviceLaw, DeviceUpdate, Moved};
 use upload::Upload;
 
 /// Bytes the GPU backend holds per vehicle across iterations: the lattice position (8),
-/// the bucket list entry and start (8), both again in the upload buffer (16), the
-/// accumulator (100) and its values as `f64` (52).
+/// again in the upload buffer (8), the bucket grid's build ([`buckets::BYTES_PER_VEHICLE`]),
+/// the accumulator (100) and its values as `f64` (52).
 pub const BYTES_PER_VEHICLE: usize =
-    2 * (8 + 8) + std::mem::size_of::<Accumulator>() + 4 * VALUE_WORDS;
+    2 * 8 + buckets::BYTES_PER_VEHICLE + std::mem::size_of::<Accumulator>() + 4 * VALUE_WORDS;
 
 /// What the backend has moved between the CPU and the device since it was made: blocking
 /// waits on the device (a submission waited on, a buffer mapped), uploads, and bytes
@@ -109,8 +112,10 @@ impl Traffic {
     }
 }
 
-/// The four timestamps (u64) at the tail of the accumulators' read-back buffer.
-const TIMESTAMP_BYTES: u64 = 4 * 8;
+/// The timestamps (u64) at the tail of the read-back buffers: before and after the
+/// assign pass, the reduce pass and the bucket grid's build.
+const TIMESTAMPS: u32 = 6;
+const TIMESTAMP_BYTES: u64 = TIMESTAMPS as u64 * 8;
 
 /// How long one submission may take before the device counts as hung.
 const SUBMISSION_TIMEOUT: Duration = Duration::from_secs(300);
@@ -127,9 +132,10 @@ pub struct GpuBackend {
     cells: usize,
     cells_inside: u64,
     buffers: Buffers,
-    /// The persistent upload buffer every iteration's constants, positions and bucket
-    /// grid go through.
+    /// The persistent upload buffer every iteration's constants and positions go through.
     upload: Upload,
+    /// The bucket grid's build on the device, which `assign` reads.
+    buckets: GpuBuckets,
     assign: (Pipeline, wgpu::BindGroup),
     reduce: (Pipeline, wgpu::BindGroup),
     convert: (Pipeline, wgpu::BindGroup),
@@ -148,7 +154,7 @@ pub struct GpuBackend {
     device_update: Option<DeviceUpdate>,
 }
 
-/// GPU timestamps around the assign and reduce passes (when the adapter has them and
+/// GPU timestamps around the bucket build, assign and reduce passes (when the adapter has them and
 /// [`GpuBackend::enable_timestamps`] asked for them).
 struct Timestamps {
     set: wgpu::QuerySet,
@@ -163,8 +169,6 @@ struct Timestamps {
 struct Buffers {
     params: wgpu::Buffer,
     positions: wgpu::Buffer,
-    bucket_starts: wgpu::Buffer,
-    bucket_vehicles: wgpu::Buffer,
     owners: wgpu::Buffer,
     accumulators: wgpu::Buffer,
     accumulators_readback: wgpu::Buffer,
@@ -235,12 +239,8 @@ impl GpuBackend {
         // The accumulators, then the status words (the lowest bad density cell, the lowest
         // cell with a value out of range, the runs added past a full table).
         let accumulator_bytes = (n * std::mem::size_of::<Accumulator>() + 4 * STATUS_WORDS) as u64;
-        let bucket_bytes = (Buckets::capacity(n) as u64 + 1) * 4;
         let sample_bytes = std::mem::size_of_val(problem.density.samples()) as u64;
-        let largest = owner_bytes
-            .max(accumulator_bytes)
-            .max(bucket_bytes)
-            .max(sample_bytes);
+        let largest = owner_bytes.max(accumulator_bytes).max(sample_bytes);
         let binding_limit = limits
             .max_storage_buffer_binding_size
             .min(limits.max_buffer_size);
@@ -285,18 +285,6 @@ impl GpuBackend {
                 device,
                 "positions",
                 (n * 8) as u64,
-                wgpu::BufferUsages::empty(),
-            ),
-            bucket_starts: storage(
-                device,
-                "bucket_starts",
-                bucket_bytes,
-                wgpu::BufferUsages::empty(),
-            ),
-            bucket_vehicles: storage(
-                device,
-                "bucket_vehicles",
-                (n * 4) as u64,
                 wgpu::BufferUsages::empty(),
             ),
             owners: storage(device, "owners", owner_bytes, wgpu::BufferUsages::COPY_SRC),
@@ -346,6 +334,7 @@ impl GpuBackend {
             usage: wgpu::BufferUsages::STORAGE,
         });
 
+        let buckets = GpuBuckets::new(device, n, &buffers.positions)?;
         let config = ShaderConfig::for_problem(problem).with_int_path(int_path)?;
         let rasterize = Pipeline::build(device, &RASTERIZE, &config)?;
         let assign = Pipeline::build(device, &ASSIGN, &config)?;
@@ -363,9 +352,10 @@ impl GpuBackend {
             &[
                 &buffers.params,
                 &buffers.positions,
-                &buffers.bucket_starts,
-                &buffers.bucket_vehicles,
+                buckets.starts(),
+                buckets.vehicles(),
                 &buffers.owners,
+                buckets.grid(),
             ],
         );
         let reduce_group = reduce.bind(
@@ -402,13 +392,13 @@ impl GpuBackend {
             let [x, y, z] = RASTERIZE.groups(problem.grid.width, problem.grid.height);
             pass.dispatch_workgroups(x, y, z);
         }
-        // The constants, the positions, the bucket starts and the bucket lists, at most.
-        let upload_bytes =
-            std::mem::size_of::<Params>() as u64 + (n * 8) as u64 + bucket_bytes + (n * 4) as u64;
+        // The constants and the positions.
+        let upload_bytes = std::mem::size_of::<Params>() as u64 + (n * 8) as u64;
         let upload = Upload::new(device, upload_bytes, SUBMISSION_TIMEOUT);
         let mut backend = GpuBackend {
             timestamps: None,
             upload,
+            buckets,
             stage_times: Vec::new(),
             traffic: std::cell::Cell::new(Traffic::default()),
             params,
@@ -432,7 +422,7 @@ impl GpuBackend {
         Ok(backend)
     }
 
-    /// Measures the assign and reduce passes with GPU timestamps from now on (reported by
+    /// Measures the bucket build, assign and reduce passes with GPU timestamps from now on (reported by
     /// `Backend::stage_times`). Returns false when the adapter has no timestamp queries.
     pub fn enable_timestamps(&mut self) -> bool {
         let device = &self.gpu.device;
@@ -442,7 +432,7 @@ impl GpuBackend {
         let buffer = |label: &str, usage: wgpu::BufferUsages| {
             device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
-                size: 4 * 8,
+                size: TIMESTAMP_BYTES,
                 usage,
                 mapped_at_creation: false,
             })
@@ -451,7 +441,7 @@ impl GpuBackend {
             set: device.create_query_set(&wgpu::QuerySetDescriptor {
                 label: Some("timestamps::query_set"),
                 ty: wgpu::QueryType::Timestamp,
-                count: 4,
+                count: TIMESTAMPS,
             }),
             resolve: buffer(
                 "timestamps::resolve",
@@ -576,10 +566,8 @@ impl GpuBackend {
             "the vehicle count is fixed per run"
         );
         self.values_current = false;
-        let buckets = Buckets::build(positions);
         let mut params = self.params;
         params.time = self.time as f32;
-        buckets.apply(&mut params);
         let b = &self.buffers;
         let device = &self.gpu.device;
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
@@ -595,8 +583,6 @@ impl GpuBackend {
                 &[
                     (&b.params, bytemuck::bytes_of(&params)),
                     (&b.positions, bytemuck::cast_slice(positions)),
-                    (&b.bucket_starts, bytemuck::cast_slice(&buckets.starts)),
-                    (&b.bucket_vehicles, bytemuck::cast_slice(&buckets.vehicles)),
                 ],
             )
             .map_err(|e| self.reported_or(e))?;
@@ -605,7 +591,6 @@ impl GpuBackend {
             t.bytes_uploaded += fill.bytes;
             t.maps += u64::from(fill.waited);
         });
-        encoder.clear_buffer(&b.accumulators, 0, None);
         let writes = |begin: u32| {
             self.timestamps
                 .as_ref()
@@ -615,6 +600,8 @@ impl GpuBackend {
                     end_of_pass_write_index: Some(begin + 1),
                 })
         };
+        self.buckets.encode(&mut encoder, writes(4));
+        encoder.clear_buffer(&b.accumulators, 0, None);
         {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("assign::pass"),
@@ -663,7 +650,7 @@ impl GpuBackend {
             Some(status_bytes),
         );
         if let Some(t) = &self.timestamps {
-            encoder.resolve_query_set(&t.set, 0..4, &t.resolve, 0);
+            encoder.resolve_query_set(&t.set, 0..TIMESTAMPS, &t.resolve, 0);
             encoder.copy_buffer_to_buffer(
                 &t.resolve,
                 0,
@@ -699,7 +686,7 @@ impl GpuBackend {
             let (results, tail) = bytes.split_at(result_bytes);
             let word = |k: usize| bytemuck::pod_read_unaligned::<u32>(&tail[4 * k..4 * k + 4]);
             let at = 4 * STATUS_WORDS;
-            let ticks: [u64; 4] =
+            let ticks: [u64; TIMESTAMPS as usize] =
                 bytemuck::pod_read_unaligned(&tail[at..at + TIMESTAMP_BYTES as usize]);
             (parse(results), word(0), word(1), word(2), ticks)
         })?;
@@ -707,6 +694,7 @@ impl GpuBackend {
         if let Some(t) = &self.timestamps {
             let ms = |a: u64, b: u64| b.saturating_sub(a) as f64 * t.period * 1e-6;
             self.stage_times = vec![
+                ("buckets", ms(ticks[4], ticks[5])),
                 ("assign", ms(ticks[0], ticks[1])),
                 ("reduce", ms(ticks[2], ticks[3])),
             ];

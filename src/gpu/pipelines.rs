@@ -23,9 +23,11 @@ use crate::{Error, Result};
 pub enum Binding {
     /// `var<uniform>` holding [`Params`].
     Params,
-    /// `var<storage, read>`: an array of elements of this many bytes.
+    /// `var<storage, read>`: an array of elements of this many bytes, or one struct of
+    /// this many bytes.
     Read(u32),
-    /// `var<storage, read_write>`: an array of elements of this many bytes.
+    /// `var<storage, read_write>`: an array of elements of this many bytes, or one struct
+    /// of this many bytes.
     ReadWrite(u32),
 }
 
@@ -58,6 +60,8 @@ const WORD: u32 = 4;
 const POINT: u32 = 8;
 const EDGE: u32 = std::mem::size_of::<crate::shader_data::Edge>() as u32;
 const TERM: u32 = std::mem::size_of::<crate::shader_data::DensityTerm>() as u32;
+const GRID: u32 = std::mem::size_of::<crate::shader_data::BucketGrid>() as u32;
+const BUCKET_CONFIG: u32 = std::mem::size_of::<crate::shader_data::BucketConfig>() as u32;
 
 /// Stage 1: inside/outside per cell (once per run).
 pub const RASTERIZE: Stage = Stage {
@@ -74,8 +78,8 @@ pub const RASTERIZE: Stage = Stage {
 pub const ASSIGN: Stage = Stage {
     name: "assign",
     source: include_str!("../../shaders/assign.wgsl"),
-    // params, positions, bucket_starts, bucket_vehicles, owners
-    bindings: &[P, R(POINT), R(WORD), R(WORD), W(WORD)],
+    // params, positions, bucket_starts, bucket_vehicles, owners, bucket_grid
+    bindings: &[P, R(POINT), R(WORD), R(WORD), W(WORD), R(GRID)],
     workgroup: [TILE, TILE],
     cells_per_invocation: [1, 1],
     blocks: &["wide_int", "cost_expr"],
@@ -109,6 +113,34 @@ pub const CONVERT: Stage = Stage {
     workgroup: [64, 1],
     cells_per_invocation: [1, 1],
     blocks: &["wide_int", "cost_expr"],
+};
+
+/// The bucket grid built on the device (`gpu::buckets`), before `assign` each iteration:
+/// one source of several entry points (`bucket_bounds`, …, `bucket_starts`), each built
+/// with the layout of the bindings it uses. Not among [`STAGES`]: its dispatches are
+/// sized by the vehicle count, not the grid.
+pub const BUCKETS: Stage = Stage {
+    name: "buckets",
+    source: include_str!("../../shaders/buckets.wgsl"),
+    // config, positions, bounds, grid, table, keys_in, values_in, keys_out, values_out,
+    // hist, totals, starts
+    bindings: &[
+        R(BUCKET_CONFIG),
+        R(POINT),
+        W(WORD),
+        W(GRID),
+        W(WORD),
+        R(WORD),
+        R(WORD),
+        W(WORD),
+        W(WORD),
+        W(WORD),
+        W(WORD),
+        W(WORD),
+    ],
+    workgroup: [256, 1],
+    cells_per_invocation: [1, 1],
+    blocks: &[],
 };
 
 /// Every stage, in the order an iteration runs them.
