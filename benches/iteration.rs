@@ -90,9 +90,8 @@ fn stages(c: &mut Criterion) {
         let s = bench_scenario(r, n).expect("bench scenario");
         let p = &s.problem;
         let lattice: Vec<LatticePoint> = s.positions.iter().map(|&q| p.grid.snap(q)).collect();
-        let mut params = p.params(n as u32);
+        let params = p.params(n as u32);
         let buckets = Buckets::build(&lattice);
-        buckets.apply(&mut params);
         let mut owners = rasterize::rasterize(&params, &p.edges, &p.polygon_starts);
         let id = |stage: &str| BenchmarkId::new(stage, format!("{r}x{r}/{n}"));
         group.throughput(Throughput::Elements(p.grid.cells() as u64));

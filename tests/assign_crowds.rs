@@ -176,8 +176,7 @@ fn the_tiles_of_a_dense_disc_gather_few_candidates() {
     let mut owners = vec![covgrid::shader_data::UNASSIGNED; grid.cells()];
     for (step, points) in [&lattice, &moved].into_iter().enumerate() {
         let buckets = Buckets::build(points);
-        let mut params = s.problem.params(points.len() as u32);
-        buckets.apply(&mut params);
+        let params = s.problem.params(points.len() as u32);
         let work = assign_counted(&params, &mut owners, points, &buckets);
         assert_eq!(work.len(), grid.cells() / 64);
         let most = work.iter().map(|w| w.candidates + w.reads).max().unwrap();

@@ -152,8 +152,9 @@ impl GpuBuckets {
                 "{n} vehicles need {blocks} workgroups for the bucket grid; the device allows {max_groups}"
             )));
         }
-        let binding_limit =
-            u64::from(limits.max_storage_buffer_binding_size).min(limits.max_buffer_size);
+        let binding_limit = limits
+            .max_storage_buffer_binding_size
+            .min(limits.max_buffer_size);
         if table_slots * 4 > binding_limit {
             return Err(Error::TooLarge(format!(
                 "{n} vehicles need a {} MiB hash table for the bucket grid; the device binds at most {} MiB per buffer",
