@@ -1,6 +1,6 @@
 //! The GPU backend's one upload per iteration (src/gpu/upload.rs): every evaluation fills
-//! the persistent upload buffer once, with exactly the constants, the positions and the
-//! bucket grid, and waits on the device once (the read-back's map, which waits for the
+//! the persistent upload buffer once, with exactly the constants and the positions (the
+//! bucket grid is built on the device, `gpu::buckets`), and waits on the device once (the read-back's map, which waits for the
 //! submission; the upload buffer's map for the next iteration completes in that wait); a
 //! buffer reused across evaluations whose bucket grids differ in size gives what a fresh
 //! backend gives, and the brute force's owners. Counts come from `GpuBackend::traffic`, not from timing. Needs a GPU adapter
@@ -10,7 +10,6 @@
 mod common;
 
 use covgrid::backend::Backend;
-use covgrid::buckets::Buckets;
 use covgrid::gpu::pipelines::IntPath;
 use covgrid::gpu::{GpuBackend, Traffic};
 use covgrid::grid::LatticePoint;
@@ -49,12 +48,10 @@ fn lattices(s: &Scenario) -> Vec<Vec<LatticePoint>> {
     vec![spread, cluster, coincident, crowded]
 }
 
-/// The bytes one evaluation at `lattice` must upload: the constants, the positions, the
-/// bucket starts and the bucket lists `Buckets::build` makes.
+/// The bytes one evaluation at `lattice` must upload: the constants and the positions
+/// (the bucket grid is built on the device).
 fn upload_bytes(lattice: &[LatticePoint]) -> u64 {
-    let b = Buckets::build(lattice);
-    (std::mem::size_of::<Params>() + 8 * lattice.len() + 4 * b.starts.len() + 4 * b.vehicles.len())
-        as u64
+    (std::mem::size_of::<Params>() + 8 * lattice.len()) as u64
 }
 
 /// What one evaluation returned, bit for bit.
@@ -86,8 +83,8 @@ fn evaluate(b: &mut GpuBackend, lattice: &[LatticePoint], values: bool) -> (Sums
 }
 
 #[test]
-fn every_evaluation_is_one_upload_of_exactly_its_constants_positions_and_buckets() {
-    let test = "every_evaluation_is_one_upload_of_exactly_its_constants_positions_and_buckets";
+fn every_evaluation_is_one_upload_of_exactly_its_constants_and_positions() {
+    let test = "every_evaluation_is_one_upload_of_exactly_its_constants_and_positions";
     let gpu = match shared_gpu() {
         Ok(gpu) => gpu,
         Err(e) => return skip(test, &e),
