@@ -175,7 +175,10 @@ mod tests {
 
     #[test]
     fn sizes_are_multiples_of_sixteen_where_wgsl_needs_it() {
-        assert_eq!(std::mem::size_of::<Params>(), 112);
+        assert_eq!(std::mem::size_of::<Params>(), 96);
+        // Storage structs: BucketGrid as WGSL rounds it to its 8-byte alignment.
+        assert_eq!(std::mem::size_of::<BucketGrid>(), 24);
+        assert_eq!(std::mem::size_of::<BucketConfig>(), 16);
         assert_eq!(std::mem::size_of::<DensityTerm>(), 32);
         assert_eq!(std::mem::size_of::<Edge>(), 16);
         assert_eq!(ACCUMULATOR_WORDS, 25);
