@@ -39,7 +39,7 @@ pack)
         cargo build --release --bin covgrid
         cp target/release/covgrid "$dir/bin/"
     fi
-    for t in backends_agree gpu_errors gpu_upload gpu_update; do
+    for t in backends_agree gpu_errors gpu_upload gpu_update gpuresident; do
         exe=$(cargo test --no-run --test "$t" --message-format=json 2>/dev/null |
             sed -n 's/.*"executable":"\([^"]*\)".*/\1/p' | tail -1)
         [ -n "$exe" ] || { echo "gpu-check: no executable for test $t" >&2; exit 1; }
@@ -159,6 +159,10 @@ for r in 1024 2048; do
     done
 done
 bench 4096 1000000 5
+# The same iteration with the update on the CPU (one of the sizes above), to compare.
+r=$((1024 / scale < 16 ? 16 : 1024 / scale)) n=$((10000 / scale / scale < 1 ? 1 : 10000 / scale / scale))
+step "bench ${r}x${r} ${n} update on the CPU" 10 env COVGRID_DEVICE_UPDATE=0 "$covgrid" bench \
+    --backend gpu --json "${allow[@]}" --resolution "$r" --vehicles "$n" --iterations 20 --warmup 3
 # One moving-Gaussian case: a time-varying density re-evaluated every iteration.
 moving=$(mktemp -d)
 cat >"$moving/moving.toml" <<EOF

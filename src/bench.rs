@@ -4,8 +4,10 @@
 //! mixture, and `vehicles` placed uniformly at random (seed 1), under Lloyd's law. A
 //! scenario file brings its own grid, vehicles, density, cost, metric and law; frames are
 //! never drawn. After `warmup` iterations, `iterations` iterations are timed one by one
-//! (each ends with the per-vehicle sums on the CPU, so GPU times include the read-back);
-//! iteration k sees t = k·dt, as in a run. The report gives the median and per-stage
+//! (each ends with the per-vehicle sums and the next positions on the CPU, so GPU times
+//! include the read-back; the update is the device's where `simulation::update_mode`
+//! allows it, as in a run, and the report's `update` says which); iteration k sees
+//! t = k·dt, as in a run. The report gives the median and per-stage
 //! medians.
 //!
 //! With `--backend gpu` a software adapter (lavapipe) is refused unless `allow_software`
@@ -52,6 +54,9 @@ pub struct BenchReport {
     /// What one timed iteration moved between the CPU and the device, averaged over the
     /// timed iterations (`--backend gpu` only, else null).
     pub transfers_per_iteration: Option<Transfers>,
+    /// Where the vehicles' update ran (`simulation::update_mode`): on the device, or on
+    /// the CPU and why.
+    pub update: crate::simulation::UpdateMode,
 }
 
 /// The adapter a GPU benchmark ran on.
@@ -235,6 +240,7 @@ pub fn time_scenario(
         s,
         warmup,
         positions: s.positions.clone(),
+        mode: None,
         times: Vec::new(),
         stages: Vec::new(),
         progress,
@@ -317,6 +323,7 @@ pub fn time_scenario(
             (None, None, backend.name(), state)
         }
     };
+    let update = lp.mode.clone().expect("at least one iteration ran");
     let (times, stages) = (lp.times, lp.stages);
     let names: Vec<&'static str> = stages
         .first()
@@ -357,6 +364,7 @@ pub fn time_scenario(
         bytes_per_vehicle: vehicle_bytes as f64 / vehicles.max(1) as f64,
         gpu,
         transfers_per_iteration: transfers,
+        update,
     })
 }
 
@@ -366,6 +374,8 @@ struct Loop<'a> {
     s: &'a Scenario,
     warmup: u32,
     positions: Vec<glam::DVec2>,
+    /// Where the update runs, chosen at the first iteration (`simulation::update_mode`).
+    mode: Option<crate::simulation::UpdateMode>,
     times: Vec<f64>,
     stages: Vec<Vec<(&'static str, f64)>>,
     progress: &'a mut dyn FnMut(u32),
@@ -377,10 +387,16 @@ impl Loop<'_> {
     fn step(&mut self, backend: &mut dyn Backend, k: u32) -> Result<()> {
         let grid = self.s.problem.grid;
         let lattice: Vec<_> = self.positions.iter().map(|&p| grid.snap(p)).collect();
+        let mode = self
+            .mode
+            .get_or_insert_with(|| crate::simulation::update_mode(self.s, backend));
         let start = Instant::now();
-        backend.set_time(f64::from(k) * self.s.file.control.dt);
-        let sums = backend::cell_integrals(backend, &self.s.problem, &lattice)?;
-        self.positions = crate::simulation::update(self.s, &self.positions, &sums).0;
+        let (sums, moved) =
+            crate::simulation::evaluate_iteration(self.s, backend, &lattice, k, mode)?;
+        self.positions = match moved {
+            Some(m) => m.lattice.iter().map(|&l| grid.to_world(l)).collect(),
+            None => crate::simulation::update(self.s, &self.positions, &sums).0,
+        };
         let ms = start.elapsed().as_secs_f64() * 1e3;
         if k >= self.warmup {
             self.times.push(ms);

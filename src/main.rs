@@ -276,6 +276,7 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
                         t.round_trips, t.submissions_waited, t.maps, t.bytes_uploaded, t.bytes_downloaded
                     );
                 }
+                outln!("  {}", r.update.describe());
                 if let Some(m) = r.peak_rss_mib {
                     outln!("  peak memory: {m:.1} MiB resident");
                 }
@@ -440,6 +441,12 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             let (mut backend, notice) = backend::create(backend, &s.problem, s.positions.len())?;
             if let (Some(n), false) = (notice, quiet) {
                 eprintln!("{n}");
+            }
+            if !quiet {
+                eprintln!(
+                    "{}",
+                    covgrid::simulation::update_mode(&s, backend.as_ref()).describe()
+                );
             }
             let mut progress = Progress::new(s.file.control.iterations, quiet);
             let outcome = covgrid::run_folder::run_to_folder(

@@ -36,6 +36,9 @@ pub struct Summary {
     /// Why the run ended: "tolerance", "iterations", "lattice" or "interrupted".
     pub stopped: Stopped,
     pub final_cost: f64,
+    /// Where the vehicles' update ran: `{"place": "device", "iterations_per_submission": k}`
+    /// or `{"place": "cpu", "reason": ...}`.
+    pub update: crate::simulation::UpdateMode,
     pub vehicles: Vec<VehicleSummary>,
     pub seconds: f64,
 }
@@ -240,6 +243,7 @@ pub fn summarize(
         converged: result.converged,
         stopped: result.stopped,
         final_cost: result.final_cost,
+        update: result.update.clone(),
         vehicles: result
             .positions
             .iter()

@@ -11,6 +11,18 @@
 //!    limited to `max_speed`, then is clamped to the grid's box and snapped to the lattice;
 //!    the largest move is the step that decides convergence.
 //!
+//! # Where the update runs ([`UpdateMode`], [`update_mode`])
+//! Where the backend can (the GPU with `f64` and 64-bit integers) and the law allows it
+//! (plain Lloyd or the gradient law: no formation, no speed limit, not relaxed-Lloyd's
+//! accept test, which compares H on the CPU), step 4 runs on the device in the submission
+//! that evaluates the iteration (`backend::cell_integrals_and_moves`): the evaluation of
+//! iteration k brings back its sums and the next lattice positions and steps together,
+//! bit for bit what `targets` and `step` give on the CPU (`gpu/update.rs`), so the loop,
+//! its stop rules and its outputs are the same either way. One submission covers one
+//! iteration ([`UpdateMode::Device`]'s `iterations_per_submission`): the bucket grid the
+//! next iteration's assignment needs is built on the CPU from those positions. Elsewhere
+//! the CPU updates the vehicles after the evaluation's round trip, and the mode says why.
+//!
 //! Iteration 0 is the initial state. The final state is evaluated once more, so the
 //! summary's masses and centroids belong to the final positions.
 //!
@@ -40,7 +52,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use glam::DVec2;
 
-use crate::backend::Backend;
+use crate::backend::{Backend, DeviceLaw, Moved};
 use crate::control::Law;
 use crate::control::{limit_speed, next_positions};
 use crate::grid::LatticePoint;
@@ -86,6 +98,119 @@ pub struct RunResult {
     pub final_cost: f64,
     pub positions: Vec<DVec2>,
     pub sums: Vec<CellIntegrals>,
+    /// Where the vehicles' update ran.
+    pub update: UpdateMode,
+}
+
+/// Where the loop's update of the vehicles runs ([`update_mode`]), as `summary.json` and
+/// `covgrid bench --json` name it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[serde(tag = "place", rename_all = "lowercase")]
+pub enum UpdateMode {
+    /// On the device, recorded in the submission that evaluates each iteration
+    /// (`Backend::evaluate_and_update`): its values and the next positions come back in
+    /// one read-back.
+    Device {
+        #[serde(skip)]
+        law: DeviceLaw,
+        /// Iterations each submission evaluates and updates.
+        iterations_per_submission: u32,
+    },
+    /// On the CPU (`targets`, `step`) after each evaluation's round trip.
+    Cpu {
+        /// Why not on the device.
+        reason: String,
+    },
+}
+
+impl UpdateMode {
+    /// The law the device applies, `None` for the CPU's update.
+    pub fn device_law(&self) -> Option<DeviceLaw> {
+        match self {
+            UpdateMode::Device { law, .. } => Some(*law),
+            UpdateMode::Cpu { .. } => None,
+        }
+    }
+
+    /// A line for the run's log: `update: on the device, ...` or `update: on the CPU (why)`.
+    pub fn describe(&self) -> String {
+        match self {
+            UpdateMode::Device {
+                iterations_per_submission,
+                ..
+            } => format!(
+                "update: on the device, {iterations_per_submission} iteration(s) per submission"
+            ),
+            UpdateMode::Cpu { reason } => {
+                format!("update: on the CPU, one round trip per iteration ({reason})")
+            }
+        }
+    }
+}
+
+/// The environment variable that keeps the update on the CPU when set to `0`.
+pub const DEVICE_UPDATE_VAR: &str = "COVGRID_DEVICE_UPDATE";
+
+/// Where [`simulate_until`] updates `scenario`'s vehicles on `backend`: on the device when
+/// the backend can ([`Backend::device_update`]), the law is plain Lloyd or the gradient
+/// law without a formation or a speed limit, the start is on the lattice (the device
+/// reads lattice points) and [`DEVICE_UPDATE_VAR`] is not `0`; else on the CPU, with the
+/// first reason that rules the device out.
+pub fn update_mode(scenario: &Scenario, backend: &dyn Backend) -> UpdateMode {
+    let control = &scenario.file.control;
+    let grid = &scenario.problem.grid;
+    let law = match control.law {
+        Law::Lloyd => Ok(DeviceLaw::Lloyd { gain: control.gain }),
+        Law::Gradient => Ok(DeviceLaw::Gradient { dt: control.dt }),
+        Law::RelaxedLloyd => Err(
+            "law relaxed-lloyd: its accept test compares H before and after a step on the CPU"
+                .to_string(),
+        ),
+    };
+    let why_not = law.and_then(|law| {
+        if scenario.file.formation.is_some() {
+            return Err("[formation]: its proximal step runs on the CPU".into());
+        }
+        if control.max_speed.is_some() {
+            return Err("control.max_speed: the speed limit runs on the CPU".into());
+        }
+        if scenario.positions.iter().any(|&p| grid.snapped(p) != p) {
+            return Err("the initial positions are not all lattice points".into());
+        }
+        if std::env::var(DEVICE_UPDATE_VAR).is_ok_and(|v| v == "0") {
+            return Err(format!("{DEVICE_UPDATE_VAR}=0"));
+        }
+        backend.device_update()?;
+        Ok(law)
+    });
+    match why_not {
+        Ok(law) => UpdateMode::Device {
+            law,
+            iterations_per_submission: 1,
+        },
+        Err(reason) => UpdateMode::Cpu { reason },
+    }
+}
+
+/// One evaluation of the loop at iteration `iteration`'s time: the sums of `lattice` and,
+/// under a device law, the device's next positions from them.
+pub fn evaluate_iteration(
+    scenario: &Scenario,
+    backend: &mut dyn Backend,
+    lattice: &[LatticePoint],
+    iteration: u32,
+    mode: &UpdateMode,
+) -> Result<(Vec<CellIntegrals>, Option<Moved>)> {
+    let problem = &scenario.problem;
+    backend.set_time(f64::from(iteration) * scenario.file.control.dt);
+    match mode.device_law() {
+        Some(law) => crate::backend::cell_integrals_and_moves(backend, problem, lattice, law)
+            .map(|(sums, moved)| (sums, Some(moved))),
+        None => Ok((
+            crate::backend::cell_integrals(backend, problem, lattice)?,
+            None,
+        )),
+    }
 }
 
 /// Why a run ended.
@@ -321,31 +446,41 @@ pub fn simulate(
 
 /// [`simulate`], ending early at the end of the first iteration (the initial state
 /// included) after which `interrupt` is set: the result then has `converged` false and
-/// [`Stopped::Interrupted`], and the observer has seen every iteration it counts.
+/// [`Stopped::Interrupted`], and the observer has seen every iteration it counts. The
+/// update runs where [`update_mode`] says.
 pub fn simulate_until(
     scenario: &Scenario,
     backend: &mut dyn Backend,
     observer: &mut dyn Observer,
     interrupt: &AtomicBool,
 ) -> Result<RunResult> {
+    let mode = update_mode(scenario, backend);
+    simulate_with_mode(scenario, backend, observer, interrupt, mode)
+}
+
+/// [`simulate_until`] with the update where `mode` says (a device mode needs a backend
+/// whose [`Backend::device_update`] is `Ok`, else the first evaluation fails).
+pub fn simulate_with_mode(
+    scenario: &Scenario,
+    backend: &mut dyn Backend,
+    observer: &mut dyn Observer,
+    interrupt: &AtomicBool,
+    mode: UpdateMode,
+) -> Result<RunResult> {
     let problem = &scenario.problem;
     let grid = &problem.grid;
     let control = &scenario.file.control;
     let mut positions = scenario.positions.clone();
     let lattice: Vec<LatticePoint> = positions.iter().map(|&p| grid.snap(p)).collect();
-    let evaluate = |backend: &mut dyn Backend,
-                    lattice: &[LatticePoint],
-                    iteration: u32|
-     -> Result<Vec<CellIntegrals>> {
-        backend.set_time(f64::from(iteration) * control.dt);
-        crate::backend::cell_integrals(backend, problem, lattice)
+    let evaluate = |backend: &mut dyn Backend, lattice: &[LatticePoint], iteration: u32| {
+        evaluate_iteration(scenario, backend, lattice, iteration, &mode)
     };
     let total = |sums: &[CellIntegrals]| sums.iter().map(|s| s.cost).sum::<f64>();
     let slack = |sums: &[CellIntegrals], cost: f64| {
         let mass = sums.iter().map(|s| s.mass).sum::<f64>();
         rounding(mass, cost, sums.len(), grid.unit())
     };
-    let mut sums = evaluate(backend, &lattice, 0)?;
+    let (mut sums, mut moved) = evaluate(backend, &lattice, 0)?;
     let mut cost = total(&sums);
     observer.iteration(
         &IterationState {
@@ -374,21 +509,32 @@ pub fn simulate_until(
         if iterations >= control.iterations {
             break;
         }
-        // One update with the current over-relaxation factor ω (1 for plain laws).
-        let targets = targets(scenario, &positions, &sums);
-        let step = |omega: f64| step(scenario, &positions, &targets, omega);
-        let (mut next, mut max_step) = step(relaxation.omega);
-        let mut next_lattice: Vec<LatticePoint> = next.iter().map(|&p| grid.snap(p)).collect();
-        let mut next_sums = evaluate(backend, &next_lattice, iterations + 1)?;
+        // One update with the current over-relaxation factor ω (1 for plain laws): the
+        // device's, made with the last evaluation, or the CPU's.
+        let (mut next, mut max_step, mut next_lattice, targets) = match moved.take() {
+            Some(m) => {
+                let next = m.lattice.iter().map(|&l| grid.to_world(l)).collect();
+                (next, m.max_step(), m.lattice, None)
+            }
+            None => {
+                let targets = targets(scenario, &positions, &sums);
+                let (next, max_step) = step(scenario, &positions, &targets, relaxation.omega);
+                let next_lattice = next.iter().map(|&p| grid.snap(p)).collect();
+                (next, max_step, next_lattice, Some(targets))
+            }
+        };
+        let (mut next_sums, mut next_moved) = evaluate(backend, &next_lattice, iterations + 1)?;
         evaluations += 1;
         if relaxation.rejects(total(&next_sums), cost, slack(&sums, cost)) {
-            // The over-relaxed step did not lower H: take the plain Lloyd step instead.
-            (next, max_step) = step(1.0);
+            // The over-relaxed step did not lower H: take the plain Lloyd step instead
+            // (over-relaxation is the CPU's update only).
+            let targets = targets.as_ref().expect("an over-relaxed step is the CPU's");
+            (next, max_step) = step(scenario, &positions, targets, 1.0);
             next_lattice = next.iter().map(|&p| grid.snap(p)).collect();
-            next_sums = evaluate(backend, &next_lattice, iterations + 1)?;
+            (next_sums, next_moved) = evaluate(backend, &next_lattice, iterations + 1)?;
             evaluations += 1;
         }
-        (positions, sums) = (next, next_sums);
+        (positions, sums, moved) = (next, next_sums, next_moved);
         iterations += 1;
         cost = total(&sums);
         observer.iteration(
@@ -420,6 +566,7 @@ pub fn simulate_until(
         final_cost: cost,
         positions,
         sums,
+        update: mode,
     })
 }
 

@@ -15,9 +15,10 @@ use numpy::{
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 
-use covgrid::backend::{self, Backend, CellIntegrals, FixedCellSums};
+use covgrid::backend::{self, Backend, CellIntegrals, DeviceLaw, FixedCellSums, Moved};
 use covgrid::grid::LatticePoint;
 use covgrid::output::RunWriter;
+use covgrid::problem::SumValues;
 use covgrid::render::{Backdrop, FrameRenderer, Snapshot};
 use covgrid::scenario::{self, Placement};
 use covgrid::shader_data::OUTSIDE;
@@ -62,6 +63,22 @@ impl Backend for Shifted<'_> {
     }
     fn evaluate(&mut self, positions: &[LatticePoint]) -> covgrid::Result<Vec<FixedCellSums>> {
         self.inner.evaluate(positions)
+    }
+    fn evaluate_values(
+        &mut self,
+        positions: &[LatticePoint],
+    ) -> covgrid::Result<Option<Vec<SumValues>>> {
+        self.inner.evaluate_values(positions)
+    }
+    fn device_update(&self) -> Result<(), String> {
+        self.inner.device_update()
+    }
+    fn evaluate_and_update(
+        &mut self,
+        positions: &[LatticePoint],
+        law: DeviceLaw,
+    ) -> covgrid::Result<(Vec<SumValues>, Moved)> {
+        self.inner.evaluate_and_update(positions, law)
     }
     fn owners(&mut self) -> covgrid::Result<Vec<u32>> {
         self.inner.owners()
@@ -564,6 +581,7 @@ impl Simulation {
                 final_cost: total(&s.sums),
                 positions: s.positions.clone(),
                 sums: s.sums.clone(),
+                update: simulation::update_mode(&s.scenario, s.backend.as_ref()),
             };
             let (scenario, backend, pool) = (&s.scenario, s.backend.as_mut(), s.pool.as_ref());
             let seconds = s.seconds;

@@ -5,13 +5,41 @@
 //! the vehicles' lattice positions and returns each vehicle's exact fixed-point sums (or,
 //! from a backend that converts them itself, their `f64` values, bit for bit what the
 //! caller's conversion gives). The owner grid is fetched only when asked for (frames,
-//! Voronoi neighbours at the end).
+//! Voronoi neighbours at the end). A backend that can apply a plain control law on the
+//! device ([`DeviceLaw`]; the GPU where it has `f64`) also evaluates an iteration and
+//! computes the vehicles' next lattice positions in one go
+//! ([`Backend::evaluate_and_update`], [`cell_integrals_and_moves`]).
 
 use rayon::prelude::*;
 
 use crate::grid::LatticePoint;
 use crate::problem::{CellIntegrals, FixedCellSums, Problem, SumValues};
 use crate::Result;
+
+/// A control law a backend can apply on the device: plain Lloyd or the gradient law, with
+/// no formation, no speed limit and no over-relaxation (`simulation::update_mode` decides).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum DeviceLaw {
+    /// `p + gain (C − p)`.
+    Lloyd { gain: f64 },
+    /// `p − dt ∇H`.
+    Gradient { dt: f64 },
+}
+
+/// The device's update of every vehicle: its next lattice point and the length of its
+/// step (world units), as `simulation::step` measures it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Moved {
+    pub lattice: Vec<LatticePoint>,
+    pub steps: Vec<f64>,
+}
+
+impl Moved {
+    /// The largest step (0 without vehicles).
+    pub fn max_step(&self) -> f64 {
+        self.steps.iter().fold(0.0f64, |m, &s| m.max(s))
+    }
+}
 
 /// A way to evaluate iterations.
 pub trait Backend {
@@ -32,6 +60,25 @@ pub trait Backend {
     /// get its own sums.
     fn evaluate_values(&mut self, _positions: &[LatticePoint]) -> Result<Option<Vec<SumValues>>> {
         Ok(None)
+    }
+    /// Whether this backend can apply a [`DeviceLaw`] on the device
+    /// ([`Backend::evaluate_and_update`]), or why not. A wrapper that changes a backend's
+    /// sums keeps this default: the device would move the vehicles by the unchanged sums.
+    fn device_update(&self) -> std::result::Result<(), String> {
+        Err(format!("{} updates the vehicles on the CPU", self.name()))
+    }
+    /// [`Backend::evaluate_values`] and, in the same submission, `law`'s next lattice
+    /// position and step of every vehicle from those values, bit for bit
+    /// `simulation::update`'s. Only where [`Backend::device_update`] is `Ok`.
+    fn evaluate_and_update(
+        &mut self,
+        _positions: &[LatticePoint],
+        _law: DeviceLaw,
+    ) -> Result<(Vec<SumValues>, Moved)> {
+        Err(crate::Error::Gpu(format!(
+            "{} has no update on the device",
+            self.name()
+        )))
     }
     /// The owner grid of the last `evaluate` (row-major, `OUTSIDE` outside the domain).
     fn owners(&mut self) -> Result<Vec<u32>>;
@@ -55,19 +102,48 @@ pub fn cell_integrals(
     lattice: &[LatticePoint],
 ) -> Result<Vec<CellIntegrals>> {
     // Each vehicle on its own: in parallel, and the same whatever the thread count.
-    let sums: Vec<CellIntegrals> = match backend.evaluate_values(lattice)? {
-        Some(values) => values
+    match backend.evaluate_values(lattice)? {
+        Some(values) => integrals_of_values(problem, &values, lattice),
+        None => finite(
+            backend
+                .evaluate(lattice)?
+                .par_iter()
+                .zip(lattice)
+                .map(|(f, &p)| problem.integrals(f, p))
+                .collect(),
+        ),
+    }
+}
+
+/// [`cell_integrals`] and the device's update of every vehicle under `law`
+/// ([`Backend::evaluate_and_update`]): one submission, one read-back.
+pub fn cell_integrals_and_moves(
+    backend: &mut dyn Backend,
+    problem: &Problem,
+    lattice: &[LatticePoint],
+    law: DeviceLaw,
+) -> Result<(Vec<CellIntegrals>, Moved)> {
+    let (values, moved) = backend.evaluate_and_update(lattice, law)?;
+    Ok((integrals_of_values(problem, &values, lattice)?, moved))
+}
+
+/// The world-unit integrals of converted sums, checked finite.
+fn integrals_of_values(
+    problem: &Problem,
+    values: &[SumValues],
+    lattice: &[LatticePoint],
+) -> Result<Vec<CellIntegrals>> {
+    finite(
+        values
             .par_iter()
             .zip(lattice)
             .map(|(v, &p)| problem.integrals_of(v, p))
             .collect(),
-        None => backend
-            .evaluate(lattice)?
-            .par_iter()
-            .zip(lattice)
-            .map(|(f, &p)| problem.integrals(f, p))
-            .collect(),
-    };
+    )
+}
+
+/// `sums`, or an error naming the first vehicle with a value that is not finite.
+fn finite(sums: Vec<CellIntegrals>) -> Result<Vec<CellIntegrals>> {
     let finite = |s: &CellIntegrals| {
         s.mass.is_finite() && s.cost.is_finite() && s.centroid.is_finite() && s.gradient.is_finite()
     };

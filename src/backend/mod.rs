@@ -4,7 +4,7 @@
 pub mod interface;
 
 pub use crate::problem::{CellIntegrals, FixedCellSums};
-pub use interface::{cell_integrals, Backend};
+pub use interface::{cell_integrals, cell_integrals_and_moves, Backend, DeviceLaw, Moved};
 
 use crate::cpu::CpuBackend;
 use crate::exact::ExactBackend;

@@ -236,7 +236,7 @@ pub fn adapter_report() -> String {
                 (false, _) => "no (the stages emulate them)",
             },
             if a.features().contains(UPDATE_FEATURES) {
-                "yes (the control law can run on the device: GpuBackend::update_on_device; runs update on the CPU)"
+                "yes (plain Lloyd and gradient updates run on the device; COVGRID_DEVICE_UPDATE=0 keeps them on the CPU)"
             } else {
                 "no (the control law runs on the CPU)"
             },

@@ -31,10 +31,13 @@
 //!    by itself).
 //!
 //! The owner grid is copied back only when [`Backend::owners`] asks (frames, neighbours).
-//! After an `evaluate_values`, [`GpuBackend::update_on_device`] (`update.rs`) computes the
-//! plain Lloyd or gradient law's next lattice positions on the device, bit for bit the
-//! CPU's `simulation::update`, where the device has `f64`; the simulation loop does not
-//! call it yet (its update is the CPU's).
+//! [`Backend::evaluate_and_update`], what the simulation loop calls where
+//! `simulation::update_mode` allows, records the update stage (`update.rs`: the plain
+//! Lloyd or gradient law's next lattice positions and steps, bit for bit the CPU's
+//! `simulation::update`, where the device has `f64`) after `convert` in the same
+//! submission, and copies its output (16 bytes per vehicle) behind the values and status
+//! words, so an iteration with its update is still one submission and one map. After an
+//! `evaluate_values`, [`GpuBackend::update_on_device`] runs the stage by itself (its test).
 //! With [`GpuBackend::enable_timestamps`] (as `covgrid bench` does), the assign and reduce
 //! passes are timed with timestamp queries, resolved into the tail of the same read-back
 //! buffer: an iteration maps one buffer, and the sums are parsed straight from the
@@ -68,6 +71,10 @@ use upload::Upload;
 /// accumulator (100) and its values as `f64` (52).
 pub const BYTES_PER_VEHICLE: usize =
     2 * (8 + 8) + std::mem::size_of::<Accumulator>() + 4 * VALUE_WORDS;
+
+/// Bytes per vehicle the update on the device adds: its output (16) and the room for it
+/// in the values' read-back buffer (16).
+pub const UPDATE_BYTES_PER_VEHICLE: usize = 2 * update::MOVED_BYTES as usize;
 
 /// What the backend has moved between the CPU and the device since it was made: blocking
 /// waits on the device (a submission waited on, a buffer mapped), uploads, and bytes
@@ -171,7 +178,8 @@ struct Buffers {
     /// The convert stage's output: [`VALUE_WORDS`] words per vehicle.
     values: wgpu::Buffer,
     /// The values, the status words, then the timestamps: what an iteration of
-    /// [`Backend::evaluate_values`] reads back.
+    /// [`Backend::evaluate_values`] reads back; then, from
+    /// [`Backend::evaluate_and_update`], each vehicle's next lattice point and step.
     values_readback: wgpu::Buffer,
     owners_readback: Option<wgpu::Buffer>,
 }
@@ -318,10 +326,18 @@ impl GpuBackend {
                 (n * VALUE_WORDS * 4) as u64,
                 wgpu::BufferUsages::COPY_SRC,
             ),
+            // With room after them for the update stage's output where the device can
+            // run it (`evaluate_and_update`); each read-back maps only what it uses.
             values_readback: readback(
                 device,
                 "values_readback",
-                (n * VALUE_WORDS * 4 + 4 * STATUS_WORDS) as u64 + TIMESTAMP_BYTES,
+                (n * VALUE_WORDS * 4 + 4 * STATUS_WORDS) as u64
+                    + TIMESTAMP_BYTES
+                    + if gpu.has_update() {
+                        n as u64 * update::MOVED_BYTES
+                    } else {
+                        0
+                    },
             ),
             owners_readback: None,
         };
@@ -524,16 +540,22 @@ impl GpuBackend {
 
     /// Maps `buffer`, copies its bytes out, unmaps it.
     fn read(&self, buffer: &wgpu::Buffer) -> Result<Vec<u8>> {
-        self.read_with(buffer, <[u8]>::to_vec)
+        self.read_with(buffer, buffer.size(), <[u8]>::to_vec)
     }
 
-    /// Maps `buffer`, passes its bytes to `parse` straight from the mapped range, unmaps it.
-    fn read_with<R>(&self, buffer: &wgpu::Buffer, parse: impl FnOnce(&[u8]) -> R) -> Result<R> {
+    /// Maps the first `bytes` of `buffer` (a multiple of 4), passes them to `parse` straight
+    /// from the mapped range, unmaps it.
+    fn read_with<R>(
+        &self,
+        buffer: &wgpu::Buffer,
+        bytes: u64,
+        parse: impl FnOnce(&[u8]) -> R,
+    ) -> Result<R> {
         self.count(|t| {
             t.maps += 1;
-            t.bytes_downloaded += buffer.size();
+            t.bytes_downloaded += bytes;
         });
-        let slice = buffer.slice(..);
+        let slice = buffer.slice(..bytes);
         let (sender, receiver) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = sender.send(r);
@@ -565,17 +587,27 @@ impl GpuBackend {
 }
 
 impl GpuBackend {
-    /// Uploads `positions`, runs assign and reduce (and convert, for `values`), copies the
-    /// results (the accumulators, or the values and the status words) and the timestamps
-    /// into one read-back buffer and waits for the submission; returns that buffer's
-    /// layout: the bytes of the results before the status words.
-    fn iterate(&mut self, positions: &[LatticePoint], values: bool) -> Result<usize> {
+    /// Uploads `positions`, runs assign and reduce (and convert, for `values`; and the
+    /// update under `update`, which needs `values`), copies the results (the accumulators,
+    /// or the values and the status words), the timestamps and the update's output into
+    /// one read-back buffer and submits; returns that buffer's layout: the bytes of the
+    /// results before the status words.
+    fn iterate(
+        &mut self,
+        positions: &[LatticePoint],
+        values: bool,
+        update: Option<DeviceLaw>,
+    ) -> Result<usize> {
         assert_eq!(
             positions.len(),
             self.n,
             "the vehicle count is fixed per run"
         );
+        debug_assert!(values || update.is_none(), "the update reads the values");
         self.values_current = false;
+        if let Some(law) = update {
+            self.prepare_update(law)?;
+        }
         let buckets = Buckets::build(positions);
         let mut params = self.params;
         params.time = self.time as f32;
@@ -672,20 +704,47 @@ impl GpuBackend {
                 Some(TIMESTAMP_BYTES),
             );
         }
+        if update.is_some() {
+            let u = self.device_update.as_ref().expect("prepared above");
+            u.encode(&mut encoder, self.n);
+            encoder.copy_buffer_to_buffer(
+                u.moved(),
+                0,
+                target,
+                result_bytes + status_bytes + TIMESTAMP_BYTES,
+                Some(self.n as u64 * update::MOVED_BYTES),
+            );
+        }
         self.submit_for_read(encoder);
         self.values_current = values;
         Ok(result_bytes as usize)
     }
 
-    /// Maps the read-back buffer of an [`GpuBackend::iterate`] that wrote `result_bytes`,
-    /// parses the results from the mapped range with `parse`, and records the status words
+    /// Makes the update stage for `law` unless it is made already.
+    fn prepare_update(&mut self, law: DeviceLaw) -> Result<()> {
+        if self.device_update.as_ref().is_none_or(|u| u.law() != law) {
+            let b = &self.buffers;
+            self.device_update = Some(DeviceUpdate::new(
+                &self.gpu.device,
+                &self.problem,
+                law,
+                self.n,
+                [&b.params, &b.positions, &b.values],
+            )?);
+        }
+        Ok(())
+    }
+
+    /// Maps the read-back buffer of an [`GpuBackend::iterate`] that wrote `result_bytes`
+    /// and `extra_bytes` after the timestamps (the update's output), parses the results
+    /// and those bytes from the mapped range with `parse`, and records the status words
     /// and the timestamps: an error for a bad density or a value out of range.
     fn finish<R>(
         &mut self,
         positions: &[LatticePoint],
         values: bool,
-        result_bytes: usize,
-        parse: impl FnOnce(&[u8]) -> R,
+        (result_bytes, extra_bytes): (usize, usize),
+        parse: impl FnOnce(&[u8], &[u8]) -> R,
     ) -> Result<R> {
         let target = if values {
             &self.buffers.values_readback
@@ -694,15 +753,23 @@ impl GpuBackend {
         };
         // The upload buffer's map, asked for now, completes in the read-back's wait.
         self.upload.request_map();
-        // One map: the results and status words, then the timestamps.
-        let (parsed, status, unfit, past_table, ticks) = self.read_with(target, |bytes| {
-            let (results, tail) = bytes.split_at(result_bytes);
-            let word = |k: usize| bytemuck::pod_read_unaligned::<u32>(&tail[4 * k..4 * k + 4]);
-            let at = 4 * STATUS_WORDS;
-            let ticks: [u64; 4] =
-                bytemuck::pod_read_unaligned(&tail[at..at + TIMESTAMP_BYTES as usize]);
-            (parse(results), word(0), word(1), word(2), ticks)
-        })?;
+        // One map: the results and status words, then the timestamps, then the extra.
+        let at = 4 * STATUS_WORDS;
+        let extra_at = at + TIMESTAMP_BYTES as usize;
+        let bytes = (result_bytes + extra_at + extra_bytes) as u64;
+        let (parsed, status, unfit, past_table, ticks) =
+            self.read_with(target, bytes, |bytes| {
+                let (results, tail) = bytes.split_at(result_bytes);
+                let word = |k: usize| bytemuck::pod_read_unaligned::<u32>(&tail[4 * k..4 * k + 4]);
+                let ticks: [u64; 4] = bytemuck::pod_read_unaligned(&tail[at..extra_at]);
+                (
+                    parse(results, &tail[extra_at..]),
+                    word(0),
+                    word(1),
+                    word(2),
+                    ticks,
+                )
+            })?;
         self.runs_past_table = past_table;
         if let Some(t) = &self.timestamps {
             let ms = |a: u64, b: u64| b.saturating_sub(a) as f64 * t.period * 1e-6;
@@ -747,16 +814,7 @@ impl GpuBackend {
                 "the device update needs the values of an evaluate_values first".into(),
             ));
         }
-        if self.device_update.as_ref().is_none_or(|u| u.law() != law) {
-            let b = &self.buffers;
-            self.device_update = Some(DeviceUpdate::new(
-                &self.gpu.device,
-                &self.problem,
-                law,
-                self.n,
-                [&b.params, &b.positions, &b.values],
-            )?);
-        }
+        self.prepare_update(law)?;
         let u = self.device_update.as_ref().expect("just made");
         let mut encoder = self
             .gpu
@@ -764,14 +822,31 @@ impl GpuBackend {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("update::encoder"),
             });
-        u.encode(&mut encoder, self.n);
+        u.encode_for_readback(&mut encoder, self.n);
         self.submit_for_read(encoder);
         let n = self.n;
         let u = self.device_update.as_ref().expect("just made");
-        Ok(Some(self.read_with(u.readback(), |bytes| {
+        let bytes = n as u64 * update::MOVED_BYTES;
+        Ok(Some(self.read_with(u.readback(), bytes, |bytes| {
             DeviceUpdate::parse(bytes, n)
         })?))
     }
+}
+
+/// Each vehicle's [`SumValues`] from the convert stage's words ([`VALUE_WORDS`] each).
+fn parse_values(results: &[u8]) -> Vec<SumValues> {
+    results
+        .chunks_exact(VALUE_WORDS * 4)
+        .map(|w| {
+            let word = |k: usize| bytemuck::pod_read_unaligned::<u32>(&w[4 * k..4 * k + 4]);
+            SumValues {
+                values: std::array::from_fn(|s| {
+                    f64::from_bits(u64::from(word(2 * s)) | u64::from(word(2 * s + 1)) << 32)
+                }),
+                cells: word(2 * SUM_COUNT),
+            }
+        })
+        .collect()
 }
 
 impl Backend for GpuBackend {
@@ -792,8 +867,8 @@ impl Backend for GpuBackend {
     }
 
     fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedCellSums>> {
-        let bytes = self.iterate(positions, false)?;
-        self.finish(positions, false, bytes, |results| {
+        let bytes = self.iterate(positions, false, None)?;
+        self.finish(positions, false, (bytes, 0), |results, _| {
             let size = std::mem::size_of::<Accumulator>();
             results
                 .chunks_exact(size)
@@ -811,33 +886,55 @@ impl Backend for GpuBackend {
     /// The sums converted on the device (shaders/convert.wgsl): 52 bytes per vehicle come
     /// back instead of 100.
     fn evaluate_values(&mut self, positions: &[LatticePoint]) -> Result<Option<Vec<SumValues>>> {
-        let bytes = self.iterate(positions, true)?;
-        let values = self.finish(positions, true, bytes, |results| {
-            results
-                .chunks_exact(VALUE_WORDS * 4)
-                .map(|w| {
-                    let word = |k: usize| bytemuck::pod_read_unaligned::<u32>(&w[4 * k..4 * k + 4]);
-                    SumValues {
-                        values: std::array::from_fn(|s| {
-                            f64::from_bits(
-                                u64::from(word(2 * s)) | u64::from(word(2 * s + 1)) << 32,
-                            )
-                        }),
-                        cells: word(2 * SUM_COUNT),
-                    }
-                })
-                .collect()
+        let bytes = self.iterate(positions, true, None)?;
+        let values = self.finish(positions, true, (bytes, 0), |results, _| {
+            parse_values(results)
         })?;
         Ok(Some(values))
+    }
+
+    fn device_update(&self) -> std::result::Result<(), String> {
+        if self.gpu.has_update() {
+            Ok(())
+        } else {
+            Err(format!(
+                "{} lacks f64 arithmetic or 64-bit integers (SHADER_F64, SHADER_INT64)",
+                self.gpu.describe()
+            ))
+        }
+    }
+
+    /// The values and the update's output (16 bytes per vehicle) come back in one map.
+    fn evaluate_and_update(
+        &mut self,
+        positions: &[LatticePoint],
+        law: DeviceLaw,
+    ) -> Result<(Vec<SumValues>, Moved)> {
+        self.device_update().map_err(Error::Gpu)?;
+        let bytes = self.iterate(positions, true, Some(law))?;
+        let n = self.n;
+        let extra = n * update::MOVED_BYTES as usize;
+        self.finish(positions, true, (bytes, extra), |results, moved| {
+            (parse_values(results), DeviceUpdate::parse(moved, n))
+        })
     }
 
     fn stage_times(&self) -> Vec<(&'static str, f64)> {
         self.stage_times.clone()
     }
 
-    /// The owner grid (4 bytes per cell) and [`BYTES_PER_VEHICLE`] per vehicle.
+    /// The owner grid (4 bytes per cell) and [`BYTES_PER_VEHICLE`] per vehicle, and
+    /// [`UPDATE_BYTES_PER_VEHICLE`] more where the device can update the vehicles.
     fn state_bytes(&self, cells: usize, vehicles: usize) -> (u64, u64) {
-        (cells as u64 * 4, (vehicles * BYTES_PER_VEHICLE) as u64)
+        let update = if self.gpu.has_update() {
+            UPDATE_BYTES_PER_VEHICLE
+        } else {
+            0
+        };
+        (
+            cells as u64 * 4,
+            (vehicles * (BYTES_PER_VEHICLE + update)) as u64,
+        )
     }
 
     fn owners(&mut self) -> Result<Vec<u32>> {

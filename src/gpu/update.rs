@@ -11,27 +11,24 @@
 //! back. The laws it covers are [`DeviceLaw`]'s: Lloyd's (not over-relaxed, whose accept
 //! test needs the cost on the CPU) and the gradient law, without a formation or a speed
 //! limit. It needs `f64` and 64-bit integers on the device (`pipelines::UPDATE_FEATURES`);
-//! elsewhere it answers `None` and the CPU updates. It is not yet wired into the
-//! simulation loop: the loop's update is the CPU's, and this is its tested twin.
+//! elsewhere it answers `None` and the CPU updates.
+//!
+//! The simulation loop uses it through [`Backend::evaluate_and_update`]: the update pass
+//! is recorded after `convert` in the iteration's own submission, and its output copied
+//! into the same read-back buffer as the values and status words, so that an iteration
+//! with its update is still one map ([`DeviceUpdate::encode`], then a copy of
+//! [`DeviceUpdate::moved`]).
 //!
 //! [`Backend::evaluate_values`]: crate::backend::Backend::evaluate_values
+//! [`Backend::evaluate_and_update`]: crate::backend::Backend::evaluate_and_update
 
 use wgpu::util::DeviceExt;
 
-use crate::grid::LatticePoint;
+pub use crate::backend::interface::{DeviceLaw, Moved};
 use crate::problem::Problem;
 use crate::{Error, Result};
 
 use super::pipelines::{Pipeline, ShaderConfig, UPDATE};
-
-/// A control law the update stage computes.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum DeviceLaw {
-    /// `p + gain (C − p)`.
-    Lloyd { gain: f64 },
-    /// `p − dt ∇H`.
-    Gradient { dt: f64 },
-}
 
 /// The update stage's `f64` constants as (lo, hi) words, in the order `update.wgsl` names
 /// them (origin x, y, lattice unit, cell side, gain, dt, the gradient's scale, the
@@ -71,21 +68,6 @@ pub fn constants(problem: &Problem, law: DeviceLaw) -> Vec<u32> {
     words
 }
 
-/// What the update stage gives back: each vehicle's next lattice point and the length of
-/// its step (world units), as `simulation::step` measures it.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Moved {
-    pub lattice: Vec<LatticePoint>,
-    pub steps: Vec<f64>,
-}
-
-impl Moved {
-    /// The largest step (0 without vehicles).
-    pub fn max_step(&self) -> f64 {
-        self.steps.iter().fold(0.0f64, |m, &s| m.max(s))
-    }
-}
-
 /// The update stage's pipeline and buffers, made on the first call for a law.
 pub struct DeviceUpdate {
     law: DeviceLaw,
@@ -96,7 +78,7 @@ pub struct DeviceUpdate {
 }
 
 /// Bytes the update stage writes per vehicle.
-const MOVED_BYTES: u64 = 16;
+pub const MOVED_BYTES: u64 = 16;
 
 impl DeviceUpdate {
     /// The stage for `law` over `n` vehicles, bound to the backend's constants (`params`),
@@ -150,8 +132,7 @@ impl DeviceUpdate {
         self.law
     }
 
-    /// Records the stage over `n` vehicles and the copy of its output to the read-back
-    /// buffer.
+    /// Records the stage over `n` vehicles; its output is in [`DeviceUpdate::moved`].
     pub fn encode(&self, encoder: &mut wgpu::CommandEncoder, n: usize) {
         {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
@@ -163,11 +144,21 @@ impl DeviceUpdate {
             let [x, y, z] = UPDATE.groups(n as u32, 1);
             pass.dispatch_workgroups(x, y, z);
         }
+    }
+
+    /// [`DeviceUpdate::encode`] and the copy of its output to [`DeviceUpdate::readback`].
+    pub fn encode_for_readback(&self, encoder: &mut wgpu::CommandEncoder, n: usize) {
+        self.encode(encoder, n);
         let bytes = n as u64 * MOVED_BYTES;
         encoder.copy_buffer_to_buffer(&self.moved, 0, &self.readback, 0, Some(bytes));
     }
 
-    /// The buffer [`DeviceUpdate::encode`] copies the output to.
+    /// The stage's output: [`MOVED_BYTES`] per vehicle.
+    pub fn moved(&self) -> &wgpu::Buffer {
+        &self.moved
+    }
+
+    /// The buffer [`DeviceUpdate::encode_for_readback`] copies the output to.
     pub fn readback(&self) -> &wgpu::Buffer {
         &self.readback
     }
