@@ -17,26 +17,32 @@
 //! envelopes; how a run of cells is reduced depends on the density and the cost
 //! ([`Reduction`]):
 //! - the squared cost over a static density: from the density's moments (below);
-//! - the squared cost over a density that changes in time: each row's densities first
-//!   (`density::density_row`, at the iteration's time), then each run's moments cell by
-//!   cell in `f64` (no block moments), checked by a bound: the row's largest density
-//!   times the run's farthest offsets against each quantity's limit, the row's densities
-//!   finite and not negative; a row or run that fails it takes the blocks of cells below;
-//! - any other cost (over any density): over the run's cells in blocks of
-//!   up to [`LANES`] cells, structure of arrays ([`cells`]), with the twin's `f32` values
-//!   per cell (`cell_values`). The density is read from its values made once per
-//!   simulation when static; when it changes in time, each row's densities are evaluated
-//!   first, at the iteration's time (`density::density_row`: a Gaussian
-//!   from per-column and per-row factors, an expression over blocks with its `y`- and
-//!   `t`-only operations once per row). Then per block: the offsets and squared
-//!   distances, the cost kernel and its derivative in one call (`cost::cost_kernels`, one
-//!   match on the kind per block; an expression cost over the block), then in one pass
-//!   ([`block_sums`]) five products summed in `f32` over 8 partial lanes (each at most 8
-//!   cells) and added in `f64`, and the twin's checks (`density_is_bad`, `values_fit`) as
-//!   bounds from the block's largest density, kernel values and offsets. A block those
-//!   bounds cannot vouch for takes the twin's six values per cell, their `f64` sums and
-//!   checks; one that fails them is checked again cell by cell, so the error names the
-//!   same lowest cell as the twin's.
+//! - the squared cost over a density that changes in time: each row's densities first,
+//!   over the row's whole extent (`density::density_row`, at the iteration's time; an
+//!   expression in blocks of 64 cells whatever the runs), then one check of the row
+//!   ([`row_range`]: finite, not negative, its largest) and each run's moments in four
+//!   `f64` lanes ([`run_moments_lanes`]), each run checked by a bound: the row's largest
+//!   density times the run's farthest offsets against each quantity's limit; a row or
+//!   run that fails it takes the blocks of cells below;
+//! - any other cost (over any density): the row's runs' inside cells gathered one after
+//!   another, structure of arrays ([`RowCells`]), with the twin's `f32` values per cell
+//!   (`cell_values`). The density is read from its values made once per simulation when
+//!   static; when it changes in time, each row's densities are evaluated first, at the
+//!   iteration's time (`density::density_row`: a Gaussian from per-column and per-row
+//!   factors, an expression over blocks with its `y`- and `t`-only operations once per
+//!   row). Then the offsets and squared distances per run, the cost kernel and its
+//!   derivative over the whole row in blocks of [`LANES`] cells across runs
+//!   (`cost::cost_kernels`, one match on the kind per block; an expression cost's
+//!   program dispatched once per block), then per run, per block of up to [`LANES`] of
+//!   its cells, in one pass ([`block_sums`]) five products summed in `f32` over 8 partial
+//!   lanes (each at most 8 cells) and added in `f64`, and the twin's checks
+//!   (`density_is_bad`, `values_fit`) as bounds from the block's largest density, kernel
+//!   values and offsets. A block those bounds cannot vouch for takes the twin's six
+//!   values per cell, their `f64` sums and checks ([`exact_block`]); one that fails them
+//!   is checked again cell by cell, so the error names the same lowest cell as the
+//!   twin's.
+//!
+//! [`FastPath::taken`] counts the runs and blocks that took each path, for the tests.
 //!
 //! For the squared cost each run of cells `[a, b)` of one owner needs `Σw`, `Σw·o` and
 //! `Σw·|o|²` (o the cell's offset from the vehicle, cell units). From the run's moments
@@ -68,7 +74,7 @@ use rayon::prelude::*;
 use crate::cost::cost_kernels;
 use crate::cpu::sweep::{best_per_px, merge_ranks, Line, RowCandidates, Site};
 use crate::density::{density_at, density_is_bad, density_row, gaussian_columns};
-use crate::expr::{Lanes, LANES};
+use crate::expr::{Lanes, Program, LANES};
 use crate::fixed::{to_fixed_f64, QUANTITY_OF_SUM};
 use crate::grid::{Grid, LatticePoint, SUBCELL};
 use crate::problem::{FixedCellSums, Problem};
@@ -128,6 +134,30 @@ pub enum Unsummable {
     OutOfRange(u32),
 }
 
+/// How many runs and blocks took each path in the last iteration (summed over its tasks):
+/// for the tests, which check that a problem takes the path its [`Reduction`] names.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Taken {
+    /// Runs summed from their moments (`Moments`, `TimedMoments`).
+    pub moment_runs: u64,
+    /// Runs summed in blocks of cells (`StaticCells`, `TimedCells`, and a `TimedMoments`
+    /// run or row that its bound could not vouch for).
+    pub cell_runs: u64,
+    /// Blocks of cells that the one-pass sums could not vouch for, summed value by value
+    /// (`exact_block`).
+    pub exact_blocks: u64,
+}
+
+impl Taken {
+    fn add(self, other: Taken) -> Taken {
+        Taken {
+            moment_runs: self.moment_runs + other.moment_runs,
+            cell_runs: self.cell_runs + other.cell_runs,
+            exact_blocks: self.exact_blocks + other.exact_blocks,
+        }
+    }
+}
+
 /// The lowest bad-density and unfit cells a band of rows met (`u32::MAX`: none).
 #[derive(Debug, Clone, Copy)]
 struct CellFlags {
@@ -169,6 +199,8 @@ pub struct FastPath {
     columns: Vec<f32>,
     /// Per-vehicle accumulators, one per task running at a time.
     pool: Mutex<Vec<BandSums>>,
+    /// The paths the last iteration's runs took.
+    taken: Mutex<Taken>,
     sweep_ms: f64,
 }
 
@@ -226,6 +258,7 @@ impl FastPath {
             candidates: RowCandidates::default(),
             columns: Vec::new(),
             pool: Mutex::new(Vec::new()),
+            taken: Mutex::new(Taken::default()),
             sweep_ms: 0.0,
         }
     }
@@ -249,6 +282,11 @@ impl FastPath {
     /// How a run of cells is reduced.
     pub fn reduction(&self) -> Reduction {
         self.reduction
+    }
+
+    /// How many runs and blocks took each path in the last iteration.
+    pub fn taken(&self) -> Taken {
+        self.taken.lock().map_or(Taken::default(), |t| *t)
     }
 
     /// Milliseconds the last iteration's sweeps took (`sweep.rs`).
@@ -284,8 +322,10 @@ impl FastPath {
         let Scratch {
             row_w: timed_w,
             block,
+            cells: row_cells,
             density_lanes,
             cost_lanes,
+            taken,
         } = scratch;
         let timed = !problem.density.is_static();
         let row_w = if timed {
@@ -315,38 +355,35 @@ impl FastPath {
         } else {
             &self.w[j as usize * self.width..][..self.width]
         };
-        let mut cost = problem.cost.program.as_ref().zip(cost_lanes.as_mut());
+        let cost = problem.cost.program.as_ref().zip(cost_lanes.as_mut());
         // The timed moments need the row's densities finite and not negative (outside
         // cells are 0), and its largest for the bound of each run's values.
         let mut largest_w = 0f64;
         let by_moments = match self.reduction {
             Reduction::Moments => true,
             Reduction::TimedMoments => {
-                let (sum, largest, smallest) = range_f64(&row_w[i0 as usize..i1 as usize]);
+                let (fine, largest) = row_range(&row_w[i0 as usize..i1 as usize]);
                 largest_w = f64::from(largest);
-                sum.is_finite() && smallest >= 0.0
+                fine
             }
             Reduction::StaticCells | Reduction::TimedCells => false,
         };
         if !by_moments {
-            for &(a, b, line) in runs.iter() {
-                let (a, b, v) = (a as usize, b as usize, line.v);
-                if write_owners {
-                    for c in &mut row[a..b] {
+            if write_owners {
+                for &(a, b, line) in runs.iter() {
+                    for c in &mut row[a as usize..b as usize] {
                         if *c != OUTSIDE {
-                            *c = v;
+                            *c = line.v;
                         }
                     }
                 }
-                let p = sites[line.rank as usize];
-                let expression = cost.as_mut().map(|(p, l)| (*p, &mut **l));
-                let (values, cells) = cells(
-                    params, flags, row, row_w, solid, j, a, b, p, block, expression,
-                );
-                if cells > 0 {
-                    sums.add(line.rank, values, cells);
-                }
             }
+            let runs = runs.iter().map(|&(a, b, line)| {
+                (a as usize, b as usize, sites[line.rank as usize], line.rank)
+            });
+            row_cells.gather(row, row_w, solid, j, runs);
+            row_cells.kernels(params, cost);
+            row_cells.reduce(params, flags, block, j, sums, taken);
             return;
         }
         let row_blocks = (self.reduction == Reduction::Moments)
@@ -399,12 +436,13 @@ impl FastPath {
                         2.0 * w * y,
                     ];
                     if bounds.iter().zip(&block.limits).any(|(v, l)| v >= l) {
-                        let (values, n) =
-                            self::cells(params, flags, row, row_w, solid, j, a, b, p, block, None);
-                        sums.add(line.rank, values, n);
+                        let run = [(a, b, p, line.rank)].into_iter();
+                        row_cells.gather(row, row_w, solid, j, run);
+                        row_cells.kernels(params, None);
+                        row_cells.reduce(params, flags, block, j, sums, taken);
                         continue;
                     }
-                    add_cells([0.0; 3], &row_w[a..b], 0.0)
+                    run_moments_lanes(&row_w[a..b])
                 }
             };
             let mx = m1 + dx * m0;
@@ -413,19 +451,24 @@ impl FastPath {
             // The squared cost's kernel gradient is 2·o (cost.rs), so its sums are twice
             // the moments.
             sums.add(line.rank, [m0, mx, my, cost, 2.0 * mx, 2.0 * my], cells);
+            taken.moment_runs += 1;
         }
     }
 }
 
 /// Buffers of one task for the reductions in blocks of cells: the row's density when it changes
-/// in time, one block of cell values, and the expression evaluators.
+/// in time, one block of cell values, the row's gathered cells, the expression
+/// evaluators, and the counts of the paths taken.
 struct Scratch {
     row_w: Vec<f32>,
     block: Block,
+    cells: RowCells,
     /// A density expression's evaluator (`y` and `t` uniform along a row).
     density_lanes: Option<Lanes>,
     /// A cost expression's evaluator, its constants set.
     cost_lanes: Option<Lanes>,
+    /// The paths the task's runs took.
+    taken: Taken,
 }
 
 impl Scratch {
@@ -443,15 +486,18 @@ impl Scratch {
         Scratch {
             row_w: Vec::new(),
             block: Block::new(params),
+            cells: RowCells::default(),
             density_lanes,
             cost_lanes,
+            taken: Taken::default(),
         }
     }
 }
 
 /// One block of up to [`LANES`] cells of a run, structure of arrays: columns, density,
-/// x offsets (cell units), squared distances and the cost kernel `(k_f, k_g)`.
-/// Also the L1 and L∞ reduction's block (`cpu::runs`).
+/// x offsets (cell units), squared distances and the cost kernel `(k_f, k_g)`: the L1 and
+/// L∞ reduction's block (`cpu::runs`). The fast path's blocks of cells lie in
+/// [`RowCells`] and use only its limits and its values ([`exact_block`]).
 pub(crate) struct Block {
     pub(crate) cols: [u32; LANES],
     pub(crate) w: [f32; LANES],
@@ -480,16 +526,68 @@ impl Block {
     }
 }
 
-/// The `f64` sum of `v`, its largest and its smallest value (both meaningful when the sum
-/// is finite).
-fn range_f64(v: &[f32]) -> (f64, f32, f32) {
-    let (mut sum, mut largest, mut smallest) = (0f64, 0f32, 0f32);
-    for &x in v {
-        sum += f64::from(x);
-        largest = if x > largest { x } else { largest };
-        smallest = if x < smallest { x } else { smallest };
+/// Lanes of [`row_range`] and [`run_moments_lanes`].
+const RANGE_LANES: usize = 8;
+const MOMENT_LANES: usize = 4;
+
+/// Whether every value of `v` is finite and not negative (−0 counts as 0, as in
+/// `density_is_bad`), and the largest (0 for none), in [`RANGE_LANES`] lanes that
+/// vectorize: a running maximum and minimum per lane, and per lane the sum of `x·0`,
+/// which stays ±0 unless some `x` is ∞ or NaN.
+fn row_range(v: &[f32]) -> (bool, f32) {
+    const L: usize = RANGE_LANES;
+    let (mut largest, mut smallest, mut zero) = ([0f32; L], [0f32; L], [0f32; L]);
+    let chunks = v.chunks_exact(L);
+    let tail = chunks.remainder();
+    let mut step = |l: usize, x: f32| {
+        // Plain comparisons: NaN is told by `zero`.
+        largest[l] = if x > largest[l] { x } else { largest[l] };
+        smallest[l] = if x < smallest[l] { x } else { smallest[l] };
+        zero[l] += x * 0.0;
+    };
+    for chunk in chunks {
+        for (l, &x) in chunk.iter().enumerate() {
+            step(l, x);
+        }
     }
-    (sum, largest, smallest)
+    for (l, &x) in tail.iter().enumerate() {
+        step(l, x);
+    }
+    let fine = (0..L).all(|l| zero[l] == 0.0 && smallest[l] >= 0.0);
+    let top = largest.iter().fold(0f32, |a, &b| if b > a { b } else { a });
+    (fine, top)
+}
+
+/// The moments `[Σw, Σw·m, Σw·m²]` of `w`, m the index within `w`, in `f64`: in
+/// [`MOMENT_LANES`] partial sums of every [`MOMENT_LANES`]-th cell (a loop that
+/// vectorizes, where [`add_cells`] is one serial chain), the last few cells added to
+/// their lanes one by one, then the lanes added pairwise; an order fixed by the length.
+/// Every term is a product of non-negative values when `w` is, so nothing cancels.
+fn run_moments_lanes(w: &[f32]) -> BlockMoments {
+    const L: usize = MOMENT_LANES;
+    let (mut s0, mut s1, mut s2) = ([0f64; L], [0f64; L], [0f64; L]);
+    let mut m: [f64; L] = std::array::from_fn(|l| l as f64);
+    let chunks = w.chunks_exact(L);
+    let tail = chunks.remainder();
+    for chunk in chunks {
+        for l in 0..L {
+            let x = f64::from(chunk[l]);
+            let xm = x * m[l];
+            s0[l] += x;
+            s1[l] += xm;
+            s2[l] += xm * m[l];
+            m[l] += L as f64;
+        }
+    }
+    for (l, &x) in tail.iter().enumerate() {
+        let x = f64::from(x);
+        let xm = x * m[l];
+        s0[l] += x;
+        s1[l] += xm;
+        s2[l] += xm * m[l];
+    }
+    let fold = |s: [f64; L]| (s[0] + s[1]) + (s[2] + s[3]);
+    [fold(s0), fold(s1), fold(s2)]
 }
 
 /// Partial sums per value in [`sum_f64`].
@@ -517,137 +615,227 @@ pub(crate) fn sum_f64(v: &[f32]) -> (f64, f32, f32) {
     (sum, fold(largest, f32::max), fold(smallest, f32::min))
 }
 
-/// The sums of the inside cells of columns `[a, b)` of row `j` (`row` its owner grid,
-/// read for which cells are inside unless `solid`; `row_w` its densities) owned by the
-/// vehicle at `p`, in blocks of up to [`LANES`] cells: the block's offsets and squared
-/// distances, its cost kernels in one call (`cost::cost_kernels`), then its sums and
-/// checks in one pass ([`block_sums`]: `f32` partial sums of five products, bounds of the
-/// values from the block's largest factors). A block that pass cannot vouch for takes the
-/// exact path: the twin's six values per cell (`cpu::reduce::cell_values` under L2), each
-/// summed over the block in `f64` ([`sum_f64`]) and checked as the twin checks them, the
-/// largest exponent of each value against its quantity's limit and flags for a bad density
-/// or a negative cost; a block that fails is checked again cell by cell, to note its
-/// lowest failing cells in `flags`.
-#[allow(clippy::too_many_arguments)]
-#[inline(never)]
-fn cells(
+/// The inside cells of a row's runs, structure of arrays, for the reductions in blocks of
+/// cells: each run's cells from a multiple of [`PARTIAL_LANES`] on, padded to the next
+/// with copies of its last cell of density 0 (which add nothing and raise no bound,
+/// [`block_sums`]), so that the runs lie one after another. How it goes:
+/// 1. [`RowCells::gather`]: per run its columns, densities, x offsets and squared
+///    distances (cell units);
+/// 2. [`RowCells::kernels`]: the cost kernel and its derivative over all of the row's cells
+///    at once, in blocks of [`LANES`] across runs (`cost::cost_kernels`: an expression's
+///    program dispatched once per 64 cells, not once per block of a run);
+/// 3. [`RowCells::reduce`]: per run, per block of up to [`LANES`] of its cells, the sums
+///    and checks in one pass ([`block_sums`]); a block that pass cannot vouch for takes
+///    the exact path ([`exact_block`]).
+///
+/// A run's blocks are its first 64 inside cells, the next 64 and so on, whichever runs
+/// are beside it: its sums do not depend on the rest of the row.
+#[derive(Default)]
+struct RowCells {
+    cols: Vec<u32>,
+    w: Vec<f32>,
+    ox: Vec<f32>,
+    d2: Vec<f32>,
+    kf: Vec<f32>,
+    kg: Vec<f32>,
+    /// The cells in use (padding included).
+    len: usize,
+    /// Per run with inside cells: its first slot, its inside cells, its y offset (cell
+    /// units) and its vehicle's sweep rank.
+    runs: Vec<(usize, usize, f32, u32)>,
+}
+
+impl RowCells {
+    /// Gathers the inside cells of row `j`'s `runs` (`(a, b, site, rank)`: columns
+    /// `[a, b)` owned by the vehicle at `site`; `row` its owner grid, read for which cells
+    /// are inside unless `solid`; `row_w` its densities).
+    fn gather(
+        &mut self,
+        row: &[u32],
+        row_w: &[f32],
+        solid: bool,
+        j: u32,
+        runs: impl ExactSizeIterator<Item = (usize, usize, Site, u32)>,
+    ) {
+        // At most the row's cells and a padding per run.
+        let room = row.len() + runs.len() * PARTIAL_LANES;
+        if self.cols.len() < room {
+            for v in [
+                &mut self.w,
+                &mut self.ox,
+                &mut self.d2,
+                &mut self.kf,
+                &mut self.kg,
+            ] {
+                v.resize(room, 0.0);
+            }
+            self.cols.resize(room, 0);
+        }
+        self.runs.clear();
+        let mut at = 0;
+        for (a, b, p, rank) in runs {
+            let n = if solid {
+                for (k, c) in self.cols[at..at + (b - a)].iter_mut().enumerate() {
+                    *c = (a + k) as u32;
+                }
+                self.w[at..at + (b - a)].copy_from_slice(&row_w[a..b]);
+                b - a
+            } else {
+                let mut n = 0;
+                for (i, &o) in row.iter().enumerate().take(b).skip(a) {
+                    if o != OUTSIDE {
+                        self.cols[at + n] = i as u32;
+                        self.w[at + n] = row_w[i];
+                        n += 1;
+                    }
+                }
+                n
+            };
+            if n == 0 {
+                continue;
+            }
+            let end = at + n;
+            let padded = end.next_multiple_of(PARTIAL_LANES);
+            for k in end..padded {
+                self.cols[k] = self.cols[end - 1];
+                self.w[k] = 0.0;
+            }
+            let oy = (Grid::centre_lattice(j) - p.y) as f32 / SUBCELL as f32;
+            // Grid::centre_lattice(c) − p.x in i32 (lattice coordinates are below 2^30),
+            // and the division by SUBCELL = 2^16 as an exact multiplication.
+            const _: () = assert!(SUBCELL == 1 << 16);
+            let from = (1i32 << 15) - p.x;
+            let cols = &self.cols[at..padded];
+            let (ox, d2) = (&mut self.ox[at..padded], &mut self.d2[at..padded]);
+            for ((o, d2), &c) in ox.iter_mut().zip(d2).zip(cols) {
+                let x = (((c as i32) << 16) + from) as f32 * (1.0 / 65536.0);
+                *o = x;
+                *d2 = x * x + oy * oy;
+            }
+            self.runs.push((at, n, oy, rank));
+            at = padded;
+        }
+        self.len = at;
+    }
+
+    /// The cost kernel `(k_f, k_g)` of every gathered cell, in blocks of [`LANES`].
+    fn kernels(&mut self, params: &Params, mut expression: Option<(&Program, &mut Lanes)>) {
+        let (kind, ca, cb) = (params.cost_kind, params.cost_a, params.cost_b);
+        let d2 = self.d2[..self.len].chunks(LANES);
+        let kf = self.kf[..self.len].chunks_mut(LANES);
+        let kg = self.kg[..self.len].chunks_mut(LANES);
+        for ((d2, kf), kg) in d2.zip(kf).zip(kg) {
+            let e = expression.as_mut().map(|(p, l)| (*p, &mut **l));
+            cost_kernels(kind, ca, cb, e, d2, kf, kg);
+        }
+    }
+
+    /// Adds each gathered run's sums to `sums` (see [`RowCells`]), noting in `flags` the
+    /// lowest failing cells of row `j` and in `taken` the blocks that took the exact path.
+    fn reduce(
+        &self,
+        params: &Params,
+        flags: &mut CellFlags,
+        blk: &mut Block,
+        j: u32,
+        sums: &mut BandSums,
+        taken: &mut Taken,
+    ) {
+        let row_start = j * params.width;
+        for &(at, n, oy, rank) in &self.runs {
+            let mut acc = [0f64; SUM_COUNT];
+            for start in (0..n).step_by(LANES) {
+                let cells = LANES.min(n - start);
+                let (lo, hi) = (
+                    at + start,
+                    at + start + cells.next_multiple_of(PARTIAL_LANES),
+                );
+                const _: () = assert!(LANES % PARTIAL_LANES == 0);
+                let (w, ox) = (&self.w[lo..hi], &self.ox[lo..hi]);
+                let (kf, kg) = (&self.kf[lo..hi], &self.kg[lo..hi]);
+                let block = match block_sums(w, ox, kf, kg, oy, &blk.limits) {
+                    Some(block) => block,
+                    None => {
+                        taken.exact_blocks += 1;
+                        let cols = &self.cols[lo..lo + cells];
+                        exact_block(params, flags, blk, row_start, cols, [w, ox, kf, kg], oy)
+                    }
+                };
+                for (a, s) in acc.iter_mut().zip(block) {
+                    *a += s;
+                }
+            }
+            sums.add(rank, acc, n as u32);
+            taken.cell_runs += 1;
+        }
+    }
+}
+
+/// The sums of one block of cells (columns `cols`, the first `cols.len()` entries of
+/// `[w, ox, kf, kg]`, the y offset `oy`) that [`block_sums`] could not vouch for: the
+/// twin's six values per cell (`cpu::reduce::cell_values` under L2), each summed over the
+/// block in `f64` ([`sum_f64`]) and checked as the twin checks them, the largest exponent
+/// of each value against its quantity's limit and flags for a bad density or a negative
+/// cost; a block that fails is checked again cell by cell, to note its lowest failing
+/// cells (row-major, from `row_start`) in `flags`.
+fn exact_block(
     params: &Params,
     flags: &mut CellFlags,
-    row: &[u32],
-    row_w: &[f32],
-    solid: bool,
-    j: u32,
-    a: usize,
-    b: usize,
-    p: Site,
     blk: &mut Block,
-    mut expression: Option<(&crate::expr::Program, &mut Lanes)>,
-) -> ([f64; SUM_COUNT], u32) {
-    let oy = (Grid::centre_lattice(j) - p.y) as f32 / SUBCELL as f32;
-    let (kind, ca, cb) = (params.cost_kind, params.cost_a, params.cost_b);
-    let limits = &blk.limits;
+    row_start: u32,
+    cols: &[u32],
+    [w, ox, kf, kg]: [&[f32]; 4],
+    oy: f32,
+) -> [f64; SUM_COUNT] {
+    let n = cols.len();
     let mut acc = [0f64; SUM_COUNT];
-    let mut cells = 0u32;
-    let row_start = j * params.width;
-    let mut i = a;
-    while i < b {
-        // The block's inside cells.
-        let mut n = 0;
-        if solid {
-            n = LANES.min(b - i);
-            for (k, c) in blk.cols[..n].iter_mut().enumerate() {
-                *c = (i + k) as u32;
+    // The six values per cell (the twin's `cell_values`), padded with zeros to a
+    // multiple of the summing lanes.
+    let padded = n.next_multiple_of(SUM_LANES);
+    let [v0, v1, v2, v3, v4, v5] = &mut blk.values;
+    let (w, ox, kf, kg) = (&w[..n], &ox[..n], &kf[..n], &kg[..n]);
+    let (v0, v1, v2) = (&mut v0[..n], &mut v1[..n], &mut v2[..n]);
+    let (v3, v4, v5) = (&mut v3[..n], &mut v4[..n], &mut v5[..n]);
+    for k in 0..n {
+        let (w, ox) = (w[k], ox[k]);
+        let wg = w * kg[k];
+        v0[k] = w;
+        v1[k] = w * ox;
+        v2[k] = w * oy;
+        v3[k] = w * kf[k];
+        v4[k] = wg * ox;
+        v5[k] = wg * oy;
+    }
+    // Checked per block: a cell with a value that is not finite makes its sum not
+    // finite (no sum of finite f32 values leaves f64), so beside the sums only the
+    // largest magnitudes (against each quantity's 2^L) and the smallest density and
+    // cost (negative?) are needed.
+    let (mut unfit, mut bad) = (false, false);
+    for (q, v) in blk.values.iter_mut().enumerate() {
+        v[n..padded].fill(0.0);
+        let (sum, largest, smallest) = sum_f64(&v[..padded]);
+        acc[q] += sum;
+        unfit |= !(sum.is_finite() && f64::from(largest) < blk.limits[q]);
+        // A negative density (v0 = w), or a negative cost.
+        match q {
+            0 => bad = smallest < 0.0,
+            crate::shader_data::sum::COST => unfit |= smallest < 0.0,
+            _ => {}
+        }
+    }
+    if bad || unfit {
+        for (k, &c) in cols.iter().enumerate() {
+            let values: [f32; SUM_COUNT] = std::array::from_fn(|q| blk.values[q][k]);
+            let index = row_start + c;
+            if density_is_bad(values[0]) {
+                flags.bad = flags.bad.min(index);
             }
-            blk.w[..n].copy_from_slice(&row_w[i..i + n]);
-            i += n;
-        } else {
-            while i < b && n < LANES {
-                if row[i] != OUTSIDE {
-                    blk.cols[n] = i as u32;
-                    blk.w[n] = row_w[i];
-                    n += 1;
-                }
-                i += 1;
-            }
-        }
-        if n == 0 {
-            continue;
-        }
-        // Padded to a multiple of the partial sums' lanes with copies of the last cell of
-        // density 0, which add nothing and raise no bound (`block_sums`).
-        let m = n.next_multiple_of(PARTIAL_LANES);
-        const _: () = assert!(LANES % PARTIAL_LANES == 0);
-        for k in n..m {
-            blk.cols[k] = blk.cols[n - 1];
-            blk.w[k] = 0.0;
-        }
-        // Grid::centre_lattice(c) − p.x in i32 (lattice coordinates are below 2^30), and
-        // the division by SUBCELL = 2^16 as an exact multiplication.
-        const _: () = assert!(SUBCELL == 1 << 16);
-        let from = (1i32 << 15) - p.x;
-        for ((o, d2), &c) in blk.ox[..m].iter_mut().zip(&mut blk.d2[..m]).zip(&blk.cols) {
-            let ox = (((c as i32) << 16) + from) as f32 * (1.0 / 65536.0);
-            *o = ox;
-            *d2 = ox * ox + oy * oy;
-        }
-        let e = expression.as_mut().map(|(p, l)| (*p, &mut **l));
-        cost_kernels(kind, ca, cb, e, &blk.d2[..m], &mut blk.kf, &mut blk.kg);
-        cells += n as u32;
-        let (w, ox, kf, kg) = (&blk.w[..m], &blk.ox[..m], &blk.kf[..m], &blk.kg[..m]);
-        if let Some(sums) = block_sums(w, ox, kf, kg, oy, limits) {
-            for (a, s) in acc.iter_mut().zip(sums) {
-                *a += s;
-            }
-            continue;
-        }
-        // The six values per cell (the twin's `cell_values`), padded with zeros to a
-        // multiple of the summing lanes.
-        let padded = n.next_multiple_of(SUM_LANES);
-        let [v0, v1, v2, v3, v4, v5] = &mut blk.values;
-        let (w, ox, kf, kg) = (&blk.w[..n], &blk.ox[..n], &blk.kf[..n], &blk.kg[..n]);
-        let (v0, v1, v2) = (&mut v0[..n], &mut v1[..n], &mut v2[..n]);
-        let (v3, v4, v5) = (&mut v3[..n], &mut v4[..n], &mut v5[..n]);
-        for k in 0..n {
-            let (w, ox) = (w[k], ox[k]);
-            let wg = w * kg[k];
-            v0[k] = w;
-            v1[k] = w * ox;
-            v2[k] = w * oy;
-            v3[k] = w * kf[k];
-            v4[k] = wg * ox;
-            v5[k] = wg * oy;
-        }
-        // Checked per block: a cell with a value that is not finite makes its sum not
-        // finite (no sum of finite f32 values leaves f64), so beside the sums only the
-        // largest magnitudes (against each quantity's 2^L) and the smallest density and
-        // cost (negative?) are needed.
-        let (mut unfit, mut bad) = (false, false);
-        for (q, v) in blk.values.iter_mut().enumerate() {
-            v[n..padded].fill(0.0);
-            let (sum, largest, smallest) = sum_f64(&v[..padded]);
-            acc[q] += sum;
-            unfit |= !(sum.is_finite() && f64::from(largest) < limits[q]);
-            // A negative density (v0 = w), or a negative cost.
-            match q {
-                0 => bad = smallest < 0.0,
-                crate::shader_data::sum::COST => unfit |= smallest < 0.0,
-                _ => {}
-            }
-        }
-        if bad || unfit {
-            for k in 0..n {
-                let values: [f32; SUM_COUNT] = std::array::from_fn(|q| blk.values[q][k]);
-                let index = row_start + blk.cols[k];
-                if density_is_bad(values[0]) {
-                    flags.bad = flags.bad.min(index);
-                }
-                if !crate::cpu::reduce::values_fit(params, &values) {
-                    flags.unfit = flags.unfit.min(index);
-                }
+            if !crate::cpu::reduce::values_fit(params, &values) {
+                flags.unfit = flags.unfit.min(index);
             }
         }
     }
-    (acc, cells)
+    acc
 }
 
 /// Lanes of the partial sums in [`block_sums`].
@@ -959,7 +1147,7 @@ pub fn assign_reduce(
         tasks.last_mut().expect("a task").1.push(band);
     }
     let pool = &fast.pool;
-    let done: Vec<(Vec<BandPartials>, CellFlags)> = tasks
+    let done: Vec<(Vec<BandPartials>, CellFlags, Taken)> = tasks
         .into_par_iter()
         .map(|(j0, bands)| {
             let taken = pool.lock().ok().and_then(|mut p| p.pop());
@@ -991,19 +1179,24 @@ pub fn assign_reduce(
             if let Ok(mut p) = pool.lock() {
                 p.push(sums);
             }
-            (out, flags)
+            (out, flags, scratch.taken)
         })
         .collect();
     let flags = done
         .iter()
-        .fold(CellFlags::NONE, |all, (_, flags)| all.min(*flags));
+        .fold(CellFlags::NONE, |all, (_, flags, _)| all.min(*flags));
+    if let Ok(mut taken) = fast.taken.lock() {
+        *taken = done
+            .iter()
+            .fold(Taken::default(), |all, (_, _, t)| all.add(*t));
+    }
     if flags.bad != u32::MAX {
         return Err(Unsummable::BadDensity(flags.bad));
     }
     if flags.unfit != u32::MAX {
         return Err(Unsummable::Unfit(flags.unfit));
     }
-    let bands = done.into_iter().flat_map(|(bands, _)| bands);
+    let bands = done.into_iter().flat_map(|(bands, _, _)| bands);
     // Bands in order, so the f64 additions happen in the same order on every run.
     let mut total: Vec<Partial> = vec![([0.0; SUM_COUNT], 0); positions.len()];
     for (rank, (s, n)) in bands.flatten() {
@@ -1085,6 +1278,123 @@ mod tests {
                 assert!(
                     (g - e).abs() <= 1e-13 * e,
                     "case {case}, columns {a}..{b}: {got:?} vs {expected:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn lane_moments_equal_the_sums_cell_by_cell() {
+        let mut rng = SplitMix64::new(13);
+        for case in 0..400 {
+            let n = (rng.next_u64() % 70) as usize;
+            let w: Vec<f32> = (0..n)
+                .map(|_| match rng.next_u64() % 4 {
+                    0 => 0.0,
+                    1 => (rng.next_u64() % 1000) as f32 * 1e-6,
+                    _ => (rng.next_u64() % 1000) as f32 / 7.0,
+                })
+                .collect();
+            let expected = add_cells([0.0; 3], &w, 0.0);
+            let got = run_moments_lanes(&w);
+            for (g, e) in got.iter().zip(expected) {
+                assert!(
+                    (g - e).abs() <= 1e-13 * e,
+                    "case {case}, {n} cells: {got:?} vs {expected:?}"
+                );
+            }
+            // The comparator sees one cell's weight moved by one column.
+            if let Some(k) = (0..n.saturating_sub(1)).find(|&k| w[k] > 1.0) {
+                let mut moved = w.clone();
+                moved.swap(k, k + 1);
+                if moved != w {
+                    let m = run_moments_lanes(&moved);
+                    assert!((m[1] - expected[1]).abs() > 1e-13 * expected[1]);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn row_range_finds_the_largest_and_any_bad_value() {
+        for n in [0, 1, 7, 8, 9, 64, 150] {
+            let w: Vec<f32> = (0..n).map(|k| (k % 13) as f32 * 0.25).collect();
+            let largest = w.iter().fold(0f32, |a, &b| a.max(b));
+            assert_eq!(row_range(&w), (true, largest), "{n} cells");
+            let mut zeros = w.clone();
+            zeros.iter_mut().for_each(|x| *x = -0.0);
+            assert_eq!(row_range(&zeros), (true, 0.0), "−0 is fine");
+            for bad in [-1e-30, f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+                // At every position, in the lanes and in the tail.
+                for k in 0..n {
+                    let mut v = w.clone();
+                    v[k] = bad;
+                    assert!(!row_range(&v).0, "{bad} at {k} of {n}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_runs_blocks_of_cells_do_not_depend_on_the_runs_beside_it() {
+        let width = 300usize;
+        let params = Params {
+            width: width as u32,
+            cost_kind: crate::cost::kind::DISTANCE,
+            cost_b: 1.0,
+            limit_bits: [60; 4],
+            ..Params::default()
+        };
+        let row = vec![0u32; width];
+        let row_w: Vec<f32> = (0..width).map(|i| 0.5 + (i % 7) as f32 * 0.1).collect();
+        let site = |x: f32, v: u32| Site {
+            x: (x * SUBCELL as f32) as i32,
+            y: 3 * SUBCELL as i32 + 77,
+            v,
+        };
+        let runs = [
+            (0, 37, site(12.3, 0), 0),
+            (37, 170, site(90.0, 1), 1),
+            (170, 300, site(240.7, 2), 2),
+        ];
+        let mut block = Block::new(&params);
+        let reduce = |runs: &[(usize, usize, Site, u32)], block: &mut Block| {
+            let mut row_cells = RowCells::default();
+            let mut sums = BandSums::new(3);
+            let (mut flags, mut taken) = (CellFlags::NONE, Taken::default());
+            row_cells.gather(&row, &row_w, true, 5, runs.iter().copied());
+            row_cells.kernels(&params, None);
+            row_cells.reduce(&params, &mut flags, block, 5, &mut sums, &mut taken);
+            assert_eq!(taken.cell_runs, runs.len() as u64);
+            assert_eq!(taken.exact_blocks, 0);
+            sums.take()
+        };
+        let all = reduce(&runs, &mut block);
+        for (k, run) in runs.iter().enumerate() {
+            let alone = reduce(&[*run], &mut block);
+            assert_eq!(alone.len(), 1);
+            assert_eq!(alone[0], all[k], "run {k}");
+            // Against the twin's values cell by cell, in f64: close, not equal.
+            let (a, b, p, _) = *run;
+            let oy = (Grid::centre_lattice(5) - p.y) as f64 / SUBCELL as f64;
+            let mut expected = [0f64; SUM_COUNT];
+            for (i, &w) in row_w.iter().enumerate().take(b).skip(a) {
+                let ox = (Grid::centre_lattice(i as u32) - p.x) as f64 / SUBCELL as f64;
+                let (w, d) = (f64::from(w), ox.hypot(oy));
+                for (e, v) in
+                    expected
+                        .iter_mut()
+                        .zip([w, w * ox, w * oy, w * d, w * ox / d, w * oy / d])
+                {
+                    *e += v;
+                }
+            }
+            let (got, cells) = all[k].1;
+            assert_eq!(cells, (b - a) as u32);
+            for (q, (g, e)) in got.iter().zip(expected).enumerate() {
+                assert!(
+                    (g - e).abs() <= 1e-5 * e.abs().max(1.0),
+                    "run {k}, sum {q}: {g} vs {e}"
                 );
             }
         }

@@ -207,11 +207,21 @@ pub fn sin_reduced(x: f32) -> f32 {
     sin_shifted(x, 0.0)
 }
 
+/// Below this magnitude `cos x` rounds to 1 in `f32`: `1 − x²/2 + x⁴/24 − …` lies above
+/// the midpoint `1 − 2^-25` between 1 and the `f32` below it for `|x| < 2^-12`.
+const COS_IS_ONE: f32 = 1.0 / 4096.0;
+
 /// `cos x = −(−1)^k sin r` for `x = (k + ½)π + r`, `|x| ≤` [`SIN_COS_FAST_LIMIT`]
-/// ([`sin_shifted`]).
+/// ([`sin_shifted`]); exactly 1 for `|x| <` [`COS_IS_ONE`], where the polynomial at
+/// `r ≈ −π/2` gives `1 − 2^-24` (one compare and select per lane).
 #[inline(always)]
 pub fn cos_reduced(x: f32) -> f32 {
-    -sin_shifted(x, 0.5)
+    let c = -sin_shifted(x, 0.5);
+    if x.abs() < COS_IS_ONE {
+        1.0
+    } else {
+        c
+    }
 }
 
 /// Whether [`sin_reduced`] and [`cos_reduced`] hold for `x` (false for NaN and ±∞).
@@ -364,10 +374,31 @@ mod tests {
         for x in [f32::INFINITY, f32::NEG_INFINITY, f32::NAN] {
             assert!(sin_f32(x).is_nan() && cos_f32(x).is_nan(), "{x}");
         }
-        // cos 0 comes from sin(−π/2 rounded to f32): 1 − 2^-24, one ulp below 1.
         assert_eq!(sin_f32(0.0), 0.0);
-        assert!((cos_f32(0.0) - 1.0).abs() <= f32::EPSILON);
+        assert_eq!(cos_f32(0.0), 1.0);
         assert_eq!(sin_f32(-0.0).to_bits(), (-0.0f32).to_bits());
         assert_eq!(sin_f32(1e-30), 1e-30);
+    }
+
+    #[test]
+    fn cos_is_exactly_one_where_it_rounds_to_one() {
+        // Every f32 below 2^-12 in magnitude: libm's f64 cos rounded to f32 is 1, and so
+        // is cos_f32 (the polynomial alone gives 1 − 2^-24 at 0: the select is needed).
+        for x in every(0.0, COS_IS_ONE, 1 << 10).chain([0.0, 1e-30, f32::MIN_POSITIVE]) {
+            for x in [x, -x] {
+                if x.abs() >= COS_IS_ONE {
+                    continue;
+                }
+                assert_eq!(f64::from(x).cos() as f32, 1.0, "libm at {x}");
+                assert_eq!(cos_f32(x), 1.0, "cos({x})");
+            }
+        }
+        assert_eq!(-sin_shifted(0.0, 0.5), 1.0 - 2f32.powi(-24));
+        // At and just past the threshold the polynomial takes over, within its 2.5 ulp.
+        for x in every(COS_IS_ONE, 2.0 * COS_IS_ONE, 1 << 12) {
+            let exact = f64::from(x).cos();
+            let err = (f64::from(cos_f32(x)) - exact).abs() / ulp(exact);
+            assert!(err <= 2.5, "cos({x}): {err} ulp");
+        }
     }
 }
