@@ -1045,6 +1045,28 @@ pub(crate) fn fixed_sums(
         .collect()
 }
 
+/// Block moments for another reduction (`cpu::runs`): the moments `[Σw, Σw·m, Σw·m²]` of
+/// each block of [`BLOCK`] columns of one row of densities `row_w` (m the column within
+/// the block), as the fast path makes them once per simulation.
+pub(crate) fn row_block_moments(row_w: &[f32]) -> impl Iterator<Item = [f64; 3]> + '_ {
+    row_w
+        .chunks(BLOCK)
+        .map(|block| add_cells([0.0; 3], block, 0.0))
+}
+
+/// For another reduction (`cpu::runs`): the moments `[Σw, Σw·m, Σw·m²]` of the columns
+/// `[a, b)` of a row (m the column within `[a, b)`), from its densities `row_w` and their
+/// block moments `row_blocks` ([`row_block_moments`]), as the fast path sums a run
+/// ([`run_moments`]).
+pub(crate) fn column_moments(
+    row_w: &[f32],
+    row_blocks: &[[f64; 3]],
+    a: usize,
+    b: usize,
+) -> [f64; 3] {
+    run_moments(row_w, row_blocks, a, b)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
