@@ -748,7 +748,8 @@ impl GpuBackend {
             self.read_with(target, bytes, |bytes| {
                 let (results, tail) = bytes.split_at(result_bytes);
                 let word = |k: usize| bytemuck::pod_read_unaligned::<u32>(&tail[4 * k..4 * k + 4]);
-                let ticks: [u64; TIMESTAMPS as usize] = bytemuck::pod_read_unaligned(&tail[at..extra_at]);
+                let ticks: [u64; TIMESTAMPS as usize] =
+                    bytemuck::pod_read_unaligned(&tail[at..extra_at]);
                 (
                     parse(results, &tail[extra_at..]),
                     word(0),
