@@ -411,7 +411,7 @@ fn check_gpu_report(o: &Output, adapter: &wgpu::AdapterInfo) -> Value {
     // One fill of the persistent upload buffer.
     assert_eq!(n("uploads"), 1.0, "{r}");
     // At least the positions (8 bytes each) go up; the sums converted on the device (52
-    // bytes each), the 3 status words and the 4 timestamps' room (44 bytes) come down,
+    // bytes each), the 3 status words and the 6 timestamps' room (60 bytes) come down,
     // and with the update on the device each vehicle's next lattice point and step (16).
     assert!(n("bytes_uploaded") >= 8.0 * 8.0, "{r}");
     let moved = match r["update"]["place"].as_str() {
@@ -419,7 +419,7 @@ fn check_gpu_report(o: &Output, adapter: &wgpu::AdapterInfo) -> Value {
         Some("cpu") => 0.0,
         _ => panic!("no update place in {r}"),
     };
-    assert_eq!(n("bytes_downloaded"), 8.0 * (52.0 + moved) + 44.0, "{r}");
+    assert_eq!(n("bytes_downloaded"), 8.0 * (52.0 + moved) + 60.0, "{r}");
     r
 }
 

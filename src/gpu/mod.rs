@@ -710,9 +710,12 @@ impl GpuBackend {
     /// Makes the update stage for `law` unless it is made already.
     fn prepare_update(&mut self, law: DeviceLaw) -> Result<()> {
         if self.device_update.as_ref().is_none_or(|u| u.law() != law) {
+            // A device that was lost says so before anything is made on it.
+            self.gpu.errors.check()?;
             let b = &self.buffers;
             self.device_update = Some(DeviceUpdate::new(
                 &self.gpu.device,
+                &self.gpu.queue,
                 &self.problem,
                 law,
                 self.n,

@@ -22,8 +22,6 @@
 //! [`Backend::evaluate_values`]: crate::backend::Backend::evaluate_values
 //! [`Backend::evaluate_and_update`]: crate::backend::Backend::evaluate_and_update
 
-use wgpu::util::DeviceExt;
-
 pub use crate::backend::interface::{DeviceLaw, Moved};
 use crate::problem::Problem;
 use crate::{Error, Result};
@@ -85,17 +83,24 @@ impl DeviceUpdate {
     /// lattice positions and values.
     pub fn new(
         device: &wgpu::Device,
+        queue: &wgpu::Queue,
         problem: &Problem,
         law: DeviceLaw,
         n: usize,
         [params, positions, values]: [&wgpu::Buffer; 3],
     ) -> Result<DeviceUpdate> {
         let pipeline = Pipeline::build(device, &UPDATE, &ShaderConfig::default())?;
-        let constants = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        // Written through the queue, not mapped at creation: on a lost device a mapped
+        // buffer's range cannot be had (wgpu panics), while a write is an error the
+        // device reports.
+        let words = constants(problem, law);
+        let constants = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("update::constants"),
-            contents: bytemuck::cast_slice(&constants(problem, law)),
-            usage: wgpu::BufferUsages::STORAGE,
+            size: (4 * words.len()).max(16) as u64,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
         });
+        queue.write_buffer(&constants, 0, bytemuck::cast_slice(&words));
         let size = (n as u64 * MOVED_BYTES).max(16);
         let moved = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("update::moved"),
