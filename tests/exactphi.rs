@@ -15,7 +15,7 @@ use covgrid::problem::FixedCellSums;
 use covgrid::rng::SplitMix64;
 use covgrid::scenario::Scenario;
 
-use common::scenario;
+use common::exact::{exact_scenario, lattice, random_domain};
 
 const GAUSSIANS: &str = "[density]\nkind = \"gaussian\"\ncomponents = [{ center = [0.3, 0.6], sigma = 0.15, weight = 2.0 }, { center = [0.7, 0.3], sigma = 0.25, weight = 1.0 }]\n";
 const EXPRESSION: &str =
@@ -23,43 +23,6 @@ const EXPRESSION: &str =
 const EXPONENTIAL: &str = "[density]\nkind = \"exponential\"\ncenter = [0.45, 0.55]\nrate = 3.0\n";
 /// A Gaussian that moves: re-evaluated at each time.
 const MOVING: &str = "[density]\nkind = \"gaussian\"\ncomponents = [{ center = [0.4, 0.5], sigma = 0.2, weight = 1.0, velocity = [0.3, -0.2] }]\n";
-
-/// A random star-shaped (non-convex) boundary about `(0.5, 0.5)` with a random hole around
-/// its centre and a square hole beside it.
-fn random_domain(rng: &mut SplitMix64) -> String {
-    let k = 7 + (rng.next_u64() % 6) as usize;
-    let point = |r: f64, a: f64| format!("[{:?}, {:?}]", 0.5 + r * a.cos(), 0.5 + r * a.sin());
-    let boundary: Vec<String> = (0..k)
-        .map(|m| {
-            let a = std::f64::consts::TAU * (m as f64 + 0.3 * rng.next_f64()) / k as f64;
-            point(0.3 + 0.2 * rng.next_f64(), a)
-        })
-        .collect();
-    let hole: Vec<String> = (0..5)
-        .map(|m| {
-            let a = std::f64::consts::TAU * (m as f64 + 0.5 * rng.next_f64()) / 5.0;
-            point(0.04 + 0.05 * rng.next_f64(), a)
-        })
-        .collect();
-    format!(
-        "[domain]\nboundary = [{}]\nobstacles = [[{}], [[0.62, 0.5], [0.7, 0.5], [0.7, 0.56], [0.62, 0.56]]]\n",
-        boundary.join(", "),
-        hole.join(", ")
-    )
-}
-
-fn exact_scenario(domain: &str, resolution: u32, vehicles: &str, extra: &str) -> Scenario {
-    scenario(&format!(
-        "{domain}[grid]\nresolution = {resolution}\nquadrature = \"exact\"\n[vehicles]\n{vehicles}\n{extra}"
-    ))
-}
-
-fn lattice(s: &Scenario) -> Vec<LatticePoint> {
-    s.positions
-        .iter()
-        .map(|&p| s.problem.grid.snap(p))
-        .collect()
-}
 
 /// The six sums of every vehicle as `f64` (cell units).
 fn values(s: &Scenario, fixed: &[FixedCellSums]) -> Vec<[f64; 6]> {

@@ -11,12 +11,12 @@ use covgrid::backend::{cell_integrals, Backend};
 use covgrid::control::Law;
 use covgrid::gpu::pipelines::{IntPath, ShaderConfig, UPDATE};
 use covgrid::gpu::update::DeviceLaw;
-use covgrid::gpu::{Gpu, GpuBackend};
+use covgrid::gpu::GpuBackend;
 use covgrid::grid::LatticePoint;
 use covgrid::scenario::Scenario;
 use covgrid::simulation;
 
-use common::{scenario, shared_gpu, skip};
+use common::{scenario, shared_gpu, skip, update_gpu};
 
 fn validate(capabilities: naga::valid::Capabilities) -> Result<(), String> {
     let wgsl = UPDATE
@@ -37,23 +37,6 @@ fn the_update_stage_validates_with_f64_and_only_with_it() {
 }
 
 /// A scenario under `control` (the `[control]` table's body), with `density` and `cost`.
-/// The shared device when it can run the update stage; otherwise `None`, with the skip
-/// reported (a failure with `COVGRID_REQUIRE_GPU=1`).
-fn update_gpu(test: &str) -> Option<Gpu> {
-    let gpu = match shared_gpu() {
-        Ok(gpu) => gpu,
-        Err(e) => {
-            skip(test, &e);
-            return None;
-        }
-    };
-    if !gpu.has_update() {
-        skip(test, &format!("{} has no f64 arithmetic", gpu.describe()));
-        return None;
-    }
-    Some(gpu)
-}
-
 fn case(control: &str, density: &str, cost: &str, n: u32) -> Scenario {
     scenario(&format!(
         "[domain]\nboundary = [[0.0, 0.0], [1.5, 0.0], [1.5, 0.4], [0.7, 0.5], [0.9, 1.0], [0.0, 1.1]]\nobstacles = [[[0.2, 0.2], [0.4, 0.2], [0.3, 0.4]]]\n[grid]\nresolution = 96\n[density]\n{density}\n[cost]\n{cost}\n[control]\n{control}\ntolerance = 0.0\n[vehicles]\ncount = {n}\nseed = 5\n"

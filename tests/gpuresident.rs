@@ -21,7 +21,7 @@ use covgrid::simulation::{
     self, simulate_with_mode, IterationState, Observer, RunResult, Stopped, UpdateMode,
 };
 
-use common::{scenario, shared_gpu, skip};
+use common::{scenario, update_gpu};
 
 /// Every iteration a run reported, as bits.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -124,23 +124,6 @@ fn first_difference(a: &(Trace, RunResult), b: &(Trace, RunResult)) -> Option<St
             ra.iterations, ra.stopped, rb.iterations, rb.stopped
         )
     })
-}
-
-/// The shared device when it can run the update stage; otherwise `None`, with the skip
-/// reported (a failure with `COVGRID_REQUIRE_GPU=1`).
-fn update_gpu(test: &str) -> Option<Gpu> {
-    let gpu = match shared_gpu() {
-        Ok(gpu) => gpu,
-        Err(e) => {
-            skip(test, &e);
-            return None;
-        }
-    };
-    if !gpu.has_update() {
-        skip(test, &format!("{} has no f64 arithmetic", gpu.describe()));
-        return None;
-    }
-    Some(gpu)
 }
 
 /// The integer paths the device can run.

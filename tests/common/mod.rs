@@ -8,6 +8,7 @@
 
 #![allow(dead_code)]
 
+pub mod exact;
 pub mod polygon;
 
 use std::io::Write;
@@ -414,4 +415,21 @@ impl Drop for TempDir {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.0);
     }
+}
+
+/// The shared device when it can run the update stage; otherwise `None`, with the skip
+/// reported (a failure with `COVGRID_REQUIRE_GPU=1`).
+pub fn update_gpu(test: &str) -> Option<Gpu> {
+    let gpu = match shared_gpu() {
+        Ok(gpu) => gpu,
+        Err(e) => {
+            skip(test, &e);
+            return None;
+        }
+    };
+    if !gpu.has_update() {
+        skip(test, &format!("{} has no f64 arithmetic", gpu.describe()));
+        return None;
+    }
+    Some(gpu)
 }
