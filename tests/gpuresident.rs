@@ -152,7 +152,7 @@ fn run_on(
 ) -> covgrid::Result<(Trace, RunResult)> {
     let n = s.positions.len();
     let mut b = GpuBackend::with_gpu_path(gpu.clone(), &s.problem, n, path).unwrap();
-    let mode = mode.unwrap_or_else(|| simulation::update_mode(s, &b));
+    let mode = mode.unwrap_or_else(|| simulation::update_mode_with(s, &b, true));
     let mut trace = Trace::default();
     let r = simulate_with_mode(s, &mut b, &mut trace, &AtomicBool::new(false), mode)?;
     Ok((trace, r))
@@ -278,7 +278,7 @@ fn laws_and_backends_the_device_does_not_serve_keep_the_cpus_update_and_say_why(
         8,
     );
     let cpu = CpuBackend::new(&plain.problem, 8);
-    match simulation::update_mode(&plain, &cpu) {
+    match simulation::update_mode_with(&plain, &cpu, true) {
         UpdateMode::Cpu { reason } => assert!(reason.contains("cpu"), "{test}: {reason}"),
         m => panic!("{test}: the CPU backend got {m:?}"),
     }
@@ -316,12 +316,12 @@ fn laws_and_backends_the_device_does_not_serve_keep_the_cpus_update_and_say_why(
     let mut off = plain.clone();
     off.positions[0].x += 0.25 * off.problem.grid.unit();
     let b = GpuBackend::with_gpu_path(gpu.clone(), &off.problem, 8, IntPath::Emulated).unwrap();
-    match simulation::update_mode(&off, &b) {
+    match simulation::update_mode_with(&off, &b, true) {
         UpdateMode::Cpu { reason } => assert!(reason.contains("lattice"), "{test}: {reason}"),
         m => panic!("{test}: off the lattice: {m:?}"),
     }
     assert!(matches!(
-        simulation::update_mode(&plain, &b),
+        simulation::update_mode_with(&plain, &b, true),
         UpdateMode::Device { .. }
     ));
 }
