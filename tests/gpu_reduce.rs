@@ -442,10 +442,11 @@ fn values_converted_on_the_device_equal_the_cpus_conversion() {
                 .evaluate_values(&lattice)
                 .unwrap()
                 .expect("the GPU converts");
-            // 52 bytes a vehicle come back (and the status words and timestamps' room).
+            // 52 bytes a vehicle come back (and the 3 status words and the 6 timestamps'
+            // room).
             assert_eq!(
                 b.traffic().bytes_downloaded - down,
-                (lattice.len() * 52 + 12 + 32) as u64,
+                (lattice.len() * 52 + 12 + 48) as u64,
                 "{test}: bytes read back"
             );
             for (v, (f, x)) in fixed.iter().zip(&values).enumerate() {
