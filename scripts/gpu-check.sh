@@ -158,10 +158,10 @@ for r in 1024 2048; do
         bench "$r" "$n"
     done
 done
-# The same iteration with the update on the device (one of the sizes above), to compare.
+bench 4096 1000000 5
 # The same iteration with the update on the CPU (one of the sizes above), to compare.
 r=$((1024 / scale < 16 ? 16 : 1024 / scale)) n=$((10000 / scale / scale < 1 ? 1 : 10000 / scale / scale))
-step "bench ${r}x${r} ${n} update on the device" 10 env COVGRID_DEVICE_UPDATE=1 "$covgrid" bench \
+step "bench ${r}x${r} ${n} update on the CPU" 10 env COVGRID_DEVICE_UPDATE=0 "$covgrid" bench \
     --backend gpu --json "${allow[@]}" --resolution "$r" --vehicles "$n" --iterations 20 --warmup 3
 # One moving-Gaussian case: a time-varying density re-evaluated every iteration.
 moving=$(mktemp -d)

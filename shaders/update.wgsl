@@ -132,9 +132,26 @@ fn square_root(x: f64) -> f64 {
     return s;
 }
 
+// x rounded toward zero, from its bits: the mantissa's bits below the binary point
+// cleared. Not the built-in `trunc`, which lavapipe (Mesa 22.3) returns unchanged for an
+// f64 of magnitude 2^23 or more (an f32 threshold): a lattice coordinate beyond that, on
+// grids of 128 cells or more, rounded as if it were already whole.
+fn truncate(x: f64) -> f64 {
+    let bits = bitcast<u64>(x);
+    let exponent = i32((bits >> 52u) & 0x7fflu) - 1023;
+    if (exponent < 0) {
+        return bitcast<f64>(bits & 0x8000000000000000lu);
+    }
+    if (exponent >= 52) {
+        return x;
+    }
+    let fraction = (1lu << u32(52 - exponent)) - 1lu;
+    return bitcast<f64>(bits & ~fraction);
+}
+
 // Rust's f64::round: half away from zero.
 fn round_half_away(x: f64) -> f64 {
-    let t = trunc(x);
+    let t = truncate(x);
     if (abs(x - t) >= 0.5lf) {
         return t + select(-1.0lf, 1.0lf, x > 0.0lf);
     }

@@ -12,19 +12,17 @@
 //!    the largest move is the step that decides convergence.
 //!
 //! # Where the update runs ([`UpdateMode`], [`update_mode`])
-//! Where [`DEVICE_UPDATE_VAR`] is `1` (opt-in: on a 4096 × 1 strip the device's update put
-//! a vehicle one lattice unit from the CPU's, not yet explained; `tests/closed_forms.rs`'s
-//! thin strip shows it), the backend can (the GPU with `f64` and 64-bit integers) and the
-//! law allows it (plain Lloyd or the gradient law: no formation, no speed limit, not
-//! relaxed-Lloyd's accept test, which compares H on the CPU), step 4 runs on the device in
-//! the submission that evaluates the iteration (`backend::cell_integrals_and_moves`): the
-//! evaluation of iteration k brings back its sums and the next lattice positions and steps
-//! together, what `targets` and `step` give on the CPU (`gpu/update.rs`; bit for bit in
+//! Where the backend can (the GPU with `f64` and 64-bit integers) and the law allows it
+//! (plain Lloyd or the gradient law: no formation, no speed limit, not relaxed-Lloyd's
+//! accept test, which compares H on the CPU), step 4 runs on the device in the submission
+//! that evaluates the iteration (`backend::cell_integrals_and_moves`): the evaluation of
+//! iteration k brings back its sums and the next lattice positions and steps together,
+//! what `targets` and `step` give on the CPU (`gpu/update.rs`; bit for bit in
 //! `tests/gpu_update.rs` and `tests/gpuresident.rs`), so the loop, its stop rules and its
-//! outputs are the same either way. One submission covers one
-//! iteration ([`UpdateMode::Device`]'s `iterations_per_submission`): the positions come
-//! back and go up again with the next iteration, whose bucket grid the device builds from
-//! them. Elsewhere
+//! outputs are the same either way. One submission covers one iteration
+//! ([`UpdateMode::Device`]'s `iterations_per_submission`): the positions come back and go
+//! up again with the next iteration, whose bucket grid the device builds from them.
+//! Elsewhere
 //! the CPU updates the vehicles after the evaluation's round trip, and the mode says why.
 //!
 //! Iteration 0 is the initial state. The final state is evaluated once more, so the
@@ -152,16 +150,16 @@ impl UpdateMode {
     }
 }
 
-/// The environment variable that puts the update on the device when set to `1`.
+/// The environment variable that keeps the update on the CPU when set to `0`.
 pub const DEVICE_UPDATE_VAR: &str = "COVGRID_DEVICE_UPDATE";
 
 /// Where [`simulate_until`] updates `scenario`'s vehicles on `backend`: on the device when
 /// the backend can ([`Backend::device_update`]), the law is plain Lloyd or the gradient
 /// law without a formation or a speed limit, the start is on the lattice (the device
-/// reads lattice points) and [`DEVICE_UPDATE_VAR`] is `1`; else on the CPU, with the
+/// reads lattice points) and [`DEVICE_UPDATE_VAR`] is not `0`; else on the CPU, with the
 /// first reason that rules the device out.
 pub fn update_mode(scenario: &Scenario, backend: &dyn Backend) -> UpdateMode {
-    let wanted = std::env::var(DEVICE_UPDATE_VAR).is_ok_and(|v| v == "1");
+    let wanted = std::env::var(DEVICE_UPDATE_VAR).map_or(true, |v| v != "0");
     update_mode_with(scenario, backend, wanted)
 }
 
@@ -189,10 +187,7 @@ pub fn update_mode_with(scenario: &Scenario, backend: &dyn Backend, wanted: bool
         }
         backend.device_update()?;
         if !wanted {
-            return Err(format!(
-                "{DEVICE_UPDATE_VAR} is not 1: the device update is opt-in (on a 4096 × 1 strip \
-                 it put a vehicle one lattice unit from the CPU's update)"
-            ));
+            return Err(format!("{DEVICE_UPDATE_VAR}=0"));
         }
         Ok(law)
     });

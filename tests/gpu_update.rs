@@ -159,6 +159,37 @@ fn the_device_update_equals_the_cpus_bit_for_bit_over_50_iterations() {
     }
 }
 
+/// Lattice coordinates beyond 2^23 (grids of 128 cells or more across; here a 4096 × 1
+/// strip, up to 2^28) round as the CPU's `f64::round` does: an `f64` `trunc` that
+/// returns such values unchanged (lavapipe's, an `f32` threshold) snaps a target of
+/// fraction 0.79 down instead of up at iteration 0.
+#[test]
+fn the_device_rounds_lattice_coordinates_beyond_2_to_the_23_as_the_cpu() {
+    let test = "the_device_rounds_lattice_coordinates_beyond_2_to_the_23_as_the_cpu";
+    let Some(gpu) = update_gpu(test) else {
+        return;
+    };
+    let d = 1.0f64 / 4096.0;
+    let s = scenario(&format!(
+        "[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, {d:?}], [0.0, {d:?}]]\n[grid]\nresolution = 4096\n[vehicles]\npositions = [[0.05, {h:?}], [0.15, {h:?}], [0.25, {h:?}], [0.35, {h:?}]]\n[control]\ntolerance = 0.0\n",
+        h = d / 2.0
+    ));
+    assert!(s.problem.grid.lattice_extent()[0] > 1 << 23);
+    let mut paths = vec![IntPath::Emulated];
+    if gpu.has_int64() {
+        paths.push(IntPath::Native);
+    }
+    for path in paths {
+        let mut b = GpuBackend::with_gpu_path(gpu.clone(), &s.problem, 4, path).unwrap();
+        let (mismatch, moving) = compare(&mut b, &s, DeviceLaw::Lloyd { gain: 1.0 }, 50);
+        assert_eq!(mismatch, None, "{test}: {path:?}");
+        assert!(
+            moving >= 10,
+            "{test}: {path:?}: only {moving} iterations moved"
+        );
+    }
+}
+
 #[test]
 fn a_device_update_under_another_law_is_caught() {
     let test = "a_device_update_under_another_law_is_caught";

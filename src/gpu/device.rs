@@ -236,7 +236,7 @@ pub fn adapter_report() -> String {
                 (false, _) => "no (the stages emulate them)",
             },
             if a.features().contains(UPDATE_FEATURES) {
-                "yes (plain Lloyd and gradient updates run on the device with COVGRID_DEVICE_UPDATE=1)"
+                "yes (plain Lloyd and gradient updates run on the device; COVGRID_DEVICE_UPDATE=0 keeps them on the CPU)"
             } else {
                 "no (the control law runs on the CPU)"
             },
