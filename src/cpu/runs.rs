@@ -46,7 +46,7 @@ use crate::buckets::Buckets;
 use crate::cost::cost_kernels;
 use crate::cpu::norm_rows;
 use crate::cpu::reduce::{cell_values_with, direction, values_fit};
-use crate::cpu::spans::{fixed_sums, sum_f64, Block, Unsummable, BAND, SUM_LANES};
+use crate::cpu::spans::{fixed_sums, Block, Unsummable, BAND};
 use crate::density::{density_at, density_is_bad};
 use crate::expr::{Lanes, LANES};
 use crate::grid::{Grid, LatticePoint, SUBCELL};
@@ -497,20 +497,7 @@ impl RunBlock {
                     blk.values[q][k] = v;
                 }
             }
-            let padded = n.next_multiple_of(SUM_LANES);
-            let (mut unfit, mut bad) = (false, false);
-            for (q, v) in blk.values.iter_mut().enumerate() {
-                v[n..padded].fill(0.0);
-                let (sum, largest, smallest) = sum_f64(&v[..padded]);
-                acc[q] += sum;
-                unfit |= !(sum.is_finite() && f64::from(largest) < blk.limits[q]);
-                match q {
-                    0 => bad = smallest < 0.0,
-                    crate::shader_data::sum::COST => unfit |= smallest < 0.0,
-                    _ => {}
-                }
-            }
-            if bad || unfit {
+            if blk.add_sums(n, &mut acc) {
                 for k in 0..n {
                     let i = (start + k) as u32;
                     let values = cell_values_with(params, problem, p, i, j, blk.w[k]);

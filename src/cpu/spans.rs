@@ -78,7 +78,7 @@ use crate::expr::{Lanes, Program, LANES};
 use crate::fixed::{to_fixed_f64, QUANTITY_OF_SUM};
 use crate::grid::{Grid, LatticePoint, SUBCELL};
 use crate::problem::{FixedCellSums, Problem};
-use crate::shader_data::{Params, OUTSIDE, SUM_COUNT};
+use crate::shader_data::{sum, Params, OUTSIDE, SUM_COUNT};
 
 /// Rows per band: the unit of parallel work and of the fixed summation order.
 pub const BAND: u32 = 16;
@@ -524,6 +524,28 @@ impl Block {
             values: [[0.0; LANES]; SUM_COUNT],
         }
     }
+
+    /// Adds the sums of the first `n` of each quantity's values to `acc` (the values
+    /// padded with zeros to a multiple of the summing lanes) and says whether the block
+    /// must be checked cell by cell: a cell with a value that is not finite makes its sum
+    /// not finite (no sum of finite f32 values leaves f64), so beside the sums only the
+    /// largest magnitudes (against each quantity's 2^L) and the smallest density and cost
+    /// (negative?) are needed.
+    pub(crate) fn add_sums(&mut self, n: usize, acc: &mut [f64; SUM_COUNT]) -> bool {
+        let padded = n.next_multiple_of(SUM_LANES);
+        let mut suspect = false;
+        for (q, v) in self.values.iter_mut().enumerate() {
+            v[n..padded].fill(0.0);
+            let (sum, largest, smallest) = sum_f64(&v[..padded]);
+            acc[q] += sum;
+            suspect |= !(sum.is_finite() && f64::from(largest) < self.limits[q]);
+            // A negative density (the mass's values are the weights), or a negative cost.
+            if q == sum::MASS || q == sum::COST {
+                suspect |= smallest < 0.0;
+            }
+        }
+        suspect
+    }
 }
 
 /// Lanes of [`row_range`] and [`run_moments_lanes`].
@@ -789,9 +811,7 @@ fn exact_block(
 ) -> [f64; SUM_COUNT] {
     let n = cols.len();
     let mut acc = [0f64; SUM_COUNT];
-    // The six values per cell (the twin's `cell_values`), padded with zeros to a
-    // multiple of the summing lanes.
-    let padded = n.next_multiple_of(SUM_LANES);
+    // The six values per cell (the twin's `cell_values`).
     let [v0, v1, v2, v3, v4, v5] = &mut blk.values;
     let (w, ox, kf, kg) = (&w[..n], &ox[..n], &kf[..n], &kg[..n]);
     let (v0, v1, v2) = (&mut v0[..n], &mut v1[..n], &mut v2[..n]);
@@ -806,24 +826,7 @@ fn exact_block(
         v4[k] = wg * ox;
         v5[k] = wg * oy;
     }
-    // Checked per block: a cell with a value that is not finite makes its sum not
-    // finite (no sum of finite f32 values leaves f64), so beside the sums only the
-    // largest magnitudes (against each quantity's 2^L) and the smallest density and
-    // cost (negative?) are needed.
-    let (mut unfit, mut bad) = (false, false);
-    for (q, v) in blk.values.iter_mut().enumerate() {
-        v[n..padded].fill(0.0);
-        let (sum, largest, smallest) = sum_f64(&v[..padded]);
-        acc[q] += sum;
-        unfit |= !(sum.is_finite() && f64::from(largest) < blk.limits[q]);
-        // A negative density (v0 = w), or a negative cost.
-        match q {
-            0 => bad = smallest < 0.0,
-            crate::shader_data::sum::COST => unfit |= smallest < 0.0,
-            _ => {}
-        }
-    }
-    if bad || unfit {
+    if blk.add_sums(n, &mut acc) {
         for (k, &c) in cols.iter().enumerate() {
             let values: [f32; SUM_COUNT] = std::array::from_fn(|q| blk.values[q][k]);
             let index = row_start + c;
