@@ -98,7 +98,9 @@ fn stages(c: &mut Criterion) {
         group.bench_function(id("rasterize"), |b| {
             b.iter(|| rasterize::rasterize(&params, &p.edges, &p.polygon_starts))
         });
-        group.bench_function(id("buckets"), |b| b.iter(|| Buckets::build(&lattice)));
+        // As the backend rebuilds them each iteration: into the last iteration's vectors.
+        let mut rebuilt = buckets.clone();
+        group.bench_function(id("buckets"), |b| b.iter(|| rebuilt.build_into(&lattice)));
         group.bench_function(id("assign-twin"), |b| {
             b.iter(|| assign::assign(&params, &mut owners, &lattice, &buckets))
         });
