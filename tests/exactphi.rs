@@ -265,3 +265,195 @@ fn on_the_grid_a_uniform_density_gives_the_polygon_formulas() {
         }
     }
 }
+
+/// The per-vehicle polygons (Green's theorem over the rows' sums of φ) against the per-cell
+/// path at time 0, within `tol`; returns the largest relative difference seen.
+fn polygons_match_per_cell(s: &Scenario, l: &[LatticePoint], tol: f64, what: &str) -> f64 {
+    let (polygons, counts) = corrected(s, l, 0.0, SplitPath::Polygons);
+    let (cells, _) = corrected(s, l, 0.0, SplitPath::PerCell);
+    compare(&polygons, &cells, tol).unwrap_or_else(|e| panic!("{what}: {e}"));
+    assert_eq!(
+        counts,
+        PathCounts {
+            polygons: covgrid::exact::split::alive(l)
+                .iter()
+                .filter(|&&a| a)
+                .count(),
+            ..PathCounts::default()
+        },
+        "{what}"
+    );
+    let mut worst: f64 = 0.0;
+    for k in 0..6 {
+        let mean = cells.iter().map(|w| w[k].abs()).sum::<f64>() / cells.len() as f64;
+        for (g, w) in polygons.iter().zip(&cells) {
+            worst = worst.max((g[k] - w[k]).abs() / w[k].abs().max(mean));
+        }
+    }
+    worst
+}
+
+#[test]
+fn the_polygons_match_the_per_cell_path_on_random_domains() {
+    let mut rng = SplitMix64::new(19);
+    let mut worst: f64 = 0.0;
+    for seed in 0..3u64 {
+        let domain = random_domain(&mut rng);
+        for (r, resolution) in [37u32, 64, 101, 160].into_iter().enumerate() {
+            for (d, density) in [GAUSSIANS, EXPRESSION, EXPONENTIAL].into_iter().enumerate() {
+                let n = [3, 12, 30, 60][(seed as usize + r + d) % 4];
+                let s = exact_scenario(
+                    &domain,
+                    resolution,
+                    &format!("count = {n}\nseed = {}", seed + 1),
+                    density,
+                );
+                let what =
+                    format!("seed {seed}, resolution {resolution}, density {d}, {n} vehicles");
+                worst = worst.max(polygons_match_per_cell(&s, &lattice(&s), 1e-9, &what));
+            }
+        }
+    }
+    eprintln!("largest relative difference {worst:e}");
+}
+
+#[test]
+fn the_polygons_match_the_per_cell_path_in_degenerate_placements() {
+    let h = 1.0 / 16.0;
+    let square = "[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\nobstacles = [[[0.25, 0.25], [0.5, 0.25], [0.5, 0.5], [0.25, 0.5]]]\n";
+    let cases: [(&str, Vec<[f64; 2]>); 7] = [
+        (
+            "a vehicle on a cell corner",
+            vec![[5.0 * h, 11.0 * h], [0.7, 0.3], [0.8, 0.8]],
+        ),
+        (
+            "two vehicles in one cell",
+            vec![[0.71, 0.72], [0.73, 0.74], [0.1, 0.1]],
+        ),
+        (
+            "three regions in one cell",
+            vec![[0.52, 0.72], [0.82, 0.8932], [0.82, 0.5468]],
+        ),
+        (
+            "coincident vehicles",
+            vec![[0.8, 0.2], [0.2, 0.8], [0.8, 0.2]],
+        ),
+        (
+            "a bisector along a cell side",
+            vec![[0.75 - 2.0 * h, 0.8], [0.75 + 2.0 * h, 0.8]],
+        ),
+        (
+            "a bisector through cell corners",
+            vec![[3.0 * h, 13.0 * h], [5.0 * h, 15.0 * h], [0.8, 0.1]],
+        ),
+        ("one vehicle", vec![[0.3, 0.65]]),
+    ];
+    for (what, points) in cases {
+        let list: Vec<String> = points
+            .iter()
+            .map(|p| format!("[{:?}, {:?}]", p[0], p[1]))
+            .collect();
+        for resolution in [16, 33] {
+            for density in [GAUSSIANS, EXPRESSION] {
+                let s = exact_scenario(
+                    square,
+                    resolution,
+                    &format!("positions = [{}]", list.join(", ")),
+                    density,
+                );
+                let what = format!("{what}, {resolution}");
+                polygons_match_per_cell(&s, &lattice(&s), 1e-11, &what);
+            }
+        }
+    }
+}
+
+#[test]
+fn the_polygons_comparison_fails_on_a_wrong_pair() {
+    let mut rng = SplitMix64::new(37);
+    let domain = random_domain(&mut rng);
+    let s = exact_scenario(&domain, 71, "count = 15\nseed = 4", EXPRESSION);
+    let l = lattice(&s);
+    let (polygons, _) = corrected(&s, &l, 0.0, SplitPath::Polygons);
+    let (cells, _) = corrected(&s, &l, 0.0, SplitPath::PerCell);
+    compare(&polygons, &cells, 1e-11).unwrap();
+    // A vehicle moved by one lattice unit for the reference: caught.
+    let mut moved = l.clone();
+    moved[2][1] += 1;
+    let (other, _) = corrected(&s, &moved, 0.0, SplitPath::PerCell);
+    assert!(compare(&polygons, &other, 1e-11).is_err());
+    // Another density (the same domain and vehicles): caught.
+    let g = exact_scenario(&domain, 71, "count = 15\nseed = 4", GAUSSIANS);
+    let (gaussian, _) = corrected(&g, &l, 0.0, SplitPath::PerCell);
+    assert!(compare(&polygons, &gaussian, 1e-6).is_err());
+    // The centre rule: caught.
+    let mut cpu = covgrid::cpu::CpuBackend::new(&s.problem, l.len());
+    let centre = values(&s, &cpu.evaluate(&l).unwrap());
+    assert!(compare(&centre, &cells, 1e-11).is_err());
+}
+
+#[test]
+fn the_default_path_is_the_polygons_for_a_static_density_and_the_walk_for_a_moving_one() {
+    let square = "[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\n";
+    let s = exact_scenario(square, 128, "count = 50\nseed = 2", GAUSSIANS);
+    let l = lattice(&s);
+    let exact = Exact::new(&s.problem).unwrap();
+    let (_, counts) = corrected_by(&s, &l, 0.0, &exact);
+    assert_eq!(
+        counts,
+        PathCounts {
+            polygons: 50,
+            ..PathCounts::default()
+        }
+    );
+    // φ and its row sums: 4 + 1.5 bytes per cell.
+    assert_eq!(exact.cell_bytes(), 128 * 128 * 4 + 128 * 8 * 24);
+    let moving = exact_scenario(square, 64, "count = 10\nseed = 2", MOVING);
+    let (_, counts) = corrected_by(
+        &moving,
+        &lattice(&moving),
+        0.5,
+        &Exact::new(&moving.problem).unwrap(),
+    );
+    assert!(counts.polygons == 0 && counts.clean > 0, "{counts:?}");
+    // Another cost: the per-cell path.
+    let other = exact_scenario(
+        square,
+        64,
+        "count = 10\nseed = 2",
+        &format!("{GAUSSIANS}[cost]\nkind = \"exponential\"\nscale = 0.1\n"),
+    );
+    let (_, counts) = corrected_by(
+        &other,
+        &lattice(&other),
+        0.0,
+        &Exact::new(&other.problem).unwrap(),
+    );
+    assert!(counts.polygons == 0 && counts.clean == 0 && counts.per_cell > 0);
+}
+
+#[test]
+fn a_static_density_bad_inside_the_domain_is_an_error_and_outside_it_is_not() {
+    // A triangle: cells beyond its hypotenuse lie outside the domain.
+    let triangle = "[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]\n";
+    let vehicles = "positions = [[0.2, 0.2], [0.5, 0.1], [0.1, 0.6]]";
+    // Negative only on cells wholly outside (centres beyond x + y = 1 + h): no error, and
+    // the same sums as the per-cell path.
+    let s = exact_scenario(
+        triangle,
+        64,
+        vehicles,
+        "[density]\nkind = \"expression\"\nexpr = \"1.02 - x - y\"\n",
+    );
+    polygons_match_per_cell(&s, &lattice(&s), 1e-11, "negative outside");
+    // Negative on cells inside: an error naming the density, exit 2.
+    let s = exact_scenario(
+        triangle,
+        64,
+        vehicles,
+        "[density]\nkind = \"expression\"\nexpr = \"0.9 - x - y\"\n",
+    );
+    let e = Exact::new(&s.problem).err().expect("a negative density");
+    assert!(e.to_string().contains("negative"), "{e}");
+    assert_eq!(e.exit_code(), 2);
+}

@@ -34,7 +34,7 @@ use glam::DVec2;
 use rayon::prelude::*;
 
 use crate::geometry::{
-    bounding_box, box_halves, clip, clip_all_into, contains, HalfPlane, Moments,
+    bounding_box, box_halves, clip, clip_all_into, contains, signed_area, HalfPlane, Moments,
 };
 use crate::grid::LatticePoint;
 
@@ -88,8 +88,20 @@ impl Domain {
         o: DVec2,
         scratch: &mut (Vec<DVec2>, Vec<DVec2>),
     ) -> Moments {
-        let whole = Moments::of_polygon(cell, o);
-        if cell.len() < 3 || whole.area <= 0.0 {
+        self.integrate(cell, halves, scratch, |poly| Moments::of_polygon(poly, o))
+    }
+
+    /// [`Domain::moments`] with the polygons' moments taken by `of` (a polygon within the
+    /// grid, counter-clockwise, to its moments): `of` of the cell, or of each domain
+    /// polygon clipped by `halves`, the obstacles' subtracted from the boundary's.
+    pub fn integrate(
+        &self,
+        cell: &[DVec2],
+        halves: &[HalfPlane],
+        scratch: &mut (Vec<DVec2>, Vec<DVec2>),
+        mut of: impl FnMut(&[DVec2]) -> Moments,
+    ) -> Moments {
+        if cell.len() < 3 || signed_area(cell) <= 0.0 {
             return Moments::default();
         }
         let (lo, hi) = bounding_box(cell);
@@ -104,13 +116,13 @@ impl Domain {
                 Moments::default()
             } else if !edges_near(poly, lo, hi) {
                 if contains(poly, inner) {
-                    whole
+                    of(cell)
                 } else {
                     Moments::default()
                 }
             } else {
                 clip_all_into(poly, halves, a, b);
-                Moments::of_polygon(a, o)
+                of(a)
             };
             total = if k == 0 { m } else { total - m };
         }
@@ -126,15 +138,26 @@ pub fn vehicle_moments(
     alive: &[bool],
     buckets: &Buckets,
 ) -> Vec<Moments> {
+    vehicle_integrals(domain, lattice, alive, buckets, Moments::of_polygon)
+}
+
+/// [`vehicle_moments`] with each polygon's moments about the vehicle taken by `of`
+/// (polygon, vehicle's position in cell units): the vehicles in bucket order, so that
+/// neighbours (which share edges) follow each other.
+pub fn vehicle_integrals(
+    domain: &Domain,
+    lattice: &[LatticePoint],
+    alive: &[bool],
+    buckets: &Buckets,
+    of: impl Fn(&[DVec2], DVec2) -> Moments + Sync,
+) -> Vec<Moments> {
     let (w, h) = (domain.width, domain.height);
-    (0..lattice.len() as u32)
-        .into_par_iter()
+    let order = buckets.members();
+    let found: Vec<Moments> = order
+        .par_iter()
         .map_init(
             || (Vec::new(), (Vec::new(), Vec::new())),
-            |(halves, scratch), v| {
-                if !alive[v as usize] {
-                    return Moments::default();
-                }
+            |(halves, scratch), &v| {
                 halves.clear();
                 let cell =
                     split::voronoi_cell_with(v, lattice, buckets, w, h, |half| halves.push(*half));
@@ -146,10 +169,16 @@ pub fn vehicle_moments(
                     std::mem::swap(&mut a, &mut b);
                 }
                 let o = split::cell_point(lattice[v as usize]);
-                domain.moments(&a, halves, o, scratch)
+                domain.integrate(&a, halves, scratch, |poly| of(poly, o))
             },
         )
-        .collect()
+        .collect();
+    let mut out = vec![Moments::default(); lattice.len()];
+    for (&v, m) in order.iter().zip(found) {
+        debug_assert!(alive[v as usize]);
+        out[v as usize] = m;
+    }
+    out
 }
 
 #[cfg(test)]

@@ -65,6 +65,7 @@
 pub mod clipped;
 pub mod coverage;
 pub mod edges;
+pub mod green;
 pub mod halfsquare;
 pub mod split;
 
@@ -79,7 +80,7 @@ use crate::cpu::rasterize;
 use crate::density::kind as density_kind;
 use crate::density::{density_at, density_is_bad};
 use crate::fixed::{to_f64, to_fixed_f64, QUANTITY_OF_SUM};
-use crate::geometry::{clip_all_into, HalfPlane, Moments};
+use crate::geometry::{self, clip_all_into, HalfPlane, Moments};
 use crate::grid::{Grid, LatticePoint};
 use crate::metric::Norm;
 use crate::problem::{FixedCellSums, Problem};
@@ -99,6 +100,10 @@ struct Delta {
 /// How the stage finds and corrects the split cells of a density that is not uniform.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SplitPath {
+    /// Under f = x² with a static density, every vehicle's sums from its clipped Voronoi
+    /// cell by Green's theorem over the rows' sums of φ (`green.rs`); the walk for a
+    /// density that moves, the per-cell path for other costs.
+    Polygons,
     /// Under f = x², each Voronoi edge walked once and the cells it alone crosses
     /// corrected in closed form (`edges.rs`), the rest cell by cell; the per-cell path
     /// for other costs.
@@ -111,6 +116,9 @@ pub enum SplitPath {
 /// f = x² take neither: the per-vehicle polygons).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct PathCounts {
+    /// Vehicles whose sums came from their polygons (a uniform density under f = x², or
+    /// [`SplitPath::Polygons`] with a static one).
+    pub polygons: usize,
     /// Cells one Voronoi edge crosses, corrected in closed form along the walk.
     pub clean: usize,
     /// Cells taken by the per-cell path (Voronoi vertices, domain edges, degenerate lines).
@@ -138,6 +146,9 @@ pub struct Exact {
     per_vehicle: bool,
     /// The domain's polygons, for the per-vehicle path (a uniform density and f = x²).
     domain: clipped::Domain,
+    /// φ and its row sums, for the per-vehicle path of a static density that is not
+    /// uniform under f = x² (`green.rs`); `None` otherwise.
+    rows: Option<green::RowSums>,
 }
 
 fn bit(bits: &[u64], k: u32) -> bool {
@@ -151,13 +162,16 @@ type CellDelta = Vec<(u32, [f64; SUM_COUNT], f64)>;
 impl Exact {
     /// The stage for `problem` (L2 only).
     pub fn new(problem: &Problem) -> Result<Exact> {
-        Exact::with_path(problem, SplitPath::Walk)
+        Exact::with_path(problem, SplitPath::Polygons)
     }
 
     /// The stage for `problem` taking its split cells by `path`.
     pub fn with_path(problem: &Problem, path: SplitPath) -> Result<Exact> {
         let params = problem.params(0);
-        Exact::build(problem, path, whole(&params))
+        let green = path == SplitPath::Polygons
+            && params.cost_kind == cost_kind::SQUARED
+            && problem.density.is_static();
+        Exact::build(problem, path, whole(&params) || green)
     }
 
     /// The stage for `problem` correcting the backend's sums cell by cell, by `path`, even
@@ -174,8 +188,16 @@ impl Exact {
             ));
         }
         let params = problem.params(0);
+        let (w, h) = (problem.grid.width, problem.grid.height);
         if per_vehicle {
-            // The per-vehicle path needs neither the crossed cells nor the inside mask.
+            // The per-vehicle path needs neither the crossed cells nor the inside mask;
+            // a density that is not uniform needs φ per cell.
+            let domain = clipped::Domain::new(coverage::polygons(problem), w, h);
+            let rows = if whole(&params) {
+                None
+            } else {
+                Some(green::RowSums::new(w, h, phi_table(problem, &domain)?))
+            };
             return Ok(Exact {
                 problem: problem.clone(),
                 coverage: Coverage::default(),
@@ -186,11 +208,8 @@ impl Exact {
                 path,
                 counts: Mutex::new(PathCounts::default()),
                 per_vehicle,
-                domain: clipped::Domain::new(
-                    coverage::polygons(problem),
-                    problem.grid.width,
-                    problem.grid.height,
-                ),
+                domain,
+                rows,
             });
         }
         let mask = rasterize::rasterize(&params, &problem.edges, &problem.polygon_starts);
@@ -216,8 +235,7 @@ impl Exact {
         for c in &coverage.cells {
             boundary[c.index as usize / 64] |= 1 << (c.index % 64);
         }
-        let walk = path == SplitPath::Walk && params.cost_kind == cost_kind::SQUARED;
-        let (w, h) = (problem.grid.width, problem.grid.height);
+        let walk = path != SplitPath::PerCell && params.cost_kind == cost_kind::SQUARED;
         let phi = if walk && problem.density.is_static() {
             // Tiled (`edges::tiled`): the walk reads it along the edges.
             let side = edges::TILE as usize;
@@ -258,6 +276,7 @@ impl Exact {
                 problem.grid.width,
                 problem.grid.height,
             ),
+            rows: None,
         })
     }
 
@@ -275,7 +294,8 @@ impl Exact {
     /// bits, φ (4 bytes per cell) and the walk's counts (1), as far as built.
     pub fn cell_bytes(&self) -> u64 {
         let marks = self.marks.lock().unwrap_or_else(|e| e.into_inner()).len();
-        (8 * (self.inside.len() + self.boundary.len()) + 4 * self.phi.len() + marks) as u64
+        let rows = self.rows.as_ref().map_or(0, green::RowSums::bytes);
+        (8 * (self.inside.len() + self.boundary.len()) + 4 * self.phi.len() + marks + rows) as u64
     }
 
     /// How many special cells the last [`Exact::correct`] took by each path.
@@ -316,21 +336,38 @@ impl Exact {
         let whole = self.per_vehicle;
         let deltas = if whole {
             // Every vehicle's Voronoi cell clipped to the domain, from polygons.
-            clipped::vehicle_moments(&self.domain, lattice, &alive, &buckets)
+            let moments = match &self.rows {
+                None => clipped::vehicle_moments(&self.domain, lattice, &alive, &buckets),
+                Some(rows) => clipped::vehicle_integrals(
+                    &self.domain,
+                    lattice,
+                    &alive,
+                    &buckets,
+                    |poly, o| rows.moments(poly, o),
+                ),
+            };
+            self.set_counts(PathCounts {
+                polygons: buckets.members().len(),
+                ..PathCounts::default()
+            });
+            moments
                 .iter()
                 .map(|m| Delta {
                     sums: part_values(&params, problem, 1.0, m),
                     special_mass: 0.0,
                 })
                 .collect()
-        } else if self.path == SplitPath::Walk && params.cost_kind == cost_kind::SQUARED {
+        } else if self.path != SplitPath::PerCell && params.cost_kind == cost_kind::SQUARED {
             self.walk_deltas(&params, lattice, &alive, &buckets, time)?
         } else {
             let pairs = split::crossings(lattice, &alive, &buckets, grid.width, grid.height);
             let mut deltas = vec![Delta::default(); lattice.len()];
             let per_cell =
                 self.grid_deltas(&params, lattice, &buckets, time, &pairs, &mut deltas)?;
-            self.set_counts(PathCounts { clean: 0, per_cell });
+            self.set_counts(PathCounts {
+                per_cell,
+                ..PathCounts::default()
+            });
             deltas
         };
         let squared = params.cost_kind == cost_kind::SQUARED;
@@ -417,7 +454,11 @@ impl Exact {
             )?
         };
         let per_cell = self.grid_deltas(params, lattice, buckets, time, &pairs, &mut deltas)?;
-        self.set_counts(PathCounts { clean, per_cell });
+        self.set_counts(PathCounts {
+            clean,
+            per_cell,
+            ..PathCounts::default()
+        });
         Ok(deltas)
     }
 
@@ -604,6 +645,38 @@ impl Exact {
 /// cell's `f32` rounding of `|c − p|²`).
 fn whole(params: &Params) -> bool {
     params.density_kind == density_kind::UNIFORM && params.cost_kind == cost_kind::SQUARED
+}
+
+/// φ at every cell's centre (row-major) of a static density; an error for a cell with area
+/// in `domain` where it is negative or not finite (the cells the centre rule or the
+/// per-cell path would read). Such a cell outside the domain holds 0: the row sums pass
+/// over it between a polygon's sides, where its value cancels.
+fn phi_table(problem: &Problem, domain: &clipped::Domain) -> Result<Vec<f32>> {
+    let params = problem.params(0);
+    let w = problem.grid.width;
+    let mut phi = vec![0f32; problem.grid.width as usize * problem.grid.height as usize];
+    phi.par_chunks_mut(w as usize)
+        .enumerate()
+        .for_each(|(j, row)| {
+            for (i, value) in row.iter_mut().enumerate() {
+                *value = density_at(&params, &problem.density, i as u32, j as u32);
+            }
+        });
+    let mut scratch = (Vec::new(), Vec::new());
+    for (cell, value) in phi.iter_mut().enumerate() {
+        if density_is_bad(*value) {
+            let lo = DVec2::new((cell % w as usize) as f64, (cell / w as usize) as f64);
+            let hi = lo + DVec2::ONE;
+            let square = [lo, DVec2::new(hi.x, lo.y), hi, DVec2::new(lo.x, hi.y)];
+            let halves = geometry::box_halves(lo, hi);
+            if domain.moments(&square, &halves, lo, &mut scratch).area > 0.0 {
+                let at = problem.bad_cell(cell as u32, 0.0);
+                return Err(crate::Error::Density(at.to_string()));
+            }
+            *value = 0.0;
+        }
+    }
+    Ok(phi)
 }
 
 /// Buffers one worker reuses from cell to cell.

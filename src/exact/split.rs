@@ -82,6 +82,12 @@ impl Buckets {
         }
     }
 
+    /// The vehicles that are alive, bucket by bucket (row-major): neighbours near each
+    /// other in the list.
+    pub fn members(&self) -> &[u32] {
+        &self.members
+    }
+
     fn cell(&self, x: i64, y: i64) -> (i64, i64) {
         (
             (x / self.side).clamp(0, self.nx - 1),

@@ -1,0 +1,424 @@
+//! A static density that is not uniform, under f = x²: each vehicle's sums are integrals
+//! of the piecewise-constant density φ̃ (φ at the centre of each cell, over the whole
+//! cell) over its Voronoi cell clipped to the domain, taken along the polygon's boundary
+//! by Green's theorem from per-row sums of φ made once per run.
+//!
+//! # Why this is the grid's answer
+//! Exact geometry gives every cell `S` φ at its centre times the exact moments of its parts;
+//! a vehicle's parts tile its clipped Voronoi cell `P` (as in `clipped.rs`), so its sums
+//! are `∬_P φ̃ g` for `g` ∈ {1, x − p_x, y − p_y, |q − p|²}: the per-cell path's sums (up to
+//! rounding), with no cell visited but those `P`'s boundary crosses.
+//!
+//! # How it works
+//! By Green's theorem `∬_P F dA = ∮_∂P G dy` with `G(x, y) = ∫_{x0}^x F(s, y) ds` (the
+//! boundary counter-clockwise; any `x0` fixed for the polygon, since a function of `y`
+//! alone integrates to zero around it). In row `r`, with `c = ⌊x⌋` and `u = x − x0`:
+//! - `F = φ̃ (x − x0)^m`, m = 0, 1, 2: `G_m = P_m[c] + φ_c ∫_{c−x0}^{u} s^m ds`, where
+//!   `P_m[c] = Σ_{x0 ≤ j < c} φ_j ∫_{j−x0}^{j+1−x0} s^m ds` (the row's prefix from `x0`);
+//! - `F = φ̃ (y − p_y)^n`, n = 1, 2: `G = (y − p_y)^n G_0`.
+//!
+//! Each edge is split at the row and column lines; on each piece `r` and `c` are fixed
+//! and `x` is linear in `y`, so the integrand is a polynomial of degree at most 3 in `y`
+//! and 2-point Gauss–Legendre is exact. A piece is placed by its midpoint (so a vertex on
+//! a line, or rounding by a few ulps, cannot put it in the wrong cell). Consecutive pieces
+//! of one row move the prefix by one cell; a piece in another row (or farther along)
+//! takes it afresh: the [`BLOCK`]-column sums of that row from `x0` (a multiple of
+//! `BLOCK` at or left of the polygon) up to `c`'s block, then at most `BLOCK − 1` cells of
+//! the φ table. The block sums are stored about their first column (`Σ φ_j ∫ (s − b)^m`)
+//! and shifted to `x0` as they are added: every term is non-negative, so the prefix has
+//! no cancellation, and its size is the polygon's, not the row's. The x moments are taken
+//! about `x0` and shifted to the vehicle at the end; the y moments about the vehicle.
+//!
+//! Memory: φ (`f32`, 4 bytes per cell, row-major) and three `f64` per row and block (1.5
+//! bytes per cell). Work per vehicle: one step per piece (the cells its boundary crosses)
+//! and a fresh prefix per row its boundary enters (about its width / `BLOCK` block sums and
+//! `BLOCK` / 2 cells), independent of its area.
+
+use glam::DVec2;
+
+use crate::geometry::Moments;
+
+/// Columns per block of the row sums.
+pub const BLOCK: u32 = 16;
+
+/// The 2-point Gauss–Legendre nodes on [−1, 1]: ±1/√3.
+const GAUSS: f64 = 0.577_350_269_189_625_8;
+
+/// The weights `∫_t^{t+1} s^m ds` of a cell starting `t` columns after `x0`, m = 0, 1, 2.
+fn cell_weights(t: f64) -> [f64; 3] {
+    [1.0, t + 0.5, t * t + t + 1.0 / 3.0]
+}
+
+/// φ per cell and its per-row block sums, for a static density (once per run).
+#[derive(Debug, Clone, Default)]
+pub struct RowSums {
+    width: u32,
+    height: u32,
+    blocks_x: usize,
+    /// φ at each cell's centre, row-major.
+    phi: Vec<f32>,
+    /// Per row, per block of [`BLOCK`] columns from column `b`: `Σ φ_j ∫_{j−b}^{j+1−b} s^m
+    /// ds`, m = 0, 1, 2.
+    blocks: Vec<[f64; 3]>,
+}
+
+/// The prefix of the row being walked: `sums[m] = P_m[col]` of `row`.
+#[derive(Debug, Clone, Copy)]
+struct Cursor {
+    row: u32,
+    col: u32,
+    sums: [f64; 3],
+}
+
+/// The integrals being summed: `∬ φ̃ (x − x0)^m` for m = 0, 1, 2, then `∬ φ̃ (y − p_y)^n`
+/// for n = 1, 2.
+type Sums = [f64; 5];
+
+impl RowSums {
+    /// The table of a `width` × `height` grid from φ per cell (row-major).
+    pub fn new(width: u32, height: u32, phi: Vec<f32>) -> RowSums {
+        assert_eq!(phi.len(), width as usize * height as usize);
+        let blocks_x = width.div_ceil(BLOCK) as usize;
+        let blocks = phi
+            .chunks(width as usize)
+            .flat_map(|row| {
+                row.chunks(BLOCK as usize).map(|block| {
+                    block.iter().enumerate().fold([0.0; 3], |s, (t, &f)| {
+                        let w = cell_weights(t as f64);
+                        let f = f64::from(f);
+                        [s[0] + f * w[0], s[1] + f * w[1], s[2] + f * w[2]]
+                    })
+                })
+            })
+            .collect();
+        RowSums {
+            width,
+            height,
+            blocks_x,
+            phi,
+            blocks,
+        }
+    }
+
+    /// The bytes the table holds.
+    pub fn bytes(&self) -> usize {
+        4 * self.phi.len() + 24 * self.blocks.len()
+    }
+
+    /// φ of cell `(c, r)`.
+    pub fn phi(&self, c: u32, r: u32) -> f32 {
+        self.phi[(r * self.width + c) as usize]
+    }
+
+    /// `P_m[c]` of row `r` from `x0` (a multiple of [`BLOCK`], at most `c`).
+    fn prefix(&self, r: u32, c: u32, x0: u32) -> [f64; 3] {
+        let mut s = [0.0; 3];
+        let blocks = &self.blocks[r as usize * self.blocks_x..];
+        for k in x0 / BLOCK..c / BLOCK {
+            let b = blocks[k as usize];
+            let e = f64::from(k * BLOCK - x0);
+            s[0] += b[0];
+            s[1] += b[1] + e * b[0];
+            s[2] += b[2] + e * (2.0 * b[1] + e * b[0]);
+        }
+        let row = &self.phi[(r * self.width) as usize..];
+        for j in (c / BLOCK * BLOCK).max(x0)..c {
+            let f = f64::from(row[j as usize]);
+            let w = cell_weights(f64::from(j - x0));
+            s[0] += f * w[0];
+            s[1] += f * w[1];
+            s[2] += f * w[2];
+        }
+        s
+    }
+
+    /// Moves `cur` to cell `(c, r)`: by one cell within its row, afresh otherwise.
+    fn seek(&self, cur: &mut Cursor, r: u32, c: u32, x0: u32) {
+        if cur.row == r {
+            if c == cur.col {
+                return;
+            }
+            let (j, sign) = if c == cur.col + 1 {
+                (cur.col, 1.0)
+            } else if c + 1 == cur.col {
+                (c, -1.0)
+            } else {
+                (u32::MAX, 0.0)
+            };
+            if j != u32::MAX {
+                let f = sign * f64::from(self.phi(j, r));
+                let w = cell_weights(f64::from(j - x0));
+                for (s, w) in cur.sums.iter_mut().zip(w) {
+                    *s += f * w;
+                }
+                cur.col = c;
+                return;
+            }
+        }
+        *cur = Cursor {
+            row: r,
+            col: c,
+            sums: self.prefix(r, c, x0),
+        };
+    }
+
+    /// The moments about `p` of `∬ φ̃` over the polygon `poly` (cell coordinates, within the
+    /// grid; counter-clockwise gives positive mass, clockwise negative).
+    pub fn moments(&self, poly: &[DVec2], p: DVec2) -> Moments {
+        let n = poly.len();
+        if n < 3 {
+            return Moments::default();
+        }
+        let min_x = poly.iter().map(|q| q.x).fold(f64::INFINITY, f64::min);
+        let x0 = self.column(min_x) / BLOCK * BLOCK;
+        let mut cur = Cursor {
+            row: u32::MAX,
+            col: 0,
+            sums: [0.0; 3],
+        };
+        let mut acc: Sums = [0.0; 5];
+        for k in 0..n {
+            let (a, b) = (poly[k], poly[(k + 1) % n]);
+            // A horizontal edge adds nothing (dy = 0).
+            if a.y < b.y {
+                self.edge(a, b, 1.0, x0, p.y, &mut cur, &mut acc);
+            } else if a.y > b.y {
+                self.edge(b, a, -1.0, x0, p.y, &mut cur, &mut acc);
+            }
+        }
+        let [a0, a1, a2, b1, b2] = acc;
+        // From x0 to the vehicle.
+        let d = p.x - f64::from(x0);
+        Moments {
+            area: a0,
+            first: DVec2::new(a1 - d * a0, b1),
+            second: a2 - d * (2.0 * a1 - d * a0) + b2,
+        }
+    }
+
+    /// The column of `x`, within the grid.
+    fn column(&self, x: f64) -> u32 {
+        (x.floor().max(0.0) as u32).min(self.width - 1)
+    }
+
+    /// The row of `y`, within the grid.
+    fn row(&self, y: f64) -> u32 {
+        (y.floor().max(0.0) as u32).min(self.height - 1)
+    }
+
+    /// Adds `sign ∫ G dy` along the segment from `lo` up to `hi` (`lo.y < hi.y`) to `acc`.
+    #[allow(clippy::too_many_arguments)]
+    fn edge(
+        &self,
+        lo: DVec2,
+        hi: DVec2,
+        sign: f64,
+        x0: u32,
+        py: f64,
+        cur: &mut Cursor,
+        acc: &mut Sums,
+    ) {
+        let (dx, dy) = (hi.x - lo.x, hi.y - lo.y);
+        let x_per_y = dx / dy;
+        let y_per_x = dy / dx;
+        let x_at = |y: f64| lo.x + (y - lo.y) * x_per_y;
+        let step = if dx > 0.0 { 1.0 } else { -1.0 };
+        let mut next_row = lo.y.floor() + 1.0;
+        // The next column line the edge crosses, in its direction (none when vertical).
+        let mut next_col = if dx > 0.0 {
+            lo.x.floor() + 1.0
+        } else {
+            lo.x.ceil() - 1.0
+        };
+        let crosses = |xc: f64| (dx > 0.0 && xc < hi.x) || (dx < 0.0 && xc > hi.x);
+        let mut y = lo.y;
+        let x0f = f64::from(x0);
+        loop {
+            let y_row = next_row.min(hi.y);
+            let col = crosses(next_col);
+            let y_col = if col {
+                (lo.y + (next_col - lo.x) * y_per_x).min(hi.y)
+            } else {
+                hi.y
+            };
+            let y_next = y_row.min(y_col);
+            if y_next > y {
+                // The piece [y, y_next], placed by its midpoint.
+                let mid = 0.5 * (y + y_next);
+                let (r, c) = (self.row(mid), self.column(x_at(mid)).max(x0));
+                self.seek(cur, r, c, x0);
+                let phi = f64::from(self.phi(c, r));
+                let half = 0.5 * (y_next - y);
+                let g = half * GAUSS;
+                let w = sign * half;
+                let uc = f64::from(c) - x0f;
+                let [p0, p1, p2] = cur.sums;
+                for yg in [mid - g, mid + g] {
+                    let e = x_at(yg) - f64::from(c);
+                    let u = uc + e;
+                    let g0 = p0 + phi * e;
+                    let g1 = p1 + phi * e * (u + uc) * 0.5;
+                    let g2 = p2 + phi * e * (u * u + u * uc + uc * uc) * (1.0 / 3.0);
+                    let t = yg - py;
+                    let wg0 = w * g0;
+                    acc[0] += wg0;
+                    acc[1] += w * g1;
+                    acc[2] += w * g2;
+                    acc[3] += wg0 * t;
+                    acc[4] += wg0 * t * t;
+                }
+            }
+            if y_next >= hi.y {
+                break;
+            }
+            if y_row <= y_next {
+                next_row += 1.0;
+            }
+            if col && y_col <= y_next {
+                next_col += step;
+            }
+            y = y.max(y_next);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::SplitMix64;
+
+    /// `∬ φ̃ g` over `poly` cell by cell: each cell's square clipped to the polygon (convex
+    /// polygons only), its exact moments times φ.
+    fn brute(rows: &RowSums, poly: &[DVec2], p: DVec2) -> Moments {
+        let mut m = Moments::default();
+        for r in 0..rows.height {
+            for c in 0..rows.width {
+                let lo = DVec2::new(f64::from(c), f64::from(r));
+                let part = crate::geometry::clip_all(
+                    poly,
+                    crate::geometry::box_halves(lo, lo + DVec2::ONE),
+                );
+                let q = Moments::of_polygon(&part, p);
+                let f = f64::from(rows.phi(c, r));
+                m = m + Moments {
+                    area: f * q.area,
+                    first: f * q.first,
+                    second: f * q.second,
+                };
+            }
+        }
+        m
+    }
+
+    fn random_rows(rng: &mut SplitMix64, w: u32, h: u32) -> RowSums {
+        let phi = (0..w * h).map(|_| 0.1 + rng.next_f64() as f32).collect();
+        RowSums::new(w, h, phi)
+    }
+
+    fn close(a: &Moments, b: &Moments, tol: f64) -> bool {
+        let s = b.area.abs().max(1e-300);
+        (a.area - b.area).abs() <= tol * s
+            && (a.first - b.first).length() <= tol * (b.first.length() + s)
+            && (a.second - b.second).abs() <= tol * b.second.abs()
+    }
+
+    #[test]
+    fn green_matches_cell_by_cell_clipping_on_random_convex_polygons() {
+        let mut rng = SplitMix64::new(3);
+        for (w, h) in [(37u32, 23u32), (40, 40), (5, 61)] {
+            let rows = random_rows(&mut rng, w, h);
+            for _ in 0..20 {
+                // A random convex polygon: points on an ellipse, within the grid.
+                let c = DVec2::new(rng.next_f64() * f64::from(w), rng.next_f64() * f64::from(h));
+                let k = 3 + (rng.next_u64() % 7) as usize;
+                let rx = rng.next_f64() * f64::from(w) / 2.0;
+                let ry = rng.next_f64() * f64::from(h) / 2.0;
+                let poly: Vec<DVec2> = (0..k)
+                    .map(|m| {
+                        let a =
+                            std::f64::consts::TAU * (m as f64 + 0.5 * rng.next_f64()) / k as f64;
+                        (c + DVec2::new(rx * a.cos(), ry * a.sin()))
+                            .clamp(DVec2::ZERO, DVec2::new(f64::from(w), f64::from(h)))
+                    })
+                    .collect();
+                let p = DVec2::new(rng.next_f64() * f64::from(w), rng.next_f64() * f64::from(h));
+                let want = brute(&rows, &poly, p);
+                let got = rows.moments(&poly, p);
+                assert!(
+                    close(&got, &want, 1e-11),
+                    "{w}x{h} {poly:?}: {got:?} vs {want:?}"
+                );
+                // Clockwise: the negatives.
+                let back: Vec<DVec2> = poly.iter().rev().copied().collect();
+                let neg = rows.moments(&back, p);
+                assert!((neg.area + got.area).abs() <= 1e-11 * got.area.abs().max(1e-300));
+            }
+        }
+    }
+
+    #[test]
+    fn lines_on_cell_sides_and_corners_are_placed_by_the_midpoint() {
+        // Squares and triangles with vertices on lattice corners and edges along cell
+        // sides, through corners, and a polygon with a vertex in a cell's interior.
+        let mut rng = SplitMix64::new(8);
+        let rows = random_rows(&mut rng, 20, 20);
+        let p = DVec2::new(7.3, 9.1);
+        let polys: [Vec<DVec2>; 4] = [
+            vec![
+                DVec2::new(2.0, 3.0),
+                DVec2::new(18.0, 3.0),
+                DVec2::new(18.0, 17.0),
+                DVec2::new(2.0, 17.0),
+            ],
+            vec![
+                DVec2::new(0.0, 0.0),
+                DVec2::new(20.0, 0.0),
+                DVec2::new(0.0, 20.0),
+            ],
+            vec![
+                DVec2::new(4.0, 4.0),
+                DVec2::new(12.0, 8.0),
+                DVec2::new(4.0, 12.0),
+            ],
+            vec![
+                DVec2::new(1.5, 0.0),
+                DVec2::new(19.25, 7.5),
+                DVec2::new(3.0, 20.0),
+            ],
+        ];
+        for poly in polys {
+            let want = brute(&rows, &poly, p);
+            let got = rows.moments(&poly, p);
+            assert!(close(&got, &want, 1e-12), "{poly:?}: {got:?} vs {want:?}");
+        }
+        // The whole grid: the table's own sums.
+        let grid = [
+            DVec2::new(0.0, 0.0),
+            DVec2::new(20.0, 0.0),
+            DVec2::new(20.0, 20.0),
+            DVec2::new(0.0, 20.0),
+        ];
+        let total: f64 = rows.phi.iter().map(|&f| f64::from(f)).sum();
+        assert!((rows.moments(&grid, p).area - total).abs() <= 1e-12 * total);
+    }
+
+    #[test]
+    fn the_comparison_sees_one_cell_off() {
+        // Negative check: one cell's φ changed in the brute force is caught.
+        let mut rng = SplitMix64::new(5);
+        let rows = random_rows(&mut rng, 16, 16);
+        let poly = [
+            DVec2::new(2.2, 1.7),
+            DVec2::new(13.1, 3.4),
+            DVec2::new(9.9, 14.2),
+        ];
+        let p = DVec2::new(8.0, 6.0);
+        let got = rows.moments(&poly, p);
+        assert!(close(&got, &brute(&rows, &poly, p), 1e-12));
+        let mut phi = rows.phi.clone();
+        phi[6 * 16 + 8] += 1e-3;
+        let other = RowSums::new(16, 16, phi);
+        assert!(!close(&got, &brute(&other, &poly, p), 1e-9));
+        assert!(!close(&got, &got.shifted(DVec2::new(1e-6, 0.0)), 1e-9));
+    }
+}
