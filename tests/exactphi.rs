@@ -446,14 +446,13 @@ fn a_static_density_bad_inside_the_domain_is_an_error_and_outside_it_is_not() {
         "[density]\nkind = \"expression\"\nexpr = \"1.02 - x - y\"\n",
     );
     polygons_match_per_cell(&s, &lattice(&s), 1e-11, "negative outside");
-    // Negative on cells inside: an error naming the density, exit 2.
-    let s = exact_scenario(
-        triangle,
-        64,
-        vehicles,
-        "[density]\nkind = \"expression\"\nexpr = \"0.9 - x - y\"\n",
+    // Negative on cells inside: the scenario is refused before any stage is made (the
+    // stage's own check of the cells with area in the domain guards problems built
+    // otherwise).
+    let text = format!(
+        "{triangle}[grid]\nresolution = 64\nquadrature = \"exact\"\n[vehicles]\n{vehicles}\n[density]\nkind = \"expression\"\nexpr = \"0.9 - x - y\"\n"
     );
-    let e = Exact::new(&s.problem).err().expect("a negative density");
+    let e = covgrid::scenario::parse(&text, std::path::Path::new("q.toml")).unwrap_err();
     assert!(e.to_string().contains("negative"), "{e}");
     assert_eq!(e.exit_code(), 2);
 }

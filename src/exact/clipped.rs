@@ -138,26 +138,34 @@ pub fn vehicle_moments(
     alive: &[bool],
     buckets: &Buckets,
 ) -> Vec<Moments> {
-    vehicle_integrals(domain, lattice, alive, buckets, Moments::of_polygon)
+    vehicle_integrals(
+        domain,
+        lattice,
+        alive,
+        buckets,
+        || (),
+        |_, poly, o| Moments::of_polygon(poly, o),
+    )
 }
 
 /// [`vehicle_moments`] with each polygon's moments about the vehicle taken by `of`
-/// (polygon, vehicle's position in cell units): the vehicles in bucket order, so that
-/// neighbours (which share edges) follow each other.
-pub fn vehicle_integrals(
+/// (a worker's buffers from `init`, the polygon, the vehicle's position in cell units):
+/// the vehicles in bucket order, so that neighbours (which share edges) follow each other.
+pub fn vehicle_integrals<S>(
     domain: &Domain,
     lattice: &[LatticePoint],
     alive: &[bool],
     buckets: &Buckets,
-    of: impl Fn(&[DVec2], DVec2) -> Moments + Sync,
+    init: impl Fn() -> S + Sync + Send,
+    of: impl Fn(&mut S, &[DVec2], DVec2) -> Moments + Sync,
 ) -> Vec<Moments> {
     let (w, h) = (domain.width, domain.height);
     let order = buckets.members();
     let found: Vec<Moments> = order
         .par_iter()
         .map_init(
-            || (Vec::new(), (Vec::new(), Vec::new())),
-            |(halves, scratch), &v| {
+            || (Vec::new(), (Vec::new(), Vec::new()), init()),
+            |(halves, scratch, buffers), &v| {
                 halves.clear();
                 let cell =
                     split::voronoi_cell_with(v, lattice, buckets, w, h, |half| halves.push(*half));
@@ -169,7 +177,7 @@ pub fn vehicle_integrals(
                     std::mem::swap(&mut a, &mut b);
                 }
                 let o = split::cell_point(lattice[v as usize]);
-                domain.integrate(&a, halves, scratch, |poly| of(poly, o))
+                domain.integrate(&a, halves, scratch, |poly| of(buffers, poly, o))
             },
         )
         .collect();

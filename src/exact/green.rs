@@ -62,14 +62,6 @@ pub struct RowSums {
     blocks: Vec<[f64; 3]>,
 }
 
-/// The prefix of the row being walked: `sums[m] = P_m[col]` of `row`.
-#[derive(Debug, Clone, Copy)]
-struct Cursor {
-    row: u32,
-    col: u32,
-    sums: [f64; 3],
-}
-
 /// The integrals being summed: `∬ φ̃ (x − x0)^m` for m = 0, 1, 2, then `∬ φ̃ (y − p_y)^n`
 /// for n = 1, 2.
 type Sums = [f64; 5];
@@ -110,20 +102,32 @@ impl RowSums {
         self.phi[(r * self.width + c) as usize]
     }
 
-    /// `P_m[c]` of row `r` from `x0` (a multiple of [`BLOCK`], at most `c`).
+    /// `P_m[c]` of row `r` from `x0` (a multiple of [`BLOCK`], at most `c`): the whole
+    /// blocks before `c`'s, then its cells before `c`; or, when `c` lies in the second
+    /// half of its block, the whole blocks up to `c`'s less its cells from `c` on (at most
+    /// `BLOCK / 2` cells either way).
     fn prefix(&self, r: u32, c: u32, x0: u32) -> [f64; 3] {
         let mut s = [0.0; 3];
-        let blocks = &self.blocks[r as usize * self.blocks_x..];
-        for k in x0 / BLOCK..c / BLOCK {
+        let blocks = &self.blocks[r as usize * self.blocks_x..(r as usize + 1) * self.blocks_x];
+        let start = c / BLOCK * BLOCK;
+        let end = (start + BLOCK).min(self.width);
+        let back = c - start > BLOCK / 2;
+        let last = if back { c / BLOCK + 1 } else { c / BLOCK };
+        for k in x0 / BLOCK..last {
             let b = blocks[k as usize];
             let e = f64::from(k * BLOCK - x0);
             s[0] += b[0];
             s[1] += b[1] + e * b[0];
             s[2] += b[2] + e * (2.0 * b[1] + e * b[0]);
         }
-        let row = &self.phi[(r * self.width) as usize..];
-        for j in (c / BLOCK * BLOCK).max(x0)..c {
-            let f = f64::from(row[j as usize]);
+        let row = &self.phi[(r * self.width) as usize..((r + 1) * self.width) as usize];
+        let (cells, sign) = if back {
+            (c..end, -1.0)
+        } else {
+            (start..c, 1.0)
+        };
+        for j in cells {
+            let f = sign * f64::from(row[j as usize]);
             let w = cell_weights(f64::from(j - x0));
             s[0] += f * w[0];
             s[1] += f * w[1];
@@ -132,58 +136,89 @@ impl RowSums {
         s
     }
 
-    /// Moves `cur` to cell `(c, r)`: by one cell within its row, afresh otherwise.
-    fn seek(&self, cur: &mut Cursor, r: u32, c: u32, x0: u32) {
-        if cur.row == r {
-            if c == cur.col {
-                return;
-            }
-            let (j, sign) = if c == cur.col + 1 {
-                (cur.col, 1.0)
-            } else if c + 1 == cur.col {
-                (c, -1.0)
-            } else {
-                (u32::MAX, 0.0)
-            };
-            if j != u32::MAX {
-                let f = sign * f64::from(self.phi(j, r));
-                let w = cell_weights(f64::from(j - x0));
-                for (s, w) in cur.sums.iter_mut().zip(w) {
-                    *s += f * w;
-                }
-                cur.col = c;
-                return;
-            }
-        }
-        *cur = Cursor {
-            row: r,
-            col: c,
-            sums: self.prefix(r, c, x0),
-        };
-    }
-
     /// The moments about `p` of `∬ φ̃` over the polygon `poly` (cell coordinates, within the
     /// grid; counter-clockwise gives positive mass, clockwise negative).
     pub fn moments(&self, poly: &[DVec2], p: DVec2) -> Moments {
+        self.moments_with(poly, p, &mut Scratch::default())
+    }
+
+    /// [`RowSums::moments`] with buffers reused from polygon to polygon.
+    pub fn moments_with(&self, poly: &[DVec2], p: DVec2, scratch: &mut Scratch) -> Moments {
         let n = poly.len();
         if n < 3 {
             return Moments::default();
         }
         let min_x = poly.iter().map(|q| q.x).fold(f64::INFINITY, f64::min);
         let x0 = self.column(min_x) / BLOCK * BLOCK;
-        let mut cur = Cursor {
-            row: u32::MAX,
-            col: 0,
-            sums: [0.0; 3],
-        };
-        let mut acc: Sums = [0.0; 5];
+        // 1. The pieces, with no table read.
+        let Scratch { pieces, fresh } = scratch;
+        pieces.clear();
         for k in 0..n {
             let (a, b) = (poly[k], poly[(k + 1) % n]);
             // A horizontal edge adds nothing (dy = 0).
             if a.y < b.y {
-                self.edge(a, b, 1.0, x0, p.y, &mut cur, &mut acc);
+                self.pieces(a, b, 1.0, x0, pieces);
             } else if a.y > b.y {
-                self.edge(b, a, -1.0, x0, p.y, &mut cur, &mut acc);
+                self.pieces(b, a, -1.0, x0, pieces);
+            }
+        }
+        // 2. The fresh prefixes: first one read of each one's table lines in a tight loop
+        // (their cache misses overlap, where the prefixes' own loops would take them one
+        // after another), then the prefixes.
+        let steps = |k: usize| {
+            k > 0 && {
+                let (a, b) = (&pieces[k - 1], &pieces[k]);
+                a.row == b.row && a.col.abs_diff(b.col) <= 1
+            }
+        };
+        let mut touch = 0.0;
+        for k in (0..pieces.len()).filter(|&k| !steps(k)) {
+            let (r, c) = (pieces[k].row, pieces[k].col);
+            let block = r as usize * self.blocks_x + (c / BLOCK) as usize;
+            touch += self.phi(c, r) + self.blocks[block][0] as f32;
+        }
+        std::hint::black_box(touch);
+        fresh.clear();
+        fresh.extend(
+            (0..pieces.len())
+                .filter(|&k| !steps(k))
+                .map(|k| self.prefix(pieces[k].row, pieces[k].col, x0)),
+        );
+        // 3. Each piece's integrals, the prefix moved by one cell along a row.
+        let mut fresh = fresh.iter().copied();
+        let mut sums = [0.0; 3];
+        let mut acc: Sums = [0.0; 5];
+        for k in 0..pieces.len() {
+            let piece = &pieces[k];
+            let (r, c) = (piece.row, piece.col);
+            if steps(k) {
+                let before = pieces[k - 1].col;
+                let (j, sign) = if c > before { (before, 1.0) } else { (c, -1.0) };
+                if c != before {
+                    let f = sign * f64::from(self.phi(j, r));
+                    let w = cell_weights(f64::from(j - x0));
+                    for (s, w) in sums.iter_mut().zip(w) {
+                        *s += f * w;
+                    }
+                }
+            } else {
+                sums = fresh.next().unwrap_or_default();
+            }
+            let phi = f64::from(self.phi(c, r));
+            let uc = f64::from(c - x0);
+            let [p0, p1, p2] = sums;
+            for (yg, e) in piece.y.into_iter().zip(piece.e) {
+                let u = uc + e;
+                let g0 = p0 + phi * e;
+                let g1 = p1 + phi * e * (u + uc) * 0.5;
+                let g2 = p2 + phi * e * (u * u + u * uc + uc * uc) * (1.0 / 3.0);
+                let t = yg - p.y;
+                let wg0 = piece.weight * g0;
+                acc[0] += wg0;
+                acc[1] += piece.weight * g1;
+                acc[2] += piece.weight * g2;
+                acc[3] += wg0 * t;
+                acc[4] += wg0 * t * t;
             }
         }
         let [a0, a1, a2, b1, b2] = acc;
@@ -198,41 +233,41 @@ impl RowSums {
 
     /// The column of `x`, within the grid.
     fn column(&self, x: f64) -> u32 {
-        (x.floor().max(0.0) as u32).min(self.width - 1)
+        // `as` truncates: ⌊x⌋ for x ≥ 0 (and a call-free conversion, unlike `floor`).
+        (x.max(0.0) as u32).min(self.width - 1)
     }
 
     /// The row of `y`, within the grid.
     fn row(&self, y: f64) -> u32 {
-        (y.floor().max(0.0) as u32).min(self.height - 1)
+        (y.max(0.0) as u32).min(self.height - 1)
     }
 
-    /// Adds `sign ∫ G dy` along the segment from `lo` up to `hi` (`lo.y < hi.y`) to `acc`.
-    #[allow(clippy::too_many_arguments)]
-    fn edge(
-        &self,
-        lo: DVec2,
-        hi: DVec2,
-        sign: f64,
-        x0: u32,
-        py: f64,
-        cur: &mut Cursor,
-        acc: &mut Sums,
-    ) {
+    /// Appends the pieces of the segment from `lo` up to `hi` (`lo.y < hi.y`), walked in
+    /// the direction `sign` (−1: from `hi` down to `lo`), to `out`; no column left of `x0`.
+    fn pieces(&self, lo: DVec2, hi: DVec2, sign: f64, x0: u32, out: &mut Vec<Piece>) {
         let (dx, dy) = (hi.x - lo.x, hi.y - lo.y);
         let x_per_y = dx / dy;
         let y_per_x = dy / dx;
         let x_at = |y: f64| lo.x + (y - lo.y) * x_per_y;
         let step = if dx > 0.0 { 1.0 } else { -1.0 };
-        let mut next_row = lo.y.floor() + 1.0;
+        // ⌊·⌋ of values ≥ 0 by truncation (a few ulps below 0 give 0: the line above, which
+        // only adds a piece of zero length).
+        let floor = |v: f64| (v.max(0.0) as u64) as f64;
+        let mut next_row = floor(lo.y) + 1.0;
         // The next column line the edge crosses, in its direction (none when vertical).
         let mut next_col = if dx > 0.0 {
-            lo.x.floor() + 1.0
+            floor(lo.x) + 1.0
         } else {
-            lo.x.ceil() - 1.0
+            // ⌈x⌉ − 1.
+            let t = floor(lo.x);
+            if t < lo.x {
+                t
+            } else {
+                t - 1.0
+            }
         };
         let crosses = |xc: f64| (dx > 0.0 && xc < hi.x) || (dx < 0.0 && xc > hi.x);
         let mut y = lo.y;
-        let x0f = f64::from(x0);
         loop {
             let y_row = next_row.min(hi.y);
             let col = crosses(next_col);
@@ -245,28 +280,17 @@ impl RowSums {
             if y_next > y {
                 // The piece [y, y_next], placed by its midpoint.
                 let mid = 0.5 * (y + y_next);
-                let (r, c) = (self.row(mid), self.column(x_at(mid)).max(x0));
-                self.seek(cur, r, c, x0);
-                let phi = f64::from(self.phi(c, r));
+                let (row, col) = (self.row(mid), self.column(x_at(mid)).max(x0));
                 let half = 0.5 * (y_next - y);
                 let g = half * GAUSS;
-                let w = sign * half;
-                let uc = f64::from(c) - x0f;
-                let [p0, p1, p2] = cur.sums;
-                for yg in [mid - g, mid + g] {
-                    let e = x_at(yg) - f64::from(c);
-                    let u = uc + e;
-                    let g0 = p0 + phi * e;
-                    let g1 = p1 + phi * e * (u + uc) * 0.5;
-                    let g2 = p2 + phi * e * (u * u + u * uc + uc * uc) * (1.0 / 3.0);
-                    let t = yg - py;
-                    let wg0 = w * g0;
-                    acc[0] += wg0;
-                    acc[1] += w * g1;
-                    acc[2] += w * g2;
-                    acc[3] += wg0 * t;
-                    acc[4] += wg0 * t * t;
-                }
+                let y = [mid - g, mid + g];
+                out.push(Piece {
+                    row,
+                    col,
+                    weight: sign * half,
+                    y,
+                    e: y.map(|y| x_at(y) - f64::from(col)),
+                });
             }
             if y_next >= hi.y {
                 break;
@@ -280,6 +304,24 @@ impl RowSums {
             y = y.max(y_next);
         }
     }
+}
+
+/// Buffers [`RowSums::moments_with`] reuses.
+#[derive(Debug, Default)]
+pub struct Scratch {
+    pieces: Vec<Piece>,
+    fresh: Vec<[f64; 3]>,
+}
+
+/// A piece of an edge within one cell: its row and column, the Gauss weight (half its
+/// `dy`, signed by the direction of travel), the Gauss points' `y` and their `x − col`.
+#[derive(Debug, Clone, Copy)]
+struct Piece {
+    row: u32,
+    col: u32,
+    weight: f64,
+    y: [f64; 2],
+    e: [f64; 2],
 }
 
 #[cfg(test)]

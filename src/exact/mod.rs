@@ -20,15 +20,16 @@
 //! - cells a Voronoi edge crosses, found per iteration with the vehicles whose Voronoi
 //!   cells meet each one, exactly (`split.rs`, `edges.rs`).
 //!
-//! Under f = x² the split cells are found by walking each Voronoi edge once (`edges.rs`):
+//! Under f = x² with a density that moves (or [`SplitPath::Walk`]) the split cells are
+//! found by walking each Voronoi edge once (`edges.rs`):
 //! a cell that one edge alone crosses, wholly inside the domain, is corrected there in
 //! closed form (the part beyond the bisector moves from the owner of its centre to the
 //! other vehicle); the cells at Voronoi vertices, the degenerate lines and the domain's
 //! crossed cells go to the per-cell path below, with the vehicles of the edges that met
 //! them. Other costs, and [`SplitPath::PerCell`] (the tests' reference), take every
 //! special cell by the per-cell path, its walkers from every Voronoi polygon's edges
-//! (`split::crossings`). φ at the centre comes from a table made once per simulation for
-//! a static density under f = x², and is evaluated per special cell otherwise.
+//! (`split::crossings`). φ at the centre comes from a table made once per simulation (the
+//! walk forced for a static density), and is evaluated per special cell otherwise.
 //!
 //! The per-cell path: a special cell's parts are its domain pieces clipped by each
 //! candidate's bisectors
@@ -56,7 +57,10 @@
 //! instead, from polygons (`clipped.rs`): its Voronoi cell clipped to the domain, whose
 //! moments are the sum of its parts of the cells. The result then does not carry the
 //! `f32` rounding of the backends' per-cell cost (the GPU's and the CPU twins') and is the
-//! same bits on every backend; the crossed cells and the inside mask are not built.
+//! same bits on every backend; the crossed cells and the inside mask are not built. With
+//! a static density that is not uniform under f = x² ([`SplitPath::Polygons`], the
+//! default) it does the same with the same polygons, integrating φ per cell over them by
+//! Green's theorem from per-row block sums of φ made once per run (`green.rs`).
 //!
 //! Only the L2 norm is supported (the Voronoi cells of L1 and L∞ are not polygons of
 //! bisector half-planes); `Problem::quadrature` is refused with another norm when the
@@ -343,7 +347,8 @@ impl Exact {
                     lattice,
                     &alive,
                     &buckets,
-                    |poly, o| rows.moments(poly, o),
+                    green::Scratch::default,
+                    |scratch, poly, o| rows.moments_with(poly, o, scratch),
                 ),
             };
             self.set_counts(PathCounts {
