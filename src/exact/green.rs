@@ -23,16 +23,23 @@
 //! a line, or rounding by a few ulps, cannot put it in the wrong cell). Consecutive pieces
 //! of one row move the prefix by one cell; a piece in another row (or farther along)
 //! takes it afresh: the [`BLOCK`]-column sums of that row from `x0` (a multiple of
-//! `BLOCK` at or left of the polygon) up to `c`'s block, then at most `BLOCK − 1` cells of
-//! the φ table. The block sums are stored about their first column (`Σ φ_j ∫ (s − b)^m`)
-//! and shifted to `x0` as they are added: every term is non-negative, so the prefix has
-//! no cancellation, and its size is the polygon's, not the row's. The x moments are taken
-//! about `x0` and shifted to the vehicle at the end; the y moments about the vehicle.
+//! `BLOCK` at or left of the polygon) up to `c`'s block, then at most `BLOCK / 2` cells of
+//! the φ table, added from the block's start or taken off its end, whichever is nearer.
+//! The block sums are stored about their first column (`Σ φ_j ∫ (s − b)^m`) and shifted to
+//! `x0` as they are added: every term is non-negative but the cells taken off a block's
+//! end (less than that block), so the prefix's rounding is relative to the polygon's size,
+//! not the row's. The x moments are taken about `x0` and shifted to the vehicle at the
+//! end; the y moments about the vehicle.
+//!
+//! A polygon is done in three passes: its pieces listed (no table read), the fresh
+//! prefixes taken (first one read of each one's lines in a tight loop, so that their
+//! cache misses overlap), then each piece integrated.
 //!
 //! Memory: φ (`f32`, 4 bytes per cell, row-major) and three `f64` per row and block (1.5
 //! bytes per cell). Work per vehicle: one step per piece (the cells its boundary crosses)
 //! and a fresh prefix per row its boundary enters (about its width / `BLOCK` block sums and
-//! `BLOCK` / 2 cells), independent of its area.
+//! at most `BLOCK` / 2 cells), independent of its area. Every Voronoi edge is walked twice,
+//! once for each of its vehicles.
 
 use glam::DVec2;
 
