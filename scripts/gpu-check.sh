@@ -39,7 +39,7 @@ pack)
         cargo build --release --bin covgrid
         cp target/release/covgrid "$dir/bin/"
     fi
-    for t in backends_agree gpu_errors gpu_upload gpu_update gpu_buckets gpuresident; do
+    for t in backends_agree gpu_errors gpu_upload gpu_update gpu_buckets gpuresident gpubatch; do
         exe=$(cargo test --no-run --test "$t" --message-format=json 2>/dev/null |
             sed -n 's/.*"executable":"\([^"]*\)".*/\1/p' | tail -1)
         [ -n "$exe" ] || { echo "gpu-check: no executable for test $t" >&2; exit 1; }
@@ -163,6 +163,12 @@ bench 4096 1000000 5
 r=$((1024 / scale < 16 ? 16 : 1024 / scale)) n=$((10000 / scale / scale < 1 ? 1 : 10000 / scale / scale))
 step "bench ${r}x${r} ${n} update on the CPU" 10 env COVGRID_DEVICE_UPDATE=0 "$covgrid" bench \
     --backend gpu --json "${allow[@]}" --resolution "$r" --vehicles "$n" --iterations 20 --warmup 3
+# The device update with one iteration per submission and with eight (the default), at
+# the same size: round trips and bytes per iteration, and the time per iteration.
+for k in 1 8; do
+    step "bench ${r}x${r} ${n} batch ${k}" 10 "$covgrid" bench --backend gpu --json "${allow[@]}" \
+        --resolution "$r" --vehicles "$n" --iterations 24 --warmup 8 --batch "$k"
+done
 # One moving-Gaussian case: a time-varying density re-evaluated every iteration.
 moving=$(mktemp -d)
 cat >"$moving/moving.toml" <<EOF

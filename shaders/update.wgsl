@@ -15,11 +15,12 @@
 // (`square_root`); both assume a fused f64 fma (Vulkan promises neither a correctly
 // rounded f64 division or square root nor a fused fma). Needs SHADER_F64 and SHADER_INT64 (f64 values are assembled from u32 words
 // with u64 bitcasts). One invocation per vehicle; it writes 4 words: the new lattice x
-// and y, and the step's f64 bits as (lo, hi).
+// and y, and the step's f64 bits as (lo, hi); and the new lattice point over the
+// vehicle's position, which the next iteration of a batch reads (gpu::batch).
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> constants: array<u32>;
-@group(0) @binding(2) var<storage, read> positions: array<vec2<i32>>;
+@group(0) @binding(2) var<storage, read_write> positions: array<vec2<i32>>;
 @group(0) @binding(3) var<storage, read> values: array<u32>;
 @group(0) @binding(4) var<storage, read_write> moved: array<u32>;
 
@@ -222,4 +223,8 @@ fn update(@builtin(global_invocation_id) id: vec3<u32>) {
     moved[4u * v + 1u] = bitcast<u32>(qy);
     moved[4u * v + 2u] = u32(bits & 0xfffffffflu);
     moved[4u * v + 3u] = u32(bits >> 32u);
+    // In place: this invocation alone reads and writes vehicle v's point, so the next
+    // iteration of a batch finds its positions where the bucket, assign and reduce
+    // passes read them.
+    positions[v] = vec2<i32>(qx, qy);
 }

@@ -7,7 +7,11 @@
 //! (each ends with the per-vehicle sums and the next positions on the CPU, so GPU times
 //! include the read-back; the update is the device's where `simulation::update_mode`
 //! allows it, as in a run, and the report's `update` says which); iteration k sees
-//! t = k·dt, as in a run. The report gives the median and per-stage
+//! t = k·dt, as in a run. Where the device updates with more than one iteration per
+//! submission (`iterations_per_submission`: `COVGRID_DEVICE_BATCH`, or `--batch`), the
+//! iterations are timed a batch at a time (a batch ends at the end of the warm-up and of
+//! the run), and each of its iterations counts as the batch's time over its iterations;
+//! the stage times are the batch's means. The report gives the median and per-stage
 //! medians.
 //!
 //! With `--backend gpu` a software adapter (lavapipe) is refused unless `allow_software`
@@ -157,13 +161,16 @@ pub fn run(
         cpu_twin,
         true,
         Quadrature::Centre,
+        None,
         progress,
     )
 }
 
 /// [`run`], with `--backend gpu` refusing a software adapter (exit 3) unless
-/// `allow_software` or `WGPU_ADAPTER_NAME` names one, and the synthetic problem's
-/// `[grid] quadrature` set to `quadrature` (`--quadrature`).
+/// `allow_software` or `WGPU_ADAPTER_NAME` names one, the synthetic problem's
+/// `[grid] quadrature` set to `quadrature` (`--quadrature`), and the device update's
+/// iterations per submission `batch` (`--batch`; `None`: `COVGRID_DEVICE_BATCH` or the
+/// default).
 #[allow(clippy::too_many_arguments)]
 pub fn run_checked(
     resolution: u32,
@@ -174,6 +181,7 @@ pub fn run_checked(
     cpu_twin: bool,
     allow_software: bool,
     quadrature: Quadrature,
+    batch: Option<u32>,
     progress: &mut dyn FnMut(u32),
 ) -> Result<BenchReport> {
     let option = |field: &str, message: String| crate::Error::Invalid {
@@ -209,13 +217,15 @@ pub fn run_checked(
         choice,
         cpu_twin,
         allow_software,
+        batch,
         progress,
     )
 }
 
 /// Times `s` (its grid, vehicles, density, cost, metric and law; no frames): `warmup`
-/// untimed iterations, then `iterations` timed ones, on `choice` (`cpu_twin` and
-/// `allow_software` as in [`run_checked`]), calling `progress` after each.
+/// untimed iterations, then `iterations` timed ones, on `choice` (`cpu_twin`,
+/// `allow_software` and `batch` as in [`run_checked`]), calling `progress` after each.
+#[allow(clippy::too_many_arguments)]
 pub fn time_scenario(
     s: &Scenario,
     iterations: u32,
@@ -223,8 +233,17 @@ pub fn time_scenario(
     choice: BackendChoice,
     cpu_twin: bool,
     allow_software: bool,
+    batch: Option<u32>,
     progress: &mut dyn FnMut(u32),
 ) -> Result<BenchReport> {
+    if batch == Some(0) {
+        return Err(crate::Error::Invalid {
+            path: "covgrid bench".into(),
+            field: "--batch".into(),
+            location: None,
+            message: "must be at least 1".into(),
+        });
+    }
     if iterations == 0 {
         return Err(crate::Error::Invalid {
             path: "covgrid bench".into(),
@@ -239,6 +258,8 @@ pub fn time_scenario(
     let mut lp = Loop {
         s,
         warmup,
+        total,
+        batch,
         positions: s.positions.clone(),
         mode: None,
         times: Vec::new(),
@@ -266,19 +287,20 @@ pub fn time_scenario(
                 })?;
             gpu.enable_timestamps();
             let info = gpu.adapter_info();
+            // The traffic of the timed batches (a batch lies wholly in the warm-up or
+            // after it).
             let mut traffic = Vec::new();
-            for k in 0..total {
+            let mut k = 0;
+            while k < total {
                 let before = gpu.traffic();
-                lp.step(&mut gpu, k)?;
-                traffic.push(gpu.traffic().since(&before));
+                let done = lp.step(&mut gpu, k)?;
+                if k >= warmup {
+                    traffic.push(gpu.traffic().since(&before));
+                }
+                k += done;
             }
             let mean = |f: fn(&crate::gpu::Traffic) -> u64| {
-                traffic
-                    .iter()
-                    .skip(warmup as usize)
-                    .map(|t| f(t) as f64)
-                    .sum::<f64>()
-                    / f64::from(iterations)
+                traffic.iter().map(|t| f(t) as f64).sum::<f64>() / f64::from(iterations)
             };
             let transfers = Transfers {
                 round_trips: mean(crate::gpu::Traffic::round_trips),
@@ -316,8 +338,9 @@ pub fn time_scenario(
                 }
                 _ => backend::create(choice, &s.problem, vehicles)?.0,
             };
-            for k in 0..total {
-                lp.step(backend.as_mut(), k)?;
+            let mut k = 0;
+            while k < total {
+                k += lp.step(backend.as_mut(), k)?;
             }
             let state = backend.state_bytes(grid.cells(), vehicles);
             (None, None, backend.name(), state)
@@ -368,11 +391,15 @@ pub fn time_scenario(
     })
 }
 
-/// The timed loop, one iteration at a time, shared by the GPU backend (whose traffic is
-/// counted around each iteration) and the others.
+/// The timed loop, one iteration or one batch on the device at a time, shared by the GPU
+/// backend (whose traffic is counted around each) and the others.
 struct Loop<'a> {
     s: &'a Scenario,
     warmup: u32,
+    /// Warm-up and timed iterations.
+    total: u32,
+    /// `--batch`: the device update's iterations per submission.
+    batch: Option<u32>,
     positions: Vec<glam::DVec2>,
     /// Where the update runs, chosen at the first iteration (`simulation::update_mode`).
     mode: Option<crate::simulation::UpdateMode>,
@@ -382,27 +409,59 @@ struct Loop<'a> {
 }
 
 impl Loop<'_> {
-    /// Iteration `k` (warm-up ones first) at t = k·dt: evaluate, update, and time it when
-    /// `k` is past the warm-up.
-    fn step(&mut self, backend: &mut dyn Backend, k: u32) -> Result<()> {
+    /// Iteration `k` (warm-up ones first) at t = k·dt, or under a device update with
+    /// batches the iterations from `k` to the end of the batch (which ends at the end of
+    /// the warm-up and of the run): evaluate, update, and time them when past the
+    /// warm-up. Returns the iterations done.
+    fn step(&mut self, backend: &mut dyn Backend, k: u32) -> Result<u32> {
         let grid = self.s.problem.grid;
         let lattice: Vec<_> = self.positions.iter().map(|&p| grid.snap(p)).collect();
-        let mode = self
-            .mode
-            .get_or_insert_with(|| crate::simulation::update_mode(self.s, backend));
-        let start = Instant::now();
-        let (sums, moved) =
-            crate::simulation::evaluate_iteration(self.s, backend, &lattice, k, mode)?;
-        self.positions = match moved {
-            Some(m) => m.lattice.iter().map(|&l| grid.to_world(l)).collect(),
-            None => crate::simulation::update(self.s, &self.positions, &sums).0,
-        };
-        let ms = start.elapsed().as_secs_f64() * 1e3;
-        if k >= self.warmup {
-            self.times.push(ms);
-            self.stages.push(backend.stage_times());
+        if self.mode.is_none() {
+            let mode = crate::simulation::update_mode(self.s, backend)?;
+            self.mode = Some(match self.batch {
+                Some(b) => mode.with_batch(b, self.s.positions.len()),
+                None => mode,
+            });
         }
-        (self.progress)(k + 1);
-        Ok(())
+        let mode = self.mode.as_ref().expect("chosen above");
+        let end = if k < self.warmup {
+            self.warmup
+        } else {
+            self.total
+        };
+        let start = Instant::now();
+        let done = match *mode {
+            crate::simulation::UpdateMode::Device {
+                law,
+                iterations_per_submission: b,
+            } if b > 1 => {
+                let count = b.min(end - k);
+                let slots =
+                    crate::simulation::evaluate_batch(self.s, backend, &lattice, (k, count), law)?;
+                for slot in slots {
+                    let (_, moved) = slot?;
+                    self.positions = moved.lattice.iter().map(|&l| grid.to_world(l)).collect();
+                }
+                count
+            }
+            _ => {
+                let (sums, moved) =
+                    crate::simulation::evaluate_iteration(self.s, backend, &lattice, k, mode)?;
+                self.positions = match moved {
+                    Some(m) => m.lattice.iter().map(|&l| grid.to_world(l)).collect(),
+                    None => crate::simulation::update(self.s, &self.positions, &sums).0,
+                };
+                1
+            }
+        };
+        let ms = start.elapsed().as_secs_f64() * 1e3 / f64::from(done);
+        for j in k..k + done {
+            if j >= self.warmup {
+                self.times.push(ms);
+                self.stages.push(backend.stage_times());
+            }
+            (self.progress)(j + 1);
+        }
+        Ok(done)
     }
 }

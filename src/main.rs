@@ -114,6 +114,11 @@ enum Command {
         /// synthetic problem).
         #[arg(long, value_enum)]
         quadrature: Option<covgrid::problem::Quadrature>,
+        /// Iterations per GPU submission where the device updates the vehicles, 1 to 64
+        /// (default: COVGRID_DEVICE_BATCH, else 8; fewer where the read-back would pass
+        /// 256 MiB).
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..=64))]
+        batch: Option<u32>,
     },
     /// Run a sweep file's runs (axes of scenario keys over a base scenario) into
     /// OUT/runs/<id>/ and gather them in OUT/results.csv; finished runs are skipped.
@@ -224,6 +229,7 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             cpu_twin,
             allow_software,
             quadrature,
+            batch,
         } => {
             set_threads(threads)?;
             let mut progress = BenchProgress::new(warmup.saturating_add(iterations));
@@ -240,6 +246,7 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
                         backend,
                         cpu_twin,
                         allow_software,
+                        batch,
                         &mut |done| progress.update(done),
                     )
                 }),
@@ -252,6 +259,7 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
                     cpu_twin,
                     allow_software,
                     quadrature.unwrap_or_default(),
+                    batch,
                     &mut |done| progress.update(done),
                 ),
             };
@@ -445,7 +453,7 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             if !quiet {
                 eprintln!(
                     "{}",
-                    covgrid::simulation::update_mode(&s, backend.as_ref()).describe()
+                    covgrid::simulation::update_mode(&s, backend.as_ref())?.describe()
                 );
             }
             let mut progress = Progress::new(s.file.control.iterations, quiet);
@@ -642,6 +650,10 @@ impl Observer for Progress {
             None => {}
         }
         Ok(())
+    }
+
+    fn needs_backend(&self, _: u32) -> bool {
+        false
     }
 }
 

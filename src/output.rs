@@ -216,6 +216,11 @@ impl Observer for RunWriter {
         }
         Ok(())
     }
+
+    /// The CSV rows need the iteration's state only.
+    fn needs_backend(&self, _: u32) -> bool {
+        false
+    }
 }
 
 /// The summary of a finished run (reads the final owner grid for the neighbours).

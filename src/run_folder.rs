@@ -63,4 +63,8 @@ impl Observer for Each<'_> {
     fn iteration(&mut self, state: &IterationState, b: &mut dyn Backend) -> Result<()> {
         self.0.iter_mut().try_for_each(|o| o.iteration(state, b))
     }
+
+    fn needs_backend(&self, iteration: u32) -> bool {
+        self.0.iter().any(|o| o.needs_backend(iteration))
+    }
 }

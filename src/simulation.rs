@@ -77,12 +77,22 @@ pub struct IterationState<'a> {
 /// Receives every iteration (outputs, progress, frames).
 pub trait Observer {
     fn iteration(&mut self, state: &IterationState, backend: &mut dyn Backend) -> Result<()>;
+    /// Whether [`Observer::iteration`] at `iteration` reads the backend (its owner grid:
+    /// a frame). A batch of iterations on the device ends at such an iteration, so that
+    /// the backend then holds that iteration's state; elsewhere the device may have run
+    /// ahead. The default says yes to every iteration (one iteration per submission).
+    fn needs_backend(&self, _iteration: u32) -> bool {
+        true
+    }
 }
 
 /// A no-op observer.
 impl Observer for () {
     fn iteration(&mut self, _: &IterationState, _: &mut dyn Backend) -> Result<()> {
         Ok(())
+    }
+    fn needs_backend(&self, _: u32) -> bool {
+        false
     }
 }
 
@@ -91,7 +101,9 @@ impl Observer for () {
 pub struct RunResult {
     /// Iterations performed (updates applied).
     pub iterations: u32,
-    /// Backend evaluations (iterations + 1, plus each over-relaxed step taken back).
+    /// Backend evaluations the run used (iterations + 1, plus each over-relaxed step
+    /// taken back); the iterations a batch on the device ran past the run's end, and
+    /// the final state's evaluation again after them, are not counted.
     pub evaluations: u32,
     /// Whether the run stopped at the tolerance or at the lattice's resolution.
     pub converged: bool,
@@ -110,12 +122,14 @@ pub struct RunResult {
 #[serde(tag = "place", rename_all = "lowercase")]
 pub enum UpdateMode {
     /// On the device, recorded in the submission that evaluates each iteration
-    /// (`Backend::evaluate_and_update`): its values and the next positions come back in
-    /// one read-back.
+    /// (`Backend::evaluate_and_update_batch`): up to `iterations_per_submission`
+    /// iterations in one submission, their values and next positions back in one
+    /// read-back.
     Device {
         #[serde(skip)]
         law: DeviceLaw,
-        /// Iterations each submission evaluates and updates.
+        /// The most iterations one submission evaluates and updates (a batch ends sooner
+        /// at an iteration whose observer reads the backend, and at the run's end).
         iterations_per_submission: u32,
     },
     /// On the CPU (`targets`, `step`) after each evaluation's round trip.
@@ -153,17 +167,63 @@ impl UpdateMode {
 /// The environment variable that keeps the update on the CPU when set to `0`.
 pub const DEVICE_UPDATE_VAR: &str = "COVGRID_DEVICE_UPDATE";
 
+/// The environment variable that sets the device update's iterations per submission
+/// ([`DEFAULT_BATCH`] when unset).
+pub const DEVICE_BATCH_VAR: &str = "COVGRID_DEVICE_BATCH";
+
+/// Iterations per submission of the device update unless [`DEVICE_BATCH_VAR`] or
+/// `covgrid bench --batch` says otherwise.
+pub const DEFAULT_BATCH: u32 = 8;
+
+/// The iterations per submission [`DEVICE_BATCH_VAR`] asks for ([`DEFAULT_BATCH`] when
+/// unset), or an error naming its value when it is not a whole number from 1 up.
+pub fn batch_from_env() -> Result<u32> {
+    match std::env::var(DEVICE_BATCH_VAR) {
+        Err(_) => Ok(DEFAULT_BATCH),
+        Ok(v) => v
+            .trim()
+            .parse::<u32>()
+            .ok()
+            .filter(|&k| k >= 1)
+            .ok_or_else(|| crate::Error::Invalid {
+                path: DEVICE_BATCH_VAR.into(),
+                field: DEVICE_BATCH_VAR.into(),
+                location: None,
+                message: format!("must be a whole number of iterations from 1 up, got {v:?}"),
+            }),
+    }
+}
+
 /// Where [`simulate_until`] updates `scenario`'s vehicles on `backend`: on the device when
 /// the backend can ([`Backend::device_update`]), the law is plain Lloyd or the gradient
 /// law without a formation or a speed limit, the start is on the lattice (the device
-/// reads lattice points) and [`DEVICE_UPDATE_VAR`] is not `0`; else on the CPU, with the
-/// first reason that rules the device out.
-pub fn update_mode(scenario: &Scenario, backend: &dyn Backend) -> UpdateMode {
+/// reads lattice points) and [`DEVICE_UPDATE_VAR`] is not `0`, with the iterations per
+/// submission of [`batch_from_env`]; else on the CPU, with the first reason that rules
+/// the device out. An error only for a [`DEVICE_BATCH_VAR`] that is not a number.
+pub fn update_mode(scenario: &Scenario, backend: &dyn Backend) -> Result<UpdateMode> {
     let wanted = std::env::var(DEVICE_UPDATE_VAR).map_or(true, |v| v != "0");
-    update_mode_with(scenario, backend, wanted)
+    let k = batch_from_env()?;
+    Ok(update_mode_with(scenario, backend, wanted).with_batch(k, scenario.positions.len()))
 }
 
-/// [`update_mode`] with the device update `wanted` or not, whatever the environment says.
+impl UpdateMode {
+    /// This mode with at most `k` iterations per submission on the device, as many as
+    /// its batch's read-back holds for `vehicles` vehicles (`gpu::batch::slots_for`);
+    /// the CPU's update unchanged.
+    pub fn with_batch(self, k: u32, vehicles: usize) -> UpdateMode {
+        match self {
+            UpdateMode::Device { law, .. } => UpdateMode::Device {
+                law,
+                iterations_per_submission: crate::gpu::batch::slots_for(vehicles, k),
+            },
+            cpu => cpu,
+        }
+    }
+}
+
+/// [`update_mode`] with the device update `wanted` or not, whatever
+/// [`DEVICE_UPDATE_VAR`] says; one iteration per submission (a batch size comes from
+/// [`UpdateMode::with_batch`]).
 pub fn update_mode_with(scenario: &Scenario, backend: &dyn Backend, wanted: bool) -> UpdateMode {
     let control = &scenario.file.control;
     let grid = &scenario.problem.grid;
@@ -198,6 +258,22 @@ pub fn update_mode_with(scenario: &Scenario, backend: &dyn Backend, wanted: bool
         },
         Err(reason) => UpdateMode::Cpu { reason },
     }
+}
+
+/// The evaluations of iterations `first`, `first + 1`, … (`count` of them) on the device
+/// under `law`, in one submission where the backend can: each slot's sums and the next
+/// positions, slot 0 evaluating `lattice` and each later one where the slot before moved
+/// the vehicles; the slots end with the first that fails, as its error.
+pub fn evaluate_batch(
+    scenario: &Scenario,
+    backend: &mut dyn Backend,
+    lattice: &[LatticePoint],
+    (first, count): (u32, u32),
+    law: DeviceLaw,
+) -> Result<crate::backend::interface::IntegralSlots> {
+    let dt = scenario.file.control.dt;
+    let times: Vec<f64> = (first..first + count).map(|k| f64::from(k) * dt).collect();
+    crate::backend::cell_integrals_and_moves_batch(backend, &scenario.problem, lattice, law, &times)
 }
 
 /// One evaluation of the loop at iteration `iteration`'s time: the sums of `lattice` and,
@@ -462,8 +538,90 @@ pub fn simulate_until(
     observer: &mut dyn Observer,
     interrupt: &AtomicBool,
 ) -> Result<RunResult> {
-    let mode = update_mode(scenario, backend);
+    let mode = update_mode(scenario, backend)?;
     simulate_with_mode(scenario, backend, observer, interrupt, mode)
+}
+
+/// One evaluated iteration that a batch ran ahead of the loop.
+struct Ahead {
+    iteration: u32,
+    /// The positions it evaluated.
+    lattice: Vec<LatticePoint>,
+    result: Result<(Vec<CellIntegrals>, Moved)>,
+}
+
+/// The loop's evaluations: one at a time, or under a device mode with more than one
+/// iteration per submission, in batches whose later slots wait here until the loop asks
+/// for them. A batch runs from the iteration asked for to the first iteration whose
+/// observer reads the backend ([`Observer::needs_backend`]), the run's last iteration, or
+/// `iterations_per_submission` slots, whichever comes first. The loop asks for each
+/// iteration with the positions it computed, and a slot is taken only for the same
+/// iteration and positions; otherwise (never, when the loop follows the device's moves) a
+/// batch starts afresh. So the loop, its stops and its outputs run as with one iteration
+/// per submission, and slots past the run's end are dropped.
+struct Evaluations<'a> {
+    scenario: &'a Scenario,
+    mode: &'a UpdateMode,
+    ahead: std::collections::VecDeque<Ahead>,
+}
+
+impl Evaluations<'_> {
+    fn evaluate(
+        &mut self,
+        backend: &mut dyn Backend,
+        observer: &dyn Observer,
+        lattice: &[LatticePoint],
+        iteration: u32,
+    ) -> Result<(Vec<CellIntegrals>, Option<Moved>)> {
+        let (law, k) = match *self.mode {
+            UpdateMode::Device {
+                law,
+                iterations_per_submission: k,
+            } if k > 1 => (law, k),
+            _ => return evaluate_iteration(self.scenario, backend, lattice, iteration, self.mode),
+        };
+        let taken = match self.ahead.pop_front() {
+            Some(a) if a.iteration == iteration && a.lattice == lattice => Some(a),
+            _ => None,
+        };
+        let slot = match taken {
+            Some(a) => a,
+            None => {
+                self.ahead.clear();
+                let last_iteration = self.scenario.file.control.iterations;
+                let mut last = iteration;
+                while last - iteration + 1 < k
+                    && last < last_iteration
+                    && !observer.needs_backend(last)
+                {
+                    last += 1;
+                }
+                let count = last - iteration + 1;
+                let slots =
+                    evaluate_batch(self.scenario, backend, lattice, (iteration, count), law)?;
+                let mut at = lattice.to_vec();
+                for (j, result) in slots.into_iter().enumerate() {
+                    let next = result.as_ref().ok().map(|(_, m)| m.lattice.clone());
+                    self.ahead.push_back(Ahead {
+                        iteration: iteration + j as u32,
+                        lattice: std::mem::take(&mut at),
+                        result,
+                    });
+                    match next {
+                        Some(next) => at = next,
+                        None => break,
+                    }
+                }
+                self.ahead.pop_front().expect("a batch has a slot")
+            }
+        };
+        slot.result.map(|(sums, moved)| (sums, Some(moved)))
+    }
+
+    /// Whether the backend has evaluated past the loop's last iteration (slots dropped).
+    fn ran_ahead(&self) -> bool {
+        !self.ahead.is_empty()
+    }
 }
 
 /// [`simulate_until`] with the update where `mode` says (a device mode needs a backend
@@ -480,15 +638,23 @@ pub fn simulate_with_mode(
     let control = &scenario.file.control;
     let mut positions = scenario.positions.clone();
     let lattice: Vec<LatticePoint> = positions.iter().map(|&p| grid.snap(p)).collect();
-    let evaluate = |backend: &mut dyn Backend, lattice: &[LatticePoint], iteration: u32| {
-        evaluate_iteration(scenario, backend, lattice, iteration, &mode)
+    let mut evaluations_ahead = Evaluations {
+        scenario,
+        mode: &mode,
+        ahead: Default::default(),
+    };
+    let mut evaluate = |backend: &mut dyn Backend,
+                        observer: &dyn Observer,
+                        lattice: &[LatticePoint],
+                        iteration: u32| {
+        evaluations_ahead.evaluate(backend, observer, lattice, iteration)
     };
     let total = |sums: &[CellIntegrals]| sums.iter().map(|s| s.cost).sum::<f64>();
     let slack = |sums: &[CellIntegrals], cost: f64| {
         let mass = sums.iter().map(|s| s.mass).sum::<f64>();
         rounding(mass, cost, sums.len(), grid.unit())
     };
-    let (mut sums, mut moved) = evaluate(backend, &lattice, 0)?;
+    let (mut sums, mut moved) = evaluate(backend, &*observer, &lattice, 0)?;
     let mut cost = total(&sums);
     observer.iteration(
         &IterationState {
@@ -531,7 +697,8 @@ pub fn simulate_with_mode(
                 (next, max_step, next_lattice, Some(targets))
             }
         };
-        let (mut next_sums, mut next_moved) = evaluate(backend, &next_lattice, iterations + 1)?;
+        let (mut next_sums, mut next_moved) =
+            evaluate(backend, &*observer, &next_lattice, iterations + 1)?;
         evaluations += 1;
         if relaxation.rejects(total(&next_sums), cost, slack(&sums, cost)) {
             // The over-relaxed step did not lower H: take the plain Lloyd step instead
@@ -539,7 +706,7 @@ pub fn simulate_with_mode(
             let targets = targets.as_ref().expect("an over-relaxed step is the CPU's");
             (next, max_step) = step(scenario, &positions, targets, 1.0);
             next_lattice = next.iter().map(|&p| grid.snap(p)).collect();
-            (next_sums, next_moved) = evaluate(backend, &next_lattice, iterations + 1)?;
+            (next_sums, next_moved) = evaluate(backend, &*observer, &next_lattice, iterations + 1)?;
             evaluations += 1;
         }
         (positions, sums, moved) = (next, next_sums, next_moved);
@@ -566,6 +733,12 @@ pub fn simulate_with_mode(
             }
         }
     }
+    if evaluations_ahead.ran_ahead() {
+        // A batch ran past the last iteration: evaluate the final state again, so that
+        // the backend holds it (its owners for the final frame and the neighbours).
+        let lattice: Vec<LatticePoint> = positions.iter().map(|&p| grid.snap(p)).collect();
+        evaluate_iteration(scenario, backend, &lattice, iterations, &mode)?;
+    }
     Ok(RunResult {
         iterations,
         evaluations,
@@ -581,6 +754,255 @@ pub fn simulate_with_mode(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    mod batches {
+        //! The loop's batches on the device, with a stand-in device: the CPU backend's sums
+        //! and [`update`]'s moves, which records each batch's length.
+
+        use super::super::*;
+        use crate::backend::interface::{one_slot_at_a_time, ValueSlots};
+        use crate::cpu::CpuBackend;
+        use crate::problem::{FixedCellSums, SumValues};
+
+        struct StandIn {
+            cpu: CpuBackend,
+            scenario: Scenario,
+            /// Slots of each batch, and each single evaluate_and_update outside one.
+            batches: Vec<usize>,
+            singles: u32,
+            in_batch: bool,
+        }
+
+        impl Backend for StandIn {
+            fn name(&self) -> String {
+                "stand-in".into()
+            }
+            fn cells_inside(&self) -> u64 {
+                self.cpu.cells_inside()
+            }
+            fn set_time(&mut self, time: f64) {
+                self.cpu.set_time(time)
+            }
+            fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedCellSums>> {
+                self.cpu.evaluate(positions)
+            }
+            fn device_update(&self) -> std::result::Result<(), String> {
+                Ok(())
+            }
+            fn evaluate_and_update(
+                &mut self,
+                positions: &[LatticePoint],
+                _law: DeviceLaw,
+            ) -> Result<(Vec<SumValues>, Moved)> {
+                self.singles += u32::from(!self.in_batch);
+                let problem = &self.scenario.problem;
+                let values: Vec<SumValues> = self
+                    .cpu
+                    .evaluate(positions)?
+                    .iter()
+                    .map(|f| problem.sum_values(f))
+                    .collect();
+                let grid = problem.grid;
+                let world: Vec<DVec2> = positions.iter().map(|&l| grid.to_world(l)).collect();
+                let sums: Vec<CellIntegrals> = values
+                    .iter()
+                    .zip(positions)
+                    .map(|(v, &p)| problem.integrals_of(v, p))
+                    .collect();
+                let (next, _) = update(&self.scenario, &world, &sums);
+                let moved = Moved {
+                    lattice: next.iter().map(|&p| grid.snap(p)).collect(),
+                    steps: next
+                        .iter()
+                        .zip(&world)
+                        .map(|(q, p)| (*q - *p).length())
+                        .collect(),
+                };
+                Ok((values, moved))
+            }
+            fn evaluate_and_update_batch(
+                &mut self,
+                positions: &[LatticePoint],
+                law: DeviceLaw,
+                times: &[f64],
+            ) -> Result<ValueSlots> {
+                self.batches.push(times.len());
+                self.in_batch = true;
+                let slots = one_slot_at_a_time(self, positions, law, times);
+                self.in_batch = false;
+                Ok(slots)
+            }
+            fn owners(&mut self) -> Result<Vec<u32>> {
+                self.cpu.owners()
+            }
+            fn state_bytes(&self, cells: usize, vehicles: usize) -> (u64, u64) {
+                self.cpu.state_bytes(cells, vehicles)
+            }
+        }
+
+        /// Costs, steps and positions of each iteration; reads the backend at `frames`.
+        #[derive(Default)]
+        struct Rows {
+            rows: Vec<(u32, u64, u64, Vec<[u64; 2]>)>,
+            frames: Vec<u32>,
+            owners: Vec<Vec<u32>>,
+            interrupt_at: Option<u32>,
+            flag: std::sync::Arc<AtomicBool>,
+        }
+
+        impl Observer for Rows {
+            fn iteration(&mut self, s: &IterationState, b: &mut dyn Backend) -> Result<()> {
+                self.rows.push((
+                    s.iteration,
+                    s.cost.to_bits(),
+                    s.max_step.to_bits(),
+                    s.positions
+                        .iter()
+                        .map(|p| [p.x.to_bits(), p.y.to_bits()])
+                        .collect(),
+                ));
+                if self.frames.contains(&s.iteration) {
+                    self.owners.push(b.owners()?);
+                }
+                if Some(s.iteration) == self.interrupt_at {
+                    self.flag.store(true, Ordering::Relaxed);
+                }
+                Ok(())
+            }
+            fn needs_backend(&self, iteration: u32) -> bool {
+                self.frames.contains(&iteration)
+            }
+        }
+
+        fn scenario(control: &str) -> Scenario {
+            let text = format!(
+                "name = \"t\"\n[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\n[grid]\nresolution = 32\n[control]\n{control}\n[vehicles]\ncount = 7\nseed = 5\n"
+            );
+            crate::scenario::parse(&text, std::path::Path::new("<test>")).unwrap()
+        }
+
+        /// A run with `k` per submission: its rows, result, owner grids read, the batches
+        /// and single evaluations the stand-in saw, and its owner grid after the run.
+        fn run(s: &Scenario, k: u32, frames: &[u32], interrupt_at: Option<u32>) -> Outcome {
+            let mut b = StandIn {
+                cpu: CpuBackend::new(&s.problem, s.positions.len()),
+                scenario: s.clone(),
+                batches: Vec::new(),
+                singles: 0,
+                in_batch: false,
+            };
+            let mode = update_mode_with(s, &b, true).with_batch(k, s.positions.len());
+            let mut rows = Rows {
+                frames: frames.to_vec(),
+                interrupt_at,
+                ..Rows::default()
+            };
+            let flag = rows.flag.clone();
+            let r = simulate_with_mode(s, &mut b, &mut rows, &flag, mode).unwrap();
+            let after = b.owners().unwrap();
+            Outcome {
+                rows: rows.rows,
+                owners: rows.owners,
+                iterations: r.iterations,
+                stopped: r.stopped,
+                evaluations: r.evaluations,
+                batches: b.batches,
+                singles: b.singles,
+                after,
+            }
+        }
+
+        #[derive(Debug, PartialEq)]
+        struct Outcome {
+            rows: Vec<(u32, u64, u64, Vec<[u64; 2]>)>,
+            owners: Vec<Vec<u32>>,
+            iterations: u32,
+            stopped: Stopped,
+            evaluations: u32,
+            batches: Vec<usize>,
+            singles: u32,
+            after: Vec<u32>,
+        }
+
+        /// `a` and `b` alike but for how the stand-in was called.
+        fn same_run(a: &Outcome, b: &Outcome) -> bool {
+            (
+                &a.rows,
+                &a.owners,
+                a.iterations,
+                a.stopped,
+                a.evaluations,
+                &a.after,
+            ) == (
+                &b.rows,
+                &b.owners,
+                b.iterations,
+                b.stopped,
+                b.evaluations,
+                &b.after,
+            )
+        }
+
+        #[test]
+        fn batches_end_at_frames_and_at_the_last_iteration() {
+            let s = scenario("law = \"lloyd\"\niterations = 25\ntolerance = 0.0");
+            let one = run(&s, 1, &[0, 5], None);
+            let eight = run(&s, 8, &[0, 5], None);
+            assert!(same_run(&one, &eight), "{one:?}\n{eight:?}");
+            assert_eq!(one.batches, Vec::<usize>::new());
+            assert_eq!(one.singles, 26);
+            // [0] (a frame), [1..5] (a frame at 5), [6..13], [14..21], [22..25].
+            assert_eq!(eight.batches, [1, 5, 8, 8, 4]);
+            assert_eq!(eight.singles, 0);
+            assert_eq!(run(&s, 8, &[], None).batches, [8, 8, 8, 2]);
+            assert_eq!(run(&s, 26, &[], None).batches, [26]);
+        }
+
+        #[test]
+        fn a_stop_inside_a_batch_drops_the_rest_and_evaluates_the_final_state_again() {
+            let s = scenario("law = \"lloyd\"\niterations = 200\ntolerance = 1e-4");
+            let one = run(&s, 1, &[], None);
+            assert_eq!(one.stopped, Stopped::Tolerance);
+            assert_ne!((one.iterations + 1) % 8, 0, "the stop falls inside a batch");
+            let eight = run(&s, 8, &[], None);
+            assert!(same_run(&one, &eight), "{one:?}\n{eight:?}");
+            let batches = (one.iterations as usize + 1).div_ceil(8);
+            assert_eq!(eight.batches, vec![8; batches]);
+            // The final state again, by itself.
+            assert_eq!(eight.singles, 1);
+            assert_eq!(eight.evaluations, one.evaluations);
+        }
+
+        #[test]
+        fn an_interrupt_inside_a_batch_ends_at_the_same_iteration() {
+            let s = scenario("law = \"gradient\"\ndt = 2.0\niterations = 40\ntolerance = 0.0");
+            let one = run(&s, 1, &[], Some(11));
+            let eight = run(&s, 8, &[], Some(11));
+            assert!(same_run(&one, &eight));
+            assert_eq!(
+                (eight.iterations, eight.stopped),
+                (11, Stopped::Interrupted)
+            );
+            assert_eq!(eight.batches, [8, 8]);
+            assert_eq!(eight.singles, 1);
+        }
+
+        #[test]
+        fn the_run_comparison_sees_a_difference() {
+            let s = scenario("law = \"lloyd\"\niterations = 6\ntolerance = 0.0");
+            let a = run(&s, 8, &[3], None);
+            let mut b = run(&s, 8, &[3], None);
+            assert!(same_run(&a, &b));
+            b.rows[4].1 += 1;
+            assert!(!same_run(&a, &b));
+            let mut c = run(&s, 8, &[3], None);
+            c.owners[0][0] ^= 1;
+            assert!(!same_run(&a, &c));
+            let mut d = run(&s, 8, &[3], None);
+            d.after[1] ^= 1;
+            assert!(!same_run(&a, &d));
+        }
+    }
 
     /// Feeds a walk of one vehicle on a lattice of pitch 1 (steps are the distances between
     /// successive points) and returns the index of the first point that ends the run.

@@ -404,12 +404,18 @@ fn check_gpu_report(o: &Output, adapter: &wgpu::AdapterInfo) -> Value {
     );
     let t = &r["transfers_per_iteration"];
     let n = |k: &str| t[k].as_f64().unwrap_or_else(|| panic!("{k} in {r}"));
-    // One map, which waits for the submission: the sums with the timestamps at their tail.
+    // One map per submission, which waits for it: the sums with the timestamps at their
+    // tail. With the update on the device a submission holds up to k iterations: the 3
+    // timed ones (after 1 of warm-up) are ceil(3 / k) submissions.
+    let k = r["update"]["iterations_per_submission"]
+        .as_f64()
+        .unwrap_or(1.0);
+    let per_iteration = (3.0 / k).ceil() / 3.0;
     assert_eq!(n("submissions_waited"), 0.0, "{r}");
-    assert_eq!(n("maps"), 1.0, "{r}");
+    assert_eq!(n("maps"), per_iteration, "{r}");
     assert_eq!(n("round_trips"), n("submissions_waited") + n("maps"), "{r}");
-    // One fill of the persistent upload buffer.
-    assert_eq!(n("uploads"), 1.0, "{r}");
+    // One fill of the persistent upload buffer per submission.
+    assert_eq!(n("uploads"), per_iteration, "{r}");
     // At least the positions (8 bytes each) go up; the sums converted on the device (52
     // bytes each), the 3 status words and the 6 timestamps' room (60 bytes) come down,
     // and with the update on the device each vehicle's next lattice point and step (16).
@@ -460,7 +466,9 @@ fn gpu_bench_with_allow_software_names_the_adapter_and_counts_transfers() {
         "--vehicles",
         "8",
     ])
-    .args(["--iterations", "1", "--warmup", "0", "--allow-software"]);
+    // The JSON run's iterations: with k per submission the round trips per iteration
+    // depend on them.
+    .args(["--iterations", "3", "--warmup", "1", "--allow-software"]);
     let o = run(c);
     assert!(o.status.success(), "{}", stderr(&o));
     let text = String::from_utf8_lossy(&o.stdout);

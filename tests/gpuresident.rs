@@ -12,119 +12,14 @@ mod common;
 
 use std::sync::atomic::AtomicBool;
 
-use covgrid::backend::{Backend, CellIntegrals};
 use covgrid::cpu::CpuBackend;
 use covgrid::gpu::pipelines::IntPath;
 use covgrid::gpu::{Gpu, GpuBackend};
 use covgrid::scenario::Scenario;
-use covgrid::simulation::{
-    self, simulate_with_mode, IterationState, Observer, RunResult, Stopped, UpdateMode,
-};
+use covgrid::simulation::{self, simulate_with_mode, RunResult, Stopped, UpdateMode};
 
+use common::trace::{first_difference, Trace};
 use common::{scenario, update_gpu};
-
-/// Every iteration a run reported, as bits.
-#[derive(Debug, Clone, Default, PartialEq)]
-struct Trace {
-    rows: Vec<Row>,
-}
-
-#[derive(Debug, Clone, PartialEq)]
-struct Row {
-    iteration: u32,
-    positions: Vec<[u64; 2]>,
-    cost: u64,
-    max_step: u64,
-    sums: Vec<[u64; 7]>,
-}
-
-fn sum_bits(s: &CellIntegrals) -> [u64; 7] {
-    [
-        s.mass.to_bits(),
-        s.centroid.x.to_bits(),
-        s.centroid.y.to_bits(),
-        s.cost.to_bits(),
-        s.gradient.x.to_bits(),
-        s.gradient.y.to_bits(),
-        u64::from(s.cells),
-    ]
-}
-
-impl Observer for Trace {
-    fn iteration(&mut self, s: &IterationState, _: &mut dyn Backend) -> covgrid::Result<()> {
-        self.rows.push(Row {
-            iteration: s.iteration,
-            positions: s
-                .positions
-                .iter()
-                .map(|p| [p.x.to_bits(), p.y.to_bits()])
-                .collect(),
-            cost: s.cost.to_bits(),
-            max_step: s.max_step.to_bits(),
-            sums: s.sums.iter().map(sum_bits).collect(),
-        });
-        Ok(())
-    }
-}
-
-/// The first difference between two traces and their results, or `None` when they are
-/// the same bits.
-fn first_difference(a: &(Trace, RunResult), b: &(Trace, RunResult)) -> Option<String> {
-    let ((ta, ra), (tb, rb)) = (a, b);
-    if ta.rows.len() != tb.rows.len() {
-        return Some(format!(
-            "{} iterations reported against {}",
-            ta.rows.len(),
-            tb.rows.len()
-        ));
-    }
-    for (x, y) in ta.rows.iter().zip(&tb.rows) {
-        let k = x.iteration;
-        if x.iteration != y.iteration {
-            return Some(format!("iteration {} against {}", x.iteration, y.iteration));
-        }
-        if let Some(v) = (0..x.positions.len()).find(|&v| x.positions[v] != y.positions[v]) {
-            return Some(format!("iteration {k}: vehicle {v}'s position differs"));
-        }
-        if x.positions.len() != y.positions.len() {
-            return Some(format!("iteration {k}: vehicle counts differ"));
-        }
-        if x.max_step != y.max_step {
-            return Some(format!("iteration {k}: the largest step differs"));
-        }
-        if x.cost != y.cost {
-            return Some(format!("iteration {k}: the cost differs"));
-        }
-        if let Some(v) = (0..x.sums.len()).find(|&v| x.sums.get(v) != y.sums.get(v)) {
-            return Some(format!("iteration {k}: vehicle {v}'s sums differ"));
-        }
-        if x.sums.len() != y.sums.len() {
-            return Some(format!("iteration {k}: sum counts differ"));
-        }
-    }
-    let same_result = ra.iterations == rb.iterations
-        && ra.evaluations == rb.evaluations
-        && ra.stopped == rb.stopped
-        && ra.converged == rb.converged
-        && ra.final_cost.to_bits() == rb.final_cost.to_bits()
-        && ra.positions.len() == rb.positions.len()
-        && ra
-            .positions
-            .iter()
-            .zip(&rb.positions)
-            .all(|(p, q)| p.x.to_bits() == q.x.to_bits() && p.y.to_bits() == q.y.to_bits())
-        && ra
-            .sums
-            .iter()
-            .map(sum_bits)
-            .eq(rb.sums.iter().map(sum_bits));
-    (!same_result).then(|| {
-        format!(
-            "results differ: {} iterations ({:?}) against {} ({:?})",
-            ra.iterations, ra.stopped, rb.iterations, rb.stopped
-        )
-    })
-}
 
 /// The integer paths the device can run.
 fn paths(gpu: &Gpu) -> Vec<IntPath> {
@@ -390,6 +285,8 @@ fn bench_json_names_the_update_and_its_transfers() {
                 "--json",
             ])
             .env(simulation::DEVICE_UPDATE_VAR, device_update)
+            // One iteration per submission (tests/gpubatch.rs counts batches).
+            .env(simulation::DEVICE_BATCH_VAR, "1")
             .output()
             .unwrap();
         assert!(

@@ -120,6 +120,9 @@ impl Observer for Recorder {
         self.positions.push(s.positions.to_vec());
         Ok(())
     }
+    fn needs_backend(&self, _: u32) -> bool {
+        false
+    }
 }
 
 impl Recorder {
@@ -175,5 +178,8 @@ impl Observer for Watch<'_> {
             }
         }
         Ok(())
+    }
+    fn needs_backend(&self, iteration: u32) -> bool {
+        self.0.needs_backend(iteration)
     }
 }

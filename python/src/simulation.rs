@@ -54,11 +54,7 @@ impl Backend for Shifted<'_> {
         self.inner.cells_inside()
     }
     fn set_time(&mut self, time: f64) {
-        let t = if self.offset == 0 {
-            time
-        } else {
-            ((time / self.dt).round() + f64::from(self.offset)) * self.dt
-        };
+        let t = self.shifted(time);
         self.inner.set_time(t)
     }
     fn evaluate(&mut self, positions: &[LatticePoint]) -> covgrid::Result<Vec<FixedCellSums>> {
@@ -80,6 +76,15 @@ impl Backend for Shifted<'_> {
     ) -> covgrid::Result<(Vec<SumValues>, Moved)> {
         self.inner.evaluate_and_update(positions, law)
     }
+    fn evaluate_and_update_batch(
+        &mut self,
+        positions: &[LatticePoint],
+        law: DeviceLaw,
+        times: &[f64],
+    ) -> covgrid::Result<covgrid::backend::interface::ValueSlots> {
+        let times: Vec<f64> = times.iter().map(|&t| self.shifted(t)).collect();
+        self.inner.evaluate_and_update_batch(positions, law, &times)
+    }
     fn owners(&mut self) -> covgrid::Result<Vec<u32>> {
         self.inner.owners()
     }
@@ -88,6 +93,17 @@ impl Backend for Shifted<'_> {
     }
     fn state_bytes(&self, cells: usize, vehicles: usize) -> (u64, u64) {
         self.inner.state_bytes(cells, vehicles)
+    }
+}
+
+impl Shifted<'_> {
+    /// The inner backend's time for the loop's `time`.
+    fn shifted(&self, time: f64) -> f64 {
+        if self.offset == 0 {
+            time
+        } else {
+            ((time / self.dt).round() + f64::from(self.offset)) * self.dt
+        }
     }
 }
 
@@ -312,6 +328,9 @@ struct Forward<'a>(&'a mut (dyn Observer + Send));
 impl Observer for Forward<'_> {
     fn iteration(&mut self, s: &IterationState, b: &mut dyn Backend) -> covgrid::Result<()> {
         self.0.iteration(s, b)
+    }
+    fn needs_backend(&self, iteration: u32) -> bool {
+        self.0.needs_backend(iteration)
     }
 }
 
@@ -581,7 +600,7 @@ impl Simulation {
                 final_cost: total(&s.sums),
                 positions: s.positions.clone(),
                 sums: s.sums.clone(),
-                update: simulation::update_mode(&s.scenario, s.backend.as_ref()),
+                update: simulation::update_mode(&s.scenario, s.backend.as_ref()).map_err(to_py)?,
             };
             let (scenario, backend, pool) = (&s.scenario, s.backend.as_mut(), s.pool.as_ref());
             let seconds = s.seconds;
@@ -744,5 +763,8 @@ impl<A: Observer, B: Observer> Observer for Both<'_, A, B> {
     fn iteration(&mut self, s: &IterationState, b: &mut dyn Backend) -> covgrid::Result<()> {
         self.0.iteration(s, b)?;
         self.1.iteration(s, b)
+    }
+    fn needs_backend(&self, iteration: u32) -> bool {
+        self.0.needs_backend(iteration) || self.1.needs_backend(iteration)
     }
 }

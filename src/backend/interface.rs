@@ -41,6 +41,13 @@ impl Moved {
     }
 }
 
+/// The slots of a batch ([`Backend::evaluate_and_update_batch`]): each slot's values and
+/// the device's moves, ending with the first slot that failed, as its error.
+pub type ValueSlots = Vec<Result<(Vec<SumValues>, Moved)>>;
+
+/// [`ValueSlots`] in world units ([`cell_integrals_and_moves_batch`]).
+pub type IntegralSlots = Vec<Result<(Vec<CellIntegrals>, Moved)>>;
+
 /// A way to evaluate iterations.
 pub trait Backend {
     /// What runs the work, e.g. `cpu (2 threads)` or `gpu: llvmpipe (Vulkan)`.
@@ -80,6 +87,22 @@ pub trait Backend {
             self.name()
         )))
     }
+    /// [`Backend::evaluate_and_update`] for several iterations in a row (slots), as one
+    /// submission where the backend can (the GPU: `gpu/batch.rs`): slot j evaluates at
+    /// time `times[j]` the positions slot j − 1 moved the vehicles to (slot 0: `positions`)
+    /// and moves them on. Each slot's result is what `set_time(times[j])` and
+    /// `evaluate_and_update` of its positions give, bit for bit; the slots end with the
+    /// first that fails (a bad density, a value out of range), whose error is the last
+    /// entry. The outer error is the backend's own (a lost device). This default makes one
+    /// call per slot ([`one_slot_at_a_time`]).
+    fn evaluate_and_update_batch(
+        &mut self,
+        positions: &[LatticePoint],
+        law: DeviceLaw,
+        times: &[f64],
+    ) -> Result<ValueSlots> {
+        Ok(one_slot_at_a_time(self, positions, law, times))
+    }
     /// The owner grid of the last `evaluate` (row-major, `OUTSIDE` outside the domain).
     fn owners(&mut self) -> Result<Vec<u32>>;
     /// Milliseconds each stage took in the last `evaluate`, where the backend can tell
@@ -91,6 +114,32 @@ pub trait Backend {
     /// `vehicles` vehicles: the part that grows with the grid, and the part that grows
     /// with the vehicles.
     fn state_bytes(&self, cells: usize, vehicles: usize) -> (u64, u64);
+}
+
+/// [`Backend::evaluate_and_update_batch`] as its definition says: `set_time` and
+/// `evaluate_and_update` per slot, each from the positions the last one moved to.
+pub fn one_slot_at_a_time<B: Backend + ?Sized>(
+    backend: &mut B,
+    positions: &[LatticePoint],
+    law: DeviceLaw,
+    times: &[f64],
+) -> ValueSlots {
+    let mut slots = Vec::with_capacity(times.len());
+    let mut at = positions.to_vec();
+    for &time in times {
+        backend.set_time(time);
+        match backend.evaluate_and_update(&at, law) {
+            Ok((values, moved)) => {
+                at.clone_from(&moved.lattice);
+                slots.push(Ok((values, moved)));
+            }
+            Err(e) => {
+                slots.push(Err(e));
+                break;
+            }
+        }
+    }
+    slots
 }
 
 /// Evaluates `lattice` on `backend`: the integrals over each vehicle's cell in world units. They are
@@ -125,6 +174,36 @@ pub fn cell_integrals_and_moves(
 ) -> Result<(Vec<CellIntegrals>, Moved)> {
     let (values, moved) = backend.evaluate_and_update(lattice, law)?;
     Ok((integrals_of_values(problem, &values, lattice)?, moved))
+}
+
+/// [`cell_integrals_and_moves`] for the slots of [`Backend::evaluate_and_update_batch`]:
+/// each slot's integrals (of the positions it evaluated) and moves, ending with the first
+/// slot that fails, whose error is the last entry.
+pub fn cell_integrals_and_moves_batch(
+    backend: &mut dyn Backend,
+    problem: &Problem,
+    lattice: &[LatticePoint],
+    law: DeviceLaw,
+    times: &[f64],
+) -> Result<IntegralSlots> {
+    let slots = backend.evaluate_and_update_batch(lattice, law, times)?;
+    let mut out = Vec::with_capacity(slots.len());
+    let mut at = lattice.to_vec();
+    for slot in slots {
+        let integrals = slot
+            .and_then(|(values, moved)| Ok((integrals_of_values(problem, &values, &at)?, moved)));
+        match integrals {
+            Ok((sums, moved)) => {
+                at.clone_from(&moved.lattice);
+                out.push(Ok((sums, moved)));
+            }
+            Err(e) => {
+                out.push(Err(e));
+                break;
+            }
+        }
+    }
+    Ok(out)
 }
 
 /// The world-unit integrals of converted sums, checked finite.

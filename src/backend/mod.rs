@@ -4,7 +4,10 @@
 pub mod interface;
 
 pub use crate::problem::{CellIntegrals, FixedCellSums};
-pub use interface::{cell_integrals, cell_integrals_and_moves, Backend, DeviceLaw, Moved};
+pub use interface::{
+    cell_integrals, cell_integrals_and_moves, cell_integrals_and_moves_batch, Backend, DeviceLaw,
+    Moved,
+};
 
 use crate::cpu::CpuBackend;
 use crate::exact::ExactBackend;

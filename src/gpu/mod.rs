@@ -46,6 +46,7 @@
 //! mapped range. The upload buffer's map for the next iteration is asked for before that
 //! map and completes in the same wait.
 
+pub mod batch;
 pub mod buckets;
 pub mod device;
 pub mod pipelines;
@@ -75,9 +76,12 @@ use upload::Upload;
 pub const BYTES_PER_VEHICLE: usize =
     2 * 8 + buckets::BYTES_PER_VEHICLE + std::mem::size_of::<Accumulator>() + 4 * VALUE_WORDS;
 
-/// Bytes per vehicle the update on the device adds: its output (16) and the room for it
-/// in the values' read-back buffer (16).
-pub const UPDATE_BYTES_PER_VEHICLE: usize = 2 * update::MOVED_BYTES as usize;
+/// Bytes per vehicle the update on the device adds: its output (16), and per slot of a
+/// batch's read-back buffer the values, again, and the output (68; `batch::Layout`).
+pub const UPDATE_BYTES_PER_VEHICLE: usize = update::MOVED_BYTES as usize;
+
+/// Bytes per vehicle of one slot of a batch's read-back buffer.
+pub const SLOT_BYTES_PER_VEHICLE: usize = 4 * VALUE_WORDS + update::MOVED_BYTES as usize;
 
 /// What the backend has moved between the CPU and the device since it was made: blocking
 /// waits on the device (a submission waited on, a buffer mapped), uploads, and bytes
@@ -120,8 +124,8 @@ impl Traffic {
 }
 
 /// The timestamps (u64) at the tail of the read-back buffers: before and after the
-/// assign pass, the reduce pass and the bucket grid's build.
-const TIMESTAMPS: u32 = 6;
+/// assign pass, the reduce pass and the bucket grid's build (per slot of a batch).
+const TIMESTAMPS: u32 = batch::TIMESTAMPS_PER_SLOT;
 const TIMESTAMP_BYTES: u64 = TIMESTAMPS as u64 * 8;
 
 /// How long one submission may take before the device counts as hung.
@@ -182,9 +186,14 @@ struct Buffers {
     /// The convert stage's output: [`VALUE_WORDS`] words per vehicle.
     values: wgpu::Buffer,
     /// The values, the status words, then the timestamps: what an iteration of
-    /// [`Backend::evaluate_values`] reads back; then, from
-    /// [`Backend::evaluate_and_update`], each vehicle's next lattice point and step.
+    /// [`Backend::evaluate_values`] reads back.
     values_readback: wgpu::Buffer,
+    /// Every slot's `Params` of a batch ([`batch::MAX_SLOTS`]), copied one at a time into
+    /// `params` before the slot's passes.
+    params_slots: wgpu::Buffer,
+    /// A batch's read-back buffer ([`batch::Layout`]) and the slots it holds: made by the
+    /// first batch, made again larger only when a batch needs more slots.
+    batch_readback: Option<(usize, wgpu::Buffer)>,
     owners_readback: Option<wgpu::Buffer>,
 }
 
@@ -314,19 +323,18 @@ impl GpuBackend {
                 (n * VALUE_WORDS * 4) as u64,
                 wgpu::BufferUsages::COPY_SRC,
             ),
-            // With room after them for the update stage's output where the device can
-            // run it (`evaluate_and_update`); each read-back maps only what it uses.
             values_readback: readback(
                 device,
                 "values_readback",
-                (n * VALUE_WORDS * 4 + 4 * STATUS_WORDS) as u64
-                    + TIMESTAMP_BYTES
-                    + if gpu.has_update() {
-                        n as u64 * update::MOVED_BYTES
-                    } else {
-                        0
-                    },
+                (n * VALUE_WORDS * 4 + 4 * STATUS_WORDS) as u64 + TIMESTAMP_BYTES,
             ),
+            params_slots: device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("params_slots"),
+                size: u64::from(batch::MAX_SLOTS) * batch::PARAMS_BYTES,
+                usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            }),
+            batch_readback: None,
             owners_readback: None,
         };
         let edges = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -408,8 +416,8 @@ impl GpuBackend {
             let [x, y, z] = RASTERIZE.groups(problem.grid.width, problem.grid.height);
             pass.dispatch_workgroups(x, y, z);
         }
-        // The constants and the positions.
-        let upload_bytes = std::mem::size_of::<Params>() as u64 + (n * 8) as u64;
+        // The constants (of every slot of a batch) and the positions.
+        let upload_bytes = u64::from(batch::MAX_SLOTS) * batch::PARAMS_BYTES + (n * 8) as u64;
         let upload = Upload::new(device, upload_bytes, SUBMISSION_TIMEOUT);
         let mut backend = GpuBackend {
             timestamps: None,
@@ -445,10 +453,12 @@ impl GpuBackend {
         if !device.features().contains(wgpu::Features::TIMESTAMP_QUERY) {
             return false;
         }
+        // Six per slot of the largest batch.
+        let count = TIMESTAMPS * batch::MAX_SLOTS;
         let buffer = |label: &str, usage: wgpu::BufferUsages| {
             device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
-                size: TIMESTAMP_BYTES,
+                size: u64::from(count) * 8,
                 usage,
                 mapped_at_creation: false,
             })
@@ -457,7 +467,7 @@ impl GpuBackend {
             set: device.create_query_set(&wgpu::QuerySetDescriptor {
                 label: Some("timestamps::query_set"),
                 ty: wgpu::QueryType::Timestamp,
-                count: TIMESTAMPS,
+                count,
             }),
             resolve: buffer(
                 "timestamps::resolve",
@@ -577,27 +587,17 @@ impl GpuBackend {
 }
 
 impl GpuBackend {
-    /// Uploads `positions`, runs assign and reduce (and convert, for `values`; and the
-    /// update under `update`, which needs `values`), copies the results (the accumulators,
-    /// or the values and the status words), the timestamps and the update's output into
-    /// one read-back buffer and submits; returns that buffer's layout: the bytes of the
-    /// results before the status words.
-    fn iterate(
-        &mut self,
-        positions: &[LatticePoint],
-        values: bool,
-        update: Option<DeviceLaw>,
-    ) -> Result<usize> {
+    /// Uploads `positions`, runs assign and reduce (and convert, for `values`), copies the
+    /// results (the accumulators, or the values and the status words) and the timestamps
+    /// into one read-back buffer and submits; returns the bytes of the results before the
+    /// status words.
+    fn iterate(&mut self, positions: &[LatticePoint], values: bool) -> Result<usize> {
         assert_eq!(
             positions.len(),
             self.n,
             "the vehicle count is fixed per run"
         );
-        debug_assert!(values || update.is_none(), "the update reads the values");
         self.values_current = false;
-        if let Some(law) = update {
-            self.prepare_update(law)?;
-        }
         let mut params = self.params;
         params.time = self.time as f32;
         let b = &self.buffers;
@@ -618,21 +618,58 @@ impl GpuBackend {
                 ],
             )
             .map_err(|e| self.reported_or(e))?;
+        self.count_fill(fill);
+        self.encode_passes(&mut encoder, 0, values);
+        // The results, then the status words, then the timestamps.
+        let status_bytes = 4 * STATUS_WORDS as u64;
+        let (target, results, result_bytes) = if values {
+            let bytes = (self.n * VALUE_WORDS * 4) as u64;
+            (&b.values_readback, &b.values, bytes)
+        } else {
+            let bytes = (self.n * std::mem::size_of::<Accumulator>()) as u64;
+            (&b.accumulators_readback, &b.accumulators, bytes)
+        };
+        encoder.copy_buffer_to_buffer(results, 0, target, 0, Some(result_bytes));
+        self.copy_status(&mut encoder, target, result_bytes);
+        if let Some(t) = &self.timestamps {
+            encoder.resolve_query_set(&t.set, 0..TIMESTAMPS, &t.resolve, 0);
+            encoder.copy_buffer_to_buffer(
+                &t.resolve,
+                0,
+                target,
+                result_bytes + status_bytes,
+                Some(TIMESTAMP_BYTES),
+            );
+        }
+        self.submit_for_read(encoder);
+        self.values_current = values;
+        Ok(result_bytes as usize)
+    }
+
+    fn count_fill(&self, fill: upload::Fill) {
         self.count(|t| {
             t.uploads += 1;
             t.bytes_uploaded += fill.bytes;
             t.maps += u64::from(fill.waited);
         });
+    }
+
+    /// Records one iteration's passes over the positions and `Params` in their buffers:
+    /// the bucket grid's build, the cleared accumulators, assign, reduce, and convert for
+    /// `values`; timestamps (where enabled) at `first_query` and the five after it.
+    fn encode_passes(&self, encoder: &mut wgpu::CommandEncoder, first_query: u32, values: bool) {
+        let b = &self.buffers;
         let writes = |begin: u32| {
             self.timestamps
                 .as_ref()
                 .map(|t| wgpu::ComputePassTimestampWrites {
                     query_set: &t.set,
-                    beginning_of_pass_write_index: Some(begin),
-                    end_of_pass_write_index: Some(begin + 1),
+                    beginning_of_pass_write_index: Some(first_query + begin),
+                    end_of_pass_write_index: Some(first_query + begin + 1),
                 })
         };
-        self.buckets.encode(&mut encoder, writes(4));
+        let (width, height) = (self.params.width, self.params.height);
+        self.buckets.encode(encoder, writes(4));
         encoder.clear_buffer(&b.accumulators, 0, None);
         {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
@@ -641,7 +678,7 @@ impl GpuBackend {
             });
             pass.set_pipeline(&self.assign.0.pipeline);
             pass.set_bind_group(0, &self.assign.1, &[]);
-            let [x, y, z] = ASSIGN.groups(params.width, params.height);
+            let [x, y, z] = ASSIGN.groups(width, height);
             pass.dispatch_workgroups(x, y, z);
         }
         {
@@ -651,7 +688,7 @@ impl GpuBackend {
             });
             pass.set_pipeline(&self.reduce.0.pipeline);
             pass.set_bind_group(0, &self.reduce.1, &[]);
-            let [x, y, z] = REDUCE.groups(params.width, params.height);
+            let [x, y, z] = REDUCE.groups(width, height);
             pass.dispatch_workgroups(x, y, z);
         }
         if values {
@@ -664,53 +701,212 @@ impl GpuBackend {
             let [x, y, z] = CONVERT.groups(self.n as u32, 1);
             pass.dispatch_workgroups(x, y, z);
         }
-        // The results, then the status words, then the timestamps.
+    }
+
+    /// Records the copy of the status words (the accumulators' tail) to `target` at `at`.
+    fn copy_status(&self, encoder: &mut wgpu::CommandEncoder, target: &wgpu::Buffer, at: u64) {
+        let a = &self.buffers.accumulators;
         let status_bytes = 4 * STATUS_WORDS as u64;
-        let (target, results, result_bytes) = if values {
-            let bytes = (self.n * VALUE_WORDS * 4) as u64;
-            (&b.values_readback, &b.values, bytes)
-        } else {
-            let bytes = (self.n * std::mem::size_of::<Accumulator>()) as u64;
-            (&b.accumulators_readback, &b.accumulators, bytes)
-        };
-        encoder.copy_buffer_to_buffer(results, 0, target, 0, Some(result_bytes));
-        encoder.copy_buffer_to_buffer(
-            &b.accumulators,
-            b.accumulators.size() - status_bytes,
-            target,
-            result_bytes,
-            Some(status_bytes),
+        encoder.copy_buffer_to_buffer(a, a.size() - status_bytes, target, at, Some(status_bytes));
+    }
+
+    /// Uploads `positions` and one `Params` per time of `times`, records per time (slot)
+    /// the passes, convert and `law`'s update (which moves the positions on the device for
+    /// the next slot), and copies each slot's values, status words and update output into
+    /// its region of the batch's read-back buffer, then every slot's timestamps
+    /// (`batch.rs`); submits. Returns the layout.
+    fn iterate_batch(
+        &mut self,
+        positions: &[LatticePoint],
+        law: DeviceLaw,
+        times: &[f64],
+    ) -> Result<batch::Layout> {
+        assert_eq!(
+            positions.len(),
+            self.n,
+            "the vehicle count is fixed per run"
         );
+        let slots = times.len();
+        assert!(
+            (1..=batch::MAX_SLOTS as usize).contains(&slots),
+            "a batch holds 1 to {} iterations",
+            batch::MAX_SLOTS
+        );
+        self.values_current = false;
+        self.prepare_update(law)?;
+        let layout = batch::Layout::new(self.n, slots);
+        if self
+            .buffers
+            .batch_readback
+            .as_ref()
+            .is_none_or(|(held, _)| *held < slots)
+        {
+            self.gpu.errors.check()?;
+            let buffer = readback(&self.gpu.device, "batch_readback", layout.bytes());
+            self.buffers.batch_readback = Some((slots, buffer));
+        }
+        let params: Vec<Params> = times
+            .iter()
+            .map(|&t| Params {
+                time: t as f32,
+                ..self.params
+            })
+            .collect();
+        let b = &self.buffers;
+        let device = &self.gpu.device;
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("batch::encoder"),
+        });
+        let fill = self
+            .upload
+            .fill(
+                device,
+                &mut encoder,
+                &[
+                    (&b.params_slots, bytemuck::cast_slice(&params)),
+                    (&b.positions, bytemuck::cast_slice(positions)),
+                ],
+            )
+            .map_err(|e| self.reported_or(e))?;
+        self.count_fill(fill);
+        let (_, target) = b.batch_readback.as_ref().expect("made above");
+        let u = self.device_update.as_ref().expect("prepared above");
+        let values_bytes = (self.n * VALUE_WORDS * 4) as u64;
+        let moved_bytes = self.n as u64 * update::MOVED_BYTES;
+        for j in 0..slots {
+            let at = j as u64 * batch::PARAMS_BYTES;
+            encoder.copy_buffer_to_buffer(
+                &b.params_slots,
+                at,
+                &b.params,
+                0,
+                Some(batch::PARAMS_BYTES),
+            );
+            self.encode_passes(&mut encoder, TIMESTAMPS * j as u32, true);
+            u.encode(&mut encoder, self.n);
+            encoder.copy_buffer_to_buffer(
+                &b.values,
+                0,
+                target,
+                layout.values(j),
+                Some(values_bytes),
+            );
+            self.copy_status(&mut encoder, target, layout.status(j));
+            encoder.copy_buffer_to_buffer(u.moved(), 0, target, layout.moved(j), Some(moved_bytes));
+        }
         if let Some(t) = &self.timestamps {
-            encoder.resolve_query_set(&t.set, 0..TIMESTAMPS, &t.resolve, 0);
+            let queries = TIMESTAMPS * slots as u32;
+            encoder.resolve_query_set(&t.set, 0..queries, &t.resolve, 0);
             encoder.copy_buffer_to_buffer(
                 &t.resolve,
                 0,
                 target,
-                result_bytes + status_bytes,
-                Some(TIMESTAMP_BYTES),
-            );
-        }
-        if update.is_some() {
-            let u = self.device_update.as_ref().expect("prepared above");
-            u.encode(&mut encoder, self.n);
-            encoder.copy_buffer_to_buffer(
-                u.moved(),
-                0,
-                target,
-                result_bytes + status_bytes + TIMESTAMP_BYTES,
-                Some(self.n as u64 * update::MOVED_BYTES),
+                layout.timestamps(),
+                Some(u64::from(queries) * 8),
             );
         }
         self.submit_for_read(encoder);
-        self.values_current = values;
-        Ok(result_bytes as usize)
+        Ok(layout)
+    }
+
+    /// Maps a batch's read-back buffer (one map for every slot), records the timestamps
+    /// (each stage's mean over the slots) and parses each slot: its values and update
+    /// output, or the error its status words name (at its time, for its positions: slot
+    /// 0's are `positions`, each later slot's the update's output before it). The slots
+    /// end with the first error.
+    fn finish_batch(
+        &mut self,
+        positions: &[LatticePoint],
+        times: &[f64],
+        layout: batch::Layout,
+    ) -> Result<crate::backend::interface::ValueSlots> {
+        self.upload.request_map();
+        let n = self.n;
+        let (_, target) = self
+            .buffers
+            .batch_readback
+            .as_ref()
+            .expect("made by the batch");
+        let (slots, ticks) = self.read_with(target, layout.bytes(), |bytes| {
+            let slots: Vec<_> = (0..layout.slots)
+                .map(|j| {
+                    let (values, status, moved) = layout.slot(bytes, j);
+                    let word =
+                        |k: usize| bytemuck::pod_read_unaligned::<u32>(&status[4 * k..4 * k + 4]);
+                    (
+                        parse_values(values),
+                        DeviceUpdate::parse(moved, n),
+                        [word(0), word(1), word(2)],
+                    )
+                })
+                .collect();
+            let at = layout.timestamps() as usize;
+            let ticks: Vec<u64> = bytes[at..layout.bytes() as usize]
+                .chunks_exact(8)
+                .map(bytemuck::pod_read_unaligned::<u64>)
+                .collect();
+            (slots, ticks)
+        })?;
+        if let Some(t) = &self.timestamps {
+            let k = layout.slots as f64;
+            let ms = |a: usize, b: usize| {
+                ticks
+                    .chunks_exact(TIMESTAMPS as usize)
+                    .map(|s| s[b].saturating_sub(s[a]) as f64 * t.period * 1e-6)
+                    .sum::<f64>()
+                    / k
+            };
+            self.stage_times = vec![
+                ("buckets", ms(4, 5)),
+                ("assign", ms(0, 1)),
+                ("reduce", ms(2, 3)),
+            ];
+        }
+        let mut out = Vec::with_capacity(slots.len());
+        let mut input = positions.to_vec();
+        for ((values, moved, [status, unfit, past_table]), &time) in slots.into_iter().zip(times) {
+            self.runs_past_table = past_table;
+            if let Err(e) = self.status_error(status, unfit, &input, time) {
+                out.push(Err(e));
+                break;
+            }
+            input.clone_from(&moved.lattice);
+            out.push(Ok((values, moved)));
+        }
+        Ok(out)
+    }
+
+    /// The error the status words `status` (a bad density cell) and `unfit` (a value out
+    /// of its range) name for an evaluation of `positions` at `time`, if any.
+    fn status_error(
+        &self,
+        status: u32,
+        unfit: u32,
+        positions: &[LatticePoint],
+        time: f64,
+    ) -> Result<()> {
+        if status != 0 {
+            let k = self.cells as u32 - status;
+            return Err(Error::Density(self.problem.bad_cell(k, time).to_string()));
+        }
+        if unfit != 0 {
+            let k = self.cells as u32 - unfit;
+            return Err(crate::cpu::reduce::unfit_cell(
+                &self.problem,
+                k,
+                positions,
+                time,
+            ));
+        }
+        Ok(())
     }
 
     /// Makes the update stage for `law` unless it is made already.
     fn prepare_update(&mut self, law: DeviceLaw) -> Result<()> {
         if self.device_update.as_ref().is_none_or(|u| u.law() != law) {
-            // A device that was lost says so before anything is made on it.
+            // A device that was lost says so before anything is made on it (a poll lets
+            // its lost callback run).
+            let _ = self.gpu.device.poll(wgpu::PollType::Poll);
             self.gpu.errors.check()?;
             let b = &self.buffers;
             self.device_update = Some(DeviceUpdate::new(
@@ -725,16 +921,15 @@ impl GpuBackend {
         Ok(())
     }
 
-    /// Maps the read-back buffer of an [`GpuBackend::iterate`] that wrote `result_bytes`
-    /// and `extra_bytes` after the timestamps (the update's output), parses the results
-    /// and those bytes from the mapped range with `parse`, and records the status words
+    /// Maps the read-back buffer of an [`GpuBackend::iterate`] that wrote `result_bytes`,
+    /// parses the results from the mapped range with `parse`, and records the status words
     /// and the timestamps: an error for a bad density or a value out of range.
     fn finish<R>(
         &mut self,
         positions: &[LatticePoint],
         values: bool,
-        (result_bytes, extra_bytes): (usize, usize),
-        parse: impl FnOnce(&[u8], &[u8]) -> R,
+        result_bytes: usize,
+        parse: impl FnOnce(&[u8]) -> R,
     ) -> Result<R> {
         let target = if values {
             &self.buffers.values_readback
@@ -743,23 +938,17 @@ impl GpuBackend {
         };
         // The upload buffer's map, asked for now, completes in the read-back's wait.
         self.upload.request_map();
-        // One map: the results and status words, then the timestamps, then the extra.
+        // One map: the results and status words, then the timestamps.
         let at = 4 * STATUS_WORDS;
-        let extra_at = at + TIMESTAMP_BYTES as usize;
-        let bytes = (result_bytes + extra_at + extra_bytes) as u64;
+        let end = at + TIMESTAMP_BYTES as usize;
+        let bytes = (result_bytes + end) as u64;
         let (parsed, status, unfit, past_table, ticks) =
             self.read_with(target, bytes, |bytes| {
                 let (results, tail) = bytes.split_at(result_bytes);
                 let word = |k: usize| bytemuck::pod_read_unaligned::<u32>(&tail[4 * k..4 * k + 4]);
                 let ticks: [u64; TIMESTAMPS as usize] =
-                    bytemuck::pod_read_unaligned(&tail[at..extra_at]);
-                (
-                    parse(results, &tail[extra_at..]),
-                    word(0),
-                    word(1),
-                    word(2),
-                    ticks,
-                )
+                    bytemuck::pod_read_unaligned(&tail[at..end]);
+                (parse(results), word(0), word(1), word(2), ticks)
             })?;
         self.runs_past_table = past_table;
         if let Some(t) = &self.timestamps {
@@ -770,23 +959,7 @@ impl GpuBackend {
                 ("reduce", ms(ticks[2], ticks[3])),
             ];
         }
-
-        if status != 0 {
-            let k = self.cells as u32 - status;
-            return Err(Error::Density(
-                self.problem.bad_cell(k, self.time).to_string(),
-            ));
-        }
-
-        if unfit != 0 {
-            let k = self.cells as u32 - unfit;
-            return Err(crate::cpu::reduce::unfit_cell(
-                &self.problem,
-                k,
-                positions,
-                self.time,
-            ));
-        }
+        self.status_error(status, unfit, positions, self.time)?;
         Ok(parsed)
     }
 }
@@ -796,7 +969,7 @@ impl GpuBackend {
     /// device from the positions and values of the last [`Backend::evaluate_values`]
     /// (`update.rs`): one round trip, a map of 16 bytes per vehicle. `None` when the
     /// device lacks `f64` or 64-bit integers; an error when the last evaluation was not
-    /// `evaluate_values`.
+    /// `evaluate_values` or an update ran after it (it moves the positions on the device).
     pub fn update_on_device(&mut self, law: DeviceLaw) -> Result<Option<Moved>> {
         if !self.gpu.has_update() {
             return Ok(None);
@@ -816,6 +989,8 @@ impl GpuBackend {
             });
         u.encode_for_readback(&mut encoder, self.n);
         self.submit_for_read(encoder);
+        // The stage moved the positions on the device: the values are no longer theirs.
+        self.values_current = false;
         let n = self.n;
         let u = self.device_update.as_ref().expect("just made");
         let bytes = n as u64 * update::MOVED_BYTES;
@@ -859,8 +1034,8 @@ impl Backend for GpuBackend {
     }
 
     fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedCellSums>> {
-        let bytes = self.iterate(positions, false, None)?;
-        self.finish(positions, false, (bytes, 0), |results, _| {
+        let bytes = self.iterate(positions, false)?;
+        self.finish(positions, false, bytes, |results| {
             let size = std::mem::size_of::<Accumulator>();
             results
                 .chunks_exact(size)
@@ -878,10 +1053,8 @@ impl Backend for GpuBackend {
     /// The sums converted on the device (shaders/convert.wgsl): 52 bytes per vehicle come
     /// back instead of 100.
     fn evaluate_values(&mut self, positions: &[LatticePoint]) -> Result<Option<Vec<SumValues>>> {
-        let bytes = self.iterate(positions, true, None)?;
-        let values = self.finish(positions, true, (bytes, 0), |results, _| {
-            parse_values(results)
-        })?;
+        let bytes = self.iterate(positions, true)?;
+        let values = self.finish(positions, true, bytes, parse_values)?;
         Ok(Some(values))
     }
 
@@ -896,19 +1069,30 @@ impl Backend for GpuBackend {
         }
     }
 
-    /// The values and the update's output (16 bytes per vehicle) come back in one map.
+    /// The values and the update's output (16 bytes per vehicle) come back in one map: a
+    /// batch of one slot.
     fn evaluate_and_update(
         &mut self,
         positions: &[LatticePoint],
         law: DeviceLaw,
     ) -> Result<(Vec<SumValues>, Moved)> {
+        let time = self.time;
+        self.evaluate_and_update_batch(positions, law, &[time])?
+            .pop()
+            .expect("a batch of one slot gives one")
+    }
+
+    /// One submission and one map for every slot (`batch.rs`); at most
+    /// [`batch::MAX_SLOTS`] times.
+    fn evaluate_and_update_batch(
+        &mut self,
+        positions: &[LatticePoint],
+        law: DeviceLaw,
+        times: &[f64],
+    ) -> Result<crate::backend::interface::ValueSlots> {
         self.device_update().map_err(Error::Gpu)?;
-        let bytes = self.iterate(positions, true, Some(law))?;
-        let n = self.n;
-        let extra = n * update::MOVED_BYTES as usize;
-        self.finish(positions, true, (bytes, extra), |results, moved| {
-            (parse_values(results), DeviceUpdate::parse(moved, n))
-        })
+        let layout = self.iterate_batch(positions, law, times)?;
+        self.finish_batch(positions, times, layout)
     }
 
     fn stage_times(&self) -> Vec<(&'static str, f64)> {
@@ -916,10 +1100,12 @@ impl Backend for GpuBackend {
     }
 
     /// The owner grid (4 bytes per cell) and [`BYTES_PER_VEHICLE`] per vehicle, and
-    /// [`UPDATE_BYTES_PER_VEHICLE`] more where the device can update the vehicles.
+    /// where the device can update the vehicles [`UPDATE_BYTES_PER_VEHICLE`] more and
+    /// [`SLOT_BYTES_PER_VEHICLE`] per slot of the largest batch so far (one before any).
     fn state_bytes(&self, cells: usize, vehicles: usize) -> (u64, u64) {
+        let slots = self.buffers.batch_readback.as_ref().map_or(1, |(k, _)| *k);
         let update = if self.gpu.has_update() {
-            UPDATE_BYTES_PER_VEHICLE
+            UPDATE_BYTES_PER_VEHICLE + slots * SLOT_BYTES_PER_VEHICLE
         } else {
             0
         };

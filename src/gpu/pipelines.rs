@@ -154,8 +154,8 @@ pub const STAGES: [Stage; 4] = [RASTERIZE, ASSIGN, REDUCE, CONVERT];
 pub const UPDATE: Stage = Stage {
     name: "update",
     source: include_str!("../../shaders/update.wgsl"),
-    // params, constants, positions, values, moved
-    bindings: &[P, R(WORD), R(POINT), R(WORD), W(WORD)],
+    // params, constants, positions (updated in place), values, moved
+    bindings: &[P, R(WORD), W(POINT), R(WORD), W(WORD)],
     workgroup: [64, 1],
     cells_per_invocation: [1, 1],
     blocks: &[],

@@ -162,7 +162,7 @@ impl Observer for RenderObserver {
             positions: s.positions.to_vec(),
             centroids: s.sums.iter().map(|v| v.centroid).collect(),
         });
-        let frame = self.every > 0 && s.iteration % self.every == 0;
+        let frame = self.frame_at(s.iteration);
         if s.iteration == 0 {
             let owners = backend.owners()?;
             self.send(Job::Start { owners, frame })?;
@@ -171,6 +171,18 @@ impl Observer for RenderObserver {
             self.send(Job::Frame { owners })?;
         }
         Ok(())
+    }
+
+    /// The first iteration and each frame read the owner grid.
+    fn needs_backend(&self, iteration: u32) -> bool {
+        iteration == 0 || self.frame_at(iteration)
+    }
+}
+
+impl RenderObserver {
+    /// Whether iteration `iteration` draws a frame (`[output] frames_every`).
+    fn frame_at(&self, iteration: u32) -> bool {
+        self.every > 0 && iteration % self.every == 0
     }
 }
 

@@ -10,6 +10,7 @@
 
 pub mod exact;
 pub mod polygon;
+pub mod trace;
 
 use std::io::Write;
 use std::path::Path;

@@ -1,0 +1,126 @@
+//! Whole runs as bits, and the first difference between two: the comparator of the tests
+//! that run the same scenario two ways (`tests/gpuresident.rs`, `tests/gpubatch.rs`).
+
+use covgrid::backend::{Backend, CellIntegrals};
+use covgrid::simulation::{IterationState, Observer, RunResult};
+
+/// Every iteration a run reported, as bits.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Trace {
+    pub rows: Vec<Row>,
+    /// Iterations at which the trace reads the backend's owner grid, as a frame would
+    /// (`Observer::needs_backend`); none by default.
+    pub frames: Vec<u32>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Row {
+    pub iteration: u32,
+    pub positions: Vec<[u64; 2]>,
+    pub cost: u64,
+    pub max_step: u64,
+    pub sums: Vec<[u64; 7]>,
+    /// The owner grid, at the iterations of `Trace::frames`.
+    pub owners: Option<Vec<u32>>,
+}
+
+pub fn sum_bits(s: &CellIntegrals) -> [u64; 7] {
+    [
+        s.mass.to_bits(),
+        s.centroid.x.to_bits(),
+        s.centroid.y.to_bits(),
+        s.cost.to_bits(),
+        s.gradient.x.to_bits(),
+        s.gradient.y.to_bits(),
+        u64::from(s.cells),
+    ]
+}
+
+impl Observer for Trace {
+    fn iteration(&mut self, s: &IterationState, b: &mut dyn Backend) -> covgrid::Result<()> {
+        let owners = if self.frames.contains(&s.iteration) {
+            Some(b.owners()?)
+        } else {
+            None
+        };
+        self.rows.push(Row {
+            iteration: s.iteration,
+            positions: s
+                .positions
+                .iter()
+                .map(|p| [p.x.to_bits(), p.y.to_bits()])
+                .collect(),
+            cost: s.cost.to_bits(),
+            max_step: s.max_step.to_bits(),
+            sums: s.sums.iter().map(sum_bits).collect(),
+            owners,
+        });
+        Ok(())
+    }
+
+    fn needs_backend(&self, iteration: u32) -> bool {
+        self.frames.contains(&iteration)
+    }
+}
+
+/// The first difference between two traces and their results, or `None` when they are
+/// the same bits.
+pub fn first_difference(a: &(Trace, RunResult), b: &(Trace, RunResult)) -> Option<String> {
+    let ((ta, ra), (tb, rb)) = (a, b);
+    if ta.rows.len() != tb.rows.len() {
+        return Some(format!(
+            "{} iterations reported against {}",
+            ta.rows.len(),
+            tb.rows.len()
+        ));
+    }
+    for (x, y) in ta.rows.iter().zip(&tb.rows) {
+        let k = x.iteration;
+        if x.iteration != y.iteration {
+            return Some(format!("iteration {} against {}", x.iteration, y.iteration));
+        }
+        if let Some(v) = (0..x.positions.len()).find(|&v| x.positions[v] != y.positions[v]) {
+            return Some(format!("iteration {k}: vehicle {v}'s position differs"));
+        }
+        if x.positions.len() != y.positions.len() {
+            return Some(format!("iteration {k}: vehicle counts differ"));
+        }
+        if x.max_step != y.max_step {
+            return Some(format!("iteration {k}: the largest step differs"));
+        }
+        if x.cost != y.cost {
+            return Some(format!("iteration {k}: the cost differs"));
+        }
+        if let Some(v) = (0..x.sums.len()).find(|&v| x.sums.get(v) != y.sums.get(v)) {
+            return Some(format!("iteration {k}: vehicle {v}'s sums differ"));
+        }
+        if x.sums.len() != y.sums.len() {
+            return Some(format!("iteration {k}: sum counts differ"));
+        }
+        if x.owners != y.owners {
+            return Some(format!("iteration {k}: the owner grids differ"));
+        }
+    }
+    let same_result = ra.iterations == rb.iterations
+        && ra.evaluations == rb.evaluations
+        && ra.stopped == rb.stopped
+        && ra.converged == rb.converged
+        && ra.final_cost.to_bits() == rb.final_cost.to_bits()
+        && ra.positions.len() == rb.positions.len()
+        && ra
+            .positions
+            .iter()
+            .zip(&rb.positions)
+            .all(|(p, q)| p.x.to_bits() == q.x.to_bits() && p.y.to_bits() == q.y.to_bits())
+        && ra
+            .sums
+            .iter()
+            .map(sum_bits)
+            .eq(rb.sums.iter().map(sum_bits));
+    (!same_result).then(|| {
+        format!(
+            "results differ: {} iterations ({:?}) against {} ({:?})",
+            ra.iterations, ra.stopped, rb.iterations, rb.stopped
+        )
+    })
+}
