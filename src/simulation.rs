@@ -19,10 +19,15 @@
 //! iteration k brings back its sums and the next lattice positions and steps together,
 //! what `targets` and `step` give on the CPU (`gpu/update.rs`; bit for bit in
 //! `tests/gpu_update.rs` and `tests/gpuresident.rs`), so the loop, its stop rules and its
-//! outputs are the same either way. One submission covers one iteration
-//! ([`UpdateMode::Device`]'s `iterations_per_submission`): the positions come back and go
-//! up again with the next iteration, whose bucket grid the device builds from them.
-//! Elsewhere
+//! outputs are the same either way. One submission covers up to k iterations
+//! ([`UpdateMode::Device`]'s `iterations_per_submission`, [`DEFAULT_BATCH`] unless
+//! [`DEVICE_BATCH_VAR`] says otherwise): the device moves the vehicles where the next
+//! iteration's passes read them, and one read-back brings every iteration's sums and moves
+//! (`gpu/batch.rs`). The loop takes them one at a time (`Evaluations`) and runs its
+//! observers and stop rules on each as with one iteration per submission; a batch ends at
+//! an iteration whose observer reads the backend ([`Observer::needs_backend`]: frames) and
+//! at the last iteration, and after a stop inside a batch the rest is dropped and the
+//! final state evaluated once more, so that the backend holds it. Elsewhere
 //! the CPU updates the vehicles after the evaluation's round trip, and the mode says why.
 //!
 //! Iteration 0 is the initial state. The final state is evaluated once more, so the

@@ -33,12 +33,15 @@
 //!    by itself).
 //!
 //! The owner grid is copied back only when [`Backend::owners`] asks (frames, neighbours).
-//! [`Backend::evaluate_and_update`], what the simulation loop calls where
-//! `simulation::update_mode` allows, records the update stage (`update.rs`: the plain
-//! Lloyd or gradient law's next lattice positions and steps, bit for bit the CPU's
-//! `simulation::update`, where the device has `f64`) after `convert` in the same
-//! submission, and copies its output (16 bytes per vehicle) behind the values and status
-//! words, so an iteration with its update is still one submission and one map. After an
+//! [`Backend::evaluate_and_update_batch`], what the simulation loop calls where
+//! `simulation::update_mode` allows, records for each of up to [`batch::MAX_SLOTS`]
+//! iterations the stages above and the update stage (`update.rs`: the plain Lloyd or
+//! gradient law's next lattice positions and steps, bit for bit the CPU's
+//! `simulation::update`, where the device has `f64`) after `convert`, which leaves the
+//! next positions where the next iteration reads them; each iteration's values, status
+//! words and update output (68 bytes per vehicle and 12) go to its own region of one
+//! read-back buffer (`batch.rs`): k iterations are one upload, one submission and one map
+//! ([`Backend::evaluate_and_update`] is a batch of one). After an
 //! `evaluate_values`, [`GpuBackend::update_on_device`] runs the stage by itself (its test).
 //! With [`GpuBackend::enable_timestamps`] (as `covgrid bench` does), the assign and reduce
 //! passes and the bucket grid's build are timed with timestamp queries, resolved into the tail of the same read-back
@@ -97,7 +100,8 @@ pub struct Traffic {
     /// its map not yet done by an earlier wait (`upload::Fill::waited`).
     pub maps: u64,
     /// Fills of the persistent upload buffer, each copied to the stages' buffers by the
-    /// command encoder of the submission it belongs to: one per evaluation.
+    /// command encoder of the submission it belongs to: one per evaluation, or per batch
+    /// of evaluations (`batch.rs`).
     pub uploads: u64,
     /// Bytes written into the upload buffer.
     pub bytes_uploaded: u64,

@@ -17,7 +17,8 @@
 //! is recorded after `convert` in the iteration's own submission, and its output copied
 //! into the same read-back buffer as the values and status words, so that an iteration
 //! with its update is still one map ([`DeviceUpdate::encode`], then a copy of
-//! [`DeviceUpdate::moved`]).
+//! [`DeviceUpdate::moved`]). The stage also writes each vehicle's new lattice point over
+//! its position, where the next iteration of a batch reads it (`batch.rs`).
 //!
 //! [`Backend::evaluate_values`]: crate::backend::Backend::evaluate_values
 //! [`Backend::evaluate_and_update`]: crate::backend::Backend::evaluate_and_update
