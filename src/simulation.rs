@@ -992,6 +992,52 @@ mod tests {
             assert_eq!(eight.singles, 1);
         }
 
+        /// Rows without an opinion on the backend: [`Observer::needs_backend`]'s default.
+        struct Plain(Rows);
+
+        impl Observer for Plain {
+            fn iteration(&mut self, s: &IterationState, b: &mut dyn Backend) -> Result<()> {
+                self.0.iteration(s, b)
+            }
+        }
+
+        /// The batches of a run of `s` at `k` per submission seen by `observer`.
+        fn batches_with(s: &Scenario, k: u32, observer: &mut dyn Observer) -> Vec<usize> {
+            let mut b = StandIn {
+                cpu: CpuBackend::new(&s.problem, s.positions.len()),
+                scenario: s.clone(),
+                batches: Vec::new(),
+                singles: 0,
+                in_batch: false,
+            };
+            let mode = update_mode_with(s, &b, true).with_batch(k, s.positions.len());
+            simulate_with_mode(s, &mut b, observer, &AtomicBool::new(false), mode).unwrap();
+            b.batches
+        }
+
+        #[test]
+        fn an_observer_that_does_not_say_reads_the_backend_at_every_iteration() {
+            let s = scenario("law = \"lloyd\"\niterations = 5\ntolerance = 0.0");
+            assert_eq!(batches_with(&s, 8, &mut Plain(Rows::default())), [1; 6]);
+            assert_eq!(batches_with(&s, 8, &mut ()), [6]);
+        }
+
+        #[test]
+        fn each_slot_sees_its_own_time() {
+            let s = {
+                let text = "name = \"t\"\n[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\n[grid]\nresolution = 32\n[density]\nkind = \"expression\"\nexpr = \"1 + 0.9 * sin(6 * x + 4 * t)\"\n[control]\nlaw = \"lloyd\"\ndt = 0.3\niterations = 12\ntolerance = 0.0\n[vehicles]\ncount = 7\nseed = 5\n";
+                crate::scenario::parse(text, std::path::Path::new("<test>")).unwrap()
+            };
+            let one = run(&s, 1, &[], None);
+            let eight = run(&s, 8, &[], None);
+            assert!(same_run(&one, &eight), "{one:?}\n{eight:?}");
+            assert_eq!(eight.batches, [8, 5]);
+            // The density moves: a run at t = 0 throughout differs.
+            let mut frozen = s.clone();
+            frozen.file.control.dt = 0.0;
+            assert!(!same_run(&run(&frozen, 8, &[], None), &eight));
+        }
+
         #[test]
         fn the_run_comparison_sees_a_difference() {
             let s = scenario("law = \"lloyd\"\niterations = 6\ntolerance = 0.0");
