@@ -778,6 +778,18 @@ mod tests {
             in_batch: bool,
         }
 
+        impl StandIn {
+            fn new(s: &Scenario) -> StandIn {
+                StandIn {
+                    cpu: CpuBackend::new(&s.problem, s.positions.len()),
+                    scenario: s.clone(),
+                    batches: Vec::new(),
+                    singles: 0,
+                    in_batch: false,
+                }
+            }
+        }
+
         impl Backend for StandIn {
             fn name(&self) -> String {
                 "stand-in".into()
@@ -889,13 +901,7 @@ mod tests {
         /// A run with `k` per submission: its rows, result, owner grids read, the batches
         /// and single evaluations the stand-in saw, and its owner grid after the run.
         fn run(s: &Scenario, k: u32, frames: &[u32], interrupt_at: Option<u32>) -> Outcome {
-            let mut b = StandIn {
-                cpu: CpuBackend::new(&s.problem, s.positions.len()),
-                scenario: s.clone(),
-                batches: Vec::new(),
-                singles: 0,
-                in_batch: false,
-            };
+            let mut b = StandIn::new(s);
             let mode = update_mode_with(s, &b, true).with_batch(k, s.positions.len());
             let mut rows = Rows {
                 frames: frames.to_vec(),
@@ -1003,13 +1009,7 @@ mod tests {
 
         /// The batches of a run of `s` at `k` per submission seen by `observer`.
         fn batches_with(s: &Scenario, k: u32, observer: &mut dyn Observer) -> Vec<usize> {
-            let mut b = StandIn {
-                cpu: CpuBackend::new(&s.problem, s.positions.len()),
-                scenario: s.clone(),
-                batches: Vec::new(),
-                singles: 0,
-                in_batch: false,
-            };
+            let mut b = StandIn::new(s);
             let mode = update_mode_with(s, &b, true).with_batch(k, s.positions.len());
             simulate_with_mode(s, &mut b, observer, &AtomicBool::new(false), mode).unwrap();
             b.batches

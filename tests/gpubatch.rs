@@ -22,24 +22,8 @@ use covgrid::simulation::{
     self, simulate_with_mode, IterationState, Observer, RunResult, Stopped, UpdateMode,
 };
 
-use common::trace::{first_difference, Trace};
-use common::{scenario, update_gpu};
-
-/// The integer paths the device can run.
-fn paths(gpu: &Gpu) -> Vec<IntPath> {
-    let mut list = vec![IntPath::Emulated];
-    if gpu.has_int64() {
-        list.push(IntPath::Native);
-    }
-    list
-}
-
-/// A non-convex domain with an obstacle, `n` vehicles, and these tables' bodies.
-fn case(control: &str, density: &str, cost: &str, n: u32) -> Scenario {
-    scenario(&format!(
-        "[domain]\nboundary = [[0.0, 0.0], [1.5, 0.0], [1.5, 0.4], [0.7, 0.5], [0.9, 1.0], [0.0, 1.1]]\nobstacles = [[[0.2, 0.2], [0.4, 0.2], [0.3, 0.4]]]\n[grid]\nresolution = 96\n[density]\n{density}\n[cost]\n{cost}\n[control]\n{control}\n[vehicles]\ncount = {n}\nseed = 7\n"
-    ))
-}
+use common::trace::{case, first_difference, law_cases, paths, Trace};
+use common::update_gpu;
 
 /// What one run gave: its trace and result, the owner grid after it, and the backend's
 /// traffic over the run.
@@ -147,25 +131,8 @@ fn k_iterations_per_submission_give_the_same_trajectory_as_one() {
     let Some(gpu) = update_gpu(test) else {
         return;
     };
-    for (control, density, cost) in [
-        (
-            "law = \"lloyd\"\ngain = 0.9\niterations = 25\ntolerance = 0.0",
-            "kind = \"gaussian\"\ncomponents = [{ center = [0.5, 0.3], sigma = 0.3, weight = 1.0 }]",
-            "kind = \"squared\"",
-        ),
-        (
-            "law = \"gradient\"\ndt = 1.0\niterations = 25\ntolerance = 0.0",
-            "kind = \"uniform\"",
-            "kind = \"power\"\nexponent = 3.0",
-        ),
-        // A density that moves: each slot has its own t = k·dt.
-        (
-            "law = \"lloyd\"\ndt = 0.05\niterations = 25\ntolerance = 0.0",
-            "kind = \"expression\"\nexpr = \"1 + 0.5 * sin(3 * x + t)\"",
-            "kind = \"squared\"",
-        ),
-    ] {
-        let s = case(control, density, cost, 40);
+    for (control, density, cost) in law_cases(25) {
+        let s = case(&control, density, cost, 40);
         for runs in same_as_one(test, &gpu, &s, &[8, 3], &[], None) {
             let (one, eight) = (&runs[0], &runs[1]);
             assert_eq!(one.run.1.stopped, Stopped::Iterations, "{test}");

@@ -1,8 +1,51 @@
 //! Whole runs as bits, and the first difference between two: the comparator of the tests
-//! that run the same scenario two ways (`tests/gpuresident.rs`, `tests/gpubatch.rs`).
+//! that run the same scenario two ways (`tests/gpuresident.rs`, `tests/gpubatch.rs`), with
+//! their scenarios and the integer paths they run on.
 
 use covgrid::backend::{Backend, CellIntegrals};
+use covgrid::gpu::pipelines::IntPath;
+use covgrid::gpu::Gpu;
+use covgrid::scenario::Scenario;
 use covgrid::simulation::{IterationState, Observer, RunResult};
+
+/// The integer paths `gpu` runs: the emulated one, and the native one where it has it.
+pub fn paths(gpu: &Gpu) -> Vec<IntPath> {
+    let mut list = vec![IntPath::Emulated];
+    if gpu.has_int64() {
+        list.push(IntPath::Native);
+    }
+    list
+}
+
+/// A non-convex domain with an obstacle, `n` vehicles, and these tables' bodies.
+pub fn case(control: &str, density: &str, cost: &str, n: u32) -> Scenario {
+    super::scenario(&format!(
+        "[domain]\nboundary = [[0.0, 0.0], [1.5, 0.0], [1.5, 0.4], [0.7, 0.5], [0.9, 1.0], [0.0, 1.1]]\nobstacles = [[[0.2, 0.2], [0.4, 0.2], [0.3, 0.4]]]\n[grid]\nresolution = 96\n[density]\n{density}\n[cost]\n{cost}\n[control]\n{control}\n[vehicles]\ncount = {n}\nseed = 7\n"
+    ))
+}
+
+/// The laws the device updates, each as `[control]`, `[density]` and `[cost]` bodies with
+/// `iterations` and no tolerance: Lloyd over a Gaussian, the gradient law under a power
+/// cost, and Lloyd over a density that moves (each evaluation at its own t = k·dt).
+pub fn law_cases(iterations: u32) -> [(String, &'static str, &'static str); 3] {
+    [
+        (
+            format!("law = \"lloyd\"\ngain = 0.9\niterations = {iterations}\ntolerance = 0.0"),
+            "kind = \"gaussian\"\ncomponents = [{ center = [0.5, 0.3], sigma = 0.3, weight = 1.0 }]",
+            "kind = \"squared\"",
+        ),
+        (
+            format!("law = \"gradient\"\ndt = 1.0\niterations = {iterations}\ntolerance = 0.0"),
+            "kind = \"uniform\"",
+            "kind = \"power\"\nexponent = 3.0",
+        ),
+        (
+            format!("law = \"lloyd\"\ndt = 0.05\niterations = {iterations}\ntolerance = 0.0"),
+            "kind = \"expression\"\nexpr = \"1 + 0.5 * sin(3 * x + t)\"",
+            "kind = \"squared\"",
+        ),
+    ]
+}
 
 /// Every iteration a run reported, as bits.
 #[derive(Debug, Clone, Default, PartialEq)]
