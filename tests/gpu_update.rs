@@ -16,6 +16,7 @@ use covgrid::grid::LatticePoint;
 use covgrid::scenario::Scenario;
 use covgrid::simulation;
 
+use common::trace::paths;
 use common::{scenario, shared_gpu, skip, update_gpu};
 
 fn validate(capabilities: naga::valid::Capabilities) -> Result<(), String> {
@@ -139,13 +140,10 @@ fn the_device_update_equals_the_cpus_bit_for_bit_over_50_iterations() {
             20,
         ),
     ];
-    let mut paths = vec![IntPath::Emulated];
-    if gpu.has_int64() {
-        paths.push(IntPath::Native);
-    }
+    let int_paths = paths(&gpu);
     for (control, density, cost, n) in cases {
         let s = case(control, density, cost, n);
-        for &path in &paths {
+        for &path in &int_paths {
             let mut b =
                 GpuBackend::with_gpu_path(gpu.clone(), &s.problem, n as usize, path).unwrap();
             let (mismatch, moving) = compare(&mut b, &s, device_law(&s), 50);
@@ -175,11 +173,7 @@ fn the_device_rounds_lattice_coordinates_beyond_2_to_the_23_as_the_cpu() {
         h = d / 2.0
     ));
     assert!(s.problem.grid.lattice_extent()[0] > 1 << 23);
-    let mut paths = vec![IntPath::Emulated];
-    if gpu.has_int64() {
-        paths.push(IntPath::Native);
-    }
-    for path in paths {
+    for path in paths(&gpu) {
         let mut b = GpuBackend::with_gpu_path(gpu.clone(), &s.problem, 4, path).unwrap();
         let (mismatch, moving) = compare(&mut b, &s, DeviceLaw::Lloyd { gain: 1.0 }, 50);
         assert_eq!(mismatch, None, "{test}: {path:?}");
@@ -252,10 +246,7 @@ fn covgrid_info_says_whether_each_adapter_has_f64() {
         Ok(gpu) => gpu,
         Err(e) => return skip(test, &e),
     };
-    // `COVGRID_BIN` where the test executable was carried to another machine
-    // (scripts/gpu-check.sh), else the binary built beside it.
-    let bin =
-        std::env::var_os("COVGRID_BIN").unwrap_or_else(|| env!("CARGO_BIN_EXE_covgrid").into());
+    let bin = common::covgrid_bin();
     let o = std::process::Command::new(bin)
         .arg("info")
         .output()

@@ -326,8 +326,7 @@ fn bench_counts_one_map_per_batch() {
     let Some(_gpu) = update_gpu(test) else {
         return;
     };
-    let bin =
-        std::env::var_os("COVGRID_BIN").unwrap_or_else(|| env!("CARGO_BIN_EXE_covgrid").into());
+    let bin = common::covgrid_bin();
     let bench = |batch: &str| -> serde_json::Value {
         let o = std::process::Command::new(&bin)
             .args([
@@ -387,8 +386,7 @@ fn bench_counts_one_map_per_batch() {
 #[test]
 fn a_batch_size_that_is_not_a_number_is_refused() {
     let test = "a_batch_size_that_is_not_a_number_is_refused";
-    let bin =
-        std::env::var_os("COVGRID_BIN").unwrap_or_else(|| env!("CARGO_BIN_EXE_covgrid").into());
+    let bin = common::covgrid_bin();
     for bad in ["0", "eight", "-1"] {
         let o = std::process::Command::new(&bin)
             .args([

@@ -232,10 +232,7 @@ fn bench_json_names_the_update_and_its_transfers() {
     let Some(_gpu) = update_gpu(test) else {
         return;
     };
-    // `COVGRID_BIN` where the test executable was carried to another machine
-    // (scripts/gpu-check.sh), else the binary built beside it.
-    let bin =
-        std::env::var_os("COVGRID_BIN").unwrap_or_else(|| env!("CARGO_BIN_EXE_covgrid").into());
+    let bin = common::covgrid_bin();
     let bench = |device_update: &str| -> serde_json::Value {
         let o = std::process::Command::new(&bin)
             .args([

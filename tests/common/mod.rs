@@ -418,6 +418,12 @@ impl Drop for TempDir {
     }
 }
 
+/// The covgrid binary: `COVGRID_BIN` where the test executable was carried to another
+/// machine (scripts/gpu-check.sh), else the one built beside it.
+pub fn covgrid_bin() -> std::ffi::OsString {
+    std::env::var_os("COVGRID_BIN").unwrap_or_else(|| env!("CARGO_BIN_EXE_covgrid").into())
+}
+
 /// The shared device when it can run the update stage; otherwise `None`, with the skip
 /// reported (a failure with `COVGRID_REQUIRE_GPU=1`).
 pub fn update_gpu(test: &str) -> Option<Gpu> {
