@@ -38,6 +38,7 @@ use crate::geometry::{
 };
 use crate::grid::LatticePoint;
 
+use super::owned::{self, Inside};
 use super::split::{self, Buckets, PAD};
 
 /// The lattice-snapped domain in cell coordinates: the boundary polygon first, then the
@@ -143,32 +144,59 @@ pub fn vehicle_moments(
         lattice,
         alive,
         buckets,
+        None,
         || (),
         |_, poly, o| Moments::of_polygon(poly, o),
     )
+    .0
 }
 
 /// [`vehicle_moments`] with each polygon's moments about the vehicle taken by `of`
 /// (a worker's buffers from `init`, the polygon, the vehicle's position in cell units):
 /// the vehicles in bucket order, so that neighbours (which share edges) follow each other.
+/// With `inside`, also each vehicle's count of the centres in the domain it owns, from the
+/// same Voronoi polygon (`owned.rs`; at least the true count, see there); empty without.
 pub fn vehicle_integrals<S>(
     domain: &Domain,
     lattice: &[LatticePoint],
     alive: &[bool],
     buckets: &Buckets,
+    inside: Option<&Inside>,
     init: impl Fn() -> S + Sync + Send,
     of: impl Fn(&mut S, &[DVec2], DVec2) -> Moments + Sync,
-) -> Vec<Moments> {
+) -> (Vec<Moments>, Vec<u32>) {
     let (w, h) = (domain.width, domain.height);
     let order = buckets.members();
-    let found: Vec<Moments> = order
+    let found: Vec<(Moments, u32)> = order
         .par_iter()
         .map_init(
-            || (Vec::new(), (Vec::new(), Vec::new()), init()),
-            |(halves, scratch, buffers), &v| {
+            || {
+                let near = (Vec::new(), Vec::new(), Vec::new());
+                (Vec::new(), (Vec::new(), Vec::new()), init(), near)
+            },
+            |(halves, scratch, buffers, (labels, near, bounds)), &v| {
                 halves.clear();
-                let cell =
-                    split::voronoi_cell_with(v, lattice, buckets, w, h, |half| halves.push(*half));
+                near.clear();
+                let cell = split::voronoi_cell_seen(
+                    v,
+                    lattice,
+                    buckets,
+                    w,
+                    h,
+                    labels,
+                    |u, half, worst| {
+                        if worst > 0.0 {
+                            halves.push(*half);
+                        }
+                        if worst > -owned::NEAR * half.normal.length() {
+                            near.push(u);
+                        }
+                    },
+                );
+                let cells = inside.map_or(0, |inside| {
+                    owned::bounds(v, lattice, &cell, near, bounds);
+                    owned::count(lattice[v as usize], &cell, bounds, inside, w, h)
+                });
                 halves.extend(grid_halves(w, h));
                 // The Voronoi cell within the grid.
                 let (mut a, mut b) = (cell, Vec::new());
@@ -177,16 +205,21 @@ pub fn vehicle_integrals<S>(
                     std::mem::swap(&mut a, &mut b);
                 }
                 let o = split::cell_point(lattice[v as usize]);
-                domain.integrate(&a, halves, scratch, |poly| of(buffers, poly, o))
+                let m = domain.integrate(&a, halves, scratch, |poly| of(buffers, poly, o));
+                (m, cells)
             },
         )
         .collect();
-    let mut out = vec![Moments::default(); lattice.len()];
-    for (&v, m) in order.iter().zip(found) {
+    let mut moments = vec![Moments::default(); lattice.len()];
+    let mut counts = vec![0; if inside.is_some() { lattice.len() } else { 0 }];
+    for (&v, (m, cells)) in order.iter().zip(found) {
         debug_assert!(alive[v as usize]);
-        out[v as usize] = m;
+        moments[v as usize] = m;
+        if let Some(c) = counts.get_mut(v as usize) {
+            *c = cells;
+        }
     }
-    out
+    (moments, counts)
 }
 
 #[cfg(test)]

@@ -62,6 +62,15 @@
 //! default) it does the same with the same polygons, integrating φ per cell over them by
 //! Green's theorem from per-row block sums of φ made once per run (`green.rs`).
 //!
+//! On both per-vehicle paths the backend's own pass over the grid does not run
+//! ([`Exact::alone`], [`ExactBackend`]): the cell counts (centres in the domain owned,
+//! the centre rule's) come from the same Voronoi polygons by exact integer bisector
+//! tests per row (`owned.rs`), checked to add up to the centres in the domain; the owner
+//! grid is the backend's, evaluated at the last positions only when asked for. The
+//! backend's checks of φ on the cells it counts are made once per run instead (a static
+//! density; `alone_inside`); where one fails, where a vehicle is outside the grid, or
+//! where the counts do not add up, the backend's pass runs as on the other paths.
+//!
 //! Only the L2 norm is supported (the Voronoi cells of L1 and L∞ are not polygons of
 //! bisector half-planes); `Problem::quadrature` is refused with another norm when the
 //! scenario is built.
@@ -71,6 +80,7 @@ pub mod coverage;
 pub mod edges;
 pub mod green;
 pub mod halfsquare;
+pub mod owned;
 pub mod split;
 
 use std::sync::Mutex;
@@ -153,6 +163,10 @@ pub struct Exact {
     /// φ and its row sums, for the per-vehicle path of a static density that is not
     /// uniform under f = x² (`green.rs`); `None` otherwise.
     rows: Option<green::RowSums>,
+    /// On the per-vehicle path, the centres in the domain when the stage can stand in for
+    /// the backend's pass ([`Exact::alone`]: no inside cell's φ that the backend would
+    /// refuse); `None` otherwise.
+    alone: Option<owned::Inside>,
 }
 
 fn bit(bits: &[u64], k: u32) -> bool {
@@ -202,6 +216,7 @@ impl Exact {
             } else {
                 Some(green::RowSums::new(w, h, phi_table(problem, &domain)?))
             };
+            let alone = alone_inside(problem, rows.as_ref());
             return Ok(Exact {
                 problem: problem.clone(),
                 coverage: Coverage::default(),
@@ -214,6 +229,7 @@ impl Exact {
                 per_vehicle,
                 domain,
                 rows,
+                alone,
             });
         }
         let mask = rasterize::rasterize(&params, &problem.edges, &problem.polygon_starts);
@@ -281,6 +297,7 @@ impl Exact {
                 problem.grid.height,
             ),
             rows: None,
+            alone: None,
         })
     }
 
@@ -299,7 +316,9 @@ impl Exact {
     pub fn cell_bytes(&self) -> u64 {
         let marks = self.marks.lock().unwrap_or_else(|e| e.into_inner()).len();
         let rows = self.rows.as_ref().map_or(0, green::RowSums::bytes);
-        (8 * (self.inside.len() + self.boundary.len()) + 4 * self.phi.len() + marks + rows) as u64
+        let alone = self.alone.as_ref().map_or(0, owned::Inside::bytes);
+        (8 * (self.inside.len() + self.boundary.len()) + 4 * self.phi.len() + marks + rows + alone)
+            as u64
     }
 
     /// How many special cells the last [`Exact::correct`] took by each path.
@@ -331,6 +350,51 @@ impl Exact {
         lattice: &[LatticePoint],
         time: f64,
     ) -> Result<Vec<FixedCellSums>> {
+        let (deltas, _) = self.deltas(lattice, time, None)?;
+        self.finish(fixed, lattice, time, &deltas)
+    }
+
+    /// Every vehicle's exact sums and its count of the centres in the domain it owns (the
+    /// centre rule's, `FixedCellSums::cells`) for `lattice` at `time`, without the
+    /// backend's sums: on the per-vehicle paths, from the polygons (`owned.rs` for the
+    /// counts). `None` where the backend's pass is needed: on the other paths, where the
+    /// backend would refuse a cell's φ, for a vehicle outside the grid (whose cells' values
+    /// the backend checks against their ranges), and when the counts do not add up to the
+    /// centres in the domain (then some count is not exact; `owned.rs`).
+    pub fn alone(&self, lattice: &[LatticePoint], time: f64) -> Result<Option<Vec<FixedCellSums>>> {
+        let Some(inside) = &self.alone else {
+            return Ok(None);
+        };
+        let [ex, ey] = self.problem.grid.lattice_extent();
+        if lattice
+            .iter()
+            .any(|p| p[0] < 0 || p[1] < 0 || p[0] > ex || p[1] > ey)
+        {
+            return Ok(None);
+        }
+        let (deltas, counts) = self.deltas(lattice, time, Some(inside))?;
+        let total: u64 = counts.iter().map(|&c| u64::from(c)).sum();
+        if total != self.problem.cells_inside() {
+            return Ok(None);
+        }
+        let fixed: Vec<FixedCellSums> = counts
+            .iter()
+            .map(|&cells| FixedCellSums {
+                sums: [0; SUM_COUNT],
+                cells,
+            })
+            .collect();
+        self.finish(&fixed, lattice, time, &deltas).map(Some)
+    }
+
+    /// Each vehicle's corrections (on the per-vehicle path its whole sums), and with
+    /// `inside` (the per-vehicle path only) its count of owned centres in the domain.
+    fn deltas(
+        &self,
+        lattice: &[LatticePoint],
+        time: f64,
+        inside: Option<&owned::Inside>,
+    ) -> Result<(Vec<Delta>, Vec<u32>)> {
         let problem = &self.problem;
         let grid = &problem.grid;
         let mut params = problem.params(lattice.len() as u32);
@@ -338,19 +402,30 @@ impl Exact {
         let alive = split::alive(lattice);
         let buckets = split::Buckets::new(lattice, grid.width, grid.height, &alive);
         let whole = self.per_vehicle;
+        let mut counts = Vec::new();
         let deltas = if whole {
             // Every vehicle's Voronoi cell clipped to the domain, from polygons.
-            let moments = match &self.rows {
-                None => clipped::vehicle_moments(&self.domain, lattice, &alive, &buckets),
+            let (moments, cells) = match &self.rows {
+                None => clipped::vehicle_integrals(
+                    &self.domain,
+                    lattice,
+                    &alive,
+                    &buckets,
+                    inside,
+                    || (),
+                    |_, poly, o| Moments::of_polygon(poly, o),
+                ),
                 Some(rows) => clipped::vehicle_integrals(
                     &self.domain,
                     lattice,
                     &alive,
                     &buckets,
+                    inside,
                     green::Scratch::default,
                     |scratch, poly, o| rows.moments_with(poly, o, scratch),
                 ),
             };
+            counts = cells;
             self.set_counts(PathCounts {
                 polygons: buckets.members().len(),
                 ..PathCounts::default()
@@ -375,13 +450,29 @@ impl Exact {
             });
             deltas
         };
+        Ok((deltas, counts))
+    }
+
+    /// The backend's sums `fixed` with `deltas` applied (on the per-vehicle path replaced
+    /// by them, the cell counts kept), back in fixed point; an error for a sum out of range.
+    fn finish(
+        &self,
+        fixed: &[FixedCellSums],
+        lattice: &[LatticePoint],
+        time: f64,
+        deltas: &[Delta],
+    ) -> Result<Vec<FixedCellSums>> {
+        let problem = &self.problem;
+        let mut params = problem.params(lattice.len() as u32);
+        params.time = time as f32;
+        let whole = self.per_vehicle;
         let squared = params.cost_kind == cost_kind::SQUARED;
         let bits = |k: usize| problem.scales[QUANTITY_OF_SUM[k]].fraction_bits;
         // Within the 128-bit range with room to spare, as the backends' sums.
         let limits: [f64; SUM_COUNT] = std::array::from_fn(|k| 2f64.powi(126 - bits(k)));
         fixed
             .iter()
-            .zip(&deltas)
+            .zip(deltas)
             .enumerate()
             .map(|(v, (f, d))| {
                 let mut out = *f;
@@ -684,6 +775,41 @@ fn phi_table(problem: &Problem, domain: &clipped::Domain) -> Result<Vec<f32>> {
     Ok(phi)
 }
 
+/// The centres in the domain, for [`Exact::alone`], when no centre in the domain has a φ
+/// the backends would refuse: negative, not finite, or too large for its cells' values at
+/// any distance within the grid (φ, φ times an offset, φ·d², 2φ times an offset, d at most
+/// the grid's diagonal; `cpu::reduce`'s checks, which the backends make every iteration
+/// and which, for a static density and vehicles in the grid, then cannot fail). `None`
+/// otherwise: the backend's pass runs and reports such a cell as it would without the
+/// stage.
+fn alone_inside(problem: &Problem, rows: Option<&green::RowSums>) -> Option<owned::Inside> {
+    let params = problem.params(0);
+    let w = problem.grid.width;
+    let mask = rasterize::rasterize(&params, &problem.edges, &problem.polygon_starts);
+    let uniform = density_at(&params, &problem.density, 0, 0);
+    let mut largest = 0f32;
+    for (k, _) in mask.iter().enumerate().filter(|(_, &o)| o != OUTSIDE) {
+        let (i, j) = (k as u32 % w, k as u32 / w);
+        let phi = match rows {
+            // The table holds 0 for a bad φ outside the domain: look again.
+            Some(rows) if rows.phi(i, j) != 0.0 => rows.phi(i, j),
+            Some(_) => density_at(&params, &problem.density, i, j),
+            None => uniform,
+        };
+        if density_is_bad(phi) {
+            return None;
+        }
+        largest = largest.max(phi);
+    }
+    let d = f64::from(w).hypot(f64::from(problem.grid.height));
+    let bound = [1.0, d, d, d * d, 2.0 * d, 2.0 * d];
+    let fits = (0..SUM_COUNT).all(|k| {
+        let limit = problem.scales[QUANTITY_OF_SUM[k]].limit_bits;
+        f64::from(largest) * bound[k] * (1.0 + 1e-6) < 2f64.powi(limit)
+    });
+    fits.then(|| owned::Inside::new(&mask, w))
+}
+
 /// Buffers one worker reuses from cell to cell.
 #[derive(Default)]
 struct Scratch {
@@ -755,12 +881,20 @@ fn part_values(params: &Params, problem: &Problem, phi: f64, m: &Moments) -> [f6
     ]
 }
 
-/// Any backend, with its sums corrected to exact cell geometry.
+/// Any backend, with its sums corrected to exact cell geometry. Where the stage computes
+/// every vehicle's sums and cell count itself ([`Exact::alone`]) the backend's pass does
+/// not run; the owner grid is then the backend's at the last positions, evaluated when
+/// asked for.
 pub struct ExactBackend<B: ?Sized = dyn Backend + Send> {
     inner: Box<B>,
     exact: Exact,
     time: f64,
     stage_ms: f64,
+    /// The positions and time of the last `evaluate`, when the backend has not evaluated
+    /// them (its owner grid is then not theirs).
+    pending: Option<(Vec<LatticePoint>, f64)>,
+    /// How many times the backend's pass ran.
+    inner_passes: u64,
 }
 
 impl<B: Backend + ?Sized> ExactBackend<B> {
@@ -771,7 +905,15 @@ impl<B: Backend + ?Sized> ExactBackend<B> {
             exact: Exact::new(problem)?,
             time: 0.0,
             stage_ms: 0.0,
+            pending: None,
+            inner_passes: 0,
         })
+    }
+
+    /// How many times the backend's own pass ran (each `evaluate` off the per-vehicle
+    /// paths, each `owners` after an `evaluate` that did not run it).
+    pub fn inner_passes(&self) -> u64 {
+        self.inner_passes
     }
 }
 
@@ -790,6 +932,14 @@ impl<B: Backend + ?Sized> Backend for ExactBackend<B> {
     }
 
     fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedCellSums>> {
+        let start = std::time::Instant::now();
+        if let Some(out) = self.exact.alone(positions, self.time)? {
+            self.stage_ms = start.elapsed().as_secs_f64() * 1e3;
+            self.pending = Some((positions.to_vec(), self.time));
+            return Ok(out);
+        }
+        self.pending = None;
+        self.inner_passes += 1;
         let fixed = self.inner.evaluate(positions)?;
         let start = std::time::Instant::now();
         let out = self.exact.correct(&fixed, positions, self.time);
@@ -798,19 +948,34 @@ impl<B: Backend + ?Sized> Backend for ExactBackend<B> {
     }
 
     fn owners(&mut self) -> Result<Vec<u32>> {
+        if let Some((positions, time)) = self.pending.take() {
+            // The backend's pass at the last positions, for its owner grid.
+            self.inner.set_time(time);
+            self.inner_passes += 1;
+            let done = self.inner.evaluate(&positions);
+            self.inner.set_time(self.time);
+            if let Err(e) = done {
+                self.pending = Some((positions, time));
+                return Err(e);
+            }
+        }
         self.inner.owners()
     }
 
     fn stage_times(&self) -> Vec<(&'static str, f64)> {
-        let mut t = self.inner.stage_times();
+        let mut t = if self.pending.is_some() {
+            // The backend's pass did not run.
+            Vec::new()
+        } else {
+            self.inner.stage_times()
+        };
         t.push(("exact", self.stage_ms));
         t
     }
 
     fn state_bytes(&self, cells: usize, vehicles: usize) -> (u64, u64) {
         let (c, v) = self.inner.state_bytes(cells, vehicles);
-        // The per-cell tables (none on the per-vehicle path); the crossed cells are
-        // O(perimeter).
+        // The per-cell tables; the crossed cells are O(perimeter).
         (c + self.exact.cell_bytes(), v)
     }
 }

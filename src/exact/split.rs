@@ -236,6 +236,35 @@ pub fn voronoi_cell_labelled(
     labels: &mut Vec<u32>,
     mut cut: impl FnMut(&HalfPlane),
 ) -> Vec<DVec2> {
+    voronoi_cell_seen(
+        v,
+        lattice,
+        buckets,
+        width,
+        height,
+        labels,
+        |_, half, worst| {
+            if worst > 0.0 {
+                cut(half);
+            }
+        },
+    )
+}
+
+/// [`voronoi_cell_labelled`], calling `seen(u, half, worst)` for every vehicle `u` whose
+/// bisector half-plane `half` was tested against the cell, with the largest
+/// [`HalfPlane::side`] of the cell's vertices then (`> 0`: it cut the cell). A vehicle
+/// never tested lies farther than twice the cell's reach: its bisector misses the cell
+/// by more than [`PAD`] / 2.
+pub fn voronoi_cell_seen(
+    v: u32,
+    lattice: &[LatticePoint],
+    buckets: &Buckets,
+    width: u32,
+    height: u32,
+    labels: &mut Vec<u32>,
+    mut seen: impl FnMut(u32, &HalfPlane, f64),
+) -> Vec<DVec2> {
     let p = cell_point(lattice[v as usize]);
     let (w, h) = (f64::from(width) + 1.0, f64::from(height) + 1.0);
     let mut poly = vec![
@@ -268,13 +297,16 @@ pub fn voronoi_cell_labelled(
             let pu = cell_point(lattice[u as usize]);
             if u != v && lattice[u as usize] != q && !poly.is_empty() && (pu - p).length() <= far {
                 let half = HalfPlane::nearer(p, pu);
+                let worst = poly
+                    .iter()
+                    .fold(f64::NEG_INFINITY, |m, &c| m.max(half.side(c)));
                 // A half-plane with every vertex inside leaves the cell as it is.
-                if poly.iter().any(|&c| half.side(c) > 0.0) {
+                if worst > 0.0 {
                     clip_labelled(&poly, labels, &half, u, &mut next, &mut next_labels);
                     std::mem::swap(&mut poly, &mut next);
                     std::mem::swap(labels, &mut next_labels);
-                    cut(&half);
                 }
+                seen(u, &half, worst);
             }
         });
         if !more {
