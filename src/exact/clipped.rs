@@ -171,10 +171,10 @@ pub fn vehicle_integrals<S>(
         .par_iter()
         .map_init(
             || {
-                let near = (Vec::new(), Vec::new(), Vec::new());
+                let near = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
                 (Vec::new(), (Vec::new(), Vec::new()), init(), near)
             },
-            |(halves, scratch, buffers, (labels, near, bounds)), &v| {
+            |(halves, scratch, buffers, (labels, near, bounds, rows)), &v| {
                 halves.clear();
                 near.clear();
                 let cell = split::voronoi_cell_seen(
@@ -195,7 +195,7 @@ pub fn vehicle_integrals<S>(
                 );
                 let cells = inside.map_or(0, |inside| {
                     owned::bounds(v, lattice, &cell, near, bounds);
-                    owned::count(lattice[v as usize], &cell, bounds, inside, w, h)
+                    owned::count(lattice[v as usize], &cell, bounds, inside, (w, h), rows)
                 });
                 halves.extend(grid_halves(w, h));
                 // The Voronoi cell within the grid.

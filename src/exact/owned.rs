@@ -10,7 +10,8 @@
 //! In row `r` (centre `y` fixed) it bounds the column `i` of the centre
 //! `x = i·2^16 + 2^15` from one side (`D_x ≠ 0`) or keeps or drops the whole row
 //! (`D_x = 0`); the bound is a floor division of 128-bit integers, estimated in `f64` and
-//! corrected by exact products. The columns `v` owns in a row are the intersection of those
+//! corrected by exact products once per vehicle pair, then moved from row to row by the
+//! quotient and remainder of the row step (integer adds). The columns `v` owns in a row are the intersection of those
 //! bounds over every other vehicle: an interval, since each bound is a half-line.
 //!
 //! Only the vehicles whose bisectors come near `v`'s Voronoi polygon (`split.rs`) are
@@ -150,28 +151,62 @@ pub fn bounds(
     }
 }
 
-/// `⌊t / a⌋` clamped to `[min, max]`, for `a > 0`: the `f64` `estimate` of `t / a`
-/// corrected by exact products.
-fn floor_div(t: i128, a: i128, estimate: f64, min: i64, max: i64) -> i64 {
-    let mut q = estimate.floor().clamp(min as f64, max as f64) as i64;
-    while q > min && a * i128::from(q) > t {
+/// `⌊t / a⌋` for `a > 0` (a quotient within `i64`): the `f64` quotient corrected by exact
+/// products.
+fn floor_div(t: i128, a: i64) -> i64 {
+    let a128 = i128::from(a);
+    let mut q = (t as f64 / a as f64).floor() as i64;
+    while a128 * i128::from(q) > t {
         q -= 1;
     }
-    while q < max && a * (i128::from(q) + 1) <= t {
+    while a128 * (i128::from(q) + 1) <= t {
         q += 1;
     }
     q
 }
 
+/// `⌊t / a⌋` row after row, `t` growing by `dt` each row: the quotient and remainder moved
+/// by those of `dt` (integer adds, no division per row).
+struct Steps {
+    q: i64,
+    rem: i64,
+    a: i64,
+    q_step: i64,
+    rem_step: i64,
+}
+
+impl Steps {
+    fn new(t: i128, dt: i128, a: i64) -> Steps {
+        let (q, q_step) = (floor_div(t, a), floor_div(dt, a));
+        Steps {
+            q,
+            rem: (t - i128::from(a) * i128::from(q)) as i64,
+            a,
+            q_step,
+            rem_step: (dt - i128::from(a) * i128::from(q_step)) as i64,
+        }
+    }
+
+    fn next(&mut self) {
+        self.q += self.q_step;
+        self.rem += self.rem_step;
+        if self.rem >= self.a {
+            self.rem -= self.a;
+            self.q += 1;
+        }
+    }
+}
+
 /// How many centres in the domain (`inside`) vehicle `v` at `p` (lattice) owns on a
-/// `width` × `height` grid, given its Voronoi polygon `poly` and its `bounds`.
+/// `width` × `height` grid, given its Voronoi polygon `poly` and its `bounds`; `rows` is
+/// a buffer.
 pub fn count(
     p: LatticePoint,
     poly: &[DVec2],
     bounds: &[Bound],
     inside: &Inside,
-    width: u32,
-    height: u32,
+    (width, height): (u32, u32),
+    rows: &mut Vec<(i64, i64)>,
 ) -> u32 {
     if poly.len() < 3 {
         return 0;
@@ -187,46 +222,55 @@ pub fn count(
     if first > last {
         return 0;
     }
-    let s = i128::from(SUBCELL);
-    let (px, py) = (i64::from(p[0]), i64::from(p[1]));
+    let (first, last) = (first as i64, last as i64);
     let right = i64::from(width) - 1;
-    let mut total = 0;
-    for r in first as u32..=last as u32 {
-        let y = f64::from(r) + 0.5;
-        let yp = i64::from(Grid::centre_lattice(r)) - py;
-        let (mut lo, mut hi) = (0i64, right);
-        for b in bounds.iter().filter(|b| b.low <= y && y <= b.high) {
-            // v keeps column i when a·i < t (a·i ≤ t with ties kept), a = 2·2^16·D_x,
-            // t = |D|² − 2 y' D_y − 2 D_x (2^15 − p_x).
-            let (dx, dy) = (i128::from(b.dx), i128::from(b.dy));
-            let t = dx * dx + dy * dy
-                - 2 * i128::from(yp) * dy
-                - 2 * dx * (s / 2 - i128::from(px))
-                - i128::from(!b.keeps_ties);
-            let a = 2 * s * dx;
-            let estimate = {
-                let (dx, dy) = (b.dx as f64, b.dy as f64);
-                let t = dx * dx + dy * dy
-                    - 2.0 * yp as f64 * dy
-                    - 2.0 * dx * (SUBCELL as f64 / 2.0 - px as f64);
-                t / (2.0 * SUBCELL as f64 * dx)
-            };
-            match b.dx.signum() {
-                1 => hi = hi.min(floor_div(t, a, estimate, -1, right)),
-                // a·i ≤ t with a < 0: i ≥ −⌊t / −a⌋.
-                -1 => lo = lo.max(-floor_div(t, -a, -estimate, -(right + 1), 1)),
-                _ => {
-                    if t < 0 {
-                        hi = -1;
-                    }
-                }
+    rows.clear();
+    rows.resize((last - first + 1) as usize, (0, right));
+    let s = i128::from(SUBCELL);
+    let (px, py) = (i128::from(p[0]), i128::from(p[1]));
+    for b in bounds {
+        // Its rows: centres from `b.low` to `b.high`.
+        let r0 = ((b.low - 0.5).ceil() as i64).max(first);
+        let r1 = ((b.high - 0.5).floor() as i64).min(last);
+        if r0 > r1 {
+            continue;
+        }
+        // v keeps column i of row r when a·i < t (a·i ≤ t with ties kept), a = 2·2^16·D_x,
+        // t = |D|² − 2 y' D_y − 2 D_x (2^15 − p_x), y' the centre's height from p (lattice).
+        let (dx, dy) = (i128::from(b.dx), i128::from(b.dy));
+        let yp = i128::from(Grid::centre_lattice(r0 as u32)) - py;
+        let t = dx * dx + dy * dy - 2 * yp * dy - 2 * dx * (s / 2 - px) - i128::from(!b.keeps_ties);
+        // One row up: y' grows by 2^16.
+        let dt = -2 * s * dy;
+        let span = &mut rows[(r0 - first) as usize..=(r1 - first) as usize];
+        let a = 2 * SUBCELL * b.dx;
+        if a > 0 {
+            let mut steps = Steps::new(t, dt, a);
+            for row in span {
+                row.1 = row.1.min(steps.q);
+                steps.next();
             }
-            if lo > hi {
-                break;
+        } else if a < 0 {
+            // a·i ≤ t with a < 0: i ≥ −⌊t / −a⌋.
+            let mut steps = Steps::new(t, dt, -a);
+            for row in span {
+                row.0 = row.0.max(-steps.q);
+                steps.next();
+            }
+        } else {
+            let mut t = t;
+            for row in span {
+                if t < 0 {
+                    row.1 = -1;
+                }
+                t += dt;
             }
         }
+    }
+    let mut total = 0;
+    for (r, &(lo, hi)) in (first..).zip(rows.iter()) {
         if lo <= hi {
-            total += inside.count(r, lo as u32, hi as u32);
+            total += inside.count(r as u32, lo as u32, hi as u32);
         }
     }
     total
@@ -296,7 +340,14 @@ mod tests {
             );
             let mut b = Vec::new();
             bounds(v, lattice, &poly, &near, &mut b);
-            counts[v as usize] = count(lattice[v as usize], &poly, &b, inside, w, h);
+            counts[v as usize] = count(
+                lattice[v as usize],
+                &poly,
+                &b,
+                inside,
+                (w, h),
+                &mut Vec::new(),
+            );
             all_bounds[v as usize] = b;
             polys[v as usize] = poly;
         }
@@ -369,7 +420,14 @@ mod tests {
             for k in 0..bounds[v].len() {
                 let mut fewer = bounds[v].clone();
                 fewer.remove(k);
-                let c = count(lattice[v], &polys[v], &fewer, &inside, w, h);
+                let c = count(
+                    lattice[v],
+                    &polys[v],
+                    &fewer,
+                    &inside,
+                    (w, h),
+                    &mut Vec::new(),
+                );
                 assert!(c >= counts[v]);
                 if c > counts[v] {
                     larger += 1;
