@@ -56,6 +56,19 @@ fn cell_weights(t: f64) -> [f64; 3] {
     [1.0, t + 0.5, t * t + t + 1.0 / 3.0]
 }
 
+/// [`cell_weights`] m = 1, 2 of the cells of a block about its start (`t` = 0 to
+/// [`BLOCK`] − 1), exact in `f64` but for the thirds.
+const IN_BLOCK: [[f64; 2]; BLOCK as usize] = {
+    let mut w = [[0.0; 2]; BLOCK as usize];
+    let mut t = 0;
+    while t < BLOCK as usize {
+        let x = t as f64;
+        w[t] = [x + 0.5, x * x + x + 1.0 / 3.0];
+        t += 1;
+    }
+    w
+};
+
 /// φ per cell and its per-row block sums, for a static density (once per run).
 #[derive(Debug, Clone, Default)]
 pub struct RowSums {
@@ -127,19 +140,25 @@ impl RowSums {
             s[1] += b[1] + e * b[0];
             s[2] += b[2] + e * (2.0 * b[1] + e * b[0]);
         }
-        let row = &self.phi[(r * self.width) as usize..((r + 1) * self.width) as usize];
+        // The cells about the block's start (weights from a table), shifted to x0 once.
+        let row = &self.phi[(r * self.width + start) as usize..(r * self.width + end) as usize];
         let (cells, sign) = if back {
-            (c..end, -1.0)
+            (&row[(c - start) as usize..], -1.0)
         } else {
-            (start..c, 1.0)
+            (&row[..(c - start) as usize], 1.0)
         };
-        for j in cells {
-            let f = sign * f64::from(row[j as usize]);
-            let w = cell_weights(f64::from(j - x0));
-            s[0] += f * w[0];
-            s[1] += f * w[1];
-            s[2] += f * w[2];
+        let first = if back { c - start } else { 0 } as usize;
+        let mut q = [0.0; 3];
+        for (f, w) in cells.iter().zip(&IN_BLOCK[first..]) {
+            let f = f64::from(*f);
+            q[0] += f;
+            q[1] += f * w[0];
+            q[2] += f * w[1];
         }
+        let e = f64::from(start - x0);
+        s[0] += sign * q[0];
+        s[1] += sign * (q[1] + e * q[0]);
+        s[2] += sign * (q[2] + e * (2.0 * q[1] + e * q[0]));
         s
     }
 
