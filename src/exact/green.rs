@@ -191,24 +191,19 @@ impl RowSums {
         // 2. The fresh prefixes: first one read of each one's table lines in a tight loop
         // (their cache misses overlap, where the prefixes' own loops would take them one
         // after another), then the prefixes.
-        let steps = |k: usize| {
-            k > 0 && {
-                let (a, b) = (&pieces[k - 1], &pieces[k]);
-                a.row == b.row && a.col.abs_diff(b.col) <= 1
-            }
-        };
         let mut touch = 0.0;
-        for k in (0..pieces.len()).filter(|&k| !steps(k)) {
-            let (r, c) = (pieces[k].row, pieces[k].col);
+        for piece in pieces.iter().filter(|p| !p.steps) {
+            let (r, c) = (piece.row, piece.col);
             let block = r as usize * self.blocks_x + (c / BLOCK) as usize;
             touch += self.phi(c, r) + self.blocks[block][0] as f32;
         }
         std::hint::black_box(touch);
         fresh.clear();
         fresh.extend(
-            (0..pieces.len())
-                .filter(|&k| !steps(k))
-                .map(|k| self.prefix(pieces[k].row, pieces[k].col, x0)),
+            pieces
+                .iter()
+                .filter(|p| !p.steps)
+                .map(|p| self.prefix(p.row, p.col, x0)),
         );
         // 3. Each piece's integrals, the prefix moved by one cell along a row.
         let mut fresh = fresh.iter().copied();
@@ -217,7 +212,7 @@ impl RowSums {
         for k in 0..pieces.len() {
             let piece = &pieces[k];
             let (r, c) = (piece.row, piece.col);
-            if steps(k) {
+            if piece.steps {
                 let before = pieces[k - 1].col;
                 let (j, sign) = if c > before { (before, 1.0) } else { (c, -1.0) };
                 if c != before {
@@ -310,9 +305,15 @@ impl RowSums {
                 let half = 0.5 * (y_next - y);
                 let g = half * GAUSS;
                 let y = [mid - g, mid + g];
+                // The prefix moves by one cell from the piece before (listed just before,
+                // of this edge or the last).
+                let steps = out
+                    .last()
+                    .is_some_and(|p| p.row == row && p.col.abs_diff(col) <= 1);
                 out.push(Piece {
                     row,
                     col,
+                    steps,
                     weight: sign * half,
                     y,
                     e: y.map(|y| x_at(y) - f64::from(col)),
@@ -339,12 +340,16 @@ pub struct Scratch {
     fresh: Vec<[f64; 3]>,
 }
 
-/// A piece of an edge within one cell: its row and column, the Gauss weight (half its
+/// A piece of an edge within one cell: its row and column, whether it follows the one
+/// before, the Gauss weight (half its
 /// `dy`, signed by the direction of travel), the Gauss points' `y` and their `x − col`.
 #[derive(Debug, Clone, Copy)]
 struct Piece {
     row: u32,
     col: u32,
+    /// Whether the prefix steps from the piece before (same row, at most one column off)
+    /// instead of being taken afresh.
+    steps: bool,
     weight: f64,
     y: [f64; 2],
     e: [f64; 2],
