@@ -56,6 +56,19 @@ fn cell_weights(t: f64) -> [f64; 3] {
     [1.0, t + 0.5, t * t + t + 1.0 / 3.0]
 }
 
+/// [`cell_weights`] m = 1, 2 of the cells of a block about its start (`t` = 0 to
+/// [`BLOCK`] − 1), exact in `f64` but for the thirds.
+const IN_BLOCK: [[f64; 2]; BLOCK as usize] = {
+    let mut w = [[0.0; 2]; BLOCK as usize];
+    let mut t = 0;
+    while t < BLOCK as usize {
+        let x = t as f64;
+        w[t] = [x + 0.5, x * x + x + 1.0 / 3.0];
+        t += 1;
+    }
+    w
+};
+
 /// φ per cell and its per-row block sums, for a static density (once per run).
 #[derive(Debug, Clone, Default)]
 pub struct RowSums {
@@ -127,19 +140,25 @@ impl RowSums {
             s[1] += b[1] + e * b[0];
             s[2] += b[2] + e * (2.0 * b[1] + e * b[0]);
         }
-        let row = &self.phi[(r * self.width) as usize..((r + 1) * self.width) as usize];
+        // The cells about the block's start (weights from a table), shifted to x0 once.
+        let row = &self.phi[(r * self.width + start) as usize..(r * self.width + end) as usize];
         let (cells, sign) = if back {
-            (c..end, -1.0)
+            (&row[(c - start) as usize..], -1.0)
         } else {
-            (start..c, 1.0)
+            (&row[..(c - start) as usize], 1.0)
         };
-        for j in cells {
-            let f = sign * f64::from(row[j as usize]);
-            let w = cell_weights(f64::from(j - x0));
-            s[0] += f * w[0];
-            s[1] += f * w[1];
-            s[2] += f * w[2];
+        let first = if back { c - start } else { 0 } as usize;
+        let mut q = [0.0; 3];
+        for (f, w) in cells.iter().zip(&IN_BLOCK[first..]) {
+            let f = f64::from(*f);
+            q[0] += f;
+            q[1] += f * w[0];
+            q[2] += f * w[1];
         }
+        let e = f64::from(start - x0);
+        s[0] += sign * q[0];
+        s[1] += sign * (q[1] + e * q[0]);
+        s[2] += sign * (q[2] + e * (2.0 * q[1] + e * q[0]));
         s
     }
 
@@ -172,24 +191,19 @@ impl RowSums {
         // 2. The fresh prefixes: first one read of each one's table lines in a tight loop
         // (their cache misses overlap, where the prefixes' own loops would take them one
         // after another), then the prefixes.
-        let steps = |k: usize| {
-            k > 0 && {
-                let (a, b) = (&pieces[k - 1], &pieces[k]);
-                a.row == b.row && a.col.abs_diff(b.col) <= 1
-            }
-        };
         let mut touch = 0.0;
-        for k in (0..pieces.len()).filter(|&k| !steps(k)) {
-            let (r, c) = (pieces[k].row, pieces[k].col);
+        for piece in pieces.iter().filter(|p| !p.steps) {
+            let (r, c) = (piece.row, piece.col);
             let block = r as usize * self.blocks_x + (c / BLOCK) as usize;
             touch += self.phi(c, r) + self.blocks[block][0] as f32;
         }
         std::hint::black_box(touch);
         fresh.clear();
         fresh.extend(
-            (0..pieces.len())
-                .filter(|&k| !steps(k))
-                .map(|k| self.prefix(pieces[k].row, pieces[k].col, x0)),
+            pieces
+                .iter()
+                .filter(|p| !p.steps)
+                .map(|p| self.prefix(p.row, p.col, x0)),
         );
         // 3. Each piece's integrals, the prefix moved by one cell along a row.
         let mut fresh = fresh.iter().copied();
@@ -198,7 +212,7 @@ impl RowSums {
         for k in 0..pieces.len() {
             let piece = &pieces[k];
             let (r, c) = (piece.row, piece.col);
-            if steps(k) {
+            if piece.steps {
                 let before = pieces[k - 1].col;
                 let (j, sign) = if c > before { (before, 1.0) } else { (c, -1.0) };
                 if c != before {
@@ -291,9 +305,15 @@ impl RowSums {
                 let half = 0.5 * (y_next - y);
                 let g = half * GAUSS;
                 let y = [mid - g, mid + g];
+                // The prefix moves by one cell from the piece before (listed just before,
+                // of this edge or the last).
+                let steps = out
+                    .last()
+                    .is_some_and(|p| p.row == row && p.col.abs_diff(col) <= 1);
                 out.push(Piece {
                     row,
                     col,
+                    steps,
                     weight: sign * half,
                     y,
                     e: y.map(|y| x_at(y) - f64::from(col)),
@@ -320,12 +340,16 @@ pub struct Scratch {
     fresh: Vec<[f64; 3]>,
 }
 
-/// A piece of an edge within one cell: its row and column, the Gauss weight (half its
+/// A piece of an edge within one cell: its row and column, whether it follows the one
+/// before, the Gauss weight (half its
 /// `dy`, signed by the direction of travel), the Gauss points' `y` and their `x − col`.
 #[derive(Debug, Clone, Copy)]
 struct Piece {
     row: u32,
     col: u32,
+    /// Whether the prefix steps from the piece before (same row, at most one column off)
+    /// instead of being taken afresh.
+    steps: bool,
     weight: f64,
     y: [f64; 2],
     e: [f64; 2],
