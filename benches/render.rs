@@ -16,7 +16,7 @@ use covgrid::cpu::CpuBackend;
 use covgrid::render::options::FigureFormat;
 use covgrid::render::{encode_png, figures, Backdrop, FrameRenderer, History, Snapshot};
 use covgrid::scenario;
-use covgrid::simulation::{simulate, IterationState, Observer};
+use covgrid::simulation::{simulate, IterationState, Need, Observer};
 
 /// Keeps the history and the last state's centroids.
 #[derive(Default)]
@@ -27,10 +27,14 @@ struct Record {
 
 impl Observer for Record {
     fn iteration(&mut self, s: &IterationState, _: &mut dyn Backend) -> covgrid::Result<()> {
+        let d = s.detail()?;
         self.history
-            .push(s.iteration, s.cost, s.max_step, s.positions);
-        self.centroids = s.sums.iter().map(|v| v.centroid).collect();
+            .push(s.iteration, s.cost, s.max_step, d.positions);
+        self.centroids = d.sums.iter().map(|v| v.centroid).collect();
         Ok(())
+    }
+    fn need(&self, _: u32) -> Need {
+        Need::Sums
     }
 }
 

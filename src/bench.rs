@@ -436,12 +436,20 @@ impl Loop<'_> {
                 iterations_per_submission: b,
             } if b > 1 => {
                 let count = b.min(end - k);
-                let slots =
-                    crate::simulation::evaluate_batch(self.s, backend, &lattice, (k, count), law)?;
-                for slot in slots {
-                    let (_, moved) = slot?;
-                    self.positions = moved.lattice.iter().map(|&l| grid.to_world(l)).collect();
+                // Only each slot's status comes back, and the positions the last moved to.
+                let full = vec![false; count as usize];
+                let batch = crate::simulation::evaluate_batch(
+                    self.s,
+                    backend,
+                    &lattice,
+                    (k, count),
+                    law,
+                    &full,
+                )?;
+                for slot in batch.slots {
+                    slot?;
                 }
+                self.positions = batch.next.iter().map(|&l| grid.to_world(l)).collect();
                 count
             }
             _ => {

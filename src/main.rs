@@ -11,7 +11,7 @@ use clap::{Parser, Subcommand};
 
 use covgrid::backend::{self, Backend, BackendChoice};
 use covgrid::scenario::{self, Scenario};
-use covgrid::simulation::{IterationState, Observer, Stopped};
+use covgrid::simulation::{IterationState, Need, Observer, Stopped};
 
 /// `print!` to stdout that ends the program quietly when stdout is closed (as in
 /// `covgrid bench | head -1`) instead of panicking.
@@ -652,8 +652,9 @@ impl Observer for Progress {
         Ok(())
     }
 
-    fn needs_backend(&self, _: u32) -> bool {
-        false
+    /// The line shows the cost and the largest step only.
+    fn need(&self, _: u32) -> Need {
+        Need::Status
     }
 }
 

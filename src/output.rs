@@ -17,7 +17,7 @@ use crate::density::Density;
 use crate::error::{Error, Result};
 use crate::neighbors::neighbors;
 use crate::scenario::{to_toml, Scenario, ScenarioFile};
-use crate::simulation::{IterationState, Observer, RunResult, Stopped};
+use crate::simulation::{IterationState, Need, Observer, RunResult, Stopped};
 
 /// The file name (before its extension) of an image density's copy in a run folder.
 pub const DENSITY_IMAGE: &str = "density-image";
@@ -210,16 +210,16 @@ impl Observer for RunWriter {
         writeln!(self.cost, "{},{},{}", s.iteration, s.cost, s.max_step)
             .map_err(write_error(&c))?;
         let t = partial(&self.dir, "trajectory.csv");
-        for (k, p) in s.positions.iter().enumerate() {
+        for (k, p) in s.detail()?.positions.iter().enumerate() {
             writeln!(self.trajectory, "{},{},{},{}", s.iteration, k, p.x, p.y)
                 .map_err(write_error(&t))?;
         }
         Ok(())
     }
 
-    /// The CSV rows need the iteration's state only.
-    fn needs_backend(&self, _: u32) -> bool {
-        false
+    /// The CSV rows need the iteration's positions (trajectory.csv), not the backend.
+    fn need(&self, _: u32) -> Need {
+        Need::Sums
     }
 }
 

@@ -15,7 +15,7 @@ use crate::output::{RunWriter, Summary};
 use crate::render::observer::RenderReport;
 use crate::render::RenderObserver;
 use crate::scenario::Scenario;
-use crate::simulation::{simulate_until, IterationState, Observer, RunResult};
+use crate::simulation::{simulate_until, IterationState, Need, Observer, RunResult};
 
 /// What a run left in its folder.
 pub struct RunOutcome {
@@ -64,7 +64,11 @@ impl Observer for Each<'_> {
         self.0.iter_mut().try_for_each(|o| o.iteration(state, b))
     }
 
-    fn needs_backend(&self, iteration: u32) -> bool {
-        self.0.iter().any(|o| o.needs_backend(iteration))
+    fn need(&self, iteration: u32) -> Need {
+        self.0
+            .iter()
+            .map(|o| o.need(iteration))
+            .max()
+            .unwrap_or(Need::Status)
     }
 }

@@ -71,23 +71,61 @@ use crate::Result;
 pub struct IterationState<'a> {
     /// 0 for the initial state.
     pub iteration: u32,
-    pub positions: &'a [DVec2],
-    pub sums: &'a [CellIntegrals],
-    /// Total cost H.
+    /// The positions and per-vehicle sums, where the loop has them: always for an
+    /// observer that declared [`Need::Sums`] or more at this iteration; `None` where it
+    /// declared [`Need::Status`] and a batch on the device did not bring them back.
+    pub detail: Option<Detail<'a>>,
+    /// Total cost H ([`crate::backend::status::total`] of the vehicles' costs).
     pub cost: f64,
     /// Largest step that led to this state (0 at iteration 0).
     pub max_step: f64,
 }
 
+impl<'a> IterationState<'a> {
+    /// The positions and sums, or an error for an observer that reads them without
+    /// having said so ([`Need::Sums`]).
+    pub fn detail(&self) -> Result<Detail<'a>> {
+        self.detail.ok_or_else(|| {
+            crate::Error::Gpu(format!(
+                "iteration {}: its positions and sums were not read back from the device \
+                 (an observer that reads them declares Need::Sums)",
+                self.iteration
+            ))
+        })
+    }
+}
+
+/// An iteration's positions and per-vehicle sums.
+#[derive(Clone, Copy)]
+pub struct Detail<'a> {
+    pub positions: &'a [DVec2],
+    pub sums: &'a [CellIntegrals],
+}
+
+/// What an observer reads of an iteration ([`Observer::need`]), from the least.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Need {
+    /// The iteration, its total cost and largest step ([`IterationState`] without its
+    /// detail): what a batch on the device brings back of every slot.
+    Status,
+    /// Also the positions and per-vehicle sums ([`IterationState::detail`]).
+    Sums,
+    /// Also the backend in this iteration's state (its owner grid: a frame). A batch on
+    /// the device ends at such an iteration.
+    Backend,
+}
+
 /// Receives every iteration (outputs, progress, frames).
 pub trait Observer {
     fn iteration(&mut self, state: &IterationState, backend: &mut dyn Backend) -> Result<()>;
-    /// Whether [`Observer::iteration`] at `iteration` reads the backend (its owner grid:
-    /// a frame). A batch of iterations on the device ends at such an iteration, so that
-    /// the backend then holds that iteration's state; elsewhere the device may have run
-    /// ahead. The default says yes to every iteration (one iteration per submission).
-    fn needs_backend(&self, _iteration: u32) -> bool {
-        true
+    /// What [`Observer::iteration`] at `iteration` reads. A batch of iterations on the
+    /// device brings back the positions and sums only of the iterations that need them
+    /// (and of the run's last), and ends at an iteration that needs the backend, so that
+    /// the backend then holds its state; elsewhere the device may have run ahead. The
+    /// default is the strictest, [`Need::Backend`] at every iteration (one iteration per
+    /// submission).
+    fn need(&self, _iteration: u32) -> Need {
+        Need::Backend
     }
 }
 
@@ -96,8 +134,8 @@ impl Observer for () {
     fn iteration(&mut self, _: &IterationState, _: &mut dyn Backend) -> Result<()> {
         Ok(())
     }
-    fn needs_backend(&self, _: u32) -> bool {
-        false
+    fn need(&self, _: u32) -> Need {
+        Need::Status
     }
 }
 
@@ -266,19 +304,28 @@ pub fn update_mode_with(scenario: &Scenario, backend: &dyn Backend, wanted: bool
 }
 
 /// The evaluations of iterations `first`, `first + 1`, … (`count` of them) on the device
-/// under `law`, in one submission where the backend can: each slot's sums and the next
-/// positions, slot 0 evaluating `lattice` and each later one where the slot before moved
-/// the vehicles; the slots end with the first that fails, as its error.
+/// under `law`, in one submission where the backend can: each slot's status and, where
+/// `full` says, its positions and sums; slot 0 evaluates `lattice` and each later one
+/// where the slot before moved the vehicles; the slots end with the first that fails, as
+/// its error.
 pub fn evaluate_batch(
     scenario: &Scenario,
     backend: &mut dyn Backend,
     lattice: &[LatticePoint],
     (first, count): (u32, u32),
     law: DeviceLaw,
+    full: &[bool],
 ) -> Result<crate::backend::interface::IntegralSlots> {
     let dt = scenario.file.control.dt;
     let times: Vec<f64> = (first..first + count).map(|k| f64::from(k) * dt).collect();
-    crate::backend::cell_integrals_and_moves_batch(backend, &scenario.problem, lattice, law, &times)
+    crate::backend::cell_integrals_and_moves_batch(
+        backend,
+        &scenario.problem,
+        lattice,
+        law,
+        &times,
+        full,
+    )
 }
 
 /// One evaluation of the loop at iteration `iteration`'s time: the sums of `lattice` and,
@@ -375,26 +422,18 @@ pub fn rounding(mass: f64, cost: f64, n: usize, unit: f64) -> f64 {
     mass * unit * unit / 2.0 + n as f64 * f64::EPSILON / 2.0 * cost.abs()
 }
 
-/// A deterministic hash of lattice positions (FNV-1a over the coordinates).
-fn lattice_hash(lattice: &[LatticePoint]) -> u64 {
-    lattice
-        .iter()
-        .flatten()
-        .fold(0xcbf2_9ce4_8422_2325, |h, &c| {
-            (h ^ u64::from(c as u32)).wrapping_mul(0x0000_0100_0000_01b3)
-        })
-}
-
 /// One remembered iteration.
 struct Seen {
     iteration: usize,
-    hash: u64,
-    lattice: Vec<LatticePoint>,
+    hash: [u64; 2],
     cost: f64,
     max_step: f64,
 }
 
-/// The last [`CYCLE_WINDOW`] iterations, to end a run that cycles on the lattice.
+/// The last [`CYCLE_WINDOW`] iterations, to end a run that cycles on the lattice. It keeps
+/// each iteration's 128-bit hash of the lattice positions, not the positions
+/// (`backend::status`: a false repeat has a probability below 2⁻⁹³), so a batch on the
+/// device need not bring the positions back.
 struct CycleWatch {
     /// A ring: entry `k % CYCLE_WINDOW` holds iteration k.
     seen: Vec<Seen>,
@@ -413,13 +452,13 @@ impl CycleWatch {
         }
     }
 
-    /// Records an iteration and says whether the run has stopped changing at the lattice's
-    /// resolution: its positions equal those of one of the last [`CYCLE_WINDOW`]
-    /// iterations and every step since then was small, or that many iterations of small
-    /// steps did not lower H by more than `slack`. Steps are small when at most
-    /// [`LATTICE_STEPS`] pitches; a cycle of larger steps is an oscillation and goes on.
-    fn record(&mut self, lattice: &[LatticePoint], cost: f64, max_step: f64, slack: f64) -> bool {
-        let hash = lattice_hash(lattice);
+    /// Records an iteration (the hash of its lattice positions) and says whether the run
+    /// has stopped changing at the lattice's resolution: its hash equals that of one of
+    /// the last [`CYCLE_WINDOW`] iterations and every step since then was small, or that
+    /// many iterations of small steps did not lower H by more than `slack`. Steps are
+    /// small when at most [`LATTICE_STEPS`] pitches; a cycle of larger steps is an
+    /// oscillation and goes on.
+    fn record(&mut self, hash: [u64; 2], cost: f64, max_step: f64, slack: f64) -> bool {
         let small = max_step <= self.small_step;
         // The earliest iteration from which every step up to this one was small.
         let calm_since = self
@@ -433,7 +472,7 @@ impl CycleWatch {
             && self
                 .seen
                 .iter()
-                .any(|s| s.iteration >= calm_since && s.hash == hash && s.lattice == lattice);
+                .any(|s| s.iteration >= calm_since && s.hash == hash);
         let slot = self.recorded % CYCLE_WINDOW;
         // Once the ring is full, the slot about to be overwritten holds the iteration
         // CYCLE_WINDOW ago.
@@ -441,21 +480,16 @@ impl CycleWatch {
             && self.recorded >= CYCLE_WINDOW
             && calm_since <= self.seen[slot].iteration
             && cost >= self.seen[slot].cost - slack;
+        let seen = Seen {
+            iteration: self.recorded,
+            hash,
+            cost,
+            max_step,
+        };
         if self.seen.len() < CYCLE_WINDOW {
-            self.seen.push(Seen {
-                iteration: self.recorded,
-                hash,
-                lattice: lattice.to_vec(),
-                cost,
-                max_step,
-            });
+            self.seen.push(seen);
         } else {
-            let s = &mut self.seen[slot];
-            s.iteration = self.recorded;
-            s.hash = hash;
-            s.lattice.copy_from_slice(lattice);
-            s.cost = cost;
-            s.max_step = max_step;
+            self.seen[slot] = seen;
         }
         self.recorded += 1;
         repeats || stalled
@@ -547,86 +581,161 @@ pub fn simulate_until(
     simulate_with_mode(scenario, backend, observer, interrupt, mode)
 }
 
-/// One evaluated iteration that a batch ran ahead of the loop.
-struct Ahead {
+/// One evaluated iteration as the loop sees it.
+struct Evaluated {
     iteration: u32,
-    /// The positions it evaluated.
-    lattice: Vec<LatticePoint>,
-    result: Result<(Vec<CellIntegrals>, Moved)>,
+    /// Total cost and mass ([`crate::backend::status::totals`]).
+    cost: f64,
+    mass: f64,
+    /// The lattice positions it evaluated and their sums, where known: always on the
+    /// CPU's update and one iteration per submission; in a batch, for the slots asked for.
+    full: Option<(Vec<LatticePoint>, Vec<CellIntegrals>)>,
+    /// The device's update from it (`None` where the CPU updates).
+    moved: Option<DeviceMove>,
+}
+
+/// The device's update from an evaluated iteration.
+struct DeviceMove {
+    /// The positions it moved to, where known (one iteration per submission, and the
+    /// last slot of a batch, where the next batch starts).
+    lattice: Option<Vec<LatticePoint>>,
+    max_step: f64,
+    /// [`lattice_hash`] of the positions it moved to.
+    hash: [u64; 2],
 }
 
 /// The loop's evaluations: one at a time, or under a device mode with more than one
 /// iteration per submission, in batches whose later slots wait here until the loop asks
 /// for them. A batch runs from the iteration asked for to the first iteration whose
-/// observer reads the backend ([`Observer::needs_backend`]), the run's last iteration, or
-/// `iterations_per_submission` slots, whichever comes first. The loop asks for each
-/// iteration with the positions it computed, and a slot is taken only for the same
-/// iteration and positions; otherwise (never, when the loop follows the device's moves) a
-/// batch starts afresh. So the loop, its stops and its outputs run as with one iteration
+/// observer needs the backend ([`Need::Backend`]), the run's last iteration, or
+/// `iterations_per_submission` slots, whichever comes first; it brings back every slot's
+/// status, the positions and sums of the slots whose observer needs them ([`Need::Sums`])
+/// and of the run's last iteration, and the positions the last slot moved to, where the
+/// next batch starts. So the loop, its stops and its outputs run as with one iteration
 /// per submission, and slots past the run's end are dropped.
 struct Evaluations<'a> {
     scenario: &'a Scenario,
     mode: &'a UpdateMode,
-    ahead: std::collections::VecDeque<Ahead>,
+    ahead: std::collections::VecDeque<Result<Evaluated>>,
+    /// The first iteration of the last batch and the positions it started from.
+    start: Option<(u32, Vec<LatticePoint>)>,
 }
 
 impl Evaluations<'_> {
+    /// Iteration `iteration` of positions `lattice` (`None` inside a batch, where the
+    /// device holds them).
     fn evaluate(
         &mut self,
         backend: &mut dyn Backend,
         observer: &dyn Observer,
-        lattice: &[LatticePoint],
+        lattice: Option<&[LatticePoint]>,
         iteration: u32,
-    ) -> Result<(Vec<CellIntegrals>, Option<Moved>)> {
+    ) -> Result<Evaluated> {
         let (law, k) = match *self.mode {
             UpdateMode::Device {
                 law,
                 iterations_per_submission: k,
             } if k > 1 => (law, k),
-            _ => return evaluate_iteration(self.scenario, backend, lattice, iteration, self.mode),
-        };
-        let taken = match self.ahead.pop_front() {
-            Some(a) if a.iteration == iteration && a.lattice == lattice => Some(a),
-            _ => None,
-        };
-        let slot = match taken {
-            Some(a) => a,
-            None => {
-                self.ahead.clear();
-                let last_iteration = self.scenario.file.control.iterations;
-                let mut last = iteration;
-                while last - iteration + 1 < k
-                    && last < last_iteration
-                    && !observer.needs_backend(last)
-                {
-                    last += 1;
-                }
-                let count = last - iteration + 1;
-                let slots =
-                    evaluate_batch(self.scenario, backend, lattice, (iteration, count), law)?;
-                let mut at = lattice.to_vec();
-                for (j, result) in slots.into_iter().enumerate() {
-                    let next = result.as_ref().ok().map(|(_, m)| m.lattice.clone());
-                    self.ahead.push_back(Ahead {
-                        iteration: iteration + j as u32,
-                        lattice: std::mem::take(&mut at),
-                        result,
-                    });
-                    match next {
-                        Some(next) => at = next,
-                        None => break,
-                    }
-                }
-                self.ahead.pop_front().expect("a batch has a slot")
+            _ => {
+                let lattice = lattice.expect("one at a time, the loop has the positions");
+                let (sums, moved) =
+                    evaluate_iteration(self.scenario, backend, lattice, iteration, self.mode)?;
+                let (cost, mass) = crate::backend::status::totals(&sums);
+                return Ok(Evaluated {
+                    iteration,
+                    cost,
+                    mass,
+                    full: Some((lattice.to_vec(), sums)),
+                    moved: moved.map(|m| DeviceMove {
+                        max_step: m.max_step(),
+                        hash: lattice_hash(&m.lattice),
+                        lattice: Some(m.lattice),
+                    }),
+                });
             }
         };
-        slot.result.map(|(sums, moved)| (sums, Some(moved)))
+        match self.ahead.pop_front() {
+            Some(Err(e)) => return Err(e),
+            Some(Ok(e)) if e.iteration == iteration => return Ok(e),
+            _ => self.ahead.clear(),
+        }
+        let lattice = lattice.ok_or_else(|| {
+            crate::Error::Gpu(format!(
+                "iteration {iteration}: a batch on the device lost its positions"
+            ))
+        })?;
+        let last_iteration = self.scenario.file.control.iterations;
+        let mut last = iteration;
+        while last - iteration + 1 < k
+            && last < last_iteration
+            && observer.need(last) < Need::Backend
+        {
+            last += 1;
+        }
+        let count = last - iteration + 1;
+        let full: Vec<bool> = (iteration..=last)
+            .map(|j| j == last_iteration || observer.need(j) >= Need::Sums)
+            .collect();
+        self.start = Some((iteration, lattice.to_vec()));
+        let batch = evaluate_batch(
+            self.scenario,
+            backend,
+            lattice,
+            (iteration, count),
+            law,
+            &full,
+        )?;
+        let slots = batch.slots.len();
+        let mut next = Some(batch.next);
+        for (j, slot) in batch.slots.into_iter().enumerate() {
+            let at = iteration + j as u32;
+            self.ahead.push_back(slot.map(|s| Evaluated {
+                iteration: at,
+                cost: s.status.cost,
+                mass: s.status.mass,
+                full: s.full,
+                moved: Some(DeviceMove {
+                    lattice: if j + 1 == slots { next.take() } else { None },
+                    max_step: s.status.max_step,
+                    hash: s.status.hash,
+                }),
+            }));
+        }
+        self.ahead.pop_front().expect("a batch has a slot")
+    }
+
+    /// The lattice positions of iteration `iteration` of the last batch, evaluated again
+    /// from the batch's start (the batch did not bring them back).
+    fn positions_at(
+        &mut self,
+        backend: &mut dyn Backend,
+        iteration: u32,
+    ) -> Result<Vec<LatticePoint>> {
+        let (first, lattice) = self.start.clone().ok_or_else(|| {
+            crate::Error::Gpu(format!("iteration {iteration}: no batch holds it"))
+        })?;
+        let law = self.mode.device_law().expect("batches are the device's");
+        if iteration == first {
+            return Ok(lattice);
+        }
+        let count = iteration - first;
+        let full = vec![false; count as usize];
+        let batch = evaluate_batch(self.scenario, backend, &lattice, (first, count), law, &full)?;
+        for slot in batch.slots {
+            slot?;
+        }
+        Ok(batch.next)
     }
 
     /// Whether the backend has evaluated past the loop's last iteration (slots dropped).
     fn ran_ahead(&self) -> bool {
         !self.ahead.is_empty()
     }
+}
+
+/// The hash the cycle watch keeps of lattice positions.
+fn lattice_hash(lattice: &[LatticePoint]) -> [u64; 2] {
+    crate::backend::status::lattice_hash(lattice)
 }
 
 /// [`simulate_until`] with the update where `mode` says (a device mode needs a backend
@@ -641,43 +750,53 @@ pub fn simulate_with_mode(
     let problem = &scenario.problem;
     let grid = &problem.grid;
     let control = &scenario.file.control;
-    let mut positions = scenario.positions.clone();
-    let lattice: Vec<LatticePoint> = positions.iter().map(|&p| grid.snap(p)).collect();
+    let world = |lattice: &[LatticePoint]| -> Vec<DVec2> {
+        lattice.iter().map(|&l| grid.to_world(l)).collect()
+    };
+    let lattice: Vec<LatticePoint> = scenario.positions.iter().map(|&p| grid.snap(p)).collect();
     let mut evaluations_ahead = Evaluations {
         scenario,
         mode: &mode,
         ahead: Default::default(),
+        start: None,
     };
     let mut evaluate = |backend: &mut dyn Backend,
                         observer: &dyn Observer,
-                        lattice: &[LatticePoint],
+                        lattice: Option<&[LatticePoint]>,
                         iteration: u32| {
         evaluations_ahead.evaluate(backend, observer, lattice, iteration)
     };
-    let total = |sums: &[CellIntegrals]| sums.iter().map(|s| s.cost).sum::<f64>();
-    let slack = |sums: &[CellIntegrals], cost: f64| {
-        let mass = sums.iter().map(|s| s.mass).sum::<f64>();
-        rounding(mass, cost, sums.len(), grid.unit())
+    let slack = |e: &Evaluated| rounding(e.mass, e.cost, scenario.positions.len(), grid.unit());
+    let report = |observer: &mut dyn Observer,
+                  backend: &mut dyn Backend,
+                  e: &Evaluated,
+                  positions: &Option<Vec<DVec2>>,
+                  max_step: f64| {
+        let detail = match (positions, &e.full) {
+            (Some(positions), Some((_, sums))) => Some(Detail { positions, sums }),
+            _ => None,
+        };
+        observer.iteration(
+            &IterationState {
+                iteration: e.iteration,
+                detail,
+                cost: e.cost,
+                max_step,
+            },
+            backend,
+        )
     };
-    let (mut sums, mut moved) = evaluate(backend, &*observer, &lattice, 0)?;
-    let mut cost = total(&sums);
-    observer.iteration(
-        &IterationState {
-            iteration: 0,
-            positions: &positions,
-            sums: &sums,
-            cost,
-            max_step: 0.0,
-        },
-        backend,
-    )?;
+    let mut current = evaluate(backend, &*observer, Some(&lattice), 0)?;
+    // The world positions of `current`, where known: the start's, or the CPU's update's.
+    let mut positions = Some(scenario.positions.clone());
+    report(observer, backend, &current, &positions, 0.0)?;
     let mut stopped = Stopped::Iterations;
     let mut iterations = 0;
     let mut evaluations = 1;
     let mut relaxation = Relaxation::for_law(control.law);
     let mut cycles = (control.tolerance > 0.0 && problem.density.is_static()).then(|| {
         let mut watch = CycleWatch::new(grid.unit());
-        watch.record(&lattice, cost, 0.0, 0.0);
+        watch.record(lattice_hash(&lattice), current.cost, 0.0, 0.0);
         watch
     });
     loop {
@@ -690,66 +809,90 @@ pub fn simulate_with_mode(
         }
         // One update with the current over-relaxation factor ω (1 for plain laws): the
         // device's, made with the last evaluation, or the CPU's.
-        let (mut next, mut max_step, mut next_lattice, targets) = match moved.take() {
+        let (mut next, mut max_step, next_lattice, hash, targets) = match current.moved.take() {
             Some(m) => {
-                let next = m.lattice.iter().map(|&l| grid.to_world(l)).collect();
-                (next, m.max_step(), m.lattice, None)
+                let next = m.lattice.as_deref().map(world);
+                (next, m.max_step, m.lattice, m.hash, None)
             }
             None => {
-                let targets = targets(scenario, &positions, &sums);
-                let (next, max_step) = step(scenario, &positions, &targets, relaxation.omega);
-                let next_lattice = next.iter().map(|&p| grid.snap(p)).collect();
-                (next, max_step, next_lattice, Some(targets))
+                let (Some(p), Some((_, sums))) = (&positions, &current.full) else {
+                    unreachable!("the CPU's update has every iteration's state")
+                };
+                let targets = targets(scenario, p, sums);
+                let (next, max_step) = step(scenario, p, &targets, relaxation.omega);
+                let next_lattice: Vec<LatticePoint> = next.iter().map(|&p| grid.snap(p)).collect();
+                let hash = lattice_hash(&next_lattice);
+                (
+                    Some(next),
+                    max_step,
+                    Some(next_lattice),
+                    hash,
+                    Some(targets),
+                )
             }
         };
-        let (mut next_sums, mut next_moved) =
-            evaluate(backend, &*observer, &next_lattice, iterations + 1)?;
+        let mut evaluated = evaluate(backend, &*observer, next_lattice.as_deref(), iterations + 1)?;
         evaluations += 1;
-        if relaxation.rejects(total(&next_sums), cost, slack(&sums, cost)) {
+        let mut hash = hash;
+        if relaxation.rejects(evaluated.cost, current.cost, slack(&current)) {
             // The over-relaxed step did not lower H: take the plain Lloyd step instead
             // (over-relaxation is the CPU's update only).
             let targets = targets.as_ref().expect("an over-relaxed step is the CPU's");
-            (next, max_step) = step(scenario, &positions, targets, 1.0);
-            next_lattice = next.iter().map(|&p| grid.snap(p)).collect();
-            (next_sums, next_moved) = evaluate(backend, &*observer, &next_lattice, iterations + 1)?;
+            let p = positions
+                .as_ref()
+                .expect("the CPU's update has the positions");
+            let (plain, plain_step) = step(scenario, p, targets, 1.0);
+            max_step = plain_step;
+            let plain_lattice: Vec<LatticePoint> = plain.iter().map(|&p| grid.snap(p)).collect();
+            hash = lattice_hash(&plain_lattice);
+            evaluated = evaluate(backend, &*observer, Some(&plain_lattice), iterations + 1)?;
+            next = Some(plain);
             evaluations += 1;
         }
-        (positions, sums, moved) = (next, next_sums, next_moved);
+        // The positions: the CPU's update's, or the device's where they came back.
+        positions = match &evaluated.full {
+            Some((at, _)) if targets.is_none() => Some(world(at)),
+            _ => next,
+        };
+        current = evaluated;
         iterations += 1;
-        cost = total(&sums);
-        observer.iteration(
-            &IterationState {
-                iteration: iterations,
-                positions: &positions,
-                sums: &sums,
-                cost,
-                max_step,
-            },
-            backend,
-        )?;
+        report(observer, backend, &current, &positions, max_step)?;
         if max_step < control.tolerance {
             stopped = Stopped::Tolerance;
             break;
         }
         if let Some(watch) = &mut cycles {
-            if watch.record(&next_lattice, cost, max_step, slack(&sums, cost)) {
+            if watch.record(hash, current.cost, max_step, slack(&current)) {
                 stopped = Stopped::Lattice;
                 break;
             }
         }
     }
-    if evaluations_ahead.ran_ahead() {
-        // A batch ran past the last iteration: evaluate the final state again, so that
-        // the backend holds it (its owners for the final frame and the neighbours).
-        let lattice: Vec<LatticePoint> = positions.iter().map(|&p| grid.snap(p)).collect();
-        evaluate_iteration(scenario, backend, &lattice, iterations, &mode)?;
-    }
+    let (positions, sums) = match (positions, current.full) {
+        (Some(positions), Some((lattice, sums))) => {
+            if evaluations_ahead.ran_ahead() {
+                // A batch ran past the last iteration: evaluate the final state again, so
+                // that the backend holds it (its owners for the final frame and the
+                // neighbours).
+                evaluate_iteration(scenario, backend, &lattice, iterations, &mode)?;
+            }
+            (positions, sums)
+        }
+        _ => {
+            // The run ended at an iteration a batch did not bring back: its positions
+            // from the batch's start again, then the state itself, which the backend then
+            // holds.
+            let lattice = evaluations_ahead.positions_at(backend, iterations)?;
+            let (sums, _) = evaluate_iteration(scenario, backend, &lattice, iterations, &mode)?;
+            (world(&lattice), sums)
+        }
+    };
     Ok(RunResult {
         iterations,
         evaluations,
         converged: matches!(stopped, Stopped::Tolerance | Stopped::Lattice),
         stopped,
-        final_cost: cost,
+        final_cost: current.cost,
         positions,
         sums,
         update: mode,
@@ -774,6 +917,8 @@ mod tests {
             scenario: Scenario,
             /// Slots of each batch, and each single evaluate_and_update outside one.
             batches: Vec<usize>,
+            /// Which slots of each batch were asked for in full.
+            fulls: Vec<Vec<bool>>,
             singles: u32,
             in_batch: bool,
         }
@@ -784,6 +929,7 @@ mod tests {
                     cpu: CpuBackend::new(&s.problem, s.positions.len()),
                     scenario: s.clone(),
                     batches: Vec::new(),
+                    fulls: Vec::new(),
                     singles: 0,
                     in_batch: false,
                 }
@@ -842,10 +988,13 @@ mod tests {
                 positions: &[LatticePoint],
                 law: DeviceLaw,
                 times: &[f64],
+                full: &[bool],
             ) -> Result<ValueSlots> {
                 self.batches.push(times.len());
+                self.fulls.push(full.to_vec());
                 self.in_batch = true;
-                let slots = one_slot_at_a_time(self, positions, law, times);
+                let problem = self.scenario.problem.clone();
+                let slots = one_slot_at_a_time(self, &problem, positions, law, times, full);
                 self.in_batch = false;
                 Ok(slots)
             }
@@ -857,11 +1006,13 @@ mod tests {
             }
         }
 
-        /// Costs, steps and positions of each iteration; reads the backend at `frames`.
+        /// Costs, steps and positions of each iteration; reads the backend at `frames`;
+        /// with `status_only`, reads only the costs and steps (positions left empty).
         #[derive(Default)]
         struct Rows {
             rows: Vec<(u32, u64, u64, Vec<[u64; 2]>)>,
             frames: Vec<u32>,
+            status_only: bool,
             owners: Vec<Vec<u32>>,
             interrupt_at: Option<u32>,
             flag: std::sync::Arc<AtomicBool>,
@@ -869,14 +1020,20 @@ mod tests {
 
         impl Observer for Rows {
             fn iteration(&mut self, s: &IterationState, b: &mut dyn Backend) -> Result<()> {
+                let positions = if self.status_only {
+                    Vec::new()
+                } else {
+                    s.detail()?
+                        .positions
+                        .iter()
+                        .map(|p| [p.x.to_bits(), p.y.to_bits()])
+                        .collect()
+                };
                 self.rows.push((
                     s.iteration,
                     s.cost.to_bits(),
                     s.max_step.to_bits(),
-                    s.positions
-                        .iter()
-                        .map(|p| [p.x.to_bits(), p.y.to_bits()])
-                        .collect(),
+                    positions,
                 ));
                 if self.frames.contains(&s.iteration) {
                     self.owners.push(b.owners()?);
@@ -886,8 +1043,14 @@ mod tests {
                 }
                 Ok(())
             }
-            fn needs_backend(&self, iteration: u32) -> bool {
-                self.frames.contains(&iteration)
+            fn need(&self, iteration: u32) -> Need {
+                if self.frames.contains(&iteration) {
+                    Need::Backend
+                } else if self.status_only {
+                    Need::Status
+                } else {
+                    Need::Sums
+                }
             }
         }
 
@@ -901,11 +1064,24 @@ mod tests {
         /// A run with `k` per submission: its rows, result, owner grids read, the batches
         /// and single evaluations the stand-in saw, and its owner grid after the run.
         fn run(s: &Scenario, k: u32, frames: &[u32], interrupt_at: Option<u32>) -> Outcome {
+            run_with(s, k, frames, interrupt_at, false)
+        }
+
+        /// [`run`] with an observer that reads only each iteration's status when
+        /// `status_only`.
+        fn run_with(
+            s: &Scenario,
+            k: u32,
+            frames: &[u32],
+            interrupt_at: Option<u32>,
+            status_only: bool,
+        ) -> Outcome {
             let mut b = StandIn::new(s);
             let mode = update_mode_with(s, &b, true).with_batch(k, s.positions.len());
             let mut rows = Rows {
                 frames: frames.to_vec(),
                 interrupt_at,
+                status_only,
                 ..Rows::default()
             };
             let flag = rows.flag.clone();
@@ -917,7 +1093,16 @@ mod tests {
                 iterations: r.iterations,
                 stopped: r.stopped,
                 evaluations: r.evaluations,
+                last: (
+                    r.final_cost.to_bits(),
+                    r.positions
+                        .iter()
+                        .map(|p| [p.x.to_bits(), p.y.to_bits()])
+                        .collect(),
+                    r.sums.iter().map(|v| v.mass.to_bits()).collect(),
+                ),
                 batches: b.batches,
+                fulls: b.fulls,
                 singles: b.singles,
                 after,
             }
@@ -930,7 +1115,10 @@ mod tests {
             iterations: u32,
             stopped: Stopped,
             evaluations: u32,
+            /// The result's final cost, positions and masses.
+            last: (u64, Vec<[u64; 2]>, Vec<u64>),
             batches: Vec<usize>,
+            fulls: Vec<Vec<bool>>,
             singles: u32,
             after: Vec<u32>,
         }
@@ -943,6 +1131,7 @@ mod tests {
                 a.iterations,
                 a.stopped,
                 a.evaluations,
+                &a.last,
                 &a.after,
             ) == (
                 &b.rows,
@@ -950,6 +1139,7 @@ mod tests {
                 b.iterations,
                 b.stopped,
                 b.evaluations,
+                &b.last,
                 &b.after,
             )
         }
@@ -1052,6 +1242,87 @@ mod tests {
             let mut d = run(&s, 8, &[3], None);
             d.after[1] ^= 1;
             assert!(!same_run(&a, &d));
+            let mut e = run(&s, 8, &[3], None);
+            e.last.1[2][0] ^= 1;
+            assert!(!same_run(&a, &e));
+        }
+
+        /// `run` without the positions in its rows: what a status-only observer sees.
+        fn statuses(o: &Outcome) -> Outcome {
+            Outcome {
+                rows: o
+                    .rows
+                    .iter()
+                    .map(|(k, c, m, _)| (*k, *c, *m, Vec::new()))
+                    .collect(),
+                owners: o.owners.clone(),
+                iterations: o.iterations,
+                stopped: o.stopped,
+                evaluations: o.evaluations,
+                last: o.last.clone(),
+                batches: Vec::new(),
+                fulls: Vec::new(),
+                singles: 0,
+                after: o.after.clone(),
+            }
+        }
+
+        #[test]
+        fn status_only_batches_give_the_same_run_and_bring_back_only_the_last_iteration() {
+            // By iterations, by tolerance inside a batch, by an interrupt inside a batch.
+            let by_iterations = scenario("law = \"lloyd\"\niterations = 25\ntolerance = 0.0");
+            let one = run(&by_iterations, 1, &[], None);
+            let eight = run_with(&by_iterations, 8, &[], None, true);
+            assert!(same_run(&statuses(&one), &eight), "{one:?}\n{eight:?}");
+            assert_eq!(eight.batches, [8, 8, 8, 2]);
+            // Only the run's last iteration (25, the last slot of the last batch) in full.
+            let mut expected = vec![vec![false; 8]; 3];
+            expected.push(vec![false, true]);
+            assert_eq!(eight.fulls, expected);
+            // Observers that read the sums get every slot in full.
+            let sums = run_with(&by_iterations, 8, &[], None, false);
+            assert!(sums.fulls.iter().flatten().all(|&f| f));
+
+            let by_tolerance = scenario("law = \"lloyd\"\niterations = 200\ntolerance = 1e-4");
+            let one = run(&by_tolerance, 1, &[], None);
+            assert_eq!(one.stopped, Stopped::Tolerance);
+            let stop = one.iterations as usize;
+            assert_ne!((stop + 1) % 8, 0, "the stop falls inside a batch");
+            let eight = run_with(&by_tolerance, 8, &[], None, true);
+            assert!(same_run(&statuses(&one), &eight), "{one:?}\n{eight:?}");
+            // The batches, then the stop's batch again up to its iteration (its positions),
+            // then the final state by itself.
+            let batches = (stop + 1).div_ceil(8);
+            let mut expected = vec![8; batches];
+            if stop % 8 != 0 {
+                expected.push(stop % 8);
+            }
+            assert_eq!(eight.batches, expected);
+            assert!(eight.fulls.iter().flatten().all(|&f| !f));
+            assert_eq!(eight.singles, 1);
+
+            let gradient =
+                scenario("law = \"gradient\"\ndt = 2.0\niterations = 40\ntolerance = 0.0");
+            let one = run(&gradient, 1, &[], Some(11));
+            let eight = run_with(&gradient, 8, &[], Some(11), true);
+            assert!(same_run(&statuses(&one), &eight));
+            assert_eq!(
+                (eight.iterations, eight.stopped),
+                (11, Stopped::Interrupted)
+            );
+            // 11 is slot 3 of the second batch: that batch again for 3 slots.
+            assert_eq!(eight.batches, [8, 8, 3]);
+        }
+
+        #[test]
+        fn frames_end_status_only_batches_and_come_back_in_full() {
+            let s = scenario("law = \"lloyd\"\niterations = 25\ntolerance = 0.0");
+            let one = run(&s, 1, &[0, 5], None);
+            let eight = run_with(&s, 8, &[0, 5], None, true);
+            assert!(same_run(&statuses(&one), &eight), "{one:?}\n{eight:?}");
+            assert_eq!(eight.batches, [1, 5, 8, 8, 4]);
+            assert_eq!(eight.fulls[0], [true]);
+            assert_eq!(eight.fulls[1], [false, false, false, false, true]);
         }
     }
 
@@ -1064,7 +1335,7 @@ mod tests {
             let p = points[k];
             let step = f64::from(p[0] - last[0]).hypot(f64::from(p[1] - last[1]));
             last = p;
-            watch.record(&[p], costs[k], step, 1e-12)
+            watch.record(lattice_hash(&[p]), costs[k], step, 1e-12)
         })
     }
 
@@ -1116,13 +1387,5 @@ mod tests {
         // The same walk by small steps ends at the repeat.
         let points = [[0, 0], [3, 0], [6, 0], [3, 0]];
         assert_eq!(first_stop(&points, &costs), Some(3));
-    }
-
-    #[test]
-    fn the_hash_sees_every_coordinate() {
-        let a = lattice_hash(&[[1, 2], [3, 4]]);
-        assert_ne!(a, lattice_hash(&[[1, 2], [4, 3]]));
-        assert_ne!(a, lattice_hash(&[[3, 4], [1, 2]]));
-        assert_eq!(a, lattice_hash(&[[1, 2], [3, 4]]));
     }
 }

@@ -112,7 +112,7 @@ struct Steps(Vec<f64>, Vec<Vec<DVec2>>);
 impl Observer for Steps {
     fn iteration(&mut self, s: &IterationState, _: &mut dyn Backend) -> covgrid::Result<()> {
         self.0.push(s.max_step);
-        self.1.push(s.positions.to_vec());
+        self.1.push(s.detail()?.positions.to_vec());
         Ok(())
     }
 }

@@ -19,7 +19,7 @@ use covgrid::gpu::pipelines::IntPath;
 use covgrid::gpu::{Gpu, GpuBackend, Traffic};
 use covgrid::scenario::Scenario;
 use covgrid::simulation::{
-    self, simulate_with_mode, IterationState, Observer, RunResult, Stopped, UpdateMode,
+    self, simulate_with_mode, IterationState, Need, Observer, RunResult, Stopped, UpdateMode,
 };
 
 use common::trace::{case, first_difference, law_cases, paths, Trace};
@@ -48,8 +48,8 @@ impl Observer for InterruptAt<'_> {
         }
         Ok(())
     }
-    fn needs_backend(&self, iteration: u32) -> bool {
-        self.trace.needs_backend(iteration)
+    fn need(&self, iteration: u32) -> Need {
+        self.trace.need(iteration)
     }
 }
 
@@ -64,20 +64,41 @@ fn run_k(
     frames: &[u32],
     interrupt: Option<u32>,
 ) -> covgrid::Result<Run> {
+    run_with(gpu, s, path, Some(k), frames, interrupt, false)
+}
+
+/// [`run_k`] with `k` iterations per submission on the device, or the CPU's update for
+/// `None`, and a trace that reads only each iteration's status when `status_only`.
+fn run_with(
+    gpu: &Gpu,
+    s: &Scenario,
+    path: IntPath,
+    k: Option<u32>,
+    frames: &[u32],
+    interrupt: Option<u32>,
+    status_only: bool,
+) -> covgrid::Result<Run> {
     let n = s.positions.len();
     let mut b = GpuBackend::with_gpu_path(gpu.clone(), &s.problem, n, path).unwrap();
-    let mode = simulation::update_mode_with(s, &b, true).with_batch(k, n);
-    assert_eq!(
-        mode,
-        UpdateMode::Device {
-            law: mode.device_law().expect("a device law"),
-            iterations_per_submission: k
+    let mode = match k {
+        Some(k) => {
+            let mode = simulation::update_mode_with(s, &b, true).with_batch(k, n);
+            assert_eq!(
+                mode,
+                UpdateMode::Device {
+                    law: mode.device_law().expect("a device law"),
+                    iterations_per_submission: k
+                }
+            );
+            mode
         }
-    );
+        None => simulation::update_mode_with(s, &b, false),
+    };
     let flag = AtomicBool::new(false);
     let mut observer = InterruptAt {
         trace: Trace {
             frames: frames.to_vec(),
+            status_only,
             ..Trace::default()
         },
         at: interrupt,
@@ -286,6 +307,12 @@ fn an_error_inside_a_batch_is_the_same_error() {
         let eight = run_k(&gpu, &s, path, 8, &[], None).err().unwrap();
         assert_eq!(eight.to_string(), one.to_string(), "{test} ({path:?})");
         assert!(one.to_string().contains("t = 1"), "{test}: {one}");
+        // A status-only batch: the failing slot's positions, which did not come back,
+        // from the batch run again up to it.
+        let bare = run_with(&gpu, &s, path, Some(8), &[], None, true)
+            .err()
+            .unwrap();
+        assert_eq!(bare.to_string(), one.to_string(), "{test} ({path:?})");
     }
 }
 
@@ -375,12 +402,108 @@ fn bench_counts_one_map_per_batch() {
         96.0 + 50.0 * 8.0 / 8.0,
         "{test}"
     );
-    // Down: per iteration the values, status words, moves and timestamps alike.
+    // Down: per iteration the status region and the timestamps alike; one at a time
+    // each iteration's positions, values and moves (76 bytes per vehicle), in batches
+    // only the last slot's moves (16 bytes per vehicle per batch).
     assert_eq!(
-        t(&eight, "bytes_downloaded"),
-        t(&one, "bytes_downloaded"),
+        t(&one, "bytes_downloaded") - t(&eight, "bytes_downloaded"),
+        50.0 * 76.0 - 50.0 * 16.0 / 8.0,
         "{test}"
     );
+}
+
+/// Every case of a status-only run against k = 1 and the CPU's update: the same
+/// iterations, costs, largest steps, stop, final state and owner grid.
+fn status_only_as_one(
+    test: &str,
+    gpu: &Gpu,
+    s: &Scenario,
+    frames: &[u32],
+    interrupt: Option<u32>,
+) -> Vec<(Run, Run)> {
+    let mut out = Vec::new();
+    for path in paths(gpu) {
+        let one = run_with(gpu, s, path, Some(1), frames, interrupt, false).unwrap();
+        let cpu = run_with(gpu, s, path, None, frames, interrupt, false).unwrap();
+        let eight = run_with(gpu, s, path, Some(8), frames, interrupt, true).unwrap();
+        let want = (one.run.0.statuses(), one.run.1.clone());
+        if let Some(d) = first_difference(&eight.run, &want) {
+            panic!("{test} ({path:?}): a status-only run differs from one per submission: {d}");
+        }
+        let from_cpu = (cpu.run.0.statuses(), cpu.run.1.clone());
+        if let Some(d) = first_difference(&eight.run, &from_cpu) {
+            panic!("{test} ({path:?}): a status-only run differs from the CPU's update: {d}");
+        }
+        assert!(
+            eight.final_owners == one.final_owners,
+            "{test} ({path:?}): the owner grid after the run differs"
+        );
+        out.push((one, eight));
+    }
+    out
+}
+
+#[test]
+fn status_only_batches_give_the_same_run_as_one_and_as_the_cpu_update() {
+    let test = "status_only_batches_give_the_same_run_as_one_and_as_the_cpu_update";
+    let Some(gpu) = update_gpu(test) else {
+        return;
+    };
+    for (control, density, cost) in law_cases(25) {
+        let s = case(&control, density, cost, 40);
+        for (one, eight) in status_only_as_one(test, &gpu, &s, &[], None) {
+            assert_eq!(one.run.1.iterations, 25, "{test}");
+            // 4 batches; the bytes down: per slot 52 bytes and the timestamps, per batch
+            // the moves (16 bytes per vehicle), and the last iteration in full.
+            assert_eq!(eight.traffic.maps, 4, "{test}: {:?}", eight.traffic);
+            let per_slot = (one.traffic.bytes_downloaded - 26 * 40 * 76) / 26;
+            assert_eq!(
+                eight.traffic.bytes_downloaded,
+                26 * per_slot + 4 * 40 * 16 + 40 * 60,
+                "{test}: {:?} against {:?}",
+                eight.traffic,
+                one.traffic
+            );
+        }
+    }
+    // Stops by tolerance and by the lattice, and an interrupt, inside a batch: the
+    // stop's positions come from its batch run again, the final state once more.
+    let by_tolerance = case(
+        "law = \"lloyd\"\niterations = 400\ntolerance = 1e-3",
+        "kind = \"uniform\"",
+        "kind = \"squared\"",
+        12,
+    );
+    for (one, _) in status_only_as_one(test, &gpu, &by_tolerance, &[], None) {
+        let r = &one.run.1;
+        assert_eq!(r.stopped, Stopped::Tolerance, "{test}: {r:?}");
+        assert_ne!(
+            (r.iterations + 1) % 8,
+            0,
+            "{test}: {} iterations",
+            r.iterations
+        );
+    }
+    for (one, _) in status_only_as_one(test, &gpu, &lattice_cycle_case(), &[], None) {
+        let r = &one.run.1;
+        assert_eq!(r.stopped, Stopped::Lattice, "{test}: {r:?}");
+        assert_ne!(
+            (r.iterations + 1) % 8,
+            0,
+            "{test}: {} iterations",
+            r.iterations
+        );
+    }
+    let gradient = case(
+        "law = \"gradient\"\ndt = 1.0\niterations = 30\ntolerance = 0.0",
+        "kind = \"uniform\"",
+        "kind = \"power\"\nexponent = 3.0",
+        20,
+    );
+    for (one, _) in status_only_as_one(test, &gpu, &gradient, &[0, 5], Some(11)) {
+        assert_eq!(one.run.1.stopped, Stopped::Interrupted, "{test}");
+        assert_eq!(one.run.1.iterations, 11, "{test}");
+    }
 }
 
 #[test]

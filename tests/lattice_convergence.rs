@@ -30,7 +30,7 @@ impl Observer for Trace {
         s: &IterationState,
         _: &mut dyn covgrid::backend::Backend,
     ) -> covgrid::Result<()> {
-        self.positions.push(s.positions.to_vec());
+        self.positions.push(s.detail()?.positions.to_vec());
         self.costs.push(s.cost);
         Ok(())
     }

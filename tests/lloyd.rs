@@ -23,7 +23,8 @@ impl Observer for Costs {
             s.iteration,
             s.cost
         );
-        for (p, v) in s.positions.iter().zip(s.sums) {
+        let d = s.detail()?;
+        for (p, v) in d.positions.iter().zip(d.sums) {
             assert!(
                 p.is_finite()
                     && v.centroid.is_finite()

@@ -91,8 +91,9 @@ struct MeanX(Vec<f64>);
 
 impl Observer for MeanX {
     fn iteration(&mut self, s: &IterationState, _: &mut dyn Backend) -> covgrid::Result<()> {
+        let positions = s.detail()?.positions;
         self.0
-            .push(s.positions.iter().map(|p| p.x).sum::<f64>() / s.positions.len() as f64);
+            .push(positions.iter().map(|p| p.x).sum::<f64>() / positions.len() as f64);
         Ok(())
     }
 }

@@ -10,7 +10,7 @@ use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3};
 use pyo3::prelude::*;
 
 use covgrid::backend::{Backend, CellIntegrals};
-use covgrid::simulation::{IterationState, Observer, RunResult, Stopped};
+use covgrid::simulation::{IterationState, Need, Observer, RunResult, Stopped};
 
 fn stopped_name(s: Stopped) -> &'static str {
     match s {
@@ -117,11 +117,12 @@ impl Observer for Recorder {
     fn iteration(&mut self, s: &IterationState, _: &mut dyn Backend) -> covgrid::Result<()> {
         self.costs.push(s.cost);
         self.steps.push(s.max_step);
-        self.positions.push(s.positions.to_vec());
+        self.positions.push(s.detail()?.positions.to_vec());
         Ok(())
     }
-    fn needs_backend(&self, _: u32) -> bool {
-        false
+    /// The recorded trajectory reads every iteration's positions.
+    fn need(&self, _: u32) -> Need {
+        Need::Sums
     }
 }
 
@@ -159,7 +160,7 @@ impl Recorder {
 }
 
 pub(crate) fn total(sums: &[CellIntegrals]) -> f64 {
-    sums.iter().map(|s| s.cost).sum::<f64>()
+    covgrid::backend::status::totals(sums).0
 }
 
 /// A recorder that also stops the run at a pending Python signal (Ctrl-C), checked once
@@ -179,7 +180,7 @@ impl Observer for Watch<'_> {
         }
         Ok(())
     }
-    fn needs_backend(&self, iteration: u32) -> bool {
-        self.0.needs_backend(iteration)
+    fn need(&self, iteration: u32) -> Need {
+        self.0.need(iteration)
     }
 }

@@ -22,7 +22,9 @@ use covgrid::problem::SumValues;
 use covgrid::render::{Backdrop, FrameRenderer, Snapshot};
 use covgrid::scenario::{self, Placement};
 use covgrid::shader_data::OUTSIDE;
-use covgrid::simulation::{self, IterationState, Observer, Relaxation, RunResult, Stopped};
+use covgrid::simulation::{
+    self, Detail, IterationState, Need, Observer, Relaxation, RunResult, Stopped,
+};
 
 use crate::errors::to_py;
 use crate::options::{backend_choice, in_pool, pool};
@@ -81,9 +83,11 @@ impl Backend for Shifted<'_> {
         positions: &[LatticePoint],
         law: DeviceLaw,
         times: &[f64],
+        full: &[bool],
     ) -> covgrid::Result<covgrid::backend::interface::ValueSlots> {
         let times: Vec<f64> = times.iter().map(|&t| self.shifted(t)).collect();
-        self.inner.evaluate_and_update_batch(positions, law, &times)
+        self.inner
+            .evaluate_and_update_batch(positions, law, &times, full)
     }
     fn owners(&mut self) -> covgrid::Result<Vec<u32>> {
         self.inner.owners()
@@ -207,7 +211,7 @@ impl State {
                 let mut sums = self.evaluate_at(&next, following)?;
                 self.evaluations += 1;
                 let cost = total(&self.sums);
-                let mass = self.sums.iter().map(|s| s.mass).sum::<f64>();
+                let mass = covgrid::backend::status::totals(&self.sums).1;
                 let slack = simulation::rounding(mass, cost, self.sums.len(), grid.unit());
                 if self.relaxation.rejects(total(&sums), cost, slack) {
                     (next, max_step) = step(1.0);
@@ -329,8 +333,8 @@ impl Observer for Forward<'_> {
     fn iteration(&mut self, s: &IterationState, b: &mut dyn Backend) -> covgrid::Result<()> {
         self.0.iteration(s, b)
     }
-    fn needs_backend(&self, iteration: u32) -> bool {
-        self.0.needs_backend(iteration)
+    fn need(&self, iteration: u32) -> Need {
+        self.0.need(iteration)
     }
 }
 
@@ -583,8 +587,10 @@ impl Simulation {
             for r in &s.history {
                 let state = IterationState {
                     iteration: r.iteration,
-                    positions: &r.positions,
-                    sums: &[],
+                    detail: Some(Detail {
+                        positions: &r.positions,
+                        sums: &[],
+                    }),
                     cost: r.cost,
                     max_step: r.max_step,
                 };
@@ -764,7 +770,7 @@ impl<A: Observer, B: Observer> Observer for Both<'_, A, B> {
         self.0.iteration(s, b)?;
         self.1.iteration(s, b)
     }
-    fn needs_backend(&self, iteration: u32) -> bool {
-        self.0.needs_backend(iteration) || self.1.needs_backend(iteration)
+    fn need(&self, iteration: u32) -> Need {
+        self.0.need(iteration).max(self.1.need(iteration))
     }
 }

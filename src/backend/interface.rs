@@ -16,6 +16,8 @@ use crate::grid::LatticePoint;
 use crate::problem::{CellIntegrals, FixedCellSums, Problem, SumValues};
 use crate::Result;
 
+pub use super::status::Status;
+
 /// A control law a backend can apply on the device: plain Lloyd or the gradient law, with
 /// no formation, no speed limit and no over-relaxation (`simulation::update_mode` decides).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -41,12 +43,30 @@ impl Moved {
     }
 }
 
-/// The slots of a batch ([`Backend::evaluate_and_update_batch`]): each slot's values and
-/// the device's moves, ending with the first slot that failed, as its error.
-pub type ValueSlots = Vec<Result<(Vec<SumValues>, Moved)>>;
+/// One slot of a batch ([`Backend::evaluate_and_update_batch`]): its [`Status`] (the
+/// state's total cost and mass, the largest step and the hash of the positions its update
+/// moved to) and, where the batch asked for it, the state itself.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Slot<S> {
+    pub status: Status,
+    /// The lattice positions the slot evaluated and their sums (values or integrals), for
+    /// the slots asked for in full.
+    pub full: Option<(Vec<LatticePoint>, Vec<S>)>,
+}
+
+/// The slots of a batch, ending with the first slot that failed, as its error; and the
+/// positions the last slot moved to, where the loop goes on from (empty after an error).
+#[derive(Debug)]
+pub struct Slots<S> {
+    pub slots: Vec<Result<Slot<S>>>,
+    pub next: Vec<LatticePoint>,
+}
+
+/// A batch's slots with their values, as a backend returns them.
+pub type ValueSlots = Slots<SumValues>;
 
 /// [`ValueSlots`] in world units ([`cell_integrals_and_moves_batch`]).
-pub type IntegralSlots = Vec<Result<(Vec<CellIntegrals>, Moved)>>;
+pub type IntegralSlots = Slots<CellIntegrals>;
 
 /// A way to evaluate iterations.
 pub trait Backend {
@@ -90,18 +110,24 @@ pub trait Backend {
     /// [`Backend::evaluate_and_update`] for several iterations in a row (slots), as one
     /// submission where the backend can (the GPU: `gpu/batch.rs`): slot j evaluates at
     /// time `times[j]` the positions slot j − 1 moved the vehicles to (slot 0: `positions`)
-    /// and moves them on. Each slot's result is what `set_time(times[j])` and
-    /// `evaluate_and_update` of its positions give, bit for bit; the slots end with the
-    /// first that fails (a bad density, a value out of range), whose error is the last
-    /// entry. The outer error is the backend's own (a lost device). This default makes one
-    /// call per slot ([`one_slot_at_a_time`]).
+    /// and moves them on. Each slot's status is [`Status::of`] its sums (in world units,
+    /// `Problem::integrals_of`) and its update, bit for bit, and where `full[j]` the slot
+    /// also holds the positions it evaluated and their values, what `set_time(times[j])`
+    /// and `evaluate_and_update` give; the slots end with the first that fails (a bad
+    /// density, a value out of range), whose error is the last entry. The outer error is
+    /// the backend's own (a lost device). [`one_slot_at_a_time`] makes it from
+    /// [`Backend::evaluate_and_update`]; without an update on the device, an error.
     fn evaluate_and_update_batch(
         &mut self,
-        positions: &[LatticePoint],
-        law: DeviceLaw,
-        times: &[f64],
+        _positions: &[LatticePoint],
+        _law: DeviceLaw,
+        _times: &[f64],
+        _full: &[bool],
     ) -> Result<ValueSlots> {
-        Ok(one_slot_at_a_time(self, positions, law, times))
+        Err(crate::Error::Gpu(format!(
+            "{} has no update on the device",
+            self.name()
+        )))
     }
     /// The owner grid of the last `evaluate` (row-major, `OUTSIDE` outside the domain).
     fn owners(&mut self) -> Result<Vec<u32>>;
@@ -117,29 +143,41 @@ pub trait Backend {
 }
 
 /// [`Backend::evaluate_and_update_batch`] as its definition says: `set_time` and
-/// `evaluate_and_update` per slot, each from the positions the last one moved to.
+/// `evaluate_and_update` per slot, each from the positions the last one moved to, with
+/// the status made on the CPU ([`Status::of`]).
 pub fn one_slot_at_a_time<B: Backend + ?Sized>(
     backend: &mut B,
+    problem: &Problem,
     positions: &[LatticePoint],
     law: DeviceLaw,
     times: &[f64],
+    full: &[bool],
 ) -> ValueSlots {
     let mut slots = Vec::with_capacity(times.len());
     let mut at = positions.to_vec();
-    for &time in times {
+    for (j, &time) in times.iter().enumerate() {
         backend.set_time(time);
-        match backend.evaluate_and_update(&at, law) {
-            Ok((values, moved)) => {
-                at.clone_from(&moved.lattice);
-                slots.push(Ok((values, moved)));
-            }
-            Err(e) => {
-                slots.push(Err(e));
-                break;
-            }
+        let slot = backend
+            .evaluate_and_update(&at, law)
+            .and_then(|(values, moved)| {
+                let sums = integrals_of_values(problem, &values, &at)?;
+                let status = Status::of(&sums, &moved.lattice, moved.max_step());
+                let evaluated = std::mem::replace(&mut at, moved.lattice);
+                Ok(Slot {
+                    status,
+                    full: full[j].then_some((evaluated, values)),
+                })
+            });
+        let failed = slot.is_err();
+        slots.push(slot);
+        if failed {
+            return Slots {
+                slots,
+                next: Vec::new(),
+            };
         }
     }
-    slots
+    Slots { slots, next: at }
 }
 
 /// Evaluates `lattice` on `backend`: the integrals over each vehicle's cell in world units. They are
@@ -177,33 +215,46 @@ pub fn cell_integrals_and_moves(
 }
 
 /// [`cell_integrals_and_moves`] for the slots of [`Backend::evaluate_and_update_batch`]:
-/// each slot's integrals (of the positions it evaluated) and moves, ending with the first
-/// slot that fails, whose error is the last entry.
+/// each slot's status and, for the slots asked for in `full`, the positions it evaluated
+/// and their integrals; ending with the first slot that fails (a value that is not finite
+/// included), whose error is the last entry.
 pub fn cell_integrals_and_moves_batch(
     backend: &mut dyn Backend,
     problem: &Problem,
     lattice: &[LatticePoint],
     law: DeviceLaw,
     times: &[f64],
+    full: &[bool],
 ) -> Result<IntegralSlots> {
-    let slots = backend.evaluate_and_update_batch(lattice, law, times)?;
-    let mut out = Vec::with_capacity(slots.len());
-    let mut at = lattice.to_vec();
-    for slot in slots {
-        let integrals = slot
-            .and_then(|(values, moved)| Ok((integrals_of_values(problem, &values, &at)?, moved)));
-        match integrals {
-            Ok((sums, moved)) => {
-                at.clone_from(&moved.lattice);
-                out.push(Ok((sums, moved)));
+    let batch = backend.evaluate_and_update_batch(lattice, law, times, full)?;
+    let mut slots = Vec::with_capacity(batch.slots.len());
+    for slot in batch.slots {
+        let slot = slot.and_then(|Slot { status, full }| {
+            if !(status.cost.is_finite() && status.mass.is_finite()) {
+                return Err(crate::Error::NotFinite(format!("the totals {status:?}")));
             }
-            Err(e) => {
-                out.push(Err(e));
-                break;
-            }
+            let full = match full {
+                Some((at, values)) => {
+                    let sums = integrals_of_values(problem, &values, &at)?;
+                    Some((at, sums))
+                }
+                None => None,
+            };
+            Ok(Slot { status, full })
+        });
+        let failed = slot.is_err();
+        slots.push(slot);
+        if failed {
+            return Ok(Slots {
+                slots,
+                next: Vec::new(),
+            });
         }
     }
-    Ok(out)
+    Ok(Slots {
+        slots,
+        next: batch.next,
+    })
 }
 
 /// The world-unit integrals of converted sums, checked finite.

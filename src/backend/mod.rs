@@ -2,6 +2,7 @@
 //! [`Backend`] interface (`interface.rs`).
 
 pub mod interface;
+pub mod status;
 
 pub use crate::problem::{CellIntegrals, FixedCellSums};
 pub use interface::{

@@ -9,15 +9,23 @@
 //! copies and dispatches within an encoder). Each slot runs the bucket build, assign,
 //! reduce, convert and the update stage, which writes each vehicle's next lattice point
 //! over its position as well (`shaders/update.wgsl`), so slot j + 1 evaluates where slot j
-//! moved the vehicles without a round trip. After each slot its values (52 bytes per
-//! vehicle), its status words and the update's output (16 bytes per vehicle) are copied
-//! into the slot's own region of one read-back buffer ([`Layout`]); the timestamps of all
-//! slots follow the last region. One map brings the k slots back, and the simulation loop
-//! replays them one by one as it would have evaluated them.
+//! moved the vehicles without a round trip. After the update the status stage
+//! (`shaders/status.wgsl`, twin `backend::status`) writes the slot's status: the totals
+//! of cost and mass, the largest step and the hash of the positions moved to (40 bytes).
+//! Each slot's status and status words (52 bytes) are copied into the read-back buffer;
+//! a slot asked for in full also gets the positions it evaluated (copied before its
+//! update, 8 bytes per vehicle) and its values (52 bytes per vehicle); after the last
+//! slot, the update's output (16 bytes per vehicle: the positions the next batch starts
+//! from, and each step) ([`Layout`]). The timestamps of all slots follow. One map brings
+//! the k slots back, and the simulation loop replays them one by one as it would have
+//! evaluated them. So a batch whose observers read only each iteration's status (the
+//! bench, a run without per-iteration outputs) reads back 52 bytes per iteration and
+//! 16 bytes per vehicle per batch.
 //!
 //! A batch holds at most [`MAX_SLOTS`] iterations and at most [`READBACK_LIMIT`] bytes of
 //! slots ([`slots_for`]).
 
+use crate::backend::status::STATUS_BYTES;
 use crate::shader_data::{Params, STATUS_WORDS, VALUE_WORDS};
 
 use super::update::MOVED_BYTES;
@@ -26,7 +34,8 @@ use super::update::MOVED_BYTES;
 /// the timestamp query set six per slot).
 pub const MAX_SLOTS: u32 = 64;
 
-/// The most bytes a batch's read-back regions take: k ≤ this / (68 bytes per vehicle).
+/// The most bytes a batch's read-back regions take: k ≤ this / (60 bytes per vehicle, a
+/// slot in full).
 pub const READBACK_LIMIT: u64 = 256 << 20;
 
 /// Bytes of one slot's `Params` in the upload buffer and in the slots' buffer.
@@ -36,70 +45,101 @@ pub const PARAMS_BYTES: u64 = std::mem::size_of::<Params>() as u64;
 /// grid's build).
 pub const TIMESTAMPS_PER_SLOT: u32 = 6;
 
+/// Bytes of a slot's status region: the status stage's output, then the status words.
+pub const SLOT_STATUS_BYTES: u64 = STATUS_BYTES + 4 * STATUS_WORDS as u64;
+
+/// Bytes per vehicle of a slot in full: its positions and values.
+pub const FULL_BYTES_PER_VEHICLE: u64 = 8 + 4 * VALUE_WORDS as u64;
+
 /// Iterations per submission for `n` vehicles when `wanted` are asked for: at least 1, at
-/// most [`MAX_SLOTS`] and as many as [`READBACK_LIMIT`] holds.
+/// most [`MAX_SLOTS`] and as many as [`READBACK_LIMIT`] holds with every slot in full.
 pub fn slots_for(n: usize, wanted: u32) -> u32 {
-    let per_slot = Layout::new(n.max(1), 1).stride;
+    let per_slot = SLOT_STATUS_BYTES + n.max(1) as u64 * FULL_BYTES_PER_VEHICLE;
     let by_memory = (READBACK_LIMIT / per_slot).min(u64::from(MAX_SLOTS)) as u32;
     wanted.clamp(1, by_memory.max(1))
 }
 
-/// Where a batch of `slots` iterations over `n` vehicles puts each slot's results in its
-/// read-back buffer: per slot the values, the status words, the update's output; then
-/// every slot's timestamps.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Where a batch over `n` vehicles puts each slot's results in its read-back buffer: per
+/// slot the status region and, for a slot in full, its positions and values; then the
+/// last slot's update output; then every slot's timestamps.
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Layout {
     pub n: usize,
-    pub slots: usize,
-    /// Bytes from one slot's region to the next.
-    pub stride: u64,
+    /// Per slot: the offset of its status region and, in full, of its positions (its
+    /// values follow them).
+    pub slots: Vec<(u64, Option<u64>)>,
+    /// Offset of the last slot's update output.
+    pub moved: u64,
 }
 
 impl Layout {
-    pub fn new(n: usize, slots: usize) -> Self {
-        let stride = Self::values_bytes(n) + 4 * STATUS_WORDS as u64 + n as u64 * MOVED_BYTES;
-        Layout { n, slots, stride }
+    /// The layout of a batch with a slot per entry of `full`, in full where it says.
+    pub fn new(n: usize, full: &[bool]) -> Self {
+        let mut at = 0;
+        let slots = full
+            .iter()
+            .map(|&f| {
+                let status = at;
+                at += SLOT_STATUS_BYTES;
+                let positions = f.then(|| {
+                    let p = at;
+                    at += n as u64 * FULL_BYTES_PER_VEHICLE;
+                    p
+                });
+                (status, positions)
+            })
+            .collect();
+        Layout {
+            n,
+            slots,
+            moved: at,
+        }
     }
 
-    fn values_bytes(n: usize) -> u64 {
-        (n * VALUE_WORDS * 4) as u64
+    /// Bytes of `n` vehicles' positions.
+    pub fn positions_bytes(&self) -> u64 {
+        self.n as u64 * 8
     }
 
-    /// Offset of slot `j`'s values.
-    pub fn values(&self, j: usize) -> u64 {
-        j as u64 * self.stride
-    }
-
-    /// Offset of slot `j`'s status words.
-    pub fn status(&self, j: usize) -> u64 {
-        self.values(j) + Self::values_bytes(self.n)
-    }
-
-    /// Offset of slot `j`'s update output.
-    pub fn moved(&self, j: usize) -> u64 {
-        self.status(j) + 4 * STATUS_WORDS as u64
+    /// Bytes of `n` vehicles' values.
+    pub fn values_bytes(&self) -> u64 {
+        (self.n * VALUE_WORDS * 4) as u64
     }
 
     /// Offset of the timestamps (`TIMESTAMPS_PER_SLOT` u64 per slot).
     pub fn timestamps(&self) -> u64 {
-        self.slots as u64 * self.stride
+        self.moved + self.n as u64 * MOVED_BYTES
     }
 
-    /// Bytes the read-back maps: every slot and the timestamps.
+    /// Bytes the read-back maps: every slot, the update's output and the timestamps.
     pub fn bytes(&self) -> u64 {
-        self.timestamps() + self.slots as u64 * u64::from(TIMESTAMPS_PER_SLOT) * 8
+        self.timestamps() + self.slots.len() as u64 * u64::from(TIMESTAMPS_PER_SLOT) * 8
     }
 
-    /// Slot `j`'s values, status words and update output within the mapped `bytes`.
-    pub fn slot<'a>(&self, bytes: &'a [u8], j: usize) -> (&'a [u8], &'a [u8], &'a [u8]) {
+    /// Slot `j`'s status region and, in full, its positions and values, within `bytes`.
+    pub fn slot<'a>(&self, bytes: &'a [u8], j: usize) -> SlotBytes<'a> {
         let at = |o: u64| o as usize;
+        let (status, full) = self.slots[j];
         (
-            &bytes[at(self.values(j))..at(self.status(j))],
-            &bytes[at(self.status(j))..at(self.moved(j))],
-            &bytes[at(self.moved(j))..at(self.values(j) + self.stride)],
+            &bytes[at(status)..at(status + SLOT_STATUS_BYTES)],
+            full.map(|p| {
+                let values = p + self.positions_bytes();
+                (
+                    &bytes[at(p)..at(values)],
+                    &bytes[at(values)..at(values + self.values_bytes())],
+                )
+            }),
         )
     }
+
+    /// The last slot's update output within `bytes`.
+    pub fn last_moved<'a>(&self, bytes: &'a [u8]) -> &'a [u8] {
+        &bytes[self.moved as usize..self.timestamps() as usize]
+    }
 }
+
+/// A slot's status region and, in full, its positions and values.
+pub type SlotBytes<'a> = (&'a [u8], Option<(&'a [u8], &'a [u8])>);
 
 #[cfg(test)]
 mod tests {
@@ -107,24 +147,40 @@ mod tests {
 
     #[test]
     fn slots_follow_one_another_without_overlap() {
-        let l = Layout::new(3, 4);
-        assert_eq!(l.stride, 3 * 52 + 12 + 3 * 16);
-        for j in 0..4 {
-            assert!(l.values(j) < l.status(j) && l.status(j) < l.moved(j));
-            assert_eq!(l.moved(j) + 3 * 16, l.values(j + 1));
-            // Copies need 4-byte offsets.
-            assert_eq!(l.values(j) % 4, 0);
-        }
-        assert_eq!(l.timestamps(), 4 * l.stride);
-        assert_eq!(l.bytes(), 4 * l.stride + 4 * 48);
-        let bytes: Vec<u8> = (0..l.bytes()).map(|b| b as u8).collect();
-        let (values, status, moved) = l.slot(&bytes, 2);
+        let l = Layout::new(3, &[false, true, false, true]);
+        let full = 3 * (8 + 52);
         assert_eq!(
-            (values.len(), status.len(), moved.len()),
-            (3 * 52, 12, 3 * 16)
+            l.slots,
+            [
+                (0, None),
+                (52, Some(104)),
+                (104 + full, None),
+                (156 + full, Some(208 + full))
+            ]
         );
-        assert_eq!(values[0], (2 * l.stride) as u8);
-        assert_eq!(moved[moved.len() - 1], (3 * l.stride - 1) as u8);
+        assert_eq!(l.moved, 208 + 2 * full);
+        // Copies need 4-byte offsets.
+        assert!(l
+            .slots
+            .iter()
+            .all(|&(s, p)| s % 4 == 0 && p.unwrap_or(0) % 4 == 0));
+        assert_eq!(l.timestamps(), l.moved + 3 * 16);
+        assert_eq!(l.bytes(), l.timestamps() + 4 * 48);
+        let bytes: Vec<u8> = (0..l.bytes()).map(|b| b as u8).collect();
+        let (status, full_slot) = l.slot(&bytes, 1);
+        let (positions, values) = full_slot.expect("slot 1 is in full");
+        assert_eq!(
+            (status.len(), positions.len(), values.len()),
+            (52, 3 * 8, 3 * 52)
+        );
+        assert_eq!(status[0], 52);
+        assert_eq!(positions[0], 104);
+        assert_eq!(values[values.len() - 1], (104 + full - 1) as u8);
+        assert!(l.slot(&bytes, 2).1.is_none());
+        assert_eq!(l.last_moved(&bytes).len(), 3 * 16);
+        // A batch whose slots are all status reads back 52 bytes a slot and 16 a vehicle.
+        let bare = Layout::new(1000, &[false; 8]);
+        assert_eq!(bare.timestamps(), 8 * 52 + 1000 * 16);
     }
 
     #[test]
@@ -132,8 +188,8 @@ mod tests {
         assert_eq!(slots_for(1000, 8), 8);
         assert_eq!(slots_for(1000, 0), 1);
         assert_eq!(slots_for(1000, 1000), MAX_SLOTS);
-        // 1,000,000 vehicles: 68 MB a slot, 3 fit in 256 MiB.
-        assert_eq!(slots_for(1_000_000, 8), 3);
+        // 1,000,000 vehicles: 60 MB a slot in full, 4 fit in 256 MiB.
+        assert_eq!(slots_for(1_000_000, 8), 4);
         // A crowd too large for even one slot within the limit still gets one.
         assert_eq!(slots_for(10_000_000, 8), 1);
     }

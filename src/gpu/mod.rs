@@ -60,7 +60,7 @@ use std::time::Duration;
 
 use wgpu::util::DeviceExt;
 
-use crate::backend::interface::Backend;
+use crate::backend::interface::{Backend, Slot, Slots, Status, ValueSlots};
 use crate::grid::LatticePoint;
 use crate::problem::Problem;
 use crate::problem::{FixedCellSums, SumValues};
@@ -79,12 +79,14 @@ use upload::Upload;
 pub const BYTES_PER_VEHICLE: usize =
     2 * 8 + buckets::BYTES_PER_VEHICLE + std::mem::size_of::<Accumulator>() + 4 * VALUE_WORDS;
 
-/// Bytes per vehicle the update on the device adds: its output (16), and per slot of a
-/// batch's read-back buffer the values, again, and the output (68; `batch::Layout`).
+/// Bytes per vehicle the update on the device adds: its output (16), and its batches'
+/// read-back buffer (`batch::Layout`).
 pub const UPDATE_BYTES_PER_VEHICLE: usize = update::MOVED_BYTES as usize;
 
-/// Bytes per vehicle of one slot of a batch's read-back buffer.
-pub const SLOT_BYTES_PER_VEHICLE: usize = 4 * VALUE_WORDS + update::MOVED_BYTES as usize;
+/// Bytes per vehicle of a batch of one slot in full: its positions, values and update
+/// output (76).
+pub const SLOT_BYTES_PER_VEHICLE: usize =
+    batch::FULL_BYTES_PER_VEHICLE as usize + update::MOVED_BYTES as usize;
 
 /// What the backend has moved between the CPU and the device since it was made: blocking
 /// waits on the device (a submission waited on, a buffer mapped), uploads, and bytes
@@ -195,9 +197,9 @@ struct Buffers {
     /// Every slot's `Params` of a batch ([`batch::MAX_SLOTS`]), copied one at a time into
     /// `params` before the slot's passes.
     params_slots: wgpu::Buffer,
-    /// A batch's read-back buffer ([`batch::Layout`]) and the slots it holds: made by the
-    /// first batch, made again larger only when a batch needs more slots.
-    batch_readback: Option<(usize, wgpu::Buffer)>,
+    /// A batch's read-back buffer ([`batch::Layout`]) and its bytes: made by the first
+    /// batch, made again larger only when a batch needs more.
+    batch_readback: Option<(u64, wgpu::Buffer)>,
     owners_readback: Option<wgpu::Buffer>,
 }
 
@@ -306,7 +308,8 @@ impl GpuBackend {
                 device,
                 "positions",
                 (n * 8) as u64,
-                wgpu::BufferUsages::empty(),
+                // Copied into a batch's read-back for its slots in full.
+                wgpu::BufferUsages::COPY_SRC,
             ),
             owners: storage(device, "owners", owner_bytes, wgpu::BufferUsages::COPY_SRC),
             accumulators: storage(
@@ -715,15 +718,17 @@ impl GpuBackend {
     }
 
     /// Uploads `positions` and one `Params` per time of `times`, records per time (slot)
-    /// the passes, convert and `law`'s update (which moves the positions on the device for
-    /// the next slot), and copies each slot's values, status words and update output into
-    /// its region of the batch's read-back buffer, then every slot's timestamps
+    /// the passes, convert, `law`'s update (which moves the positions on the device for
+    /// the next slot) and the status stage, and copies each slot's status region (and,
+    /// where `full` says, the positions it evaluated and its values) into the batch's
+    /// read-back buffer, then the last slot's update output and every slot's timestamps
     /// (`batch.rs`); submits. Returns the layout.
     fn iterate_batch(
         &mut self,
         positions: &[LatticePoint],
         law: DeviceLaw,
         times: &[f64],
+        full: &[bool],
     ) -> Result<batch::Layout> {
         assert_eq!(
             positions.len(),
@@ -732,22 +737,22 @@ impl GpuBackend {
         );
         let slots = times.len();
         assert!(
-            (1..=batch::MAX_SLOTS as usize).contains(&slots),
+            (1..=batch::MAX_SLOTS as usize).contains(&slots) && full.len() == slots,
             "a batch holds 1 to {} iterations",
             batch::MAX_SLOTS
         );
         self.values_current = false;
         self.prepare_update(law)?;
-        let layout = batch::Layout::new(self.n, slots);
+        let layout = batch::Layout::new(self.n, full);
         if self
             .buffers
             .batch_readback
             .as_ref()
-            .is_none_or(|(held, _)| *held < slots)
+            .is_none_or(|(held, _)| *held < layout.bytes())
         {
             self.gpu.errors.check()?;
             let buffer = readback(&self.gpu.device, "batch_readback", layout.bytes());
-            self.buffers.batch_readback = Some((slots, buffer));
+            self.buffers.batch_readback = Some((layout.bytes(), buffer));
         }
         let params: Vec<Params> = times
             .iter()
@@ -775,9 +780,7 @@ impl GpuBackend {
         self.count_fill(fill);
         let (_, target) = b.batch_readback.as_ref().expect("made above");
         let u = self.device_update.as_ref().expect("prepared above");
-        let values_bytes = (self.n * VALUE_WORDS * 4) as u64;
-        let moved_bytes = self.n as u64 * update::MOVED_BYTES;
-        for j in 0..slots {
+        for (j, &(status_at, full_at)) in layout.slots.iter().enumerate() {
             let at = j as u64 * batch::PARAMS_BYTES;
             encoder.copy_buffer_to_buffer(
                 &b.params_slots,
@@ -787,17 +790,27 @@ impl GpuBackend {
                 Some(batch::PARAMS_BYTES),
             );
             self.encode_passes(&mut encoder, TIMESTAMPS * j as u32, true);
+            if let Some(p) = full_at {
+                // The positions this slot evaluated, before its update moves them.
+                let bytes = layout.positions_bytes();
+                encoder.copy_buffer_to_buffer(&b.positions, 0, target, p, Some(bytes));
+                let values = p + bytes;
+                encoder.copy_buffer_to_buffer(
+                    &b.values,
+                    0,
+                    target,
+                    values,
+                    Some(layout.values_bytes()),
+                );
+            }
             u.encode(&mut encoder, self.n);
-            encoder.copy_buffer_to_buffer(
-                &b.values,
-                0,
-                target,
-                layout.values(j),
-                Some(values_bytes),
-            );
-            self.copy_status(&mut encoder, target, layout.status(j));
-            encoder.copy_buffer_to_buffer(u.moved(), 0, target, layout.moved(j), Some(moved_bytes));
+            u.encode_status(&mut encoder);
+            let status = crate::backend::status::STATUS_BYTES;
+            encoder.copy_buffer_to_buffer(u.status(), 0, target, status_at, Some(status));
+            self.copy_status(&mut encoder, target, status_at + status);
         }
+        let moved_bytes = self.n as u64 * update::MOVED_BYTES;
+        encoder.copy_buffer_to_buffer(u.moved(), 0, target, layout.moved, Some(moved_bytes));
         if let Some(t) = &self.timestamps {
             let queries = TIMESTAMPS * slots as u32;
             encoder.resolve_query_set(&t.set, 0..queries, &t.resolve, 0);
@@ -814,16 +827,19 @@ impl GpuBackend {
     }
 
     /// Maps a batch's read-back buffer (one map for every slot), records the timestamps
-    /// (each stage's mean over the slots) and parses each slot: its values and update
-    /// output, or the error its status words name (at its time, for its positions: slot
-    /// 0's are `positions`, each later slot's the update's output before it). The slots
-    /// end with the first error.
+    /// (each stage's mean over the slots) and parses each slot: its status and, in full,
+    /// its positions and values, or the error its status words name (at its time, for the
+    /// positions it evaluated); and the last slot's update output. The slots end with the
+    /// first error; the update output is `None` after one. An error in a slot whose
+    /// positions did not come back is named from the positions of the same batch run
+    /// again with that slot in full (`positions`: slot 0's).
     fn finish_batch(
         &mut self,
         positions: &[LatticePoint],
+        law: DeviceLaw,
         times: &[f64],
         layout: batch::Layout,
-    ) -> Result<crate::backend::interface::ValueSlots> {
+    ) -> Result<(ValueSlots, Option<Moved>)> {
         self.upload.request_map();
         let n = self.n;
         let (_, target) = self
@@ -831,28 +847,47 @@ impl GpuBackend {
             .batch_readback
             .as_ref()
             .expect("made by the batch");
-        let (slots, ticks) = self.read_with(target, layout.bytes(), |bytes| {
-            let slots: Vec<_> = (0..layout.slots)
+        type Parsed = (
+            Status,
+            Option<(Vec<LatticePoint>, Vec<SumValues>)>,
+            [u32; 3],
+        );
+        let (slots, moved, ticks) = self.read_with(target, layout.bytes(), |bytes| {
+            let slots: Vec<Parsed> = (0..layout.slots.len())
                 .map(|j| {
-                    let (values, status, moved) = layout.slot(bytes, j);
-                    let word =
-                        |k: usize| bytemuck::pod_read_unaligned::<u32>(&status[4 * k..4 * k + 4]);
+                    let (status, full) = layout.slot(bytes, j);
+                    let words: Vec<u32> = status
+                        .chunks_exact(4)
+                        .map(bytemuck::pod_read_unaligned::<u32>)
+                        .collect();
+                    let s = crate::backend::status::STATUS_BYTES as usize / 4;
+                    let full = full.map(|(p, v)| {
+                        let lattice = p
+                            .chunks_exact(8)
+                            .map(|c| {
+                                let [x, y]: [i32; 2] = bytemuck::pod_read_unaligned(c);
+                                [x, y]
+                            })
+                            .collect();
+                        (lattice, parse_values(v))
+                    });
                     (
-                        parse_values(values),
-                        DeviceUpdate::parse(moved, n),
-                        [word(0), word(1), word(2)],
+                        Status::from_words(&words[..s]),
+                        full,
+                        [words[s], words[s + 1], words[s + 2]],
                     )
                 })
                 .collect();
+            let moved = DeviceUpdate::parse(layout.last_moved(bytes), n);
             let at = layout.timestamps() as usize;
             let ticks: Vec<u64> = bytes[at..layout.bytes() as usize]
                 .chunks_exact(8)
                 .map(bytemuck::pod_read_unaligned::<u64>)
                 .collect();
-            (slots, ticks)
+            (slots, moved, ticks)
         })?;
         if let Some(t) = &self.timestamps {
-            let k = layout.slots as f64;
+            let k = layout.slots.len() as f64;
             let ms = |a: usize, b: usize| {
                 ticks
                     .chunks_exact(TIMESTAMPS as usize)
@@ -867,17 +902,67 @@ impl GpuBackend {
             ];
         }
         let mut out = Vec::with_capacity(slots.len());
-        let mut input = positions.to_vec();
-        for ((values, moved, [status, unfit, past_table]), &time) in slots.into_iter().zip(times) {
+        for (j, ((status, full, [bad, unfit, past_table]), &time)) in
+            slots.into_iter().zip(times).enumerate()
+        {
             self.runs_past_table = past_table;
-            if let Err(e) = self.status_error(status, unfit, &input, time) {
-                out.push(Err(e));
-                break;
+            if bad != 0 || unfit != 0 {
+                let evaluated = match &full {
+                    Some((lattice, _)) => lattice.clone(),
+                    None => self.positions_of_slot(positions, law, times, j)?,
+                };
+                if let Err(e) = self.status_error(bad, unfit, &evaluated, time) {
+                    out.push(Err(e));
+                    return Ok((
+                        Slots {
+                            slots: out,
+                            next: Vec::new(),
+                        },
+                        None,
+                    ));
+                }
             }
-            input.clone_from(&moved.lattice);
-            out.push(Ok((values, moved)));
+            out.push(Ok(Slot { status, full }));
         }
-        Ok(out)
+        Ok((
+            Slots {
+                slots: out,
+                next: moved.lattice.clone(),
+            },
+            Some(moved),
+        ))
+    }
+
+    /// The positions slot `j` of a batch from `positions` evaluates: the batch's first
+    /// `j + 1` slots run again, slot `j` in full.
+    fn positions_of_slot(
+        &mut self,
+        positions: &[LatticePoint],
+        law: DeviceLaw,
+        times: &[f64],
+        j: usize,
+    ) -> Result<Vec<LatticePoint>> {
+        let mut full = vec![false; j + 1];
+        full[j] = true;
+        let times = &times[..=j];
+        let layout = self.iterate_batch(positions, law, times, &full)?;
+        let n = self.n;
+        let (_, target) = self
+            .buffers
+            .batch_readback
+            .as_ref()
+            .expect("made by the batch");
+        self.read_with(target, layout.bytes(), |bytes| {
+            let (_, full) = layout.slot(bytes, j);
+            let (p, _) = full.expect("asked for in full");
+            p.chunks_exact(8)
+                .take(n)
+                .map(|c| {
+                    let [x, y]: [i32; 2] = bytemuck::pod_read_unaligned(c);
+                    [x, y]
+                })
+                .collect()
+        })
     }
 
     /// The error the status words `status` (a bad density cell) and `unfit` (a value out
@@ -1074,16 +1159,19 @@ impl Backend for GpuBackend {
     }
 
     /// The values and the update's output (16 bytes per vehicle) come back in one map: a
-    /// batch of one slot.
+    /// batch of one slot, in full.
     fn evaluate_and_update(
         &mut self,
         positions: &[LatticePoint],
         law: DeviceLaw,
     ) -> Result<(Vec<SumValues>, Moved)> {
         let time = self.time;
-        self.evaluate_and_update_batch(positions, law, &[time])?
-            .pop()
-            .expect("a batch of one slot gives one")
+        self.device_update().map_err(Error::Gpu)?;
+        let layout = self.iterate_batch(positions, law, &[time], &[true])?;
+        let (mut slots, moved) = self.finish_batch(positions, law, &[time], layout)?;
+        let slot = slots.slots.pop().expect("a batch of one slot gives one")?;
+        let (_, values) = slot.full.expect("asked for in full");
+        Ok((values, moved.expect("the slot did not fail")))
     }
 
     /// One submission and one map for every slot (`batch.rs`); at most
@@ -1093,10 +1181,11 @@ impl Backend for GpuBackend {
         positions: &[LatticePoint],
         law: DeviceLaw,
         times: &[f64],
-    ) -> Result<crate::backend::interface::ValueSlots> {
+        full: &[bool],
+    ) -> Result<ValueSlots> {
         self.device_update().map_err(Error::Gpu)?;
-        let layout = self.iterate_batch(positions, law, times)?;
-        self.finish_batch(positions, times, layout)
+        let layout = self.iterate_batch(positions, law, times, full)?;
+        Ok(self.finish_batch(positions, law, times, layout)?.0)
     }
 
     fn stage_times(&self) -> Vec<(&'static str, f64)> {
@@ -1107,15 +1196,17 @@ impl Backend for GpuBackend {
     /// where the device can update the vehicles [`UPDATE_BYTES_PER_VEHICLE`] more and
     /// [`SLOT_BYTES_PER_VEHICLE`] per slot of the largest batch so far (one before any).
     fn state_bytes(&self, cells: usize, vehicles: usize) -> (u64, u64) {
-        let slots = self.buffers.batch_readback.as_ref().map_or(1, |(k, _)| *k);
+        let held = self.buffers.batch_readback.as_ref().map(|(b, _)| *b);
+        // The read-back per vehicle: the largest batch's, else one slot in full.
+        let readback = held.map_or(SLOT_BYTES_PER_VEHICLE as u64, |b| b / self.n.max(1) as u64);
         let update = if self.gpu.has_update() {
-            UPDATE_BYTES_PER_VEHICLE + slots * SLOT_BYTES_PER_VEHICLE
+            UPDATE_BYTES_PER_VEHICLE as u64 + readback
         } else {
             0
         };
         (
             cells as u64 * 4,
-            (vehicles * (BYTES_PER_VEHICLE + update)) as u64,
+            vehicles as u64 * (BYTES_PER_VEHICLE as u64 + update),
         )
     }
 

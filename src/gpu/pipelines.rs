@@ -161,6 +161,19 @@ pub const UPDATE: Stage = Stage {
     blocks: &[],
 };
 
+/// The slot's status after the update (`shaders/status.wgsl`, twin `backend::status`): one
+/// workgroup of `backend::status::LANES` invocations (dispatched as `groups(1, 1)`). Not
+/// among [`STAGES`], for the update stage's reasons (it computes in `f64`).
+pub const STATUS: Stage = Stage {
+    name: "status",
+    source: include_str!("../../shaders/status.wgsl"),
+    // params, constants, positions (moved), values, moved, status
+    bindings: &[P, R(WORD), R(POINT), R(WORD), R(WORD), W(WORD)],
+    workgroup: [crate::backend::status::LANES as u32, 1],
+    cells_per_invocation: [1, 1],
+    blocks: &[],
+};
+
 /// What the update stage needs: `f64` arithmetic, and 64-bit integers to assemble `f64`
 /// values from 32-bit words.
 pub const UPDATE_FEATURES: wgpu::Features =

@@ -24,10 +24,11 @@
 //! [`Backend::evaluate_and_update`]: crate::backend::Backend::evaluate_and_update
 
 pub use crate::backend::interface::{DeviceLaw, Moved};
+use crate::backend::status::STATUS_BYTES;
 use crate::problem::Problem;
 use crate::{Error, Result};
 
-use super::pipelines::{Pipeline, ShaderConfig, UPDATE};
+use super::pipelines::{Pipeline, ShaderConfig, STATUS, UPDATE};
 
 /// The update stage's `f64` constants as (lo, hi) words, in the order `update.wgsl` names
 /// them (origin x, y, lattice unit, cell side, gain, dt, the gradient's scale, the
@@ -67,13 +68,36 @@ pub fn constants(problem: &Problem, law: DeviceLaw) -> Vec<u32> {
     words
 }
 
-/// The update stage's pipeline and buffers, made on the first call for a law.
+/// The status stage's `f64` constants as (lo, hi) words, in the order `status.wgsl` names
+/// them (the cost's scale and the cell's weight, as `Problem::integrals_of` multiplies a
+/// vehicle's cost and mass by them), then zero words: the first of them is the shader's
+/// contraction barrier, which must read 0.
+pub fn status_constants(problem: &Problem) -> Vec<u32> {
+    let h = problem.grid.cell_size;
+    let area = h * h * problem.density.bound;
+    let (f_scale, _) = problem.cost.scales(h);
+    let mut words: Vec<u32> = [f_scale, area]
+        .iter()
+        .flat_map(|v| {
+            let b = v.to_bits();
+            [b as u32, (b >> 32) as u32]
+        })
+        .collect();
+    words.resize(words.len() + 4, 0);
+    words
+}
+
+/// The update stage's pipeline and buffers, made on the first call for a law, with the
+/// status stage that follows it in a batch (`shaders/status.wgsl`).
 pub struct DeviceUpdate {
     law: DeviceLaw,
     pipeline: Pipeline,
     group: wgpu::BindGroup,
     moved: wgpu::Buffer,
     readback: wgpu::Buffer,
+    status_pipeline: Pipeline,
+    status_group: wgpu::BindGroup,
+    status: wgpu::Buffer,
 }
 
 /// Bytes the update stage writes per vehicle.
@@ -115,11 +139,38 @@ impl DeviceUpdate {
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
+        let status_pipeline = Pipeline::build(device, &STATUS, &ShaderConfig::default())?;
+        let words = status_constants(problem);
+        let status_constants = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("status::constants"),
+            size: (4 * words.len()) as u64,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        queue.write_buffer(&status_constants, 0, bytemuck::cast_slice(&words));
+        let status = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("status::out"),
+            size: STATUS_BYTES,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let group = pipeline.bind(
             device,
             &UPDATE,
             &[params, &constants, positions, values, &moved],
+        );
+        let status_group = status_pipeline.bind(
+            device,
+            &STATUS,
+            &[
+                params,
+                &status_constants,
+                positions,
+                values,
+                &moved,
+                &status,
+            ],
         );
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("binding the update stage: {e}")));
@@ -130,6 +181,9 @@ impl DeviceUpdate {
             group,
             moved,
             readback,
+            status_pipeline,
+            status_group,
+            status,
         })
     }
 
@@ -150,6 +204,24 @@ impl DeviceUpdate {
             let [x, y, z] = UPDATE.groups(n as u32, 1);
             pass.dispatch_workgroups(x, y, z);
         }
+    }
+
+    /// Records the status stage after [`DeviceUpdate::encode`]: its [`STATUS_BYTES`] are
+    /// in [`DeviceUpdate::status`].
+    pub fn encode_status(&self, encoder: &mut wgpu::CommandEncoder) {
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("status::pass"),
+            timestamp_writes: None,
+        });
+        pass.set_pipeline(&self.status_pipeline.pipeline);
+        pass.set_bind_group(0, &self.status_group, &[]);
+        let [x, y, z] = STATUS.groups(1, 1);
+        pass.dispatch_workgroups(x, y, z);
+    }
+
+    /// The status stage's output.
+    pub fn status(&self) -> &wgpu::Buffer {
+        &self.status
     }
 
     /// [`DeviceUpdate::encode`] and the copy of its output to [`DeviceUpdate::readback`].

@@ -29,7 +29,7 @@ use crate::error::{Error, Result};
 use crate::problem::Problem;
 use crate::render::options::OutputSpec;
 use crate::scenario::Scenario;
-use crate::simulation::{IterationState, Observer};
+use crate::simulation::{IterationState, Need, Observer};
 
 /// Messages the worker can hold before the solver waits.
 const QUEUE: usize = 2;
@@ -155,12 +155,13 @@ impl RenderObserver {
 
 impl Observer for RenderObserver {
     fn iteration(&mut self, s: &IterationState, backend: &mut dyn Backend) -> Result<()> {
+        let detail = s.detail()?;
         self.steps.push(Step {
             iteration: s.iteration,
             cost: s.cost,
             max_step: s.max_step,
-            positions: s.positions.to_vec(),
-            centroids: s.sums.iter().map(|v| v.centroid).collect(),
+            positions: detail.positions.to_vec(),
+            centroids: detail.sums.iter().map(|v| v.centroid).collect(),
         });
         let frame = self.frame_at(s.iteration);
         if s.iteration == 0 {
@@ -173,9 +174,14 @@ impl Observer for RenderObserver {
         Ok(())
     }
 
-    /// The first iteration and each frame read the owner grid.
-    fn needs_backend(&self, iteration: u32) -> bool {
-        iteration == 0 || self.frame_at(iteration)
+    /// The first iteration and each frame read the owner grid; every iteration's
+    /// positions and centroids make the trails.
+    fn need(&self, iteration: u32) -> Need {
+        if iteration == 0 || self.frame_at(iteration) {
+            Need::Backend
+        } else {
+            Need::Sums
+        }
     }
 }
 

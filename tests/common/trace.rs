@@ -6,7 +6,7 @@ use covgrid::backend::{Backend, CellIntegrals};
 use covgrid::gpu::pipelines::IntPath;
 use covgrid::gpu::Gpu;
 use covgrid::scenario::Scenario;
-use covgrid::simulation::{IterationState, Observer, RunResult};
+use covgrid::simulation::{IterationState, Need, Observer, RunResult};
 
 /// The integer paths `gpu` runs: the emulated one, and the native one where it has it.
 pub fn paths(gpu: &Gpu) -> Vec<IntPath> {
@@ -52,8 +52,11 @@ pub fn law_cases(iterations: u32) -> [(String, &'static str, &'static str); 3] {
 pub struct Trace {
     pub rows: Vec<Row>,
     /// Iterations at which the trace reads the backend's owner grid, as a frame would
-    /// (`Observer::needs_backend`); none by default.
+    /// (`Need::Backend`); none by default.
     pub frames: Vec<u32>,
+    /// Whether the trace reads only each iteration's status (`Need::Status`: its rows'
+    /// positions and sums left empty).
+    pub status_only: bool,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -86,23 +89,56 @@ impl Observer for Trace {
         } else {
             None
         };
+        let (positions, sums) = if self.status_only {
+            (Vec::new(), Vec::new())
+        } else {
+            let d = s.detail()?;
+            (
+                d.positions
+                    .iter()
+                    .map(|p| [p.x.to_bits(), p.y.to_bits()])
+                    .collect(),
+                d.sums.iter().map(sum_bits).collect(),
+            )
+        };
         self.rows.push(Row {
             iteration: s.iteration,
-            positions: s
-                .positions
-                .iter()
-                .map(|p| [p.x.to_bits(), p.y.to_bits()])
-                .collect(),
+            positions,
             cost: s.cost.to_bits(),
             max_step: s.max_step.to_bits(),
-            sums: s.sums.iter().map(sum_bits).collect(),
+            sums,
             owners,
         });
         Ok(())
     }
 
-    fn needs_backend(&self, iteration: u32) -> bool {
-        self.frames.contains(&iteration)
+    fn need(&self, iteration: u32) -> Need {
+        if self.frames.contains(&iteration) {
+            Need::Backend
+        } else if self.status_only {
+            Need::Status
+        } else {
+            Need::Sums
+        }
+    }
+}
+
+impl Trace {
+    /// This trace as a status-only one reads it: positions and sums left out.
+    pub fn statuses(&self) -> Trace {
+        Trace {
+            rows: self
+                .rows
+                .iter()
+                .map(|r| Row {
+                    positions: Vec::new(),
+                    sums: Vec::new(),
+                    ..r.clone()
+                })
+                .collect(),
+            frames: self.frames.clone(),
+            status_only: true,
+        }
     }
 }
 
