@@ -39,7 +39,7 @@ pack)
         cargo build --release --bin covgrid
         cp target/release/covgrid "$dir/bin/"
     fi
-    for t in backends_agree gpu_errors gpu_upload gpu_update gpu_buckets gpuresident gpubatch; do
+    for t in backends_agree gpu_errors gpu_upload gpu_update gpu_buckets gpuresident gpubatch gpu_status; do
         exe=$(cargo test --no-run --test "$t" --message-format=json 2>/dev/null |
             sed -n 's/.*"executable":"\([^"]*\)".*/\1/p' | tail -1)
         [ -n "$exe" ] || { echo "gpu-check: no executable for test $t" >&2; exit 1; }

@@ -5,7 +5,9 @@
 //!    positions at time t = k·dt (`Backend::set_time`, `Backend::evaluate`; on the GPU only
 //!    the per-vehicle sums come back).
 //! 2. The sums become world-unit masses, centroids, costs and gradients
-//!    (`Problem::integrals`), and the total cost H is their sum.
+//!    (`Problem::integrals`), and the total cost H is their sum in a fixed shape
+//!    (`backend::status::total`: 256 chunks in index order, then a pairwise tree), the
+//!    same bits on every backend and on the device.
 //! 3. The observer records iteration k (cost, largest step, positions).
 //! 4. Each vehicle moves by the control law (with the formation penalty, `control.rs`),
 //!    limited to `max_speed`, then is clamped to the grid's box and snapped to the lattice;
@@ -24,11 +26,19 @@
 //! [`DEVICE_BATCH_VAR`] says otherwise): the device moves the vehicles where the next
 //! iteration's passes read them, and one read-back brings every iteration's sums and moves
 //! (`gpu/batch.rs`). The loop takes them one at a time (`Evaluations`) and runs its
-//! observers and stop rules on each as with one iteration per submission; a batch ends at
-//! an iteration whose observer reads the backend ([`Observer::needs_backend`]: frames) and
-//! at the last iteration, and after a stop inside a batch the rest is dropped and the
-//! final state evaluated once more, so that the backend holds it. Elsewhere
-//! the CPU updates the vehicles after the evaluation's round trip, and the mode says why.
+//! observers and stop rules on each as with one iteration per submission. Each observer
+//! says what it reads of an iteration ([`Observer::need`]: [`Need::Status`], the cost and
+//! largest step; [`Need::Sums`], also the positions and sums; [`Need::Backend`], also the
+//! backend's owner grid, a frame): a batch brings back every slot's status (the totals of
+//! cost and mass, the largest step and a hash of the lattice positions, computed on the
+//! device, `backend::status`), the positions and sums only of the slots whose observers
+//! read them and of the run's last iteration, and the positions the last slot moved to,
+//! where the next batch starts; it ends at an iteration that needs the backend and at
+//! the last iteration. After a stop inside a batch the rest is dropped; a stop at an
+//! iteration whose positions did not come back runs its batch again up to it (the same
+//! bits) to have them; the final state is then evaluated once more, so that the backend
+//! holds it. Elsewhere the CPU updates the vehicles after the evaluation's round trip,
+//! and the mode says why.
 //!
 //! Iteration 0 is the initial state. The final state is evaluated once more, so the
 //! summary's masses and centroids belong to the final positions.
@@ -40,13 +50,16 @@
 //! - `lattice`: positions stopped changing at the lattice's resolution. A law whose fixed
 //!   point lies between lattice points can step back and forth without end: an over-relaxed
 //!   step and the snap can make a 2-cycle of two-pitch steps with H equal to the last bit.
-//!   The loop keeps a hash of each iteration's lattice positions, with the positions, for
-//!   the last [`CYCLE_WINDOW`] iterations; positions whose hash matches one of those and
-//!   which are equal to it close a cycle, if every step since was at most [`LATTICE_STEPS`]
+//!   The loop keeps a 128-bit hash of each iteration's lattice positions
+//!   (`backend::status::lattice_hash`, the same bits on the device) for the last
+//!   [`CYCLE_WINDOW`] iterations; a hash equal to one of those closes a cycle, if every
+//!   step since was at most [`LATTICE_STEPS`]
 //!   pitches. Longer cycles end too: [`CYCLE_WINDOW`] iterations of such small steps must
 //!   lower H by more than [`rounding`] (over a whole cycle H returns to its value, so some
 //!   window of the cycle does not). A cycle of larger steps is an oscillation, not
-//!   convergence, and runs on.
+//!   convergence, and runs on. The positions themselves are not compared (a batch on the
+//!   device does not bring them back): two different position sets hash alike with a
+//!   probability of about 2⁻¹²⁸ per comparison (`backend::status`).
 //! - `iterations`: `control.iterations` ran out.
 //!
 //! `tolerance = 0` runs every iteration. A density that moves (φ depends on t) has no
@@ -1188,7 +1201,7 @@ mod tests {
             assert_eq!(eight.singles, 1);
         }
 
-        /// Rows without an opinion on the backend: [`Observer::needs_backend`]'s default.
+        /// Rows without an opinion on what they read: [`Observer::need`]'s default.
         struct Plain(Rows);
 
         impl Observer for Plain {

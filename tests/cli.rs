@@ -416,16 +416,19 @@ fn check_gpu_report(o: &Output, adapter: &wgpu::AdapterInfo) -> Value {
     assert_eq!(n("round_trips"), n("submissions_waited") + n("maps"), "{r}");
     // One fill of the persistent upload buffer per submission.
     assert_eq!(n("uploads"), per_iteration, "{r}");
-    // At least the positions (8 bytes each) go up; the sums converted on the device (52
-    // bytes each), the 3 status words and the 6 timestamps' room (60 bytes) come down,
-    // and with the update on the device each vehicle's next lattice point and step (16).
+    // At least the positions (8 bytes each) go up. Down, with the CPU's update: the sums
+    // converted on the device (52 bytes each), the 3 status words and the 6 timestamps'
+    // room (60 bytes); with the update on the device: per iteration its status (52 bytes)
+    // and the timestamps (48), per submission the last iteration's next lattice points
+    // and steps (16 bytes each), and one at a time also the sums.
     assert!(n("bytes_uploaded") >= 8.0 * 8.0, "{r}");
-    let moved = match r["update"]["place"].as_str() {
-        Some("device") => 16.0,
-        Some("cpu") => 0.0,
+    let down = match r["update"]["place"].as_str() {
+        Some("device") if k > 1.0 => 52.0 + 48.0 + 8.0 * 16.0 * per_iteration,
+        Some("device") => 52.0 + 48.0 + 8.0 * (52.0 + 16.0),
+        Some("cpu") => 8.0 * 52.0 + 60.0,
         _ => panic!("no update place in {r}"),
     };
-    assert_eq!(n("bytes_downloaded"), 8.0 * (52.0 + moved) + 60.0, "{r}");
+    assert_eq!(n("bytes_downloaded"), down, "{r}");
     r
 }
 

@@ -403,11 +403,11 @@ fn bench_counts_one_map_per_batch() {
         "{test}"
     );
     // Down: per iteration the status region and the timestamps alike; one at a time
-    // each iteration's positions, values and moves (76 bytes per vehicle), in batches
-    // only the last slot's moves (16 bytes per vehicle per batch).
+    // each iteration's values and moves (68 bytes per vehicle), in batches only the last
+    // slot's moves (16 bytes per vehicle per batch).
     assert_eq!(
         t(&one, "bytes_downloaded") - t(&eight, "bytes_downloaded"),
-        50.0 * 76.0 - 50.0 * 16.0 / 8.0,
+        50.0 * 68.0 - 50.0 * 16.0 / 8.0,
         "{test}"
     );
 }
@@ -456,7 +456,7 @@ fn status_only_batches_give_the_same_run_as_one_and_as_the_cpu_update() {
             // 4 batches; the bytes down: per slot 52 bytes and the timestamps, per batch
             // the moves (16 bytes per vehicle), and the last iteration in full.
             assert_eq!(eight.traffic.maps, 4, "{test}: {:?}", eight.traffic);
-            let per_slot = (one.traffic.bytes_downloaded - 26 * 40 * 76) / 26;
+            let per_slot = (one.traffic.bytes_downloaded - 26 * 40 * 68) / 26;
             assert_eq!(
                 eight.traffic.bytes_downloaded,
                 26 * per_slot + 4 * 40 * 16 + 40 * 60,

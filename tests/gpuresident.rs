@@ -279,10 +279,11 @@ fn bench_json_names_the_update_and_its_transfers() {
     for r in [&device, &cpu] {
         assert_eq!(t(r, "round_trips"), 1.0, "{test}: {r}");
     }
-    // The device's output, 16 bytes per vehicle, rides in the same map.
+    // The device's output, 16 bytes per vehicle, and the iteration's status (40 bytes:
+    // totals, largest step, lattice hash) ride in the same map.
     assert_eq!(
         t(&device, "bytes_downloaded") - t(&cpu, "bytes_downloaded"),
-        50.0 * 16.0,
+        50.0 * 16.0 + 40.0,
         "{test}"
     );
 }

@@ -60,39 +60,49 @@ pub fn slots_for(n: usize, wanted: u32) -> u32 {
 }
 
 /// Where a batch over `n` vehicles puts each slot's results in its read-back buffer: per
-/// slot the status region and, for a slot in full, its positions and values; then the
-/// last slot's update output; then every slot's timestamps.
+/// slot the status region and, for a slot in full, its positions (but for slot 0's, the
+/// batch's own input) and values; then the last slot's update output; then every slot's
+/// timestamps.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Layout {
     pub n: usize,
-    /// Per slot: the offset of its status region and, in full, of its positions (its
-    /// values follow them).
-    pub slots: Vec<(u64, Option<u64>)>,
+    pub slots: Vec<SlotAt>,
     /// Offset of the last slot's update output.
     pub moved: u64,
+}
+
+/// Offsets of one slot's parts in a batch's read-back buffer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SlotAt {
+    pub status: u64,
+    /// The positions it evaluated (in full, after slot 0).
+    pub positions: Option<u64>,
+    /// Its values (in full).
+    pub values: Option<u64>,
 }
 
 impl Layout {
     /// The layout of a batch with a slot per entry of `full`, in full where it says.
     pub fn new(n: usize, full: &[bool]) -> Self {
         let mut at = 0;
+        let mut take = |bytes: u64| {
+            let o = at;
+            at += bytes;
+            o
+        };
         let slots = full
             .iter()
-            .map(|&f| {
-                let status = at;
-                at += SLOT_STATUS_BYTES;
-                let positions = f.then(|| {
-                    let p = at;
-                    at += n as u64 * FULL_BYTES_PER_VEHICLE;
-                    p
-                });
-                (status, positions)
+            .enumerate()
+            .map(|(j, &f)| SlotAt {
+                status: take(SLOT_STATUS_BYTES),
+                positions: (f && j > 0).then(|| take(n as u64 * 8)),
+                values: f.then(|| take((n * VALUE_WORDS * 4) as u64)),
             })
             .collect();
         Layout {
             n,
             slots,
-            moved: at,
+            moved: take(0),
         }
     }
 
@@ -116,17 +126,17 @@ impl Layout {
         self.timestamps() + self.slots.len() as u64 * u64::from(TIMESTAMPS_PER_SLOT) * 8
     }
 
-    /// Slot `j`'s status region and, in full, its positions and values, within `bytes`.
+    /// Slot `j`'s status region and, in full, its positions (after slot 0) and values,
+    /// within `bytes`.
     pub fn slot<'a>(&self, bytes: &'a [u8], j: usize) -> SlotBytes<'a> {
-        let at = |o: u64| o as usize;
-        let (status, full) = self.slots[j];
+        let s = self.slots[j];
+        let at = |o: u64, len: u64| &bytes[o as usize..(o + len) as usize];
         (
-            &bytes[at(status)..at(status + SLOT_STATUS_BYTES)],
-            full.map(|p| {
-                let values = p + self.positions_bytes();
+            at(s.status, SLOT_STATUS_BYTES),
+            s.values.map(|v| {
                 (
-                    &bytes[at(p)..at(values)],
-                    &bytes[at(values)..at(values + self.values_bytes())],
+                    s.positions.map(|p| at(p, self.positions_bytes())),
+                    at(v, self.values_bytes()),
                 )
             }),
         )
@@ -138,8 +148,8 @@ impl Layout {
     }
 }
 
-/// A slot's status region and, in full, its positions and values.
-pub type SlotBytes<'a> = (&'a [u8], Option<(&'a [u8], &'a [u8])>);
+/// A slot's status region and, in full, its positions (after slot 0) and values.
+pub type SlotBytes<'a> = (&'a [u8], Option<(Option<&'a [u8]>, &'a [u8])>);
 
 #[cfg(test)]
 mod tests {
@@ -147,40 +157,52 @@ mod tests {
 
     #[test]
     fn slots_follow_one_another_without_overlap() {
-        let l = Layout::new(3, &[false, true, false, true]);
-        let full = 3 * (8 + 52);
+        let l = Layout::new(3, &[true, true, false, true]);
+        let (p, v) = (3 * 8, 3 * 52);
+        let at = |status, positions, values| SlotAt {
+            status,
+            positions,
+            values,
+        };
+        // Slot 0's positions are the batch's input: not copied back.
+        let s1 = 52 + v;
+        let s2 = s1 + 52 + p + v;
+        let s3 = s2 + 52;
         assert_eq!(
             l.slots,
             [
-                (0, None),
-                (52, Some(104)),
-                (104 + full, None),
-                (156 + full, Some(208 + full))
+                at(0, None, Some(52)),
+                at(s1, Some(s1 + 52), Some(s1 + 52 + p)),
+                at(s2, None, None),
+                at(s3, Some(s3 + 52), Some(s3 + 52 + p)),
             ]
         );
-        assert_eq!(l.moved, 208 + 2 * full);
+        assert_eq!(l.moved, s3 + 52 + p + v);
         // Copies need 4-byte offsets.
-        assert!(l
-            .slots
-            .iter()
-            .all(|&(s, p)| s % 4 == 0 && p.unwrap_or(0) % 4 == 0));
+        assert!(l.slots.iter().all(|s| s.status % 4 == 0
+            && s.positions.unwrap_or(0) % 4 == 0
+            && s.values.unwrap_or(0) % 4 == 0));
         assert_eq!(l.timestamps(), l.moved + 3 * 16);
         assert_eq!(l.bytes(), l.timestamps() + 4 * 48);
         let bytes: Vec<u8> = (0..l.bytes()).map(|b| b as u8).collect();
         let (status, full_slot) = l.slot(&bytes, 1);
         let (positions, values) = full_slot.expect("slot 1 is in full");
+        let positions = positions.expect("after slot 0");
         assert_eq!(
             (status.len(), positions.len(), values.len()),
             (52, 3 * 8, 3 * 52)
         );
-        assert_eq!(status[0], 52);
-        assert_eq!(positions[0], 104);
-        assert_eq!(values[values.len() - 1], (104 + full - 1) as u8);
+        assert_eq!(status[0], s1 as u8);
+        assert_eq!(positions[0], (s1 + 52) as u8);
+        assert_eq!(values[values.len() - 1], (s2 - 1) as u8);
         assert!(l.slot(&bytes, 2).1.is_none());
+        assert!(l.slot(&bytes, 0).1.expect("in full").0.is_none());
         assert_eq!(l.last_moved(&bytes).len(), 3 * 16);
-        // A batch whose slots are all status reads back 52 bytes a slot and 16 a vehicle.
+        // A batch whose slots are all status reads back 52 bytes a slot and 16 a vehicle;
+        // one slot in full, the values and the moves (68 bytes a vehicle) and its status.
         let bare = Layout::new(1000, &[false; 8]);
         assert_eq!(bare.timestamps(), 8 * 52 + 1000 * 16);
+        assert_eq!(Layout::new(1000, &[true]).timestamps(), 52 + 1000 * 68);
     }
 
     #[test]

@@ -38,10 +38,12 @@
 //! iterations the stages above and the update stage (`update.rs`: the plain Lloyd or
 //! gradient law's next lattice positions and steps, bit for bit the CPU's
 //! `simulation::update`, where the device has `f64`) after `convert`, which leaves the
-//! next positions where the next iteration reads them; each iteration's values, status
-//! words and update output (68 bytes per vehicle and 12) go to its own region of one
-//! read-back buffer (`batch.rs`): k iterations are one upload, one submission and one map
-//! ([`Backend::evaluate_and_update`] is a batch of one). After an
+//! next positions where the next iteration reads them, then the status stage (the
+//! iteration's total cost and mass, largest step and lattice hash); each iteration's
+//! status (52 bytes), and for the iterations asked for in full its positions and values
+//! (60 bytes per vehicle), go to one read-back buffer with the last iteration's update
+//! output (16 bytes per vehicle) (`batch.rs`): k iterations are one upload, one
+//! submission and one map ([`Backend::evaluate_and_update`] is a batch of one, in full). After an
 //! `evaluate_values`, [`GpuBackend::update_on_device`] runs the stage by itself (its test).
 //! With [`GpuBackend::enable_timestamps`] (as `covgrid bench` does), the assign and reduce
 //! passes and the bucket grid's build are timed with timestamp queries, resolved into the tail of the same read-back
@@ -780,7 +782,7 @@ impl GpuBackend {
         self.count_fill(fill);
         let (_, target) = b.batch_readback.as_ref().expect("made above");
         let u = self.device_update.as_ref().expect("prepared above");
-        for (j, &(status_at, full_at)) in layout.slots.iter().enumerate() {
+        for (j, at_slot) in layout.slots.iter().enumerate() {
             let at = j as u64 * batch::PARAMS_BYTES;
             encoder.copy_buffer_to_buffer(
                 &b.params_slots,
@@ -790,24 +792,21 @@ impl GpuBackend {
                 Some(batch::PARAMS_BYTES),
             );
             self.encode_passes(&mut encoder, TIMESTAMPS * j as u32, true);
-            if let Some(p) = full_at {
+            if let Some(p) = at_slot.positions {
                 // The positions this slot evaluated, before its update moves them.
                 let bytes = layout.positions_bytes();
                 encoder.copy_buffer_to_buffer(&b.positions, 0, target, p, Some(bytes));
-                let values = p + bytes;
-                encoder.copy_buffer_to_buffer(
-                    &b.values,
-                    0,
-                    target,
-                    values,
-                    Some(layout.values_bytes()),
-                );
+            }
+            if let Some(v) = at_slot.values {
+                let bytes = layout.values_bytes();
+                encoder.copy_buffer_to_buffer(&b.values, 0, target, v, Some(bytes));
             }
             u.encode(&mut encoder, self.n);
             u.encode_status(&mut encoder);
             let status = crate::backend::status::STATUS_BYTES;
-            encoder.copy_buffer_to_buffer(u.status(), 0, target, status_at, Some(status));
-            self.copy_status(&mut encoder, target, status_at + status);
+            let at = at_slot.status;
+            encoder.copy_buffer_to_buffer(u.status(), 0, target, at, Some(status));
+            self.copy_status(&mut encoder, target, at + status);
         }
         let moved_bytes = self.n as u64 * update::MOVED_BYTES;
         encoder.copy_buffer_to_buffer(u.moved(), 0, target, layout.moved, Some(moved_bytes));
@@ -862,13 +861,8 @@ impl GpuBackend {
                         .collect();
                     let s = crate::backend::status::STATUS_BYTES as usize / 4;
                     let full = full.map(|(p, v)| {
-                        let lattice = p
-                            .chunks_exact(8)
-                            .map(|c| {
-                                let [x, y]: [i32; 2] = bytemuck::pod_read_unaligned(c);
-                                [x, y]
-                            })
-                            .collect();
+                        // Slot 0's positions are the batch's own.
+                        let lattice = p.map_or_else(|| positions.to_vec(), parse_lattice);
                         (lattice, parse_values(v))
                     });
                     (
@@ -942,11 +936,13 @@ impl GpuBackend {
         times: &[f64],
         j: usize,
     ) -> Result<Vec<LatticePoint>> {
+        if j == 0 {
+            return Ok(positions.to_vec());
+        }
         let mut full = vec![false; j + 1];
         full[j] = true;
         let times = &times[..=j];
         let layout = self.iterate_batch(positions, law, times, &full)?;
-        let n = self.n;
         let (_, target) = self
             .buffers
             .batch_readback
@@ -955,16 +951,12 @@ impl GpuBackend {
         self.read_with(target, layout.bytes(), |bytes| {
             let (_, full) = layout.slot(bytes, j);
             let (p, _) = full.expect("asked for in full");
-            p.chunks_exact(8)
-                .take(n)
-                .map(|c| {
-                    let [x, y]: [i32; 2] = bytemuck::pod_read_unaligned(c);
-                    [x, y]
-                })
-                .collect()
+            parse_lattice(p.expect("after slot 0"))
         })
     }
+}
 
+impl GpuBackend {
     /// The error the status words `status` (a bad density cell) and `unfit` (a value out
     /// of its range) name for an evaluation of `positions` at `time`, if any.
     fn status_error(
@@ -1087,6 +1079,17 @@ impl GpuBackend {
             DeviceUpdate::parse(bytes, n)
         })?))
     }
+}
+
+/// Lattice points from their words (two `i32` each).
+fn parse_lattice(bytes: &[u8]) -> Vec<LatticePoint> {
+    bytes
+        .chunks_exact(8)
+        .map(|c| {
+            let [x, y]: [i32; 2] = bytemuck::pod_read_unaligned(c);
+            [x, y]
+        })
+        .collect()
 }
 
 /// Each vehicle's [`SumValues`] from the convert stage's words ([`VALUE_WORDS`] each).
