@@ -62,7 +62,7 @@ fn unfused(a: f64, b: f64) -> f64 {
     return select(p, a, constants[BARRIER_WORD] != 0u);
 }
 
-// SplitMix64's finalizer (backend::status::mix).
+// SplitMix64's finalizer (rng::finalize, the twin's mix).
 fn mix(x: u64) -> u64 {
     var z = (x ^ (x >> 30u)) * 0xbf58476d1ce4e5b9lu;
     z = (z ^ (z >> 27u)) * 0x94d049bb133111eblu;

@@ -19,15 +19,17 @@
 //!   operation (steps are finite and not negative, so their bit patterns order as their
 //!   values and the device takes the maximum of the bits).
 //! - **The hash** ([`lattice_hash`]): 128 bits, two wrapping sums over the vehicles of a
-//!   64-bit mix (SplitMix64's finalizer) of the vehicle's index and lattice point, each with
-//!   its own key: order-free (any split into lanes gives the same sums), and a vehicle moved
-//!   or two vehicles swapped change it. The cycle watch compares hashes alone; for two
+//!   64-bit mix (SplitMix64's finalizer, `rng::finalize`) of the vehicle's index and
+//!   lattice point, each with its own key: order-free (any split into lanes gives the
+//!   same sums), and a vehicle moved or two vehicles swapped change it. The cycle watch
+//!   compares hashes alone; for two
 //!   different position sets, the chance that both sums agree is about 2⁻¹²⁸ if the mix
 //!   behaves as a random function, so over at most 8 comparisons per iteration and 2³²
 //!   iterations a false cycle has a probability below 2⁻⁹³.
 
 use crate::grid::LatticePoint;
 use crate::problem::CellIntegrals;
+use crate::rng::finalize as mix;
 
 /// Lanes of the fixed-shape sum ([`total`]) and of the device's status pass: one
 /// workgroup of this many invocations.
@@ -115,13 +117,6 @@ pub fn total(n: usize, value: impl Fn(usize) -> f64) -> f64 {
 /// The keys of the hash's two words.
 const KEYS: [u64; 2] = [0x243f_6a88_85a3_08d3, 0x1319_8a2e_0370_7344];
 
-/// SplitMix64's finalizer: a bijective 64-bit mix.
-pub fn mix(z: u64) -> u64 {
-    let z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    let z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
-
 /// One vehicle's terms of the hash: for key `K`, `mix(mix(index ^ K) ^ point)`, the point
 /// as `x | y << 32` (two's complement words).
 pub fn vehicle_terms(index: usize, p: LatticePoint) -> [u64; 2] {
@@ -140,6 +135,19 @@ pub fn lattice_hash(lattice: &[LatticePoint]) -> [u64; 2] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_hash_is_its_definition() {
+        // Two vehicles, written out: Σ mix(mix(index ^ key) ^ (x | y << 32)), wrapping.
+        let points = [[5, -3], [-1_000_000, 7]];
+        let word = |[x, y]: LatticePoint| u64::from(x as u32) | u64::from(y as u32) << 32;
+        let term = |v: u64, key: u64, p| mix(mix(v ^ key) ^ word(p));
+        let want = KEYS.map(|k| term(0, k, points[0]).wrapping_add(term(1, k, points[1])));
+        assert_eq!(lattice_hash(&points), want);
+        assert_eq!(lattice_hash(&[]), [0, 0]);
+        // The mix is SplitMix64's (its first output for seed 0, `rng`'s reference value).
+        assert_eq!(mix(0x9e37_79b9_7f4a_7c15), 0xe220_a839_7b1d_cdaf);
+    }
 
     #[test]
     fn the_hash_is_order_free_and_sees_every_coordinate_and_index() {
@@ -211,6 +219,29 @@ mod tests {
         assert_ne!(total(n, value).to_bits(), in_order.to_bits());
         assert!((total(n, value) - in_order).abs() < 1e-12);
         assert_eq!(total(0, value), 0.0);
+    }
+
+    #[test]
+    fn a_status_holds_the_totals_the_step_and_the_next_positions_hash() {
+        let vehicle = |mass: f64, cost: f64| CellIntegrals {
+            mass,
+            centroid: glam::DVec2::ZERO,
+            cost,
+            gradient: glam::DVec2::ZERO,
+            cells: 1,
+        };
+        let sums = [vehicle(2.0, 0.5), vehicle(3.0, 0.25), vehicle(4.0, 0.125)];
+        assert_eq!(totals(&sums), (0.875, 9.0));
+        let next = [[1, 2], [3, 4], [5, 6]];
+        let s = Status::of(&sums, &next, 0.75);
+        let want = Status {
+            cost: 0.875,
+            mass: 9.0,
+            max_step: 0.75,
+            hash: lattice_hash(&next),
+        };
+        assert!(s.same_bits(&want), "{s:?}");
+        assert_ne!(s.hash, lattice_hash(&[[1, 2], [3, 4], [5, 7]]));
     }
 
     #[test]
