@@ -40,7 +40,9 @@ pack)
         cp target/release/covgrid "$dir/bin/"
     fi
     for t in backends_agree gpu_errors gpu_upload gpu_update gpu_buckets gpuresident gpubatch gpu_status; do
+        # The test's own artifact (a rebuilt binary's may come after it).
         exe=$(cargo test --no-run --test "$t" --message-format=json 2>/dev/null |
+            grep '"kind":\["test"\]' | grep "\"name\":\"$t\"" |
             sed -n 's/.*"executable":"\([^"]*\)".*/\1/p' | tail -1)
         [ -n "$exe" ] || { echo "gpu-check: no executable for test $t" >&2; exit 1; }
         cp "$exe" "$dir/tests/$t"

@@ -943,6 +943,7 @@ impl GpuBackend {
         full[j] = true;
         let times = &times[..=j];
         let layout = self.iterate_batch(positions, law, times, &full)?;
+        self.upload.request_map();
         let (_, target) = self
             .buffers
             .batch_readback
