@@ -17,7 +17,9 @@ use covgrid::problem::FixedCellSums;
 use covgrid::rng::SplitMix64;
 use covgrid::scenario::Scenario;
 
-use common::exact::{exact_scenario, lattice, random_domain};
+use common::exact::{
+    degenerate_placements, exact_scenario, lattice, placed, random_domain, SQUARE_WITH_HOLE,
+};
 use common::{backends, Kind};
 
 const GAUSSIANS: &str = "[density]\nkind = \"gaussian\"\ncomponents = [{ center = [0.3, 0.6], sigma = 0.15, weight = 2.0 }, { center = [0.7, 0.3], sigma = 0.25, weight = 1.0 }]\n";
@@ -110,89 +112,10 @@ fn cells_and_owners_equal_the_centre_rule_over_lloyd_on_random_domains() {
 #[test]
 fn cells_and_owners_equal_the_centre_rule_in_degenerate_placements() {
     let test = "cells_and_owners_equal_the_centre_rule_in_degenerate_placements";
-    let h = 1.0 / 16.0;
-    // The centre of cell (10, 4) at 16² is (10.5, 4.5)·h.
-    let (cx, cy) = (10.5 * h, 4.5 * h);
-    let square = "[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\nobstacles = [[[0.25, 0.25], [0.5, 0.25], [0.5, 0.5], [0.25, 0.5]]]\n";
-    let cases: [(&str, Vec<[f64; 2]>); 9] = [
-        (
-            "a vehicle on a cell corner",
-            vec![[5.0 * h, 11.0 * h], [0.7, 0.3], [0.8, 0.8]],
-        ),
-        (
-            "two vehicles in one cell",
-            vec![[0.71, 0.72], [0.73, 0.74], [0.1, 0.1]],
-        ),
-        (
-            "coincident vehicles",
-            vec![[0.8, 0.2], [0.2, 0.8], [0.8, 0.2], [0.2, 0.8]],
-        ),
-        (
-            "a centre equidistant from four vehicles",
-            vec![
-                [cx + 1.5 * h, cy + h],
-                [cx - 1.5 * h, cy + h],
-                [cx + 1.5 * h, cy - h],
-                [cx - 1.5 * h, cy - h],
-                [0.2, 0.8],
-            ],
-        ),
-        (
-            "a centre equidistant from three vehicles",
-            vec![
-                [cx - 1.5 * h, cy - h],
-                [cx + 1.5 * h, cy + h],
-                [cx - 1.5 * h, cy + h],
-                [0.3, 0.9],
-            ],
-        ),
-        (
-            "vehicles on cell centres in a grid",
-            (0..9)
-                .map(|k| {
-                    [
-                        (2.5 + 4.0 * f64::from(k % 3)) * h,
-                        (8.5 + 2.0 * f64::from(k / 3)) * h,
-                    ]
-                })
-                .collect(),
-        ),
-        (
-            "vehicles in the obstacle and on its edge",
-            vec![[0.3, 0.3], [0.5, 0.4], [0.375, 0.25], [0.8, 0.7]],
-        ),
-        (
-            "a bisector along a cell side",
-            vec![[0.75 - 2.0 * h, 0.8], [0.75 + 2.0 * h, 0.8]],
-        ),
-        ("one vehicle", vec![[0.3, 0.65]]),
-    ];
-    for (what, points) in cases {
-        let list: Vec<String> = points
-            .iter()
-            .map(|p| format!("[{:?}, {:?}]", p[0], p[1]))
-            .collect();
-        // A scenario refuses vehicles in an obstacle: those are placed on the lattice.
-        let in_obstacle = what.contains("obstacle");
-        let listed = if in_obstacle {
-            vec!["[0.9, 0.1]"; points.len()].join(", ")
-        } else {
-            list.join(", ")
-        };
+    for (what, points) in degenerate_placements() {
         for resolution in [16, 33] {
             for density in ["", GAUSSIANS] {
-                let s = exact_scenario(
-                    square,
-                    resolution,
-                    &format!("positions = [{listed}]"),
-                    density,
-                );
-                let mut l = lattice(&s);
-                if in_obstacle {
-                    for (l, p) in l.iter_mut().zip(&points) {
-                        *l = s.problem.grid.snap(glam::DVec2::from(*p));
-                    }
-                }
+                let (s, l) = placed(what, &points, resolution, density);
                 let what = format!("{what}, {resolution}");
                 // The first evaluation at the placement itself, then Lloyd from it.
                 let fallbacks = lloyd_matches_the_centre_rule(test, &s, &l, 3, &what);
@@ -201,9 +124,11 @@ fn cells_and_owners_equal_the_centre_rule_in_degenerate_placements() {
         }
     }
     // The ties are ties after snapping: four vehicles at one squared distance from the
-    // centre of cell (10, 4).
+    // centre of cell (10, 4), (10.5, 4.5)·h at 16².
+    let h = 1.0 / 16.0;
+    let (cx, cy) = (10.5 * h, 4.5 * h);
     let s = exact_scenario(
-        square,
+        SQUARE_WITH_HOLE,
         16,
         &format!(
             "positions = [[{:?}, {:?}], [{:?}, {:?}]]",

@@ -15,7 +15,9 @@ use covgrid::problem::FixedCellSums;
 use covgrid::rng::SplitMix64;
 use covgrid::scenario::Scenario;
 
-use common::exact::{exact_scenario, lattice, random_domain};
+use common::exact::{
+    degenerate_placements, exact_scenario, lattice, placed, random_domain, SQUARE_WITH_HOLE,
+};
 
 const GAUSSIANS: &str = "[density]\nkind = \"gaussian\"\ncomponents = [{ center = [0.3, 0.6], sigma = 0.15, weight = 2.0 }, { center = [0.7, 0.3], sigma = 0.25, weight = 1.0 }]\n";
 const EXPRESSION: &str =
@@ -127,55 +129,19 @@ fn the_walk_matches_the_per_cell_path_for_a_moving_density() {
 
 #[test]
 fn degenerate_placements_match_the_per_cell_path() {
-    let h = 1.0 / 16.0;
-    let square = "[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\nobstacles = [[[0.25, 0.25], [0.5, 0.25], [0.5, 0.5], [0.25, 0.5]]]\n";
-    let cases: [(&str, Vec<[f64; 2]>); 7] = [
-        (
-            "a vehicle on a cell corner",
-            vec![[5.0 * h, 11.0 * h], [0.7, 0.3], [0.8, 0.8]],
-        ),
-        (
-            "two vehicles in one cell",
-            vec![[0.71, 0.72], [0.73, 0.74], [0.1, 0.1]],
-        ),
-        (
-            "three regions in one cell",
-            vec![[0.52, 0.72], [0.82, 0.8932], [0.82, 0.5468]],
-        ),
-        (
-            "coincident vehicles",
-            vec![[0.8, 0.2], [0.2, 0.8], [0.8, 0.2]],
-        ),
-        (
-            "a bisector along a cell side",
-            vec![[0.75 - 2.0 * h, 0.8], [0.75 + 2.0 * h, 0.8]],
-        ),
-        (
-            "a bisector through cell corners",
-            vec![[3.0 * h, 13.0 * h], [5.0 * h, 15.0 * h], [0.8, 0.1]],
-        ),
-        (
-            "vehicles on cell centres in a row",
-            vec![[8.5 * h, 2.5 * h], [10.5 * h, 2.5 * h], [12.5 * h, 2.5 * h]],
-        ),
-    ];
-    for (what, points) in cases {
-        let list: Vec<String> = points
-            .iter()
-            .map(|p| format!("[{:?}, {:?}]", p[0], p[1]))
-            .collect();
+    for (what, points) in degenerate_placements() {
         for resolution in [16, 33] {
-            let s = exact_scenario(
-                square,
-                resolution,
-                &format!("positions = [{}]", list.join(", ")),
-                GAUSSIANS,
-            );
-            walk_matches_per_cell(&s, &lattice(&s), 0.0, &format!("{what}, {resolution}"));
+            let (s, l) = placed(what, &points, resolution, GAUSSIANS);
+            walk_matches_per_cell(&s, &l, 0.0, &format!("{what}, {resolution}"));
         }
     }
     // The corner case is on the corner after snapping.
-    let s = exact_scenario(square, 16, "positions = [[0.3125, 0.6875], [0.7, 0.3]]", "");
+    let s = exact_scenario(
+        SQUARE_WITH_HOLE,
+        16,
+        "positions = [[0.3125, 0.6875], [0.7, 0.3]]",
+        "",
+    );
     assert_eq!(lattice(&s)[0], [5 * SUBCELL as i32, 11 * SUBCELL as i32]);
 }
 
@@ -319,50 +285,12 @@ fn the_polygons_match_the_per_cell_path_on_random_domains() {
 
 #[test]
 fn the_polygons_match_the_per_cell_path_in_degenerate_placements() {
-    let h = 1.0 / 16.0;
-    let square = "[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\nobstacles = [[[0.25, 0.25], [0.5, 0.25], [0.5, 0.5], [0.25, 0.5]]]\n";
-    let cases: [(&str, Vec<[f64; 2]>); 7] = [
-        (
-            "a vehicle on a cell corner",
-            vec![[5.0 * h, 11.0 * h], [0.7, 0.3], [0.8, 0.8]],
-        ),
-        (
-            "two vehicles in one cell",
-            vec![[0.71, 0.72], [0.73, 0.74], [0.1, 0.1]],
-        ),
-        (
-            "three regions in one cell",
-            vec![[0.52, 0.72], [0.82, 0.8932], [0.82, 0.5468]],
-        ),
-        (
-            "coincident vehicles",
-            vec![[0.8, 0.2], [0.2, 0.8], [0.8, 0.2]],
-        ),
-        (
-            "a bisector along a cell side",
-            vec![[0.75 - 2.0 * h, 0.8], [0.75 + 2.0 * h, 0.8]],
-        ),
-        (
-            "a bisector through cell corners",
-            vec![[3.0 * h, 13.0 * h], [5.0 * h, 15.0 * h], [0.8, 0.1]],
-        ),
-        ("one vehicle", vec![[0.3, 0.65]]),
-    ];
-    for (what, points) in cases {
-        let list: Vec<String> = points
-            .iter()
-            .map(|p| format!("[{:?}, {:?}]", p[0], p[1]))
-            .collect();
+    for (what, points) in degenerate_placements() {
         for resolution in [16, 33] {
             for density in [GAUSSIANS, EXPRESSION] {
-                let s = exact_scenario(
-                    square,
-                    resolution,
-                    &format!("positions = [{}]", list.join(", ")),
-                    density,
-                );
+                let (s, l) = placed(what, &points, resolution, density);
                 let what = format!("{what}, {resolution}");
-                polygons_match_per_cell(&s, &lattice(&s), 1e-11, &what);
+                polygons_match_per_cell(&s, &l, 1e-11, &what);
             }
         }
     }
