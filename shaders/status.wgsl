@@ -43,25 +43,6 @@ var<workgroup> step_part: array<u64, LANES>;
 var<workgroup> hash_a: array<u64, LANES>;
 var<workgroup> hash_b: array<u64, LANES>;
 
-fn to_f64(lo: u32, hi: u32) -> f64 {
-    return bitcast<f64>(u64(lo) | (u64(hi) << 32u));
-}
-
-fn constant(k: u32) -> f64 {
-    return to_f64(constants[2u * k], constants[2u * k + 1u]);
-}
-
-fn value(v: u32, s: u32) -> f64 {
-    let at = v * VALUE_WORDS + 2u * s;
-    return to_f64(values[at], values[at + 1u]);
-}
-
-// a·b, rounded on its own: never fused with the sum it feeds.
-fn unfused(a: f64, b: f64) -> f64 {
-    let p = a * b;
-    return select(p, a, constants[BARRIER_WORD] != 0u);
-}
-
 // SplitMix64's finalizer (rng::finalize, the twin's mix).
 fn mix(x: u64) -> u64 {
     var z = (x ^ (x >> 30u)) * 0xbf58476d1ce4e5b9lu;

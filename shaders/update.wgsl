@@ -45,25 +45,6 @@ const MOMENT_Y: u32 = 2u;
 const GRAD_X: u32 = 4u;
 const GRAD_Y: u32 = 5u;
 
-fn to_f64(lo: u32, hi: u32) -> f64 {
-    return bitcast<f64>(u64(lo) | (u64(hi) << 32u));
-}
-
-fn constant(k: u32) -> f64 {
-    return to_f64(constants[2u * k], constants[2u * k + 1u]);
-}
-
-fn value(v: u32, s: u32) -> f64 {
-    let at = v * VALUE_WORDS + 2u * s;
-    return to_f64(values[at], values[at + 1u]);
-}
-
-// a·b, rounded on its own: never fused with the sum it feeds.
-fn unfused(a: f64, b: f64) -> f64 {
-    let p = a * b;
-    return select(p, a, constants[BARRIER_WORD] != 0u);
-}
-
 fn is_finite(x: f64) -> bool {
     let bits = bitcast<u64>(x);
     return (bits & 0x7ff0000000000000lu) != 0x7ff0000000000000lu;

@@ -62,6 +62,7 @@ fn a_shader_error_is_an_error_naming_the_stage() {
         workgroup: [1, 1],
         cells_per_invocation: [1, 1],
         blocks: &[],
+        includes: &[],
     };
     match Pipeline::build(&gpu.device, &broken, &ShaderConfig::default()) {
         Err(Error::Gpu(message)) => assert!(message.contains("broken"), "{message}"),

@@ -47,10 +47,16 @@ pub struct Stage {
     pub cells_per_invocation: [u32; 2],
     /// The `generated(NAME)` blocks of the stage's source and common.wgsl, besides `prelude`.
     pub blocks: &'static [&'static str],
+    /// Shared sources placed between common.wgsl and the stage's own (e.g. [`F64_WORDS`]).
+    pub includes: &'static [&'static str],
 }
 
 /// Declarations shared by every stage.
 pub const COMMON: &str = include_str!("../../shaders/common.wgsl");
+
+/// `f64` values read from pairs of `u32` words, and products kept out of fused multiply-adds:
+/// the helpers of the stages that compute in `f64` (update, status).
+pub const F64_WORDS: &str = include_str!("../../shaders/f64_words.wgsl");
 
 use Binding::{Params as P, Read as R, ReadWrite as W};
 
@@ -72,6 +78,7 @@ pub const RASTERIZE: Stage = Stage {
     workgroup: [8, 8],
     cells_per_invocation: [1, 1],
     blocks: &["wide_int", "cost_expr"],
+    includes: &[],
 };
 
 /// Stage 2: nearest vehicle per cell, one workgroup per `TILE × TILE` tile.
@@ -83,6 +90,7 @@ pub const ASSIGN: Stage = Stage {
     workgroup: [TILE, TILE],
     cells_per_invocation: [1, 1],
     blocks: &["wide_int", "cost_expr"],
+    includes: &[],
 };
 
 /// Stage 3: per-vehicle sums, one invocation per strip of `STRIP` cells of a row, one
@@ -101,6 +109,7 @@ pub const REDUCE: Stage = Stage {
         "density_expr",
         "density_image_shape",
     ],
+    includes: &[],
 };
 
 /// Stage 4: each vehicle's sums as `f64` bit patterns, one invocation per vehicle (sized
@@ -113,6 +122,7 @@ pub const CONVERT: Stage = Stage {
     workgroup: [64, 1],
     cells_per_invocation: [1, 1],
     blocks: &["wide_int", "cost_expr"],
+    includes: &[],
 };
 
 /// The bucket grid built on the device (`gpu::buckets`), before `assign` each iteration:
@@ -141,6 +151,7 @@ pub const BUCKETS: Stage = Stage {
     workgroup: [256, 1],
     cells_per_invocation: [1, 1],
     blocks: &[],
+    includes: &[],
 };
 
 /// Every stage, in the order an iteration runs them.
@@ -159,6 +170,7 @@ pub const UPDATE: Stage = Stage {
     workgroup: [64, 1],
     cells_per_invocation: [1, 1],
     blocks: &[],
+    includes: &[F64_WORDS],
 };
 
 /// The slot's status after the update (`shaders/status.wgsl`, twin `backend::status`): one
@@ -172,6 +184,7 @@ pub const STATUS: Stage = Stage {
     workgroup: [crate::backend::status::LANES as u32, 1],
     cells_per_invocation: [1, 1],
     blocks: &[],
+    includes: &[F64_WORDS],
 };
 
 /// What the update stage needs: `f64` arithmetic, and 64-bit integers to assemble `f64`
@@ -361,8 +374,8 @@ fn splice(stage: &str, source: &str, blocks: &[(&str, Option<&str>)]) -> Result<
 }
 
 impl Stage {
-    /// The full WGSL source: common declarations, then the stage, with the prelude and
-    /// `config`'s blocks spliced in.
+    /// The full WGSL source: common declarations, the stage's includes, then the stage,
+    /// with the prelude and `config`'s blocks spliced in.
     pub fn wgsl(&self, config: &ShaderConfig) -> Result<String> {
         if let Some((name, _)) = config
             .blocks
@@ -379,7 +392,13 @@ impl Stage {
             let code = config.blocks.iter().find(|(n, _)| n == name);
             blocks.push((name, code.map(|(_, code)| code.as_str())));
         }
-        splice(self.name, &format!("{COMMON}\n{}", self.source), &blocks)
+        let mut source = format!("{COMMON}\n");
+        for include in self.includes {
+            source.push_str(include);
+            source.push('\n');
+        }
+        source.push_str(self.source);
+        splice(self.name, &source, &blocks)
     }
 }
 
