@@ -11,20 +11,28 @@
 //! submission (`iterations_per_submission`: `COVGRID_DEVICE_BATCH`, or `--batch`), the
 //! iterations are timed a batch at a time (a batch ends at the end of the warm-up and of
 //! the run), and each of its iterations counts as the batch's time over its iterations;
-//! the stage times are the batch's means. The report gives the median and per-stage
-//! medians.
+//! the stage times are the batch's means. The batches run as in a run's loop
+//! (`simulation::Evaluations`), double-buffered where the backend runs ahead (the GPU):
+//! each batch after the first is submitted from where the batch before leaves the
+//! vehicles on the device, before that one is collected, so a batch's time is its share
+//! of the device's throughput with the CPU's work overlapped. The report gives the median
+//! and per-stage medians.
 //!
 //! With `--backend gpu` a software adapter (lavapipe) is refused unless `allow_software`
 //! (`--allow-software`) or `WGPU_ADAPTER_NAME` names it, so that a machine without its GPU
 //! driver does not silently benchmark a CPU rasterizer; the report names the adapter, its
 //! driver and device type, and what one iteration moves between the CPU and the device
-//! (`gpu::Traffic`: round trips, maps, uploads, bytes up and down).
+//! (`gpu::Traffic`: round trips, maps, uploads, bytes up and down, batches collected,
+//! overlapped and discarded), each batch's counts its submission's and its collection's
+//! (a timed batch may be submitted in the step before it), averaged over the timed
+//! iterations.
 
 use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::backend::{self, Backend, BackendChoice};
+use crate::backend::{self, Backend, BackendChoice, Start, Ticket};
+use crate::gpu::Traffic;
 use crate::problem::Quadrature;
 use crate::scenario::{self, Scenario};
 use crate::Result;
@@ -94,6 +102,13 @@ pub struct Transfers {
     pub uploads: f64,
     pub bytes_uploaded: f64,
     pub bytes_downloaded: f64,
+    /// Batches collected (one map each; 1/k per iteration at k per submission).
+    pub batches: f64,
+    /// Batches submitted while the batch before was still to be collected (double
+    /// buffering: the device ran batch b + 1 while the CPU waited for and replayed b).
+    pub overlapped: f64,
+    /// Batches discarded uncollected.
+    pub discarded: f64,
 }
 
 /// The benchmark scenario.
@@ -264,6 +279,8 @@ pub fn time_scenario(
         mode: None,
         times: Vec::new(),
         stages: Vec::new(),
+        next: None,
+        traffic: Vec::new(),
         progress,
     };
     let (gpu, transfers, name, state) = match choice {
@@ -287,18 +304,19 @@ pub fn time_scenario(
                 })?;
             gpu.enable_timestamps();
             let info = gpu.adapter_info();
-            // The traffic of the timed batches (a batch lies wholly in the warm-up or
-            // after it).
-            let mut traffic = Vec::new();
             let mut k = 0;
             while k < total {
-                let before = gpu.traffic();
-                let done = lp.step(&mut gpu, k)?;
-                if k >= warmup {
-                    traffic.push(gpu.traffic().since(&before));
-                }
-                k += done;
+                k += lp.step(&mut gpu, k)?;
             }
+            lp.discard(&mut gpu);
+            // The traffic of the timed batches (a batch lies wholly in the warm-up or
+            // after it; its submission may be made in the step before).
+            let traffic: Vec<crate::gpu::Traffic> = lp
+                .traffic
+                .iter()
+                .filter(|(first, _)| *first >= warmup)
+                .map(|(_, t)| *t)
+                .collect();
             let mean = |f: fn(&crate::gpu::Traffic) -> u64| {
                 traffic.iter().map(|t| f(t) as f64).sum::<f64>() / f64::from(iterations)
             };
@@ -309,6 +327,9 @@ pub fn time_scenario(
                 uploads: mean(|t| t.uploads),
                 bytes_uploaded: mean(|t| t.bytes_uploaded),
                 bytes_downloaded: mean(|t| t.bytes_downloaded),
+                batches: mean(|t| t.batches),
+                overlapped: mean(|t| t.overlapped),
+                discarded: mean(|t| t.discarded),
             };
             let gpu_info = GpuInfo {
                 name: info.name.clone(),
@@ -342,6 +363,7 @@ pub fn time_scenario(
             while k < total {
                 k += lp.step(backend.as_mut(), k)?;
             }
+            lp.discard(backend.as_mut());
             let state = backend.state_bytes(grid.cells(), vehicles);
             (None, None, backend.name(), state)
         }
@@ -405,6 +427,12 @@ struct Loop<'a> {
     mode: Option<crate::simulation::UpdateMode>,
     times: Vec<f64>,
     stages: Vec<Vec<(&'static str, f64)>>,
+    /// The batch submitted ahead (from where the current one leaves the vehicles): its
+    /// ticket, first iteration, iterations and the traffic of its submission.
+    next: Option<(Ticket, u32, u32, Traffic)>,
+    /// Per batch (or iteration one at a time) done: its first iteration and the traffic of
+    /// its submission and collection (`Backend::traffic`; zero on the CPU).
+    traffic: Vec<(u32, Traffic)>,
     progress: &'a mut dyn FnMut(u32),
 }
 
@@ -412,7 +440,11 @@ impl Loop<'_> {
     /// Iteration `k` (warm-up ones first) at t = k·dt, or under a device update with
     /// batches the iterations from `k` to the end of the batch (which ends at the end of
     /// the warm-up and of the run): evaluate, update, and time them when past the
-    /// warm-up. Returns the iterations done.
+    /// warm-up. Returns the iterations done. On a backend that runs ahead
+    /// (`Backend::runs_ahead`), the batch after this one is submitted from where this one
+    /// leaves the vehicles before this one is collected, as in a run
+    /// (`simulation::Evaluations`), so a step's time is its share of the device's
+    /// throughput with the CPU's work overlapped.
     fn step(&mut self, backend: &mut dyn Backend, k: u32) -> Result<u32> {
         let grid = self.s.problem.grid;
         let lattice: Vec<_> = self.positions.iter().map(|&p| grid.snap(p)).collect();
@@ -423,46 +455,70 @@ impl Loop<'_> {
                 None => mode,
             });
         }
-        let mode = self.mode.as_ref().expect("chosen above");
-        let end = if k < self.warmup {
-            self.warmup
-        } else {
-            self.total
-        };
+        let mode = self.mode.clone().expect("chosen above");
+        let meter = |b: &dyn Backend| b.traffic().unwrap_or_default();
         let start = Instant::now();
-        let done = match *mode {
+        let (done, traffic) = match mode {
             crate::simulation::UpdateMode::Device {
                 law,
                 iterations_per_submission: b,
             } if b > 1 => {
-                let count = b.min(end - k);
                 // Only each slot's status comes back, and the positions the last moved to.
-                let full = vec![false; count as usize];
-                let batch = crate::simulation::evaluate_batch(
-                    self.s,
-                    backend,
-                    &lattice,
-                    (k, count),
-                    law,
-                    &full,
-                )?;
+                let plan = |first: u32| {
+                    let end = if first < self.warmup {
+                        self.warmup
+                    } else {
+                        self.total
+                    };
+                    let count = b.min(end - first);
+                    let dt = self.s.file.control.dt;
+                    let times: Vec<f64> =
+                        (first..first + count).map(|j| f64::from(j) * dt).collect();
+                    (count, times, vec![false; count as usize])
+                };
+                let (ticket, count, submitted) = match self.next.take() {
+                    Some((ticket, first, count, traffic)) if first == k => (ticket, count, traffic),
+                    stale => {
+                        if let Some((ticket, ..)) = stale {
+                            backend.discard_batch(ticket);
+                        }
+                        let before = meter(&*backend);
+                        let (count, times, full) = plan(k);
+                        let ticket =
+                            backend.submit_batch(Start::Lattice(&lattice), law, &times, &full)?;
+                        (ticket, count, meter(&*backend).since(&before))
+                    }
+                };
+                let after = k + count;
+                if backend.runs_ahead() && after < self.total {
+                    let before = meter(&*backend);
+                    let (c, times, full) = plan(after);
+                    let t = backend.submit_batch(Start::After(ticket.id()), law, &times, &full)?;
+                    self.next = Some((t, after, c, meter(&*backend).since(&before)));
+                }
+                let before = meter(&*backend);
+                let batch = backend.collect_batch(ticket, &lattice);
+                let collected = meter(&*backend).since(&before);
+                let batch = crate::backend::integral_slots(&self.s.problem, batch?)?;
                 for slot in batch.slots {
                     slot?;
                 }
                 self.positions = batch.next.iter().map(|&l| grid.to_world(l)).collect();
-                count
+                (count, submitted + collected)
             }
             _ => {
+                let before = meter(&*backend);
                 let (sums, moved) =
-                    crate::simulation::evaluate_iteration(self.s, backend, &lattice, k, mode)?;
+                    crate::simulation::evaluate_iteration(self.s, backend, &lattice, k, &mode)?;
                 self.positions = match moved {
                     Some(m) => m.lattice.iter().map(|&l| grid.to_world(l)).collect(),
                     None => crate::simulation::update(self.s, &self.positions, &sums).0,
                 };
-                1
+                (1, meter(&*backend).since(&before))
             }
         };
         let ms = start.elapsed().as_secs_f64() * 1e3 / f64::from(done);
+        self.traffic.push((k, traffic));
         for j in k..k + done {
             if j >= self.warmup {
                 self.times.push(ms);
@@ -471,5 +527,13 @@ impl Loop<'_> {
             (self.progress)(j + 1);
         }
         Ok(done)
+    }
+
+    /// Drops a batch still submitted ahead (none after the last step: the last batch
+    /// submits none).
+    fn discard(&mut self, backend: &mut dyn Backend) {
+        if let Some((ticket, ..)) = self.next.take() {
+            backend.discard_batch(ticket);
+        }
     }
 }

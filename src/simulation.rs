@@ -37,8 +37,14 @@
 //! the last iteration. After a stop inside a batch the rest is dropped; a stop at an
 //! iteration whose positions did not come back runs its batch again up to it (the same
 //! bits) to have them; the final state is then evaluated once more, so that the backend
-//! holds it. Elsewhere the CPU updates the vehicles after the evaluation's round trip,
-//! and the mode says why.
+//! holds it. On a backend that runs ahead (`Backend::runs_ahead`: the GPU), the batches
+//! are double-buffered: batch b + 1 (its length and slots in full planned from
+//! [`Observer::need`] of its iterations) is submitted from the positions b leaves on the
+//! device before b is collected, so the device runs it while the loop waits for and
+//! replays b; not past an iteration that needs the backend nor past the run's last. A
+//! stop, an interrupt or an error inside b discards b + 1 unread (its errors included)
+//! before the final state's evaluation, which uploads the loop's positions. Elsewhere
+//! the CPU updates the vehicles after the evaluation's round trip, and the mode says why.
 //!
 //! Iteration 0 is the initial state. The final state is evaluated once more, so the
 //! summary's masses and centroids belong to the final positions.
@@ -72,7 +78,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use glam::DVec2;
 
-use crate::backend::{Backend, DeviceLaw, Moved};
+use crate::backend::{Backend, DeviceLaw, Moved, Start, Ticket};
 use crate::control::Law;
 use crate::control::{limit_speed, next_positions};
 use crate::grid::LatticePoint;
@@ -626,12 +632,32 @@ struct DeviceMove {
 /// and of the run's last iteration, and the positions the last slot moved to, where the
 /// next batch starts. So the loop, its stops and its outputs run as with one iteration
 /// per submission, and slots past the run's end are dropped.
+///
+/// On a backend that [`Backend::runs_ahead`] (the GPU), batch b + 1 is planned (its
+/// length and slots in full from [`Observer::need`], known for later iterations) and
+/// submitted from where b leaves the vehicles on the device ([`Start::After`]) before b
+/// is collected and replayed, unless b ends at the run's last iteration or at an
+/// iteration whose observer reads the backend (b + 1 would change what the backend
+/// holds). A stop, an interrupt or an error inside b discards b + 1 uncollected
+/// ([`Evaluations::discard`]): nothing of it is read, its errors included, and the final
+/// state is evaluated again from the CPU's positions.
 struct Evaluations<'a> {
     scenario: &'a Scenario,
     mode: &'a UpdateMode,
     ahead: std::collections::VecDeque<Result<Evaluated>>,
-    /// The first iteration of the last batch and the positions it started from.
+    /// The first iteration of the last batch collected and the positions it started from.
     start: Option<(u32, Vec<LatticePoint>)>,
+    /// The batch submitted after the last one collected, before that one's replay.
+    next: Option<Submitted>,
+    /// Whether a batch was discarded uncollected (the backend has run past the loop).
+    discarded: bool,
+}
+
+/// A batch submitted and not yet collected.
+struct Submitted {
+    ticket: Ticket,
+    first: u32,
+    count: u32,
 }
 
 impl Evaluations<'_> {
@@ -668,7 +694,10 @@ impl Evaluations<'_> {
             }
         };
         match self.ahead.pop_front() {
-            Some(Err(e)) => return Err(e),
+            Some(Err(e)) => {
+                self.discard(backend);
+                return Err(e);
+            }
             Some(Ok(e)) if e.iteration == iteration => return Ok(e),
             _ => self.ahead.clear(),
         }
@@ -677,27 +706,52 @@ impl Evaluations<'_> {
                 "iteration {iteration}: a batch on the device lost its positions"
             ))
         })?;
-        let last_iteration = self.scenario.file.control.iterations;
-        let mut last = iteration;
-        while last - iteration + 1 < k
-            && last < last_iteration
+        // The batch from here: the one submitted ahead, or one from these positions.
+        let (ticket, count) = match self.next.take() {
+            Some(s) if s.first == iteration => (s.ticket, s.count),
+            stale => {
+                if let Some(s) = stale {
+                    backend.discard_batch(s.ticket);
+                    self.discarded = true;
+                }
+                let full = self.plan(observer, iteration, k);
+                let times = self.times(iteration, full.len() as u32);
+                let ticket = backend.submit_batch(Start::Lattice(lattice), law, &times, &full)?;
+                (ticket, full.len() as u32)
+            }
+        };
+        let last = iteration + count - 1;
+        if backend.runs_ahead()
+            && last < self.scenario.file.control.iterations
             && observer.need(last) < Need::Backend
         {
-            last += 1;
+            let full = self.plan(observer, last + 1, k);
+            let times = self.times(last + 1, full.len() as u32);
+            // A batch that cannot be submitted ahead is submitted when the loop gets to
+            // it (its error then, if the loop gets there).
+            if let Ok(t) = backend.submit_batch(Start::After(ticket.id()), law, &times, &full) {
+                self.next = Some(Submitted {
+                    ticket: t,
+                    first: last + 1,
+                    count: full.len() as u32,
+                });
+            }
         }
-        let count = last - iteration + 1;
-        let full: Vec<bool> = (iteration..=last)
-            .map(|j| j == last_iteration || observer.need(j) >= Need::Sums)
-            .collect();
         self.start = Some((iteration, lattice.to_vec()));
-        let batch = evaluate_batch(
-            self.scenario,
-            backend,
-            lattice,
-            (iteration, count),
-            law,
-            &full,
-        )?;
+        let batch = backend
+            .collect_batch(ticket, lattice)
+            .and_then(|b| crate::backend::integral_slots(&self.scenario.problem, b));
+        let batch = match batch {
+            Ok(batch) => batch,
+            Err(e) => {
+                self.discard(backend);
+                return Err(e);
+            }
+        };
+        if batch.slots.last().is_none_or(|s| s.is_err()) {
+            // The batch ended at an error: the batch after it started from nothing.
+            self.discard(backend);
+        }
         let slots = batch.slots.len();
         let mut next = Some(batch.next);
         for (j, slot) in batch.slots.into_iter().enumerate() {
@@ -715,6 +769,34 @@ impl Evaluations<'_> {
             }));
         }
         self.ahead.pop_front().expect("a batch has a slot")
+    }
+
+    /// Which slots of the batch from iteration `first` (at most `k`) come back in full:
+    /// the batch ends at the first iteration whose observer reads the backend, at the
+    /// run's last iteration, or after `k` slots.
+    fn plan(&self, observer: &dyn Observer, first: u32, k: u32) -> Vec<bool> {
+        let last_iteration = self.scenario.file.control.iterations;
+        let mut last = first;
+        while last - first + 1 < k && last < last_iteration && observer.need(last) < Need::Backend {
+            last += 1;
+        }
+        (first..=last)
+            .map(|j| j == last_iteration || observer.need(j) >= Need::Sums)
+            .collect()
+    }
+
+    /// The times of iterations `first`, `first + 1`, … (`count` of them).
+    fn times(&self, first: u32, count: u32) -> Vec<f64> {
+        let dt = self.scenario.file.control.dt;
+        (first..first + count).map(|k| f64::from(k) * dt).collect()
+    }
+
+    /// Drops the batch submitted ahead, if any, uncollected.
+    fn discard(&mut self, backend: &mut dyn Backend) {
+        if let Some(s) = self.next.take() {
+            backend.discard_batch(s.ticket);
+            self.discarded = true;
+        }
     }
 
     /// The lattice positions of iteration `iteration` of the last batch, evaluated again
@@ -740,9 +822,10 @@ impl Evaluations<'_> {
         Ok(batch.next)
     }
 
-    /// Whether the backend has evaluated past the loop's last iteration (slots dropped).
+    /// Whether the backend has evaluated past the loop's last iteration (slots dropped, or
+    /// a batch discarded).
     fn ran_ahead(&self) -> bool {
-        !self.ahead.is_empty()
+        !self.ahead.is_empty() || self.discarded
     }
 }
 
@@ -750,6 +833,10 @@ impl Evaluations<'_> {
 fn lattice_hash(lattice: &[LatticePoint]) -> [u64; 2] {
     crate::backend::status::lattice_hash(lattice)
 }
+
+/// What the loop ends with: the last evaluation, its world positions where known, why it
+/// stopped, the iterations and the evaluations.
+type Ended = (Evaluated, Option<Vec<DVec2>>, Stopped, u32, u32);
 
 /// [`simulate_until`] with the update where `mode` says (a device mode needs a backend
 /// whose [`Backend::device_update`] is `Ok`, else the first evaluation fails).
@@ -772,6 +859,8 @@ pub fn simulate_with_mode(
         mode: &mode,
         ahead: Default::default(),
         start: None,
+        next: None,
+        discarded: false,
     };
     let mut evaluate = |backend: &mut dyn Backend,
                         observer: &dyn Observer,
@@ -799,88 +888,99 @@ pub fn simulate_with_mode(
             backend,
         )
     };
-    let mut current = evaluate(backend, &*observer, Some(&lattice), 0)?;
-    // The world positions of `current`, where known: the start's, or the CPU's update's.
-    let mut positions = Some(scenario.positions.clone());
-    report(observer, backend, &current, &positions, 0.0)?;
-    let mut stopped = Stopped::Iterations;
-    let mut iterations = 0;
-    let mut evaluations = 1;
-    let mut relaxation = Relaxation::for_law(control.law);
-    let mut cycles = (control.tolerance > 0.0 && problem.density.is_static()).then(|| {
-        let mut watch = CycleWatch::new(grid.unit());
-        watch.record(lattice_hash(&lattice), current.cost, 0.0, 0.0);
-        watch
-    });
-    loop {
-        if interrupt.load(Ordering::Relaxed) {
-            stopped = Stopped::Interrupted;
-            break;
-        }
-        if iterations >= control.iterations {
-            break;
-        }
-        // One update with the current over-relaxation factor ω (1 for plain laws): the
-        // device's, made with the last evaluation, or the CPU's.
-        let (mut next, mut max_step, next_lattice, hash, targets) = match current.moved.take() {
-            Some(m) => {
-                let next = m.lattice.as_deref().map(world);
-                (next, m.max_step, m.lattice, m.hash, None)
-            }
-            None => {
-                let (Some(p), Some((_, sums))) = (&positions, &current.full) else {
-                    unreachable!("the CPU's update has every iteration's state")
-                };
-                let targets = targets(scenario, p, sums);
-                let (next, max_step) = step(scenario, p, &targets, relaxation.omega);
-                let next_lattice: Vec<LatticePoint> = next.iter().map(|&p| grid.snap(p)).collect();
-                let hash = lattice_hash(&next_lattice);
-                (
-                    Some(next),
-                    max_step,
-                    Some(next_lattice),
-                    hash,
-                    Some(targets),
-                )
-            }
-        };
-        let mut evaluated = evaluate(backend, &*observer, next_lattice.as_deref(), iterations + 1)?;
-        evaluations += 1;
-        let mut hash = hash;
-        if relaxation.rejects(evaluated.cost, current.cost, slack(&current)) {
-            // The over-relaxed step did not lower H: take the plain Lloyd step instead
-            // (over-relaxation is the CPU's update only).
-            let targets = targets.as_ref().expect("an over-relaxed step is the CPU's");
-            let p = positions
-                .as_ref()
-                .expect("the CPU's update has the positions");
-            let (plain, plain_step) = step(scenario, p, targets, 1.0);
-            max_step = plain_step;
-            let plain_lattice: Vec<LatticePoint> = plain.iter().map(|&p| grid.snap(p)).collect();
-            hash = lattice_hash(&plain_lattice);
-            evaluated = evaluate(backend, &*observer, Some(&plain_lattice), iterations + 1)?;
-            next = Some(plain);
-            evaluations += 1;
-        }
-        // The positions: the CPU's update's, or the device's where they came back.
-        positions = match &evaluated.full {
-            Some((at, _)) if targets.is_none() => Some(world(at)),
-            _ => next,
-        };
-        current = evaluated;
-        iterations += 1;
-        report(observer, backend, &current, &positions, max_step)?;
-        if max_step < control.tolerance {
-            stopped = Stopped::Tolerance;
-            break;
-        }
-        if let Some(watch) = &mut cycles {
-            if watch.record(hash, current.cost, max_step, slack(&current)) {
-                stopped = Stopped::Lattice;
+    // The loop, up to its stop; then the batch submitted ahead, if any, is discarded
+    // (also after an error), before the final state's evaluation.
+    let mut run = || -> Result<Ended> {
+        let mut current = evaluate(backend, &*observer, Some(&lattice), 0)?;
+        // The world positions of `current`, where known: the start's, or the CPU's update's.
+        let mut positions = Some(scenario.positions.clone());
+        report(observer, backend, &current, &positions, 0.0)?;
+        let mut stopped = Stopped::Iterations;
+        let mut iterations = 0;
+        let mut evaluations = 1;
+        let mut relaxation = Relaxation::for_law(control.law);
+        let mut cycles = (control.tolerance > 0.0 && problem.density.is_static()).then(|| {
+            let mut watch = CycleWatch::new(grid.unit());
+            watch.record(lattice_hash(&lattice), current.cost, 0.0, 0.0);
+            watch
+        });
+        loop {
+            if interrupt.load(Ordering::Relaxed) {
+                stopped = Stopped::Interrupted;
                 break;
             }
+            if iterations >= control.iterations {
+                break;
+            }
+            // One update with the current over-relaxation factor ω (1 for plain laws): the
+            // device's, made with the last evaluation, or the CPU's.
+            let (mut next, mut max_step, next_lattice, hash, targets) = match current.moved.take() {
+                Some(m) => {
+                    let next = m.lattice.as_deref().map(world);
+                    (next, m.max_step, m.lattice, m.hash, None)
+                }
+                None => {
+                    let (Some(p), Some((_, sums))) = (&positions, &current.full) else {
+                        unreachable!("the CPU's update has every iteration's state")
+                    };
+                    let targets = targets(scenario, p, sums);
+                    let (next, max_step) = step(scenario, p, &targets, relaxation.omega);
+                    let next_lattice: Vec<LatticePoint> =
+                        next.iter().map(|&p| grid.snap(p)).collect();
+                    let hash = lattice_hash(&next_lattice);
+                    (
+                        Some(next),
+                        max_step,
+                        Some(next_lattice),
+                        hash,
+                        Some(targets),
+                    )
+                }
+            };
+            let mut evaluated =
+                evaluate(backend, &*observer, next_lattice.as_deref(), iterations + 1)?;
+            evaluations += 1;
+            let mut hash = hash;
+            if relaxation.rejects(evaluated.cost, current.cost, slack(&current)) {
+                // The over-relaxed step did not lower H: take the plain Lloyd step instead
+                // (over-relaxation is the CPU's update only).
+                let targets = targets.as_ref().expect("an over-relaxed step is the CPU's");
+                let p = positions
+                    .as_ref()
+                    .expect("the CPU's update has the positions");
+                let (plain, plain_step) = step(scenario, p, targets, 1.0);
+                max_step = plain_step;
+                let plain_lattice: Vec<LatticePoint> =
+                    plain.iter().map(|&p| grid.snap(p)).collect();
+                hash = lattice_hash(&plain_lattice);
+                evaluated = evaluate(backend, &*observer, Some(&plain_lattice), iterations + 1)?;
+                next = Some(plain);
+                evaluations += 1;
+            }
+            // The positions: the CPU's update's, or the device's where they came back.
+            positions = match &evaluated.full {
+                Some((at, _)) if targets.is_none() => Some(world(at)),
+                _ => next,
+            };
+            current = evaluated;
+            iterations += 1;
+            report(observer, backend, &current, &positions, max_step)?;
+            if max_step < control.tolerance {
+                stopped = Stopped::Tolerance;
+                break;
+            }
+            if let Some(watch) = &mut cycles {
+                if watch.record(hash, current.cost, max_step, slack(&current)) {
+                    stopped = Stopped::Lattice;
+                    break;
+                }
+            }
         }
-    }
+        Ok((current, positions, stopped, iterations, evaluations))
+    };
+    let outcome = run();
+    evaluations_ahead.discard(backend);
+    let (current, positions, stopped, iterations, evaluations) = outcome?;
     let (positions, sums) = match (positions, current.full) {
         (Some(positions), Some((lattice, sums))) => {
             if evaluations_ahead.ran_ahead() {
@@ -921,7 +1021,7 @@ mod tests {
         //! and [`update`]'s moves, which records each batch's length.
 
         use super::super::*;
-        use crate::backend::interface::{one_slot_at_a_time, ValueSlots};
+        use crate::backend::interface::{one_slot_at_a_time, Slots, ValueSlots};
         use crate::cpu::CpuBackend;
         use crate::problem::{FixedCellSums, SumValues};
 
@@ -934,6 +1034,22 @@ mod tests {
             fulls: Vec<Vec<bool>>,
             singles: u32,
             in_batch: bool,
+            /// Whether it runs ahead ([`Backend::runs_ahead`]): batches from
+            /// [`Start::After`], computed at their submission and kept by ticket.
+            runs_ahead: bool,
+            /// The batches submitted and not collected or discarded, by ticket.
+            tickets: Vec<(u64, Result<ValueSlots>)>,
+            next_id: u64,
+            /// The last batch submitted and where it left the vehicles.
+            chain: Option<(u64, Vec<LatticePoint>)>,
+            /// Batches submitted while another was in flight; discarded; collected.
+            overlapped: u32,
+            discarded: u32,
+            /// A slot at a time from this on fails (an injected error), and the slots
+            /// that failed so.
+            fail_from: Option<f64>,
+            failed: u32,
+            time: f64,
         }
 
         impl StandIn {
@@ -945,6 +1061,15 @@ mod tests {
                     fulls: Vec::new(),
                     singles: 0,
                     in_batch: false,
+                    runs_ahead: false,
+                    tickets: Vec::new(),
+                    next_id: 0,
+                    chain: None,
+                    overlapped: 0,
+                    discarded: 0,
+                    fail_from: None,
+                    failed: 0,
+                    time: 0.0,
                 }
             }
         }
@@ -957,6 +1082,7 @@ mod tests {
                 self.cpu.cells_inside()
             }
             fn set_time(&mut self, time: f64) {
+                self.time = time;
                 self.cpu.set_time(time)
             }
             fn evaluate(&mut self, positions: &[LatticePoint]) -> Result<Vec<FixedCellSums>> {
@@ -971,6 +1097,13 @@ mod tests {
                 _law: DeviceLaw,
             ) -> Result<(Vec<SumValues>, Moved)> {
                 self.singles += u32::from(!self.in_batch);
+                if self.fail_from.is_some_and(|t| self.time >= t) {
+                    self.failed += 1;
+                    return Err(crate::Error::Density(format!(
+                        "injected at t = {}",
+                        self.time
+                    )));
+                }
                 let problem = &self.scenario.problem;
                 let values: Vec<SumValues> = self
                     .cpu
@@ -1010,6 +1143,68 @@ mod tests {
                 let slots = one_slot_at_a_time(self, &problem, positions, law, times, full);
                 self.in_batch = false;
                 Ok(slots)
+            }
+            fn runs_ahead(&self) -> bool {
+                self.runs_ahead
+            }
+            fn submit_batch(
+                &mut self,
+                start: Start,
+                law: DeviceLaw,
+                times: &[f64],
+                full: &[bool],
+            ) -> Result<Ticket> {
+                if !self.runs_ahead {
+                    let Start::Lattice(p) = start else {
+                        panic!("a batch ahead from a stand-in that does not run ahead")
+                    };
+                    return Ok(Ticket::done(
+                        0,
+                        self.evaluate_and_update_batch(p, law, times, full),
+                    ));
+                }
+                let from = match start {
+                    Start::Lattice(p) => p.to_vec(),
+                    Start::After(id) => match &self.chain {
+                        Some((at, next)) if *at == id => next.clone(),
+                        _ => panic!("batch {id} does not hold the positions"),
+                    },
+                };
+                self.overlapped += u32::from(!self.tickets.is_empty());
+                let result = if from.is_empty() {
+                    // After a batch that failed: the device would have garbage.
+                    Err(crate::Error::Gpu("a batch after a failed one".into()))
+                } else {
+                    self.evaluate_and_update_batch(&from, law, times, full)
+                };
+                let id = self.next_id;
+                self.next_id += 1;
+                let next = result
+                    .as_ref()
+                    .map_or(Vec::new(), |r: &Slots<_>| r.next.clone());
+                self.chain = Some((id, next));
+                self.tickets.push((id, result));
+                Ok(Ticket::in_flight(id))
+            }
+            fn collect_batch(
+                &mut self,
+                ticket: Ticket,
+                _start: &[LatticePoint],
+            ) -> Result<ValueSlots> {
+                if !self.runs_ahead {
+                    return ticket.into_done().expect("computed at its submission");
+                }
+                assert_eq!(
+                    self.tickets.first().map(|t| t.0),
+                    Some(ticket.id()),
+                    "batches are collected in order"
+                );
+                self.tickets.remove(0).1
+            }
+            fn discard_batch(&mut self, ticket: Ticket) {
+                let at = self.tickets.iter().position(|t| t.0 == ticket.id());
+                let _dropped = self.tickets.remove(at.expect("a batch in flight"));
+                self.discarded += 1;
             }
             fn owners(&mut self) -> Result<Vec<u32>> {
                 self.cpu.owners()
@@ -1089,18 +1284,46 @@ mod tests {
             interrupt_at: Option<u32>,
             status_only: bool,
         ) -> Outcome {
+            let setup = Setup {
+                status_only,
+                ..Setup::default()
+            };
+            run_setup(s, k, frames, interrupt_at, setup).unwrap()
+        }
+
+        /// How a stand-in run is set up beyond its batch size, frames and interrupt.
+        #[derive(Default, Clone, Copy)]
+        struct Setup {
+            status_only: bool,
+            /// The stand-in runs ahead (batch b + 1 submitted before b is collected).
+            runs_ahead: bool,
+            /// Slots fail from this time on (an injected error).
+            fail_from: Option<f64>,
+        }
+
+        /// [`run`] as `setup` says; the run's error, if it fails.
+        fn run_setup(
+            s: &Scenario,
+            k: u32,
+            frames: &[u32],
+            interrupt_at: Option<u32>,
+            setup: Setup,
+        ) -> Result<Outcome> {
             let mut b = StandIn::new(s);
+            b.runs_ahead = setup.runs_ahead;
+            b.fail_from = setup.fail_from;
             let mode = update_mode_with(s, &b, true).with_batch(k, s.positions.len());
             let mut rows = Rows {
                 frames: frames.to_vec(),
                 interrupt_at,
-                status_only,
+                status_only: setup.status_only,
                 ..Rows::default()
             };
             let flag = rows.flag.clone();
-            let r = simulate_with_mode(s, &mut b, &mut rows, &flag, mode).unwrap();
+            let r = simulate_with_mode(s, &mut b, &mut rows, &flag, mode)?;
+            assert!(b.tickets.is_empty(), "a batch left in flight");
             let after = b.owners().unwrap();
-            Outcome {
+            Ok(Outcome {
                 rows: rows.rows,
                 owners: rows.owners,
                 iterations: r.iterations,
@@ -1118,7 +1341,10 @@ mod tests {
                 fulls: b.fulls,
                 singles: b.singles,
                 after,
-            }
+                overlapped: b.overlapped,
+                discarded: b.discarded,
+                failed: b.failed,
+            })
         }
 
         #[derive(Debug, PartialEq)]
@@ -1134,6 +1360,11 @@ mod tests {
             fulls: Vec<Vec<bool>>,
             singles: u32,
             after: Vec<u32>,
+            /// Batches submitted ahead (while one was in flight), discarded, and slots
+            /// that failed by the injected error.
+            overlapped: u32,
+            discarded: u32,
+            failed: u32,
         }
 
         /// `a` and `b` alike but for how the stand-in was called.
@@ -1277,6 +1508,9 @@ mod tests {
                 fulls: Vec::new(),
                 singles: 0,
                 after: o.after.clone(),
+                overlapped: 0,
+                discarded: 0,
+                failed: 0,
             }
         }
 
@@ -1336,6 +1570,120 @@ mod tests {
             assert_eq!(eight.batches, [1, 5, 8, 8, 4]);
             assert_eq!(eight.fulls[0], [true]);
             assert_eq!(eight.fulls[1], [false, false, false, false, true]);
+        }
+
+        /// [`run_setup`] running ahead, with `fail_from` and as `status_only` says.
+        fn ahead(
+            s: &Scenario,
+            k: u32,
+            frames: &[u32],
+            interrupt_at: Option<u32>,
+            status_only: bool,
+            fail_from: Option<f64>,
+        ) -> Outcome {
+            let setup = Setup {
+                status_only,
+                runs_ahead: true,
+                fail_from,
+            };
+            run_setup(s, k, frames, interrupt_at, setup).unwrap()
+        }
+
+        #[test]
+        fn batches_run_ahead_give_the_same_run() {
+            let s = scenario("law = \"lloyd\"\niterations = 25\ntolerance = 0.0");
+            for status_only in [false, true] {
+                let one = run(&s, 1, &[], None);
+                let eight = ahead(&s, 8, &[], None, status_only, None);
+                let want = if status_only { statuses(&one) } else { one };
+                assert!(same_run(&want, &eight), "{want:?}\n{eight:?}");
+                // [0..7], then [8..15], [16..23] and [24, 25] each submitted before the
+                // one before was collected.
+                assert_eq!(eight.batches, [8, 8, 8, 2]);
+                assert_eq!((eight.overlapped, eight.discarded), (3, 0));
+                assert_eq!(eight.singles, 0);
+            }
+            // A batch that ends at a frame is not run past: the frame reads the backend.
+            let one = run(&s, 1, &[0, 5, 13], None);
+            let eight = ahead(&s, 8, &[0, 5, 13], None, true, None);
+            assert!(same_run(&statuses(&one), &eight), "{one:?}\n{eight:?}");
+            // [0], [1..5], [6..13] end at frames; [14..21] then [22..25] ahead of it.
+            assert_eq!(eight.batches, [1, 5, 8, 8, 4]);
+            assert_eq!(eight.overlapped, 1);
+        }
+
+        /// The smallest k from 2 up with `ok(k)`.
+        fn smallest_k(ok: impl Fn(u32) -> bool) -> u32 {
+            (2..).find(|&k| ok(k)).unwrap()
+        }
+
+        #[test]
+        fn a_stop_in_the_last_or_first_slot_discards_the_batch_ahead_and_its_error() {
+            let s = scenario("law = \"lloyd\"\niterations = 200\ntolerance = 1e-4\ndt = 0.1");
+            let one = run(&s, 1, &[], None);
+            assert_eq!(one.stopped, Stopped::Tolerance);
+            let stop = one.iterations;
+            // The stop in the last slot of b (k divides stop + 1), and in its first (k
+            // divides stop); b + 1 fails from its first slot, an error the run never
+            // reaches one at a time.
+            let last = smallest_k(|k| (stop + 1) % k == 0);
+            let first = smallest_k(|k| stop % k == 0);
+            for (k, next) in [(last, stop + 1), (first, stop + first)] {
+                let fail_from = Some((f64::from(next) - 0.5) * 0.1);
+                let one = run_setup(
+                    &s,
+                    1,
+                    &[],
+                    None,
+                    Setup {
+                        fail_from,
+                        ..Setup::default()
+                    },
+                )
+                .unwrap();
+                assert_eq!(one.failed, 0);
+                for status_only in [false, true] {
+                    let got = ahead(&s, k, &[], None, status_only, fail_from);
+                    let want = if status_only {
+                        statuses(&one)
+                    } else {
+                        run(&s, 1, &[], None)
+                    };
+                    assert!(same_run(&want, &got), "k = {k}: {want:?}\n{got:?}");
+                    assert!(got.failed > 0, "k = {k}: b + 1 ran and failed");
+                    assert_eq!(got.discarded, 1, "k = {k}");
+                    assert!(got.overlapped >= 1, "k = {k}");
+                    // The final state again, by itself.
+                    assert_eq!(got.singles, 1, "k = {k}");
+                }
+            }
+        }
+
+        #[test]
+        fn an_interrupt_or_an_error_inside_a_batch_discards_the_batch_ahead() {
+            let s = scenario("law = \"gradient\"\ndt = 2.0\niterations = 40\ntolerance = 0.0");
+            // Interrupted at 11 (slot 3 of [8..15]); [16..23] in flight fails.
+            let fail_from = Some(31.0);
+            let one = run(&s, 1, &[], Some(11));
+            let eight = ahead(&s, 8, &[], Some(11), false, fail_from);
+            assert!(same_run(&one, &eight), "{one:?}\n{eight:?}");
+            assert_eq!(
+                (eight.iterations, eight.stopped),
+                (11, Stopped::Interrupted)
+            );
+            assert_eq!((eight.discarded, eight.singles), (1, 1));
+            assert!(eight.failed > 0);
+            // An error inside b (iteration 10, t = 20): the same error as one at a time,
+            // and b + 1, submitted from where b failed, discarded.
+            let setup = |runs_ahead| Setup {
+                runs_ahead,
+                fail_from: Some(19.0),
+                ..Setup::default()
+            };
+            let one = run_setup(&s, 1, &[], None, setup(false)).err().unwrap();
+            let eight = run_setup(&s, 8, &[], None, setup(true)).err().unwrap();
+            assert_eq!(eight.to_string(), one.to_string());
+            assert!(one.to_string().contains("t = 20"), "{one}");
         }
     }
 

@@ -135,6 +135,9 @@ fn traffic_since_subtracts_every_counter() {
         uploads: 3,
         bytes_uploaded: 1000,
         bytes_downloaded: 2000,
+        batches: 9,
+        overlapped: 6,
+        discarded: 2,
     };
     let earlier = Traffic {
         submissions_waited: 2,
@@ -142,6 +145,9 @@ fn traffic_since_subtracts_every_counter() {
         uploads: 1,
         bytes_uploaded: 400,
         bytes_downloaded: 500,
+        batches: 4,
+        overlapped: 2,
+        discarded: 1,
     };
     let d = later.since(&earlier);
     assert_eq!(
@@ -152,9 +158,13 @@ fn traffic_since_subtracts_every_counter() {
             uploads: 2,
             bytes_uploaded: 600,
             bytes_downloaded: 1500,
+            batches: 5,
+            overlapped: 4,
+            discarded: 1,
         }
     );
     assert_eq!(d.round_trips(), 7);
+    assert_eq!(d + earlier, later);
 }
 
 /// The upload buffer on its own: parts that fill it exactly are taken, parts past its size

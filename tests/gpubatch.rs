@@ -155,7 +155,7 @@ fn k_iterations_per_submission_give_the_same_trajectory_as_one() {
     for (control, density, cost) in law_cases(25) {
         let s = case(&control, density, cost, 40);
         for runs in same_as_one(test, &gpu, &s, &[8, 3], &[], None) {
-            let (one, eight) = (&runs[0], &runs[1]);
+            let (one, eight, three) = (&runs[0], &runs[1], &runs[2]);
             assert_eq!(one.run.1.stopped, Stopped::Iterations, "{test}");
             assert_eq!(one.run.1.iterations, 25, "{test}");
             // 26 evaluations: 26 maps one at a time, 4 in batches of 8 (8, 8, 8, 2).
@@ -163,6 +163,20 @@ fn k_iterations_per_submission_give_the_same_trajectory_as_one() {
             assert_eq!(eight.traffic.maps, 4, "{test}: {:?}", eight.traffic);
             assert_eq!(eight.traffic.uploads, 4, "{test}");
             assert_eq!(one.traffic.round_trips(), 26, "{test}");
+            // Each batch after the first was submitted before the one before it was
+            // collected, from the positions that one left on the device: one map per
+            // batch, and the positions uploaded once (the Params, 96 bytes, per slot).
+            for (run, batches) in [(eight, 4), (three, 9)] {
+                let t = &run.traffic;
+                assert_eq!(
+                    (t.batches, t.overlapped, t.discarded),
+                    (batches, batches - 1, 0),
+                    "{test}: {t:?}"
+                );
+                assert_eq!(t.round_trips(), batches, "{test}: {t:?}");
+                assert_eq!(t.bytes_uploaded, 26 * 96 + 40 * 8, "{test}: {t:?}");
+            }
+            assert_eq!((one.traffic.overlapped, one.traffic.batches), (0, 26));
         }
     }
 }
@@ -395,13 +409,16 @@ fn bench_counts_one_map_per_batch() {
     assert_eq!(t(&one, "round_trips"), 1.0, "{test}");
     assert_eq!(t(&eight, "round_trips"), 1.0 / 8.0, "{test}");
     assert_eq!(t(&eight, "uploads"), 1.0 / 8.0, "{test}");
-    // Up: the Params of each slot (96 bytes) and the positions once per batch.
+    // The timed batches [3..10] and [11..18] were each submitted before the batch before
+    // them was collected (the warm-up's [0..2] first), from the positions it left on the
+    // device: one map per batch, nothing discarded.
+    assert_eq!(t(&eight, "batches"), 1.0 / 8.0, "{test}");
+    assert_eq!(t(&eight, "overlapped"), 1.0 / 8.0, "{test}");
+    assert_eq!(t(&eight, "discarded"), 0.0, "{test}");
+    assert_eq!(t(&one, "overlapped"), 0.0, "{test}");
+    // Up: the Params of each slot (96 bytes), and one at a time the positions.
     assert_eq!(t(&one, "bytes_uploaded"), 96.0 + 50.0 * 8.0, "{test}");
-    assert_eq!(
-        t(&eight, "bytes_uploaded"),
-        96.0 + 50.0 * 8.0 / 8.0,
-        "{test}"
-    );
+    assert_eq!(t(&eight, "bytes_uploaded"), 96.0, "{test}");
     // Down: per iteration the status region and the timestamps alike; one at a time
     // each iteration's values and moves (68 bytes per vehicle), in batches only the last
     // slot's moves (16 bytes per vehicle per batch).
@@ -533,4 +550,72 @@ fn a_batch_size_that_is_not_a_number_is_refused() {
             "{test}: {bad}: {err}"
         );
     }
+}
+
+/// Lloyd to a tolerance over a density of 1 that turns negative from time `fail` on
+/// (dt = 0.1): the same run as over a uniform density up to `fail`, an error after.
+fn failing_case(fail: f64, tolerance: f64, iterations: u32) -> Scenario {
+    case(
+        &format!("law = \"lloyd\"\ndt = 0.1\niterations = {iterations}\ntolerance = {tolerance:e}"),
+        &format!("kind = \"expression\"\nexpr = \"min(1, 100 * ({fail:?} - t))\""),
+        "kind = \"squared\"",
+        12,
+    )
+}
+
+#[test]
+fn a_stop_in_the_last_or_first_slot_of_a_batch_discards_the_batch_ahead_and_its_error() {
+    let test = "a_stop_in_the_last_or_first_slot_of_a_batch_discards_the_batch_ahead_and_its_error";
+    let Some(gpu) = update_gpu(test) else {
+        return;
+    };
+    let never = failing_case(1e6, 1e-3, 400);
+    let one = run_k(&gpu, &never, IntPath::Emulated, 1, &[], None).unwrap();
+    assert_eq!(one.run.1.stopped, Stopped::Tolerance, "{test}");
+    let stop = one.run.1.iterations;
+    let smallest = |ok: &dyn Fn(u32) -> bool| (2..).find(|&k| ok(k)).unwrap();
+    // The stop in the last slot of batch b (k divides stop + 1), and in its first (k
+    // divides stop); batch b + 1, in flight, fails from its first slot on.
+    let last = smallest(&|k| (stop + 1) % k == 0);
+    let first = smallest(&|k| stop % k == 0);
+    for (k, next) in [(last, stop + 1), (first, stop + first)] {
+        let s = failing_case((f64::from(next) - 0.5) * 0.1, 1e-3, 400);
+        for runs in same_as_one(test, &gpu, &s, &[k], &[], None) {
+            let (one, ahead) = (&runs[0].run.1, &runs[1].traffic);
+            assert_eq!((one.stopped, one.iterations), (Stopped::Tolerance, stop));
+            assert_eq!(ahead.discarded, 1, "{test} (k = {k}): {ahead:?}");
+            assert!(ahead.overlapped >= 1, "{test} (k = {k}): {ahead:?}");
+        }
+        // Past the stop the density does fail at `next`, the first slot of b + 1.
+        let on = failing_case((f64::from(next) - 0.5) * 0.1, 0.0, 400);
+        let e = run_k(&gpu, &on, IntPath::Emulated, k, &[], None)
+            .err()
+            .expect("a negative density");
+        let at = format!("t = {}", f64::from(next) * 0.1);
+        assert!(e.to_string().contains(&at), "{test}: {e} (want {at})");
+    }
+}
+
+#[test]
+fn an_interrupt_inside_a_batch_discards_the_batch_ahead_and_its_error() {
+    let test = "an_interrupt_inside_a_batch_discards_the_batch_ahead_and_its_error";
+    let Some(gpu) = update_gpu(test) else {
+        return;
+    };
+    // Interrupted at 10, slot 2 of [8..15]; [16..23], in flight, fails from 16 on.
+    let s = failing_case(1.55, 0.0, 30);
+    for runs in same_as_one(test, &gpu, &s, &[8], &[], Some(10)) {
+        let (one, ahead) = (&runs[0].run.1, &runs[1].traffic);
+        assert_eq!((one.stopped, one.iterations), (Stopped::Interrupted, 10));
+        // [8..15] went up ahead of [0..7]'s map, [16..23] ahead of [8..15]'s.
+        assert_eq!(
+            (ahead.discarded, ahead.overlapped),
+            (1, 2),
+            "{test}: {ahead:?}"
+        );
+    }
+    let e = run_k(&gpu, &s, IntPath::Emulated, 8, &[], None)
+        .err()
+        .expect("a negative density");
+    assert!(e.to_string().contains("t = 1.6"), "{test}: {e}");
 }

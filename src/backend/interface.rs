@@ -8,7 +8,11 @@
 //! Voronoi neighbours at the end). A backend that can apply a plain control law on the
 //! device ([`DeviceLaw`]; the GPU where it has `f64`) also evaluates an iteration and
 //! computes the vehicles' next lattice positions in one go
-//! ([`Backend::evaluate_and_update`], [`cell_integrals_and_moves`]).
+//! ([`Backend::evaluate_and_update`], [`cell_integrals_and_moves`]), and several
+//! iterations in a row as one batch ([`Backend::evaluate_and_update_batch`]), which a
+//! backend that [`Backend::runs_ahead`] (the GPU) splits into a submission and a
+//! collection, so that batch b + 1 runs on the device from where batch b left the
+//! vehicles while the caller replays b ([`Backend::submit_batch`], [`Start::After`]).
 
 use rayon::prelude::*;
 
@@ -67,6 +71,51 @@ pub type ValueSlots = Slots<SumValues>;
 
 /// [`ValueSlots`] in world units ([`cell_integrals_and_moves_batch`]).
 pub type IntegralSlots = Slots<CellIntegrals>;
+
+/// Where a batch starts ([`Backend::submit_batch`]).
+#[derive(Debug, Clone, Copy)]
+pub enum Start<'a> {
+    /// These lattice positions, uploaded with the batch.
+    Lattice(&'a [LatticePoint]),
+    /// Where the batch of this [`Ticket::id`] (submitted, not necessarily collected) moved
+    /// the vehicles: its last update's output, already on the device; nothing uploaded.
+    After(u64),
+}
+
+/// A submitted batch ([`Backend::submit_batch`]): collected once
+/// ([`Backend::collect_batch`]) or discarded ([`Backend::discard_batch`]).
+#[derive(Debug)]
+#[must_use = "a batch is collected or discarded"]
+pub struct Ticket {
+    id: u64,
+    /// The batch's result, where the backend computed it at the submission.
+    done: Option<Result<ValueSlots>>,
+}
+
+impl Ticket {
+    /// A batch computed at its submission, with its result.
+    pub fn done(id: u64, result: Result<ValueSlots>) -> Ticket {
+        Ticket {
+            id,
+            done: Some(result),
+        }
+    }
+
+    /// A batch in flight on the device, which the backend knows by `id`.
+    pub fn in_flight(id: u64) -> Ticket {
+        Ticket { id, done: None }
+    }
+
+    /// The backend's number for this batch ([`Start::After`]).
+    pub fn id(&self) -> u64 {
+        self.id
+    }
+
+    /// The result of a batch computed at its submission (`None` for one in flight).
+    pub fn into_done(self) -> Option<Result<ValueSlots>> {
+        self.done
+    }
+}
 
 /// A way to evaluate iterations.
 pub trait Backend {
@@ -128,6 +177,58 @@ pub trait Backend {
             "{} has no update on the device",
             self.name()
         )))
+    }
+    /// Whether [`Backend::submit_batch`] takes [`Start::After`]: a batch submitted from
+    /// where an earlier batch, not yet collected, leaves the vehicles on the device, so
+    /// that the device runs batch b + 1 while the caller replays batch b. The default
+    /// (every batch computed at its submission) does not.
+    fn runs_ahead(&self) -> bool {
+        false
+    }
+    /// Starts [`Backend::evaluate_and_update_batch`] from `start` and returns without its
+    /// results: [`Backend::collect_batch`] waits for them. Batches run in the order they
+    /// are submitted. The default computes the batch now (from [`Start::Lattice`] only)
+    /// and keeps its result in the ticket.
+    fn submit_batch(
+        &mut self,
+        start: Start,
+        law: DeviceLaw,
+        times: &[f64],
+        full: &[bool],
+    ) -> Result<Ticket> {
+        match start {
+            Start::Lattice(positions) => Ok(Ticket::done(
+                0,
+                self.evaluate_and_update_batch(positions, law, times, full),
+            )),
+            Start::After(_) => Err(crate::Error::Gpu(format!(
+                "{} starts a batch only from positions it is given",
+                self.name()
+            ))),
+        }
+    }
+    /// The slots of a submitted batch, as [`Backend::evaluate_and_update_batch`] gives
+    /// them; `start` is the positions its slot 0 evaluated (for [`Start::After`], what the
+    /// batch before moved the vehicles to: the caller has them once it collected that
+    /// one). Batches are collected in the order they were submitted.
+    fn collect_batch(&mut self, ticket: Ticket, _start: &[LatticePoint]) -> Result<ValueSlots> {
+        ticket.into_done().unwrap_or_else(|| {
+            Err(crate::Error::Gpu(format!(
+                "{} holds no batch in flight",
+                self.name()
+            )))
+        })
+    }
+    /// Drops a submitted batch uncollected (the run stopped before it): nothing of it is
+    /// read, an error in it included; the device state it leaves is overwritten by the
+    /// next evaluation, which uploads its positions.
+    fn discard_batch(&mut self, ticket: Ticket) {
+        drop(ticket);
+    }
+    /// What the backend has moved between the CPU and a device so far
+    /// ([`crate::gpu::Traffic`]; `None` where nothing is counted: the CPU).
+    fn traffic(&self) -> Option<crate::gpu::Traffic> {
+        None
     }
     /// The owner grid of the last `evaluate` (row-major, `OUTSIDE` outside the domain).
     fn owners(&mut self) -> Result<Vec<u32>>;
@@ -227,6 +328,11 @@ pub fn cell_integrals_and_moves_batch(
     full: &[bool],
 ) -> Result<IntegralSlots> {
     let batch = backend.evaluate_and_update_batch(lattice, law, times, full)?;
+    integral_slots(problem, batch)
+}
+
+/// A batch's slots in world units, as [`cell_integrals_and_moves_batch`] gives them.
+pub fn integral_slots(problem: &Problem, batch: ValueSlots) -> Result<IntegralSlots> {
     let mut slots = Vec::with_capacity(batch.slots.len());
     for slot in batch.slots {
         let slot = slot.and_then(|Slot { status, full }| {

@@ -6,8 +6,8 @@ pub mod status;
 
 pub use crate::problem::{CellIntegrals, FixedCellSums};
 pub use interface::{
-    cell_integrals, cell_integrals_and_moves, cell_integrals_and_moves_batch, Backend, DeviceLaw,
-    Moved,
+    cell_integrals, cell_integrals_and_moves, cell_integrals_and_moves_batch, integral_slots,
+    Backend, DeviceLaw, Moved, Start, Ticket,
 };
 
 use crate::cpu::CpuBackend;

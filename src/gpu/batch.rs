@@ -2,11 +2,11 @@
 //! many iterations a batch may hold.
 //!
 //! # How it works
-//! `GpuBackend::evaluate_and_update_batch` records k iterations (slots) into one command
-//! encoder. The k slots' `Params` (only the time t differs between them) and the starting
-//! lattice positions are written into the persistent upload buffer once; before slot j's
-//! passes a copy puts its `Params` into the uniform buffer the stages read (wgpu orders
-//! copies and dispatches within an encoder). Each slot runs the bucket build, assign,
+//! `GpuBackend::evaluate_and_update_batch` (and `submit_batch`) records k iterations
+//! (slots) into one command encoder. The k slots' `Params` (only the time t differs
+//! between them) and the starting lattice positions are written into a persistent upload
+//! buffer once; before slot j's passes a copy puts its `Params` into the uniform buffer
+//! the stages read (wgpu orders copies and dispatches within an encoder). Each slot runs the bucket build, assign,
 //! reduce, convert and the update stage, which writes each vehicle's next lattice point
 //! over its position as well (`shaders/update.wgsl`), so slot j + 1 evaluates where slot j
 //! moved the vehicles without a round trip. After the update the status stage
@@ -21,6 +21,11 @@
 //! evaluated them. So a batch whose observers read only each iteration's status (the
 //! bench, a run without per-iteration outputs) reads back 52 bytes per iteration and
 //! 16 bytes per vehicle per batch.
+//!
+//! A batch submitted from where the batch before it leaves the vehicles
+//! (`backend::Start::After`, while that one may still be in flight) uploads only the k
+//! `Params`: the positions are already in the positions buffer. Two read-back buffers
+//! of this layout alternate between the batches in flight.
 //!
 //! A batch holds at most [`MAX_SLOTS`] iterations and at most [`READBACK_LIMIT`] bytes of
 //! slots ([`slots_for`]).

@@ -10,9 +10,9 @@
 //!
 //! 1. writes the per-iteration constants (the time t among them: a time-varying density
 //!    is re-evaluated from it, nothing else is uploaded) and the lattice positions into
-//!    the persistent upload buffer, mapped between iterations (`upload.rs`), and records
-//!    their copies to the stages' buffers at the head of the iteration's one command
-//!    encoder: one upload per iteration, no staging buffer made per call
+//!    one of the two persistent upload buffers, mapped between iterations (`upload.rs`),
+//!    and records their copies to the stages' buffers at the head of the iteration's one
+//!    command encoder: one upload per iteration, no staging buffer made per call
 //!    ([`Traffic::uploads`]);
 //! 2. builds the bucket grid from the positions on the device (`buckets.rs`: its shape,
 //!    starts and lists, which `assign` reads; nothing of it is made on the CPU), clears
@@ -45,11 +45,24 @@
 //! output (16 bytes per vehicle) (`batch.rs`): k iterations are one upload, one
 //! submission and one map ([`Backend::evaluate_and_update`] is a batch of one, in full). After an
 //! `evaluate_values`, [`GpuBackend::update_on_device`] runs the stage by itself (its test).
+//!
+//! A batch is submitted ([`Backend::submit_batch`], a [`Ticket`]) and collected
+//! ([`Backend::collect_batch`]) apart, so that batch b + 1 can be submitted before
+//! batch b is read back (double buffering, [`Backend::runs_ahead`]): b + 1 starts from
+//! [`Start::After`] b, the positions b's last update wrote into the positions buffer, so
+//! it uploads only its `Params` (96 bytes per slot), through the upload buffer that b's
+//! copies do not read; it copies into the other of two batch read-back buffers; and b's
+//! map waits for b's own submission only, while the device runs b + 1. A batch that the
+//! caller drops ([`Backend::discard_batch`], after a stop inside b) is never mapped: its
+//! read-back buffer is simply reused. The queue runs submissions in order, so b + 1's
+//! copies into the uniform, positions and timestamp buffers follow b's passes and b's
+//! copies out of them. [`Traffic::overlapped`] counts the batches submitted while
+//! another was in flight, [`Traffic::batches`] those collected (one map each).
 //! With [`GpuBackend::enable_timestamps`] (as `covgrid bench` does), the assign and reduce
 //! passes and the bucket grid's build are timed with timestamp queries, resolved into the tail of the same read-back
 //! buffer: an iteration maps one buffer, and the sums are parsed straight from the
-//! mapped range. The upload buffer's map for the next iteration is asked for before that
-//! map and completes in the same wait.
+//! mapped range. The upload buffers' maps for the next iteration are asked for before that
+//! map and complete in the same wait (each once the submissions that copy from it are done).
 
 pub mod batch;
 pub mod buckets;
@@ -62,7 +75,7 @@ use std::time::Duration;
 
 use wgpu::util::DeviceExt;
 
-use crate::backend::interface::{Backend, Slot, Slots, Status, ValueSlots};
+use crate::backend::interface::{Backend, Slot, Slots, Start, Status, Ticket, ValueSlots};
 use crate::grid::LatticePoint;
 use crate::problem::Problem;
 use crate::problem::{FixedCellSums, SumValues};
@@ -76,10 +89,10 @@ use update::{DeviceLaw, DeviceUpdate, Moved};
 use upload::Upload;
 
 /// Bytes the GPU backend holds per vehicle across iterations: the lattice position (8),
-/// again in the upload buffer (8), the bucket grid's build ([`buckets::BYTES_PER_VEHICLE`]),
-/// the accumulator (100) and its values as `f64` (52).
+/// again in each of the two upload buffers (16), the bucket grid's build
+/// ([`buckets::BYTES_PER_VEHICLE`]), the accumulator (100) and its values as `f64` (52).
 pub const BYTES_PER_VEHICLE: usize =
-    2 * 8 + buckets::BYTES_PER_VEHICLE + std::mem::size_of::<Accumulator>() + 4 * VALUE_WORDS;
+    3 * 8 + buckets::BYTES_PER_VEHICLE + std::mem::size_of::<Accumulator>() + 4 * VALUE_WORDS;
 
 /// Bytes per vehicle the update on the device adds: its output (16), and its batches'
 /// read-back buffer (`batch::Layout`).
@@ -111,6 +124,31 @@ pub struct Traffic {
     pub bytes_uploaded: u64,
     /// Bytes of mapped buffers read back.
     pub bytes_downloaded: u64,
+    /// Batches collected (`Backend::collect_batch`, each one map).
+    pub batches: u64,
+    /// Batches submitted while an earlier batch was still to be collected: the device had
+    /// batch b + 1 queued while the CPU waited for and replayed batch b.
+    pub overlapped: u64,
+    /// Batches discarded uncollected (the run stopped before them).
+    pub discarded: u64,
+}
+
+impl std::ops::Add for Traffic {
+    type Output = Traffic;
+
+    /// Counter by counter.
+    fn add(self, o: Traffic) -> Traffic {
+        Traffic {
+            submissions_waited: self.submissions_waited + o.submissions_waited,
+            maps: self.maps + o.maps,
+            uploads: self.uploads + o.uploads,
+            bytes_uploaded: self.bytes_uploaded + o.bytes_uploaded,
+            bytes_downloaded: self.bytes_downloaded + o.bytes_downloaded,
+            batches: self.batches + o.batches,
+            overlapped: self.overlapped + o.overlapped,
+            discarded: self.discarded + o.discarded,
+        }
+    }
 }
 
 impl Traffic {
@@ -127,6 +165,9 @@ impl Traffic {
             uploads: self.uploads - earlier.uploads,
             bytes_uploaded: self.bytes_uploaded - earlier.bytes_uploaded,
             bytes_downloaded: self.bytes_downloaded - earlier.bytes_downloaded,
+            batches: self.batches - earlier.batches,
+            overlapped: self.overlapped - earlier.overlapped,
+            discarded: self.discarded - earlier.discarded,
         }
     }
 }
@@ -151,8 +192,18 @@ pub struct GpuBackend {
     cells: usize,
     cells_inside: u64,
     buffers: Buffers,
-    /// The persistent upload buffer every iteration's constants and positions go through.
-    upload: Upload,
+    /// The persistent upload buffers every iteration's constants and positions go through:
+    /// a fill takes one that is mapped, so that a batch submitted while the one before is
+    /// in flight does not wait for that one's copies.
+    uploads: [Upload; 2],
+    /// The batches submitted and not yet collected or discarded, oldest first (at most
+    /// two: each holds one of the two batch read-back buffers).
+    in_flight: Vec<InFlight>,
+    /// The number the next batch gets ([`Ticket::id`]).
+    next_batch: u64,
+    /// The batch whose last update's output the positions buffer holds (a batch from
+    /// [`Start::After`] it uploads no positions); `None` after anything else wrote them.
+    chain: Option<u64>,
     /// The bucket grid's build on the device, which `assign` reads.
     buckets: GpuBuckets,
     assign: (Pipeline, wgpu::BindGroup),
@@ -171,6 +222,18 @@ pub struct GpuBackend {
     values_current: bool,
     /// The update stage, made on the first [`GpuBackend::update_on_device`].
     device_update: Option<DeviceUpdate>,
+}
+
+/// A batch submitted and not yet read back.
+struct InFlight {
+    id: u64,
+    /// Which of the two batch read-back buffers it copies into.
+    readback: usize,
+    layout: batch::Layout,
+    times: Vec<f64>,
+    law: DeviceLaw,
+    /// Its submission, which its read-back waits for (and not for a later batch's).
+    submission: wgpu::SubmissionIndex,
 }
 
 /// GPU timestamps around the bucket build, assign and reduce passes (when the adapter has them and
@@ -199,9 +262,10 @@ struct Buffers {
     /// Every slot's `Params` of a batch ([`batch::MAX_SLOTS`]), copied one at a time into
     /// `params` before the slot's passes.
     params_slots: wgpu::Buffer,
-    /// A batch's read-back buffer ([`batch::Layout`]) and its bytes: made by the first
-    /// batch, made again larger only when a batch needs more.
-    batch_readback: Option<(u64, wgpu::Buffer)>,
+    /// The two batch read-back buffers ([`batch::Layout`]) and their bytes, one per batch
+    /// in flight: each made by the first batch that takes it, made again larger only when
+    /// a batch needs more.
+    batch_readback: [Option<(u64, wgpu::Buffer)>; 2],
     owners_readback: Option<wgpu::Buffer>,
 }
 
@@ -343,7 +407,7 @@ impl GpuBackend {
                 usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
                 mapped_at_creation: false,
             }),
-            batch_readback: None,
+            batch_readback: [None, None],
             owners_readback: None,
         };
         let edges = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -427,10 +491,13 @@ impl GpuBackend {
         }
         // The constants (of every slot of a batch) and the positions.
         let upload_bytes = u64::from(batch::MAX_SLOTS) * batch::PARAMS_BYTES + (n * 8) as u64;
-        let upload = Upload::new(device, upload_bytes, SUBMISSION_TIMEOUT);
+        let uploads = [0; 2].map(|_| Upload::new(device, upload_bytes, SUBMISSION_TIMEOUT));
         let mut backend = GpuBackend {
             timestamps: None,
-            upload,
+            uploads,
+            in_flight: Vec::new(),
+            next_batch: 0,
+            chain: None,
             buckets,
             stage_times: Vec::new(),
             traffic: std::cell::Cell::new(Traffic::default()),
@@ -553,11 +620,23 @@ impl GpuBackend {
     }
 
     /// Maps the first `bytes` of `buffer` (a multiple of 4), passes them to `parse` straight
-    /// from the mapped range, unmaps it.
+    /// from the mapped range, unmaps it; waits for every submission so far.
     fn read_with<R>(
         &self,
         buffer: &wgpu::Buffer,
         bytes: u64,
+        parse: impl FnOnce(&[u8]) -> R,
+    ) -> Result<R> {
+        self.read_after(buffer, bytes, None, parse)
+    }
+
+    /// [`GpuBackend::read_with`], waiting only for `submission` where given (a batch's
+    /// read-back, while the batch after it may still run).
+    fn read_after<R>(
+        &self,
+        buffer: &wgpu::Buffer,
+        bytes: u64,
+        submission: Option<wgpu::SubmissionIndex>,
         parse: impl FnOnce(&[u8]) -> R,
     ) -> Result<R> {
         self.count(|t| {
@@ -572,7 +651,7 @@ impl GpuBackend {
         self.gpu
             .device
             .poll(wgpu::PollType::Wait {
-                submission_index: None,
+                submission_index: submission,
                 timeout: Some(SUBMISSION_TIMEOUT),
             })
             .map_err(|e| self.device_error("waiting for a read-back", e))?;
@@ -607,6 +686,7 @@ impl GpuBackend {
             "the vehicle count is fixed per run"
         );
         self.values_current = false;
+        self.chain = None;
         let mut params = self.params;
         params.time = self.time as f32;
         let b = &self.buffers;
@@ -614,19 +694,18 @@ impl GpuBackend {
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("iteration::encoder"),
         });
-        // One upload: the parts written into the mapped upload buffer, copied to their
+        // One upload: the parts written into a mapped upload buffer, copied to their
         // buffers at the head of this submission.
-        let fill = self
-            .upload
-            .fill(
-                device,
-                &mut encoder,
-                &[
-                    (&b.params, bytemuck::bytes_of(&params)),
-                    (&b.positions, bytemuck::cast_slice(positions)),
-                ],
-            )
-            .map_err(|e| self.reported_or(e))?;
+        let fill = fill_either(
+            &mut self.uploads,
+            device,
+            &mut encoder,
+            &[
+                (&b.params, bytemuck::bytes_of(&params)),
+                (&b.positions, bytemuck::cast_slice(positions)),
+            ],
+        )
+        .map_err(|e| self.reported_or(e))?;
         self.count_fill(fill);
         self.encode_passes(&mut encoder, 0, values);
         // The results, then the status words, then the timestamps.
@@ -653,6 +732,14 @@ impl GpuBackend {
         self.submit_for_read(encoder);
         self.values_current = values;
         Ok(result_bytes as usize)
+    }
+
+    /// Asks for both upload buffers' maps (each completes once the submissions that copy
+    /// from it are done), so that the next wait completes them.
+    fn request_upload_maps(&mut self) {
+        for u in &mut self.uploads {
+            u.request_map();
+        }
     }
 
     fn count_fill(&self, fill: upload::Fill) {
@@ -719,24 +806,37 @@ impl GpuBackend {
         encoder.copy_buffer_to_buffer(a, a.size() - status_bytes, target, at, Some(status_bytes));
     }
 
-    /// Uploads `positions` and one `Params` per time of `times`, records per time (slot)
-    /// the passes, convert, `law`'s update (which moves the positions on the device for
-    /// the next slot) and the status stage, and copies each slot's status region (and,
-    /// where `full` says, the positions it evaluated and its values) into the batch's
-    /// read-back buffer, then the last slot's update output and every slot's timestamps
-    /// (`batch.rs`); submits. Returns the layout.
+    /// Uploads one `Params` per time of `times` and, from [`Start::Lattice`], the
+    /// positions (from [`Start::After`] a batch whose last update's output the positions
+    /// buffer still holds, nothing more), records per time (slot) the passes, convert,
+    /// `law`'s update (which moves the positions on the device for the next slot) and the
+    /// status stage, and copies each slot's status region (and, where `full` says, the
+    /// positions it evaluated and its values) into a batch read-back buffer that no batch
+    /// in flight holds, then the last slot's update output and every slot's timestamps
+    /// (`batch.rs`); submits. Returns the batch to read back.
     fn iterate_batch(
         &mut self,
-        positions: &[LatticePoint],
+        start: Start,
         law: DeviceLaw,
         times: &[f64],
         full: &[bool],
-    ) -> Result<batch::Layout> {
-        assert_eq!(
-            positions.len(),
-            self.n,
-            "the vehicle count is fixed per run"
-        );
+    ) -> Result<InFlight> {
+        let positions = match start {
+            Start::Lattice(positions) => {
+                assert_eq!(
+                    positions.len(),
+                    self.n,
+                    "the vehicle count is fixed per run"
+                );
+                Some(positions)
+            }
+            Start::After(id) if self.chain == Some(id) => None,
+            Start::After(id) => {
+                return Err(Error::Gpu(format!(
+                    "batch {id} no longer holds the vehicles' positions on the device"
+                )))
+            }
+        };
         let slots = times.len();
         assert!(
             (1..=batch::MAX_SLOTS as usize).contains(&slots) && full.len() == slots,
@@ -746,15 +846,16 @@ impl GpuBackend {
         self.values_current = false;
         self.prepare_update(law)?;
         let layout = batch::Layout::new(self.n, full);
-        if self
-            .buffers
-            .batch_readback
+        let readback_at = (0..2)
+            .find(|&r| self.in_flight.iter().all(|f| f.readback != r))
+            .ok_or_else(|| Error::Gpu("two batches are in flight already".into()))?;
+        if self.buffers.batch_readback[readback_at]
             .as_ref()
             .is_none_or(|(held, _)| *held < layout.bytes())
         {
             self.gpu.errors.check()?;
             let buffer = readback(&self.gpu.device, "batch_readback", layout.bytes());
-            self.buffers.batch_readback = Some((layout.bytes(), buffer));
+            self.buffers.batch_readback[readback_at] = Some((layout.bytes(), buffer));
         }
         let params: Vec<Params> = times
             .iter()
@@ -768,19 +869,15 @@ impl GpuBackend {
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("batch::encoder"),
         });
-        let fill = self
-            .upload
-            .fill(
-                device,
-                &mut encoder,
-                &[
-                    (&b.params_slots, bytemuck::cast_slice(&params)),
-                    (&b.positions, bytemuck::cast_slice(positions)),
-                ],
-            )
+        let mut parts: Vec<(&wgpu::Buffer, &[u8])> =
+            vec![(&b.params_slots, bytemuck::cast_slice(&params))];
+        if let Some(positions) = positions {
+            parts.push((&b.positions, bytemuck::cast_slice(positions)));
+        }
+        let fill = fill_either(&mut self.uploads, device, &mut encoder, &parts)
             .map_err(|e| self.reported_or(e))?;
         self.count_fill(fill);
-        let (_, target) = b.batch_readback.as_ref().expect("made above");
+        let (_, target) = b.batch_readback[readback_at].as_ref().expect("made above");
         let u = self.device_update.as_ref().expect("prepared above");
         for (j, at_slot) in layout.slots.iter().enumerate() {
             let at = j as u64 * batch::PARAMS_BYTES;
@@ -821,29 +918,47 @@ impl GpuBackend {
                 Some(u64::from(queries) * 8),
             );
         }
-        self.submit_for_read(encoder);
-        Ok(layout)
+        let submission = self.gpu.queue.submit(Some(encoder.finish()));
+        let id = self.next_batch;
+        self.next_batch += 1;
+        // The last update wrote its output over the positions: where the next batch
+        // from this one starts.
+        self.chain = Some(id);
+        Ok(InFlight {
+            id,
+            readback: readback_at,
+            layout,
+            times: times.to_vec(),
+            law,
+            submission,
+        })
     }
 
-    /// Maps a batch's read-back buffer (one map for every slot), records the timestamps
-    /// (each stage's mean over the slots) and parses each slot: its status and, in full,
-    /// its positions and values, or the error its status words name (at its time, for the
-    /// positions it evaluated); and the last slot's update output. The slots end with the
-    /// first error; the update output is `None` after one. An error in a slot whose
-    /// positions did not come back is named from the positions of the same batch run
-    /// again with that slot in full (`positions`: slot 0's).
+    /// Maps a batch's read-back buffer (one map for every slot, waiting for the batch's
+    /// own submission only), records the timestamps (each stage's mean over the slots) and
+    /// parses each slot: its status and, in full, its positions and values, or the error
+    /// its status words name (at its time, for the positions it evaluated); and the last
+    /// slot's update output. The slots end with the first error; the update output is
+    /// `None` after one. An error in a slot whose positions did not come back is named
+    /// from the positions of the same batch run again with that slot in full
+    /// (`positions`: slot 0's).
     fn finish_batch(
         &mut self,
         positions: &[LatticePoint],
-        law: DeviceLaw,
-        times: &[f64],
-        layout: batch::Layout,
+        batch: InFlight,
     ) -> Result<(ValueSlots, Option<Moved>)> {
-        self.upload.request_map();
+        let InFlight {
+            readback: readback_at,
+            layout,
+            times,
+            law,
+            submission,
+            ..
+        } = batch;
+        let times = &times[..];
+        self.request_upload_maps();
         let n = self.n;
-        let (_, target) = self
-            .buffers
-            .batch_readback
+        let (_, target) = self.buffers.batch_readback[readback_at]
             .as_ref()
             .expect("made by the batch");
         type Parsed = (
@@ -851,35 +966,37 @@ impl GpuBackend {
             Option<(Vec<LatticePoint>, Vec<SumValues>)>,
             [u32; 3],
         );
-        let (slots, moved, ticks) = self.read_with(target, layout.bytes(), |bytes| {
-            let slots: Vec<Parsed> = (0..layout.slots.len())
-                .map(|j| {
-                    let (status, full) = layout.slot(bytes, j);
-                    let words: Vec<u32> = status
-                        .chunks_exact(4)
-                        .map(bytemuck::pod_read_unaligned::<u32>)
-                        .collect();
-                    let s = crate::backend::status::STATUS_BYTES as usize / 4;
-                    let full = full.map(|(p, v)| {
-                        // Slot 0's positions are the batch's own.
-                        let lattice = p.map_or_else(|| positions.to_vec(), parse_lattice);
-                        (lattice, parse_values(v))
-                    });
-                    (
-                        Status::from_words(&words[..s]),
-                        full,
-                        [words[s], words[s + 1], words[s + 2]],
-                    )
-                })
-                .collect();
-            let moved = DeviceUpdate::parse(layout.last_moved(bytes), n);
-            let at = layout.timestamps() as usize;
-            let ticks: Vec<u64> = bytes[at..layout.bytes() as usize]
-                .chunks_exact(8)
-                .map(bytemuck::pod_read_unaligned::<u64>)
-                .collect();
-            (slots, moved, ticks)
-        })?;
+        self.count(|t| t.batches += 1);
+        let (slots, moved, ticks) =
+            self.read_after(target, layout.bytes(), Some(submission), |bytes| {
+                let slots: Vec<Parsed> = (0..layout.slots.len())
+                    .map(|j| {
+                        let (status, full) = layout.slot(bytes, j);
+                        let words: Vec<u32> = status
+                            .chunks_exact(4)
+                            .map(bytemuck::pod_read_unaligned::<u32>)
+                            .collect();
+                        let s = crate::backend::status::STATUS_BYTES as usize / 4;
+                        let full = full.map(|(p, v)| {
+                            // Slot 0's positions are the batch's own.
+                            let lattice = p.map_or_else(|| positions.to_vec(), parse_lattice);
+                            (lattice, parse_values(v))
+                        });
+                        (
+                            Status::from_words(&words[..s]),
+                            full,
+                            [words[s], words[s + 1], words[s + 2]],
+                        )
+                    })
+                    .collect();
+                let moved = DeviceUpdate::parse(layout.last_moved(bytes), n);
+                let at = layout.timestamps() as usize;
+                let ticks: Vec<u64> = bytes[at..layout.bytes() as usize]
+                    .chunks_exact(8)
+                    .map(bytemuck::pod_read_unaligned::<u64>)
+                    .collect();
+                (slots, moved, ticks)
+            })?;
         if let Some(t) = &self.timestamps {
             let k = layout.slots.len() as f64;
             let ms = |a: usize, b: usize| {
@@ -942,14 +1059,13 @@ impl GpuBackend {
         let mut full = vec![false; j + 1];
         full[j] = true;
         let times = &times[..=j];
-        let layout = self.iterate_batch(positions, law, times, &full)?;
-        self.upload.request_map();
-        let (_, target) = self
-            .buffers
-            .batch_readback
+        let batch = self.iterate_batch(Start::Lattice(positions), law, times, &full)?;
+        self.request_upload_maps();
+        let (_, target) = self.buffers.batch_readback[batch.readback]
             .as_ref()
             .expect("made by the batch");
-        self.read_with(target, layout.bytes(), |bytes| {
+        let layout = &batch.layout;
+        self.read_after(target, layout.bytes(), Some(batch.submission), |bytes| {
             let (_, full) = layout.slot(bytes, j);
             let (p, _) = full.expect("asked for in full");
             parse_lattice(p.expect("after slot 0"))
@@ -1013,13 +1129,13 @@ impl GpuBackend {
         result_bytes: usize,
         parse: impl FnOnce(&[u8]) -> R,
     ) -> Result<R> {
+        // The upload buffers' maps, asked for now, complete in the read-back's wait.
+        self.request_upload_maps();
         let target = if values {
             &self.buffers.values_readback
         } else {
             &self.buffers.accumulators_readback
         };
-        // The upload buffer's map, asked for now, completes in the read-back's wait.
-        self.upload.request_map();
         // One map: the results and status words, then the timestamps.
         let at = 4 * STATUS_WORDS;
         let end = at + TIMESTAMP_BYTES as usize;
@@ -1071,6 +1187,7 @@ impl GpuBackend {
             });
         u.encode_for_readback(&mut encoder, self.n);
         self.submit_for_read(encoder);
+        self.chain = None;
         // The stage moved the positions on the device: the values are no longer theirs.
         self.values_current = false;
         let n = self.n;
@@ -1080,6 +1197,24 @@ impl GpuBackend {
             DeviceUpdate::parse(bytes, n)
         })?))
     }
+}
+
+/// Fills the first of `uploads` that is mapped now ([`Upload::ready`]), or the first
+/// (which then waits for its map, [`upload::Fill::waited`]) when neither is.
+fn fill_either(
+    uploads: &mut [Upload; 2],
+    device: &wgpu::Device,
+    encoder: &mut wgpu::CommandEncoder,
+    parts: &[(&wgpu::Buffer, &[u8])],
+) -> Result<upload::Fill> {
+    let mut at = 0;
+    for (k, u) in uploads.iter_mut().enumerate() {
+        if u.ready()? {
+            at = k;
+            break;
+        }
+    }
+    uploads[at].fill(device, encoder, parts)
 }
 
 /// Lattice points from their words (two `i32` each).
@@ -1171,15 +1306,16 @@ impl Backend for GpuBackend {
     ) -> Result<(Vec<SumValues>, Moved)> {
         let time = self.time;
         self.device_update().map_err(Error::Gpu)?;
-        let layout = self.iterate_batch(positions, law, &[time], &[true])?;
-        let (mut slots, moved) = self.finish_batch(positions, law, &[time], layout)?;
+        let batch = self.iterate_batch(Start::Lattice(positions), law, &[time], &[true])?;
+        let (mut slots, moved) = self.finish_batch(positions, batch)?;
         let slot = slots.slots.pop().expect("a batch of one slot gives one")?;
         let (_, values) = slot.full.expect("asked for in full");
         Ok((values, moved.expect("the slot did not fail")))
     }
 
     /// One submission and one map for every slot (`batch.rs`); at most
-    /// [`batch::MAX_SLOTS`] times.
+    /// [`batch::MAX_SLOTS`] times: [`Backend::submit_batch`], then
+    /// [`Backend::collect_batch`].
     fn evaluate_and_update_batch(
         &mut self,
         positions: &[LatticePoint],
@@ -1187,9 +1323,56 @@ impl Backend for GpuBackend {
         times: &[f64],
         full: &[bool],
     ) -> Result<ValueSlots> {
+        let ticket = self.submit_batch(Start::Lattice(positions), law, times, full)?;
+        self.collect_batch(ticket, positions)
+    }
+
+    fn runs_ahead(&self) -> bool {
+        self.gpu.has_update()
+    }
+
+    /// Records and submits the batch (one upload: its `Params`, and the positions from
+    /// [`Start::Lattice`]) into a read-back buffer of its own, without waiting; a batch
+    /// submitted while another is in flight counts as overlapped ([`Traffic::overlapped`]).
+    fn submit_batch(
+        &mut self,
+        start: Start,
+        law: DeviceLaw,
+        times: &[f64],
+        full: &[bool],
+    ) -> Result<Ticket> {
         self.device_update().map_err(Error::Gpu)?;
-        let layout = self.iterate_batch(positions, law, times, full)?;
-        Ok(self.finish_batch(positions, law, times, layout)?.0)
+        let overlapped = !self.in_flight.is_empty();
+        let batch = self.iterate_batch(start, law, times, full)?;
+        self.count(|t| t.overlapped += u64::from(overlapped));
+        let id = batch.id;
+        self.in_flight.push(batch);
+        Ok(Ticket::in_flight(id))
+    }
+
+    /// One map, which waits for this batch's submission and not for a later one.
+    fn collect_batch(&mut self, ticket: Ticket, start: &[LatticePoint]) -> Result<ValueSlots> {
+        let id = ticket.id();
+        let at = self
+            .in_flight
+            .iter()
+            .position(|f| f.id == id)
+            .ok_or_else(|| Error::Gpu(format!("batch {id} is not in flight")))?;
+        let batch = self.in_flight.remove(at);
+        Ok(self.finish_batch(start, batch)?.0)
+    }
+
+    /// Frees its read-back buffer for a later batch; nothing is mapped or waited for.
+    fn discard_batch(&mut self, ticket: Ticket) {
+        let id = ticket.id();
+        if let Some(at) = self.in_flight.iter().position(|f| f.id == id) {
+            self.in_flight.remove(at);
+            self.count(|t| t.discarded += 1);
+        }
+    }
+
+    fn traffic(&self) -> Option<Traffic> {
+        Some(self.traffic.get())
     }
 
     fn stage_times(&self) -> Vec<(&'static str, f64)> {
@@ -1197,12 +1380,23 @@ impl Backend for GpuBackend {
     }
 
     /// The owner grid (4 bytes per cell) and [`BYTES_PER_VEHICLE`] per vehicle, and
-    /// where the device can update the vehicles [`UPDATE_BYTES_PER_VEHICLE`] more and
-    /// [`SLOT_BYTES_PER_VEHICLE`] per slot of the largest batch so far (one before any).
+    /// where the device can update the vehicles [`UPDATE_BYTES_PER_VEHICLE`] more and the
+    /// two batch read-back buffers (each as large as the largest batch that used it;
+    /// [`SLOT_BYTES_PER_VEHICLE`] before any batch).
     fn state_bytes(&self, cells: usize, vehicles: usize) -> (u64, u64) {
-        let held = self.buffers.batch_readback.as_ref().map(|(b, _)| *b);
-        // The read-back per vehicle: the largest batch's, else one slot in full.
-        let readback = held.map_or(SLOT_BYTES_PER_VEHICLE as u64, |b| b / self.n.max(1) as u64);
+        let held: u64 = self
+            .buffers
+            .batch_readback
+            .iter()
+            .flatten()
+            .map(|(b, _)| *b)
+            .sum();
+        // The read-back per vehicle: the batches', else one slot in full.
+        let readback = if held == 0 {
+            SLOT_BYTES_PER_VEHICLE as u64
+        } else {
+            held / self.n.max(1) as u64
+        };
         let update = if self.gpu.has_update() {
             UPDATE_BYTES_PER_VEHICLE as u64 + readback
         } else {

@@ -13,6 +13,11 @@
 //! `queue.write_buffer`, which makes a staging buffer inside wgpu per call, nothing is
 //! allocated per iteration. A fill that finds no map requested (the first after an error
 //! between a fill and its read-back) maps the buffer and waits for it: [`Fill::waited`].
+//!
+//! The GPU backend holds two such buffers and fills one that is mapped
+//! ([`Upload::ready`]): a batch submitted while the batch before it is still in flight
+//! (`Backend::submit_batch`) cannot write into the buffer that batch's copies read, whose
+//! map completes only in that batch's read-back, so consecutive batches alternate.
 
 use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, TryRecvError};
 use std::time::Duration;
@@ -78,6 +83,27 @@ impl Upload {
                 let _ = sender.send(r);
             });
             self.state = State::Pending(receiver);
+        }
+    }
+
+    /// Whether the buffer is mapped for writing now, without waiting: asks for its map if
+    /// nobody did, and takes a request that a poll has completed. A fill of a buffer that
+    /// is not ready waits for the submissions that copy from it.
+    pub fn ready(&mut self) -> Result<bool> {
+        self.request_map();
+        let State::Pending(receiver) = &self.state else {
+            return Ok(true);
+        };
+        match receiver.try_recv() {
+            Ok(r) => {
+                r.map_err(|e| Error::Gpu(format!("mapping the upload buffer: {e}")))?;
+                self.state = State::Mapped;
+                Ok(true)
+            }
+            Err(TryRecvError::Empty) => Ok(false),
+            Err(TryRecvError::Disconnected) => {
+                Err(Error::Gpu("the upload buffer's map was dropped".into()))
+            }
         }
     }
 
