@@ -6,7 +6,10 @@
 //! gradient laws and a moving density; also when the run stops by tolerance or by the
 //! lattice inside a batch, draws frames at iterations inside what would be a batch, is
 //! interrupted, or fails at an iteration inside a batch. The batches make fewer round
-//! trips, counted. The comparator is shown to catch a changed owner grid and a dropped
+//! trips, counted. Batch b + 1 runs on the device while b is read back (double
+//! buffering, counted as overlapped): a stop in the last or the first slot of b, or an
+//! interrupt inside it, discards b + 1 and its error (a density that turns negative in
+//! b + 1) and gives k = 1's run. The comparator is shown to catch a changed owner grid and a dropped
 //! iteration. Needs a GPU adapter with `f64` (lavapipe has it); without one each case
 //! prints `SKIPPED` (fails with `COVGRID_REQUIRE_GPU=1`).
 
