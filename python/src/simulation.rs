@@ -15,6 +15,7 @@ use numpy::{
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 
+use covgrid::backend::interface::{Start, Ticket, ValueSlots};
 use covgrid::backend::{self, Backend, CellIntegrals, DeviceLaw, FixedCellSums, Moved};
 use covgrid::grid::LatticePoint;
 use covgrid::output::RunWriter;
@@ -84,10 +85,36 @@ impl Backend for Shifted<'_> {
         law: DeviceLaw,
         times: &[f64],
         full: &[bool],
-    ) -> covgrid::Result<covgrid::backend::interface::ValueSlots> {
+    ) -> covgrid::Result<ValueSlots> {
         let times: Vec<f64> = times.iter().map(|&t| self.shifted(t)).collect();
         self.inner
             .evaluate_and_update_batch(positions, law, &times, full)
+    }
+    fn runs_ahead(&self) -> bool {
+        self.inner.runs_ahead()
+    }
+    fn submit_batch(
+        &mut self,
+        start: Start,
+        law: DeviceLaw,
+        times: &[f64],
+        full: &[bool],
+    ) -> covgrid::Result<Ticket> {
+        let times: Vec<f64> = times.iter().map(|&t| self.shifted(t)).collect();
+        self.inner.submit_batch(start, law, &times, full)
+    }
+    fn collect_batch(
+        &mut self,
+        ticket: Ticket,
+        start: &[LatticePoint],
+    ) -> covgrid::Result<ValueSlots> {
+        self.inner.collect_batch(ticket, start)
+    }
+    fn discard_batch(&mut self, ticket: Ticket) {
+        self.inner.discard_batch(ticket)
+    }
+    fn traffic(&self) -> Option<covgrid::gpu::Traffic> {
+        self.inner.traffic()
     }
     fn owners(&mut self) -> covgrid::Result<Vec<u32>> {
         self.inner.owners()
