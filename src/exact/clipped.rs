@@ -52,7 +52,7 @@ pub struct Domain {
 }
 
 /// The four half-planes of the rectangle `[0, width] × [0, height]`.
-fn grid_halves(width: u32, height: u32) -> [HalfPlane; 4] {
+pub(super) fn grid_halves(width: u32, height: u32) -> [HalfPlane; 4] {
     box_halves(DVec2::ZERO, DVec2::new(f64::from(width), f64::from(height)))
 }
 
@@ -131,6 +131,36 @@ impl Domain {
     }
 }
 
+impl Domain {
+    /// Whether the domain holds the convex polygon `cell` (counter-clockwise, with area)
+    /// wholly, within the grid and no domain edge within [`PAD`] of its bounding box:
+    /// [`Domain::integrate`] of it is then `of(cell)`.
+    pub fn holds(&self, cell: &[DVec2]) -> bool {
+        if cell.len() < 3 || signed_area(cell) <= 0.0 {
+            return false;
+        }
+        let (lo, hi) = bounding_box(cell);
+        let (lo, hi) = (lo - PAD, hi + PAD);
+        let (w, h) = (f64::from(self.width), f64::from(self.height));
+        if lo.x < 0.0 || lo.y < 0.0 || hi.x > w || hi.y > h {
+            return false;
+        }
+        let inner = cell.iter().copied().sum::<DVec2>() / cell.len() as f64;
+        self.polygons
+            .iter()
+            .zip(&self.boxes)
+            .enumerate()
+            .all(|(k, (poly, &(plo, phi)))| {
+                if plo.x > hi.x || phi.x < lo.x || plo.y > hi.y || phi.y < lo.y {
+                    // Beside the boundary: outside; beside an obstacle: not in it.
+                    k > 0
+                } else {
+                    !edges_near(poly, lo, hi) && contains(poly, inner) == (k == 0)
+                }
+            })
+    }
+}
+
 /// Each vehicle's moments (cell units, about the vehicle) of its Voronoi cell clipped to
 /// `domain`; zero for a vehicle at the same lattice point as a lower index (`alive`).
 pub fn vehicle_moments(
@@ -165,9 +195,57 @@ pub fn vehicle_integrals<S>(
     init: impl Fn() -> S + Sync + Send,
     of: impl Fn(&mut S, &[DVec2], DVec2) -> Moments + Sync,
 ) -> (Vec<Moments>, Vec<u32>) {
+    let found = for_each_cell(domain, lattice, buckets, inside, init, |buffers, cell| {
+        domain.integrate(cell.clipped, cell.halves, cell.scratch, |poly| {
+            of(buffers, poly, cell.o)
+        })
+    });
+    let mut moments = vec![Moments::default(); lattice.len()];
+    let mut counts = vec![0; if inside.is_some() { lattice.len() } else { 0 }];
+    for (&v, (m, cells)) in buckets.members().iter().zip(found) {
+        debug_assert!(alive[v as usize]);
+        moments[v as usize] = m;
+        if let Some(c) = counts.get_mut(v as usize) {
+            *c = cells;
+        }
+    }
+    (moments, counts)
+}
+
+/// One vehicle's Voronoi cell as the per-vehicle paths take it ([`for_each_cell`]).
+pub struct VehicleCell<'a> {
+    /// The vehicle.
+    pub v: u32,
+    /// Its Voronoi cell within the box around the grid (`split::voronoi_cell_seen`),
+    /// counter-clockwise.
+    pub cell: &'a [DVec2],
+    /// `labels[k]`: the neighbour whose bisector bounds the edge from `cell[k]`
+    /// ([`split::BOX_SIDE`] for the box).
+    pub labels: &'a [u32],
+    /// The cell clipped to the grid.
+    pub clipped: &'a [DVec2],
+    /// The bisector half-planes that cut the cell, then the grid's four sides.
+    pub halves: &'a [HalfPlane],
+    /// The vehicle's position in cell units.
+    pub o: DVec2,
+    /// Buffers for [`Domain::integrate`].
+    pub scratch: &'a mut (Vec<DVec2>, Vec<DVec2>),
+}
+
+/// `f(buffers, cell)` for every vehicle in bucket order (a worker's buffers from `init`),
+/// with, when `inside` is given, its count of the centres in the domain it owns (`owned.rs`;
+/// 0 without).
+pub fn for_each_cell<S, T: Send>(
+    domain: &Domain,
+    lattice: &[LatticePoint],
+    buckets: &Buckets,
+    inside: Option<&Inside>,
+    init: impl Fn() -> S + Sync + Send,
+    f: impl Fn(&mut S, VehicleCell) -> T + Sync,
+) -> Vec<(T, u32)> {
     let (w, h) = (domain.width, domain.height);
-    let order = buckets.members();
-    let found: Vec<(Moments, u32)> = order
+    buckets
+        .members()
         .par_iter()
         .map_init(
             || {
@@ -199,27 +277,28 @@ pub fn vehicle_integrals<S>(
                 });
                 halves.extend(grid_halves(w, h));
                 // The Voronoi cell within the grid.
-                let (mut a, mut b) = (cell, Vec::new());
+                let (mut a, mut b) = (cell.clone(), Vec::new());
                 for half in &grid_halves(w, h) {
                     clip(&a, half, &mut b);
                     std::mem::swap(&mut a, &mut b);
                 }
                 let o = split::cell_point(lattice[v as usize]);
-                let m = domain.integrate(&a, halves, scratch, |poly| of(buffers, poly, o));
-                (m, cells)
+                let t = f(
+                    buffers,
+                    VehicleCell {
+                        v,
+                        cell: &cell,
+                        labels,
+                        clipped: &a,
+                        halves,
+                        o,
+                        scratch,
+                    },
+                );
+                (t, cells)
             },
         )
-        .collect();
-    let mut moments = vec![Moments::default(); lattice.len()];
-    let mut counts = vec![0; if inside.is_some() { lattice.len() } else { 0 }];
-    for (&v, (m, cells)) in order.iter().zip(found) {
-        debug_assert!(alive[v as usize]);
-        moments[v as usize] = m;
-        if let Some(c) = counts.get_mut(v as usize) {
-            *c = cells;
-        }
-    }
-    (moments, counts)
+        .collect()
 }
 
 #[cfg(test)]

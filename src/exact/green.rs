@@ -10,36 +10,37 @@
 //! rounding), with no cell visited but those `P`'s boundary crosses.
 //!
 //! # How it works
-//! By Green's theorem `∬_P F dA = ∮_∂P G dy` with `G(x, y) = ∫_{x0}^x F(s, y) ds` (the
-//! boundary counter-clockwise; any `x0` fixed for the polygon, since a function of `y`
-//! alone integrates to zero around it). In row `r`, with `c = ⌊x⌋` and `u = x − x0`:
-//! - `F = φ̃ (x − x0)^m`, m = 0, 1, 2: `G_m = P_m[c] + φ_c ∫_{c−x0}^{u} s^m ds`, where
-//!   `P_m[c] = Σ_{x0 ≤ j < c} φ_j ∫_{j−x0}^{j+1−x0} s^m ds` (the row's prefix from `x0`);
-//! - `F = φ̃ (y − p_y)^n`, n = 1, 2: `G = (y − p_y)^n G_0`.
+//! By Green's theorem `∬_P F dA = ∮_∂P G dy` with `G(x, y) = ∫_0^x F(s, y) ds` (the
+//! boundary counter-clockwise), each row's integral taken from the row's start: the same
+//! lower bound for every polygon, so that an edge's integrals do not depend on the polygon
+//! it bounds (`shared.rs` walks an edge between two cells once). In row `r`, with `c =
+//! ⌊x⌋` and `u = x − o_x` about an origin `o`:
+//! - `F = φ̃ (x − o_x)^m`, m = 0, 1, 2: `G_m = P_m[c] + φ_c ∫_{c−o_x}^{u} s^m ds`, where
+//!   `P_m[c] = Σ_{0 ≤ j < c} φ_j ∫_{j−o_x}^{j+1−o_x} s^m ds` (the row's prefix);
+//! - `F = φ̃ (y − o_y)^n`, n = 1, 2: `G = (y − o_y)^n G_0`.
 //!
 //! Each edge is split at the row and column lines; on each piece `r` and `c` are fixed
 //! and `x` is linear in `y`, so the integrand is a polynomial of degree at most 3 in `y`
 //! and 2-point Gauss–Legendre is exact. A piece is placed by its midpoint (so a vertex on
 //! a line, or rounding by a few ulps, cannot put it in the wrong cell). Consecutive pieces
 //! of one row move the prefix by one cell; a piece in another row (or farther along)
-//! takes it afresh: the [`BLOCK`]-column sums of that row from `x0` (a multiple of
-//! `BLOCK` at or left of the polygon) up to `c`'s block, then at most `BLOCK / 2` cells of
-//! the φ table, added from the block's start or taken off its end, whichever is nearer.
-//! The block sums are stored about their first column (`Σ φ_j ∫ (s − b)^m`) and shifted to
-//! `x0` as they are added: every term is non-negative but the cells taken off a block's
-//! end (less than that block), so the prefix's rounding is relative to the polygon's size,
-//! not the row's. The x moments are taken about `x0` and shifted to the vehicle at the
-//! end; the y moments about the vehicle.
+//! takes it afresh: the row's cumulative sum at the start of `c`'s [`BLOCK`]-column block
+//! plus that block's cells before `c`, or the one at the next block's start less the
+//! cells from `c` on, whichever is nearer (at most `BLOCK / 2` cells of the φ table).
+//! The cumulative sums are stored about their block's start and shifted to `o_x` once per
+//! prefix. The prefix's terms are of the row's size, not the polygon's: what the
+//! polygon's two sides in a row do not share cancels, which at 1024² costs about 1e-12 of
+//! the sums' size. The sums are linear in the origin's powers, so moving them to another
+//! origin is a few multiply-adds ([`shifted`]).
 //!
-//! A polygon is done in three passes: its pieces listed (no table read), the fresh
+//! A path is done in three passes: its pieces listed (no table read), the fresh
 //! prefixes taken (first one read of each one's lines in a tight loop, so that their
 //! cache misses overlap), then each piece integrated.
 //!
 //! Memory: φ (`f32`, 4 bytes per cell, row-major) and three `f64` per row and block (1.5
-//! bytes per cell). Work per vehicle: one step per piece (the cells its boundary crosses)
-//! and a fresh prefix per row its boundary enters (about its width / `BLOCK` block sums and
-//! at most `BLOCK` / 2 cells), independent of its area. Every Voronoi edge is walked twice,
-//! once for each of its vehicles.
+//! bytes per cell). Work per edge: one step per piece (the cells it
+//! crosses) and a fresh prefix per row it enters (at most `BLOCK` / 2 cells and one
+//! cumulative sum), independent of the polygon's area.
 
 use glam::DVec2;
 
@@ -51,70 +52,96 @@ pub const BLOCK: u32 = 16;
 /// The 2-point Gauss–Legendre nodes on [−1, 1]: ±1/√3.
 const GAUSS: f64 = 0.577_350_269_189_625_8;
 
-/// The weights `∫_t^{t+1} s^m ds` of a cell starting `t` columns after `x0`, m = 0, 1, 2.
+/// The weights `∫_t^{t+1} s^m ds` of a cell starting `t` columns after the origin,
+/// m = 0, 1, 2.
 fn cell_weights(t: f64) -> [f64; 3] {
     [1.0, t + 0.5, t * t + t + 1.0 / 3.0]
 }
 
-/// [`cell_weights`] m = 1, 2 of the cells of a block about its start (`t` = 0 to
-/// [`BLOCK`] − 1), exact in `f64` but for the thirds.
-const IN_BLOCK: [[f64; 2]; BLOCK as usize] = {
-    let mut w = [[0.0; 2]; BLOCK as usize];
-    let mut t = 0;
-    while t < BLOCK as usize {
-        let x = t as f64;
-        w[t] = [x + 0.5, x * x + x + 1.0 / 3.0];
-        t += 1;
+/// [`cell_weights`] m = 1, 2 of the cells `t` = −[`BLOCK`] to [`BLOCK`] − 1 columns from a
+/// block's start (index `t + BLOCK`), exact in `f64` but for the thirds.
+const WEIGHTS: [[f64; 2]; 2 * BLOCK as usize] = {
+    let mut w = [[0.0; 2]; 2 * BLOCK as usize];
+    let mut i = 0;
+    while i < 2 * BLOCK as usize {
+        let x = i as f64 - BLOCK as f64;
+        w[i] = [x + 0.5, x * x + x + 1.0 / 3.0];
+        i += 1;
     }
     w
 };
 
-/// φ per cell and its per-row block sums, for a static density (once per run).
+/// φ per cell and its per-row cumulative block sums, for a static density (once per run).
 #[derive(Debug, Clone, Default)]
 pub struct RowSums {
     width: u32,
     height: u32,
+    /// Blocks per row.
     blocks_x: usize,
     /// φ at each cell's centre, row-major.
     phi: Vec<f32>,
-    /// Per row, per block of [`BLOCK`] columns from column `b`: `Σ φ_j ∫_{j−b}^{j+1−b} s^m
+    /// Per row, at each block's end `b = k·BLOCK` (k = 1 to the number of blocks; at k = 0
+    /// it is zero): the row's prefix up to `b` about `b`, `Σ_{j<b} φ_j ∫_{j−b}^{j+1−b} s^m
     /// ds`, m = 0, 1, 2.
-    blocks: Vec<[f64; 3]>,
+    cumulative: Vec<[f64; 3]>,
 }
 
-/// The integrals being summed: `∬ φ̃ (x − x0)^m` for m = 0, 1, 2, then `∬ φ̃ (y − p_y)^n`
-/// for n = 1, 2.
-type Sums = [f64; 5];
+/// The integrals being summed about an origin `o`: `∮ G_m dy` with `G_m(x, y) = ∫_0^x φ̃
+/// (s − o_x)^m ds` for m = 0, 1, 2, then `∮ (y − o_y)^n G_0 dy` for n = 1, 2.
+pub type Sums = [f64; 5];
+
+/// [`Sums`] about `o` moved to the origin `o + d`.
+pub fn shifted(s: &Sums, d: DVec2) -> Sums {
+    let [g0, g1, g2, h1, h2] = *s;
+    [
+        g0,
+        g1 - d.x * g0,
+        g2 - d.x * (2.0 * g1 - d.x * g0),
+        h1 - d.y * g0,
+        h2 - d.y * (2.0 * h1 - d.y * g0),
+    ]
+}
+
+/// The moments about `o` of [`Sums`] about `o` over a closed boundary.
+pub fn moments_of(s: &Sums) -> Moments {
+    Moments {
+        area: s[0],
+        first: DVec2::new(s[1], s[3]),
+        second: s[2] + s[4],
+    }
+}
 
 impl RowSums {
     /// The table of a `width` × `height` grid from φ per cell (row-major).
     pub fn new(width: u32, height: u32, phi: Vec<f32>) -> RowSums {
         assert_eq!(phi.len(), width as usize * height as usize);
         let blocks_x = width.div_ceil(BLOCK) as usize;
-        let blocks = phi
-            .chunks(width as usize)
-            .flat_map(|row| {
-                row.chunks(BLOCK as usize).map(|block| {
-                    block.iter().enumerate().fold([0.0; 3], |s, (t, &f)| {
-                        let w = cell_weights(t as f64);
-                        let f = f64::from(f);
-                        [s[0] + f * w[0], s[1] + f * w[1], s[2] + f * w[2]]
-                    })
-                })
-            })
-            .collect();
+        let mut cumulative = Vec::with_capacity(blocks_x * height as usize);
+        for row in phi.chunks(width as usize) {
+            // The prefix about the current block's start, moved on block by block.
+            let mut s = [0.0f64; 3];
+            for block in row.chunks(BLOCK as usize) {
+                for (w, &f) in WEIGHTS[BLOCK as usize..].iter().zip(block) {
+                    let f = f64::from(f);
+                    s = [s[0] + f, s[1] + f * w[0], s[2] + f * w[1]];
+                }
+                let e = -f64::from(BLOCK);
+                s = [s[0], s[1] + e * s[0], s[2] + e * (2.0 * s[1] + e * s[0])];
+                cumulative.push(s);
+            }
+        }
         RowSums {
             width,
             height,
             blocks_x,
             phi,
-            blocks,
+            cumulative,
         }
     }
 
     /// The bytes the table holds.
     pub fn bytes(&self) -> usize {
-        4 * self.phi.len() + 24 * self.blocks.len()
+        4 * self.phi.len() + 24 * self.cumulative.len()
     }
 
     /// φ of cell `(c, r)`.
@@ -122,44 +149,43 @@ impl RowSums {
         self.phi[(r * self.width + c) as usize]
     }
 
-    /// `P_m[c]` of row `r` from `x0` (a multiple of [`BLOCK`], at most `c`): the whole
-    /// blocks before `c`'s, then its cells before `c`; or, when `c` lies in the second
-    /// half of its block, the whole blocks up to `c`'s less its cells from `c` on (at most
-    /// `BLOCK / 2` cells either way).
-    fn prefix(&self, r: u32, c: u32, x0: u32) -> [f64; 3] {
-        let mut s = [0.0; 3];
-        let blocks = &self.blocks[r as usize * self.blocks_x..(r as usize + 1) * self.blocks_x];
-        let start = c / BLOCK * BLOCK;
-        let end = (start + BLOCK).min(self.width);
-        let back = c - start > BLOCK / 2;
-        let last = if back { c / BLOCK + 1 } else { c / BLOCK };
-        for k in x0 / BLOCK..last {
-            let b = blocks[k as usize];
-            let e = f64::from(k * BLOCK - x0);
-            s[0] += b[0];
-            s[1] += b[1] + e * b[0];
-            s[2] += b[2] + e * (2.0 * b[1] + e * b[0]);
+    /// The row `r`'s prefix up to block `k`'s start, about it.
+    fn cumulative(&self, r: u32, k: u32) -> [f64; 3] {
+        match k.checked_sub(1) {
+            Some(k) => self.cumulative[r as usize * self.blocks_x + k as usize],
+            None => [0.0; 3],
         }
-        // The cells about the block's start (weights from a table), shifted to x0 once.
-        let row = &self.phi[(r * self.width + start) as usize..(r * self.width + end) as usize];
-        let (cells, sign) = if back {
-            (&row[(c - start) as usize..], -1.0)
+    }
+
+    /// `P_m[c] = Σ_{0 ≤ j < c} φ_j ∫_{j−x}^{j+1−x} s^m ds` of row `r` about `x`: the
+    /// cumulative sum at the start of `c`'s block plus its cells before `c`, or, when `c`
+    /// lies in the second half of its block, the one at the next block's start less the
+    /// cells from `c` on (at most `BLOCK / 2` cells either way).
+    fn prefix(&self, r: u32, c: u32, x: f64) -> [f64; 3] {
+        let start = c / BLOCK * BLOCK;
+        let back = c - start > BLOCK / 2;
+        let row = (r * self.width) as usize;
+        let (k, b, cells, first, sign) = if back {
+            let end = (start + BLOCK).min(self.width);
+            let cells = &self.phi[row + c as usize..row + end as usize];
+            (c / BLOCK + 1, start + BLOCK, cells, c - start, -1.0)
         } else {
-            (&row[..(c - start) as usize], 1.0)
+            let cells = &self.phi[row + start as usize..row + c as usize];
+            (c / BLOCK, start, cells, BLOCK, 1.0)
         };
-        let first = if back { c - start } else { 0 } as usize;
+        let s = self.cumulative(r, k);
+        // The cells about the base's block start (weights from a table), then shifted to
+        // `x` once.
         let mut q = [0.0; 3];
-        for (f, w) in cells.iter().zip(&IN_BLOCK[first..]) {
+        for (f, w) in cells.iter().zip(&WEIGHTS[first as usize..]) {
             let f = f64::from(*f);
             q[0] += f;
             q[1] += f * w[0];
             q[2] += f * w[1];
         }
-        let e = f64::from(start - x0);
-        s[0] += sign * q[0];
-        s[1] += sign * (q[1] + e * q[0]);
-        s[2] += sign * (q[2] + e * (2.0 * q[1] + e * q[0]));
-        s
+        let s = [s[0] + sign * q[0], s[1] + sign * q[1], s[2] + sign * q[2]];
+        let e = f64::from(b) - x;
+        [s[0], s[1] + e * s[0], s[2] + e * (2.0 * s[1] + e * s[0])]
     }
 
     /// The moments about `p` of `∬ φ̃` over the polygon `poly` (cell coordinates, within the
@@ -170,22 +196,29 @@ impl RowSums {
 
     /// [`RowSums::moments`] with buffers reused from polygon to polygon.
     pub fn moments_with(&self, poly: &[DVec2], p: DVec2, scratch: &mut Scratch) -> Moments {
-        let n = poly.len();
-        if n < 3 {
+        if poly.len() < 3 {
             return Moments::default();
         }
-        let min_x = poly.iter().map(|q| q.x).fold(f64::INFINITY, f64::min);
-        let x0 = self.column(min_x) / BLOCK * BLOCK;
+        moments_of(&self.sums(poly, true, p, scratch))
+    }
+
+    /// The [`Sums`] about `o` of the segments from each vertex of `path` to the next (and
+    /// from the last to the first when `closed`): Green's theorem's boundary integrals,
+    /// whose sum over a closed boundary gives its moments ([`moments_of`]). A segment
+    /// walked the other way gives the negatives, the same bits.
+    pub fn sums(&self, path: &[DVec2], closed: bool, o: DVec2, scratch: &mut Scratch) -> Sums {
+        let n = path.len();
+        let segments = if closed { n } else { n.saturating_sub(1) };
         // 1. The pieces, with no table read.
         let Scratch { pieces, fresh } = scratch;
         pieces.clear();
-        for k in 0..n {
-            let (a, b) = (poly[k], poly[(k + 1) % n]);
+        for k in 0..segments {
+            let (a, b) = (path[k], path[(k + 1) % n]);
             // A horizontal edge adds nothing (dy = 0).
             if a.y < b.y {
-                self.pieces(a, b, 1.0, x0, pieces);
+                self.pieces(a, b, 1.0, pieces);
             } else if a.y > b.y {
-                self.pieces(b, a, -1.0, x0, pieces);
+                self.pieces(b, a, -1.0, pieces);
             }
         }
         // 2. The fresh prefixes: first one read of each one's table lines in a tight loop
@@ -194,8 +227,7 @@ impl RowSums {
         let mut touch = 0.0;
         for piece in pieces.iter().filter(|p| !p.steps) {
             let (r, c) = (piece.row, piece.col);
-            let block = r as usize * self.blocks_x + (c / BLOCK) as usize;
-            touch += self.phi(c, r) + self.blocks[block][0] as f32;
+            touch += self.phi(c, r) + self.cumulative(r, (c / BLOCK).max(1))[0] as f32;
         }
         std::hint::black_box(touch);
         fresh.clear();
@@ -203,7 +235,7 @@ impl RowSums {
             pieces
                 .iter()
                 .filter(|p| !p.steps)
-                .map(|p| self.prefix(p.row, p.col, x0)),
+                .map(|p| self.prefix(p.row, p.col, o.x)),
         );
         // 3. Each piece's integrals, the prefix moved by one cell along a row.
         let mut fresh = fresh.iter().copied();
@@ -217,7 +249,7 @@ impl RowSums {
                 let (j, sign) = if c > before { (before, 1.0) } else { (c, -1.0) };
                 if c != before {
                     let f = sign * f64::from(self.phi(j, r));
-                    let w = cell_weights(f64::from(j - x0));
+                    let w = cell_weights(f64::from(j) - o.x);
                     for (s, w) in sums.iter_mut().zip(w) {
                         *s += f * w;
                     }
@@ -226,14 +258,14 @@ impl RowSums {
                 sums = fresh.next().unwrap_or_default();
             }
             let phi = f64::from(self.phi(c, r));
-            let uc = f64::from(c - x0);
+            let uc = f64::from(c) - o.x;
             let [p0, p1, p2] = sums;
             for (yg, e) in piece.y.into_iter().zip(piece.e) {
                 let u = uc + e;
                 let g0 = p0 + phi * e;
                 let g1 = p1 + phi * e * (u + uc) * 0.5;
                 let g2 = p2 + phi * e * (u * u + u * uc + uc * uc) * (1.0 / 3.0);
-                let t = yg - p.y;
+                let t = yg - o.y;
                 let wg0 = piece.weight * g0;
                 acc[0] += wg0;
                 acc[1] += piece.weight * g1;
@@ -242,14 +274,7 @@ impl RowSums {
                 acc[4] += wg0 * t * t;
             }
         }
-        let [a0, a1, a2, b1, b2] = acc;
-        // From x0 to the vehicle.
-        let d = p.x - f64::from(x0);
-        Moments {
-            area: a0,
-            first: DVec2::new(a1 - d * a0, b1),
-            second: a2 - d * (2.0 * a1 - d * a0) + b2,
-        }
+        acc
     }
 
     /// The column of `x`, within the grid.
@@ -264,8 +289,8 @@ impl RowSums {
     }
 
     /// Appends the pieces of the segment from `lo` up to `hi` (`lo.y < hi.y`), walked in
-    /// the direction `sign` (−1: from `hi` down to `lo`), to `out`; no column left of `x0`.
-    fn pieces(&self, lo: DVec2, hi: DVec2, sign: f64, x0: u32, out: &mut Vec<Piece>) {
+    /// the direction `sign` (−1: from `hi` down to `lo`), to `out`.
+    fn pieces(&self, lo: DVec2, hi: DVec2, sign: f64, out: &mut Vec<Piece>) {
         let (dx, dy) = (hi.x - lo.x, hi.y - lo.y);
         let x_per_y = dx / dy;
         let y_per_x = dy / dx;
@@ -301,7 +326,7 @@ impl RowSums {
             if y_next > y {
                 // The piece [y, y_next], placed by its midpoint.
                 let mid = 0.5 * (y + y_next);
-                let (row, col) = (self.row(mid), self.column(x_at(mid)).max(x0));
+                let (row, col) = (self.row(mid), self.column(x_at(mid)));
                 let half = 0.5 * (y_next - y);
                 let g = half * GAUSS;
                 let y = [mid - g, mid + g];

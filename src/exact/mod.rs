@@ -81,6 +81,7 @@ pub mod edges;
 pub mod green;
 pub mod halfsquare;
 pub mod owned;
+pub mod shared;
 pub mod split;
 
 use std::sync::Mutex;
@@ -415,15 +416,9 @@ impl Exact {
                     || (),
                     |_, poly, o| Moments::of_polygon(poly, o),
                 ),
-                Some(rows) => clipped::vehicle_integrals(
-                    &self.domain,
-                    lattice,
-                    &alive,
-                    &buckets,
-                    inside,
-                    green::Scratch::default,
-                    |scratch, poly, o| rows.moments_with(poly, o, scratch),
-                ),
+                Some(rows) => {
+                    shared::vehicle_moments(&self.domain, rows, lattice, &alive, &buckets, inside)
+                }
             };
             counts = cells;
             self.set_counts(PathCounts {
