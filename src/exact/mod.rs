@@ -60,7 +60,8 @@
 //! same bits on every backend; the crossed cells and the inside mask are not built. With
 //! a static density that is not uniform under f = x² ([`SplitPath::Polygons`], the
 //! default) it does the same with the same polygons, integrating φ per cell over them by
-//! Green's theorem from per-row block sums of φ made once per run (`green.rs`).
+//! Green's theorem from per-row cumulative sums of φ made once per run (`green.rs`), each
+//! Voronoi edge between two cells inside the domain walked once for both (`shared.rs`).
 //!
 //! On both per-vehicle paths the backend's own pass over the grid does not run
 //! ([`Exact::alone`], [`ExactBackend`]): the cell counts (centres in the domain owned,
