@@ -34,7 +34,7 @@ use glam::DVec2;
 use rayon::prelude::*;
 
 use crate::geometry::{
-    bounding_box, box_halves, clip, clip_all_into, contains, signed_area, HalfPlane, Moments,
+    bounding_box, box_halves, clip_all_into, contains, signed_area, HalfPlane, Moments,
 };
 use crate::grid::LatticePoint;
 
@@ -49,6 +49,8 @@ pub struct Domain {
     boxes: Vec<(DVec2, DVec2)>,
     width: u32,
     height: u32,
+    /// Whether the domain is the grid's rectangle (one polygon with its box and area).
+    rectangle: bool,
 }
 
 /// The four half-planes of the rectangle `[0, width] × [0, height]`.
@@ -70,12 +72,18 @@ impl Domain {
     /// The domain of a `width` × `height` grid from its polygons (cell coordinates,
     /// counter-clockwise, the boundary first).
     pub fn new(polygons: Vec<Vec<DVec2>>, width: u32, height: u32) -> Domain {
-        let boxes = polygons.iter().map(|p| bounding_box(p)).collect();
+        let boxes: Vec<(DVec2, DVec2)> = polygons.iter().map(|p| bounding_box(p)).collect();
+        let grid = (DVec2::ZERO, DVec2::new(f64::from(width), f64::from(height)));
+        // A polygon within the grid's box with the box's area is the box.
+        let rectangle = polygons.len() == 1
+            && boxes[0] == grid
+            && signed_area(&polygons[0]) == grid.1.x * grid.1.y;
         Domain {
             polygons,
             boxes,
             width,
             height,
+            rectangle,
         }
     }
 
@@ -132,6 +140,12 @@ impl Domain {
 }
 
 impl Domain {
+    /// Whether the domain is the grid's rectangle: a Voronoi cell clipped to the grid is
+    /// then its part in the domain.
+    pub fn is_grid(&self) -> bool {
+        self.rectangle
+    }
+
     /// Whether the domain holds the convex polygon `cell` (counter-clockwise, with area)
     /// wholly, within the grid and no domain edge within [`PAD`] of its bounding box:
     /// [`Domain::integrate`] of it is then `of(cell)`.
@@ -224,6 +238,8 @@ pub struct VehicleCell<'a> {
     pub labels: &'a [u32],
     /// The cell clipped to the grid.
     pub clipped: &'a [DVec2],
+    /// `clipped`'s edges' labels as `labels` ([`split::BOX_SIDE`] along the grid's sides).
+    pub clipped_labels: &'a [u32],
     /// The bisector half-planes that cut the cell, then the grid's four sides.
     pub halves: &'a [HalfPlane],
     /// The vehicle's position in cell units.
@@ -278,9 +294,11 @@ pub fn for_each_cell<S, T: Send>(
                 halves.extend(grid_halves(w, h));
                 // The Voronoi cell within the grid.
                 let (mut a, mut b) = (cell.clone(), Vec::new());
+                let (mut la, mut lb) = (labels.clone(), Vec::new());
                 for half in &grid_halves(w, h) {
-                    clip(&a, half, &mut b);
+                    split::clip_labelled(&a, &la, half, split::BOX_SIDE, &mut b, &mut lb);
                     std::mem::swap(&mut a, &mut b);
+                    std::mem::swap(&mut la, &mut lb);
                 }
                 let o = split::cell_point(lattice[v as usize]);
                 let t = f(
@@ -290,6 +308,7 @@ pub fn for_each_cell<S, T: Send>(
                         cell: &cell,
                         labels,
                         clipped: &a,
+                        clipped_labels: &la,
                         halves,
                         o,
                         scratch,

@@ -14,8 +14,10 @@
 //! # How
 //! 1. Per vehicle in bucket order (`clipped::for_each_cell`): its Voronoi cell with each
 //!    edge's neighbour and its cell count. A cell the domain holds wholly, with no domain
-//!    edge near it ([`Domain::holds`]), is kept for the edges; any other vehicle's sums are
-//!    its clipped polygon's, walked alone (`RowSums::moments_with`).
+//!    edge near it ([`Domain::holds`]), is kept for the edges, and so is every cell
+//!    clipped to the grid when the domain is the grid's rectangle ([`Domain::is_grid`]; the
+//!    edges along the grid's sides have no neighbour and are walked alone); any other
+//!    vehicle's sums are its clipped polygon's, walked alone (`RowSums::moments_with`).
 //! 2. Per kept vehicle `v`, each edge labelled `u`: shared when `u`'s cell is kept too and
 //!    each cell has exactly one edge labelled with the other. `v` walks its own edges but
 //!    the shared ones of a lower-index neighbour, whose edge it takes as that neighbour
@@ -34,7 +36,7 @@
 use glam::DVec2;
 use rayon::prelude::*;
 
-use crate::geometry::Moments;
+use crate::geometry::{signed_area, Moments};
 use crate::grid::LatticePoint;
 
 use super::clipped::{self, Domain};
@@ -83,7 +85,12 @@ pub fn vehicle_moments(
         inside,
         Scratch::default,
         |scratch, c| {
-            if domain.holds(c.cell) {
+            if domain.is_grid() && c.clipped.len() >= 3 && signed_area(c.clipped) > 0.0 {
+                Found::Kept {
+                    cell: c.clipped.to_vec(),
+                    labels: c.clipped_labels.to_vec(),
+                }
+            } else if domain.holds(c.cell) {
                 Found::Kept {
                     cell: c.cell.to_vec(),
                     labels: c.labels.to_vec(),

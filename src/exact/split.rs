@@ -322,7 +322,7 @@ pub const BOX_SIDE: u32 = u32::MAX;
 /// `geometry::clip` of `poly` by `half` (the bisector against vehicle `label`), carrying
 /// each edge's label (`labels[k]`: the edge from vertex `k`): an edge kept wholly or in
 /// part keeps its label, and the edge the clip adds along the line gets `label`.
-fn clip_labelled(
+pub fn clip_labelled(
     poly: &[DVec2],
     labels: &[u32],
     half: &HalfPlane,
