@@ -295,10 +295,14 @@ pub fn for_each_cell<S, T: Send>(
                 // The Voronoi cell within the grid.
                 let (mut a, mut b) = (cell.clone(), Vec::new());
                 let (mut la, mut lb) = (labels.clone(), Vec::new());
-                for half in &grid_halves(w, h) {
-                    split::clip_labelled(&a, &la, half, split::BOX_SIDE, &mut b, &mut lb);
-                    std::mem::swap(&mut a, &mut b);
-                    std::mem::swap(&mut la, &mut lb);
+                // A cell within the grid is its own clip (every vertex kept, none added).
+                let (lo, hi) = bounding_box(&cell);
+                if lo.x < 0.0 || lo.y < 0.0 || hi.x > f64::from(w) || hi.y > f64::from(h) {
+                    for half in &grid_halves(w, h) {
+                        split::clip_labelled(&a, &la, half, split::BOX_SIDE, &mut b, &mut lb);
+                        std::mem::swap(&mut a, &mut b);
+                        std::mem::swap(&mut la, &mut lb);
+                    }
                 }
                 let o = split::cell_point(lattice[v as usize]);
                 let t = f(
