@@ -60,7 +60,8 @@
 //! same bits on every backend; the crossed cells and the inside mask are not built. With
 //! a static density that is not uniform under f = x² ([`SplitPath::Polygons`], the
 //! default) it does the same with the same polygons, integrating φ per cell over them by
-//! Green's theorem from per-row block sums of φ made once per run (`green.rs`).
+//! Green's theorem from per-row cumulative sums of φ made once per run (`green.rs`), each
+//! Voronoi edge between two cells inside the domain walked once for both (`shared.rs`).
 //!
 //! On both per-vehicle paths the backend's own pass over the grid does not run
 //! ([`Exact::alone`], [`ExactBackend`]): the cell counts (centres in the domain owned,
@@ -81,6 +82,7 @@ pub mod edges;
 pub mod green;
 pub mod halfsquare;
 pub mod owned;
+pub mod shared;
 pub mod split;
 
 use std::sync::Mutex;
@@ -415,15 +417,9 @@ impl Exact {
                     || (),
                     |_, poly, o| Moments::of_polygon(poly, o),
                 ),
-                Some(rows) => clipped::vehicle_integrals(
-                    &self.domain,
-                    lattice,
-                    &alive,
-                    &buckets,
-                    inside,
-                    green::Scratch::default,
-                    |scratch, poly, o| rows.moments_with(poly, o, scratch),
-                ),
+                Some(rows) => {
+                    shared::vehicle_moments(&self.domain, rows, lattice, &alive, &buckets, inside)
+                }
             };
             counts = cells;
             self.set_counts(PathCounts {
