@@ -14,30 +14,23 @@ mod common;
 use covgrid::backend::interface::Status;
 use covgrid::backend::{CellIntegrals, DeviceLaw};
 use covgrid::control::Law;
-use covgrid::gpu::pipelines::{ShaderConfig, STATUS};
+use covgrid::gpu::pipelines::STATUS;
 use covgrid::gpu::GpuBackend;
 use covgrid::grid::LatticePoint;
 use covgrid::scenario::Scenario;
 use covgrid::simulation;
 
 use common::trace::{case, law_cases, paths};
-use common::update_gpu;
+use common::{update_gpu, validate_stage};
 
 #[test]
 fn the_status_stage_validates_with_f64_and_only_with_it() {
     use naga::valid::Capabilities as C;
-    let validate = |capabilities: C| -> Result<(), String> {
-        let wgsl = STATUS
-            .wgsl(&ShaderConfig::default())
-            .map_err(|e| e.to_string())?;
-        let module = naga::front::wgsl::parse_str(&wgsl).map_err(|e| e.emit_to_string(&wgsl))?;
-        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), capabilities)
-            .validate(&module)
-            .map(|_| ())
-            .map_err(|e| e.emit_to_string(&wgsl))
-    };
-    validate(C::FLOAT64 | C::SHADER_INT64).unwrap();
-    assert!(validate(C::SHADER_INT64).is_err(), "validated without f64");
+    validate_stage(&STATUS, C::FLOAT64 | C::SHADER_INT64).unwrap();
+    assert!(
+        validate_stage(&STATUS, C::SHADER_INT64).is_err(),
+        "validated without f64"
+    );
 }
 
 fn device_law(s: &Scenario) -> DeviceLaw {

@@ -9,7 +9,7 @@ mod common;
 
 use covgrid::backend::{cell_integrals, Backend};
 use covgrid::control::Law;
-use covgrid::gpu::pipelines::{IntPath, ShaderConfig, UPDATE};
+use covgrid::gpu::pipelines::{IntPath, UPDATE};
 use covgrid::gpu::update::DeviceLaw;
 use covgrid::gpu::GpuBackend;
 use covgrid::grid::LatticePoint;
@@ -17,24 +17,16 @@ use covgrid::scenario::Scenario;
 use covgrid::simulation;
 
 use common::trace::paths;
-use common::{scenario, shared_gpu, skip, update_gpu};
-
-fn validate(capabilities: naga::valid::Capabilities) -> Result<(), String> {
-    let wgsl = UPDATE
-        .wgsl(&ShaderConfig::default())
-        .map_err(|e| e.to_string())?;
-    let module = naga::front::wgsl::parse_str(&wgsl).map_err(|e| e.emit_to_string(&wgsl))?;
-    naga::valid::Validator::new(naga::valid::ValidationFlags::all(), capabilities)
-        .validate(&module)
-        .map(|_| ())
-        .map_err(|e| e.emit_to_string(&wgsl))
-}
+use common::{scenario, shared_gpu, skip, update_gpu, validate_stage};
 
 #[test]
 fn the_update_stage_validates_with_f64_and_only_with_it() {
     use naga::valid::Capabilities as C;
-    validate(C::FLOAT64 | C::SHADER_INT64).unwrap();
-    assert!(validate(C::SHADER_INT64).is_err(), "validated without f64");
+    validate_stage(&UPDATE, C::FLOAT64 | C::SHADER_INT64).unwrap();
+    assert!(
+        validate_stage(&UPDATE, C::SHADER_INT64).is_err(),
+        "validated without f64"
+    );
 }
 
 /// A scenario under `control` (the `[control]` table's body), with `density` and `cost`.

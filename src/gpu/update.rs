@@ -57,15 +57,7 @@ pub fn constants(problem: &Problem, law: DeviceLaw) -> Vec<u32> {
         f64::from(ey),
         code,
     ];
-    let mut words: Vec<u32> = values
-        .iter()
-        .flat_map(|v| {
-            let b = v.to_bits();
-            [b as u32, (b >> 32) as u32]
-        })
-        .collect();
-    words.resize(words.len() + 4, 0);
-    words
+    constant_words(&values)
 }
 
 /// The status stage's `f64` constants as (lo, hi) words, in the order `status.wgsl` names
@@ -76,7 +68,13 @@ pub fn status_constants(problem: &Problem) -> Vec<u32> {
     let h = problem.grid.cell_size;
     let area = h * h * problem.density.bound;
     let (f_scale, _) = problem.cost.scales(h);
-    let mut words: Vec<u32> = [f_scale, area]
+    constant_words(&[f_scale, area])
+}
+
+/// `values` as (lo, hi) word pairs, then four zero words: the first of them is the
+/// contraction barrier (`BARRIER_WORD` in `f64_words.wgsl`), which must read 0.
+fn constant_words(values: &[f64]) -> Vec<u32> {
+    let mut words: Vec<u32> = values
         .iter()
         .flat_map(|v| {
             let b = v.to_bits();

@@ -22,6 +22,22 @@ use covgrid::gpu::{choose_adapter, Gpu, GpuBackend};
 use covgrid::problem::Problem;
 use covgrid::scenario::{self, Scenario};
 
+/// Whether `stage`'s WGSL (default configuration) parses and validates under naga with
+/// `capabilities`; the error names what failed.
+pub fn validate_stage(
+    stage: &covgrid::gpu::pipelines::Stage,
+    capabilities: naga::valid::Capabilities,
+) -> Result<(), String> {
+    let wgsl = stage
+        .wgsl(&covgrid::gpu::pipelines::ShaderConfig::default())
+        .map_err(|e| e.to_string())?;
+    let module = naga::front::wgsl::parse_str(&wgsl).map_err(|e| e.emit_to_string(&wgsl))?;
+    naga::valid::Validator::new(naga::valid::ValidationFlags::all(), capabilities)
+        .validate(&module)
+        .map(|_| ())
+        .map_err(|e| e.emit_to_string(&wgsl))
+}
+
 /// Which backend a case runs on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kind {
