@@ -283,20 +283,25 @@ impl UpdateMode {
     }
 }
 
-/// [`update_mode`] with the device update `wanted` or not, whatever
-/// [`DEVICE_UPDATE_VAR`] says; one iteration per submission (a batch size comes from
-/// [`UpdateMode::with_batch`]).
-pub fn update_mode_with(scenario: &Scenario, backend: &dyn Backend, wanted: bool) -> UpdateMode {
-    let control = &scenario.file.control;
-    let grid = &scenario.problem.grid;
-    let law = match control.law {
+/// The device's form of `control`'s law, or why it has none (the law needs the CPU).
+pub fn device_law(control: &crate::control::ControlSpec) -> Result<DeviceLaw, String> {
+    match control.law {
         Law::Lloyd => Ok(DeviceLaw::Lloyd { gain: control.gain }),
         Law::Gradient => Ok(DeviceLaw::Gradient { dt: control.dt }),
         Law::RelaxedLloyd => Err(
             "law relaxed-lloyd: its accept test compares H before and after a step on the CPU"
                 .to_string(),
         ),
-    };
+    }
+}
+
+/// [`update_mode`] with the device update `wanted` or not, whatever
+/// [`DEVICE_UPDATE_VAR`] says; one iteration per submission (a batch size comes from
+/// [`UpdateMode::with_batch`]).
+pub fn update_mode_with(scenario: &Scenario, backend: &dyn Backend, wanted: bool) -> UpdateMode {
+    let control = &scenario.file.control;
+    let grid = &scenario.problem.grid;
+    let law = device_law(control);
     let why_not = law.and_then(|law| {
         if scenario.file.formation.is_some() {
             return Err("[formation]: its proximal step runs on the CPU".into());

@@ -13,7 +13,6 @@ mod common;
 
 use covgrid::backend::interface::Status;
 use covgrid::backend::{CellIntegrals, DeviceLaw};
-use covgrid::control::Law;
 use covgrid::gpu::pipelines::STATUS;
 use covgrid::gpu::GpuBackend;
 use covgrid::grid::LatticePoint;
@@ -34,12 +33,7 @@ fn the_status_stage_validates_with_f64_and_only_with_it() {
 }
 
 fn device_law(s: &Scenario) -> DeviceLaw {
-    let c = &s.file.control;
-    match c.law {
-        Law::Lloyd => DeviceLaw::Lloyd { gain: c.gain },
-        Law::Gradient => DeviceLaw::Gradient { dt: c.dt },
-        Law::RelaxedLloyd => unreachable!("not a device law"),
-    }
+    simulation::device_law(&s.file.control).expect("a device law")
 }
 
 /// One batch of `slots` from `s`'s start: each slot's device status and the CPU's status

@@ -8,7 +8,6 @@
 mod common;
 
 use covgrid::backend::{cell_integrals, Backend};
-use covgrid::control::Law;
 use covgrid::gpu::pipelines::{IntPath, UPDATE};
 use covgrid::gpu::update::DeviceLaw;
 use covgrid::gpu::GpuBackend;
@@ -37,12 +36,7 @@ fn case(control: &str, density: &str, cost: &str, n: u32) -> Scenario {
 }
 
 fn device_law(s: &Scenario) -> DeviceLaw {
-    let c = &s.file.control;
-    match c.law {
-        Law::Lloyd => DeviceLaw::Lloyd { gain: c.gain },
-        Law::Gradient => DeviceLaw::Gradient { dt: c.dt },
-        Law::RelaxedLloyd => unreachable!("not a device law"),
-    }
+    simulation::device_law(&s.file.control).expect("a device law")
 }
 
 /// Runs `iterations` updates of `s` from its snapped start, the device's against the
