@@ -16,7 +16,8 @@ use covgrid::rng::SplitMix64;
 use covgrid::scenario::Scenario;
 
 use common::exact::{
-    degenerate_placements, exact_scenario, lattice, placed, random_domain, SQUARE_WITH_HOLE,
+    degenerate_placements, exact_scenario, lattice, placed, placed_in, random_domain,
+    SQUARE_WITH_HOLE, UNIT_SQUARE,
 };
 
 const GAUSSIANS: &str = "[density]\nkind = \"gaussian\"\ncomponents = [{ center = [0.3, 0.6], sigma = 0.15, weight = 2.0 }, { center = [0.7, 0.3], sigma = 0.25, weight = 1.0 }]\n";
@@ -233,8 +234,9 @@ fn on_the_grid_a_uniform_density_gives_the_polygon_formulas() {
 }
 
 /// The per-vehicle polygons (Green's theorem over the rows' sums of φ) against the per-cell
-/// path at time 0, within `tol`; returns the largest relative difference seen.
-fn polygons_match_per_cell(s: &Scenario, l: &[LatticePoint], tol: f64, what: &str) -> f64 {
+/// path at time 0, within `tol`; returns the largest relative difference seen and the
+/// edges walked once for both vehicles.
+fn polygons_match_per_cell(s: &Scenario, l: &[LatticePoint], tol: f64, what: &str) -> (f64, usize) {
     let (polygons, counts) = corrected(s, l, 0.0, SplitPath::Polygons);
     let (cells, _) = corrected(s, l, 0.0, SplitPath::PerCell);
     compare(&polygons, &cells, tol).unwrap_or_else(|e| panic!("{what}: {e}"));
@@ -245,6 +247,7 @@ fn polygons_match_per_cell(s: &Scenario, l: &[LatticePoint], tol: f64, what: &st
                 .iter()
                 .filter(|&&a| a)
                 .count(),
+            shared: counts.shared,
             ..PathCounts::default()
         },
         "{what}"
@@ -256,13 +259,14 @@ fn polygons_match_per_cell(s: &Scenario, l: &[LatticePoint], tol: f64, what: &st
             worst = worst.max((g[k] - w[k]).abs() / w[k].abs().max(mean));
         }
     }
-    worst
+    (worst, counts.shared)
 }
 
 #[test]
 fn the_polygons_match_the_per_cell_path_on_random_domains() {
     let mut rng = SplitMix64::new(19);
     let mut worst: f64 = 0.0;
+    let mut shared = 0;
     for seed in 0..3u64 {
         let domain = random_domain(&mut rng);
         for (r, resolution) in [37u32, 64, 101, 160].into_iter().enumerate() {
@@ -276,24 +280,41 @@ fn the_polygons_match_the_per_cell_path_on_random_domains() {
                 );
                 let what =
                     format!("seed {seed}, resolution {resolution}, density {d}, {n} vehicles");
-                worst = worst.max(polygons_match_per_cell(&s, &lattice(&s), 1e-9, &what));
+                let (difference, borrowed) = polygons_match_per_cell(&s, &lattice(&s), 1e-9, &what);
+                worst = worst.max(difference);
+                shared += borrowed;
             }
         }
     }
-    eprintln!("largest relative difference {worst:e}");
+    eprintln!("largest relative difference {worst:e}, {shared} edges walked once for both");
+    // The shared walk itself is what these cases compare, not only the lone polygons.
+    assert!(shared > 100, "{shared} edges walked once for both");
 }
 
 #[test]
 fn the_polygons_match_the_per_cell_path_in_degenerate_placements() {
-    for (what, points) in degenerate_placements() {
-        for resolution in [16, 33] {
-            for density in [GAUSSIANS, EXPRESSION] {
-                let (s, l) = placed(what, &points, resolution, density);
-                let what = format!("{what}, {resolution}");
-                polygons_match_per_cell(&s, &l, 1e-11, &what);
+    // With the hole every Voronoi cell meets a domain edge and is walked alone; on the
+    // plain square (the grid's rectangle) every cell is kept and the ties meet the walk
+    // of each edge once for both vehicles.
+    let mut shared = 0;
+    for domain in [SQUARE_WITH_HOLE, UNIT_SQUARE] {
+        for (what, points) in degenerate_placements() {
+            for resolution in [16, 33] {
+                for density in [GAUSSIANS, EXPRESSION] {
+                    let (s, l) = placed_in(domain, what, &points, resolution, density);
+                    let what = format!("{what}, {resolution}, {domain:?}");
+                    let (_, borrowed) = polygons_match_per_cell(&s, &l, 1e-11, &what);
+                    if domain == UNIT_SQUARE {
+                        shared += borrowed;
+                    }
+                }
             }
         }
     }
+    assert!(
+        shared > 0,
+        "no edge walked once for both on the plain square"
+    );
 }
 
 #[test]
@@ -327,10 +348,14 @@ fn the_default_path_is_the_polygons_for_a_static_density_and_the_walk_for_a_movi
     let l = lattice(&s);
     let exact = Exact::new(&s.problem).unwrap();
     let (_, counts) = corrected_by(&s, &l, 0.0, &exact);
+    // On the grid's rectangle every cell is kept for the shared walk: each of the about
+    // 3n interior Voronoi edges is walked once, by one vehicle, and borrowed by the other.
+    assert!(counts.shared > 50, "{counts:?}");
     assert_eq!(
         counts,
         PathCounts {
             polygons: 50,
+            shared: counts.shared,
             ..PathCounts::default()
         }
     );

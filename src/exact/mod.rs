@@ -139,6 +139,9 @@ pub struct PathCounts {
     pub clean: usize,
     /// Cells taken by the per-cell path (Voronoi vertices, domain edges, degenerate lines).
     pub per_cell: usize,
+    /// Voronoi edges walked once for both of their vehicles (the polygons under a static
+    /// φ, `shared.rs`): each is counted once, by the vehicle that borrows it.
+    pub shared: usize,
 }
 
 /// The exact-geometry stage of one problem: its crossed cells and the inside mask.
@@ -405,6 +408,7 @@ impl Exact {
         let buckets = split::Buckets::new(lattice, grid.width, grid.height, &alive);
         let whole = self.per_vehicle;
         let mut counts = Vec::new();
+        let mut shared = 0;
         let deltas = if whole {
             // Every vehicle's Voronoi cell clipped to the domain, from polygons.
             let (moments, cells) = match &self.rows {
@@ -418,12 +422,22 @@ impl Exact {
                     |_, poly, o| Moments::of_polygon(poly, o),
                 ),
                 Some(rows) => {
-                    shared::vehicle_moments(&self.domain, rows, lattice, &alive, &buckets, inside)
+                    let (moments, cells, borrowed) = shared::vehicle_moments(
+                        &self.domain,
+                        rows,
+                        lattice,
+                        &alive,
+                        &buckets,
+                        inside,
+                    );
+                    shared = borrowed;
+                    (moments, cells)
                 }
             };
             counts = cells;
             self.set_counts(PathCounts {
                 polygons: buckets.members().len(),
+                shared,
                 ..PathCounts::default()
             });
             moments

@@ -67,7 +67,8 @@ type Walked = Option<(Vec<Edge>, Vec<Sums>, Sums)>;
 /// Each vehicle's moments (cell units, about the vehicle) of `∬ φ̃ g` over its Voronoi cell
 /// clipped to `domain`, and with `inside` its count of owned centres (as
 /// [`clipped::vehicle_integrals`]); zero for a vehicle at the same lattice point as a
-/// lower index (`alive`).
+/// lower index (`alive`). Also returns how many edges were borrowed (walked once for
+/// both vehicles).
 pub fn vehicle_moments(
     domain: &Domain,
     rows: &RowSums,
@@ -75,7 +76,7 @@ pub fn vehicle_moments(
     alive: &[bool],
     buckets: &Buckets,
     inside: Option<&Inside>,
-) -> (Vec<Moments>, Vec<u32>) {
+) -> (Vec<Moments>, Vec<u32>, usize) {
     let order = buckets.members();
     // 1. The cells.
     let found = clipped::for_each_cell(
@@ -195,6 +196,12 @@ pub fn vehicle_moments(
             Some(green::moments_of(&total))
         })
         .collect();
+    let borrowed = walked
+        .iter()
+        .flatten()
+        .flat_map(|(edges, _, _)| edges)
+        .filter(|e| matches!(e, Edge::Borrowed { .. }))
+        .count();
     let mut moments = vec![Moments::default(); lattice.len()];
     let mut counts = vec![0; if inside.is_some() { lattice.len() } else { 0 }];
     for (i, (&v, (f, cells))) in order.iter().zip(found).enumerate() {
@@ -207,5 +214,5 @@ pub fn vehicle_moments(
             *c = cells;
         }
     }
-    (moments, counts)
+    (moments, counts, borrowed)
 }

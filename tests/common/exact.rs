@@ -124,11 +124,27 @@ pub fn degenerate_placements() -> Vec<(&'static str, Vec<[f64; 2]>)> {
     ]
 }
 
+/// The unit square without the hole: the domain is the grid's rectangle, where the exact
+/// stage keeps every Voronoi cell for the edges walked once for both vehicles.
+pub const UNIT_SQUARE: &str =
+    "[domain]\nboundary = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\n";
+
 /// A scenario of [`exact_scenario`] on [`SQUARE_WITH_HOLE`] with the placement `what` of
 /// `points` at `resolution` and `density`, and its lattice positions. A scenario refuses
 /// vehicles in an obstacle: that placement's scenario lists others, and its lattice holds
 /// the points snapped.
 pub fn placed(
+    what: &str,
+    points: &[[f64; 2]],
+    resolution: u32,
+    density: &str,
+) -> (Scenario, Vec<LatticePoint>) {
+    placed_in(SQUARE_WITH_HOLE, what, points, resolution, density)
+}
+
+/// [`placed`] on `domain` (a `[domain]` table).
+pub fn placed_in(
+    domain: &str,
     what: &str,
     points: &[[f64; 2]],
     resolution: u32,
@@ -143,7 +159,7 @@ pub fn placed(
         })
         .collect();
     let s = exact_scenario(
-        SQUARE_WITH_HOLE,
+        domain,
         resolution,
         &format!("positions = [{}]", listed.join(", ")),
         density,
