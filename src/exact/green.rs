@@ -21,9 +21,11 @@
 //!
 //! Each edge is split at the row and column lines; on each piece `r` and `c` are fixed
 //! and `x` is linear in `y`, so the integrand is a polynomial of degree at most 3 in `y`
-//! and 2-point Gauss–Legendre is exact. A piece is placed by its midpoint (so a vertex on
-//! a line, or rounding by a few ulps, cannot put it in the wrong cell). Consecutive pieces
-//! of one row move the prefix by one cell; a piece in another row (or farther along)
+//! and 2-point Gauss–Legendre is exact, summed in closed form about the piece's midpoint.
+//! The pieces are found in integer steps from the cell the edge starts in: a line met a
+//! few ulps early or late by rounding moves only a piece of that length to the
+//! neighbouring cell, where `G`, continuous across column lines, differs by terms of that
+//! size. Consecutive pieces of one row move the prefix by one cell; a piece in another row (or farther along)
 //! takes it afresh: the row's cumulative sum at the start of `c`'s [`BLOCK`]-column block
 //! plus that block's cells before `c`, or the one at the next block's start less the
 //! cells from `c` on, whichever is nearer (at most `BLOCK / 2` cells of the φ table).
@@ -33,14 +35,14 @@
 //! the sums' size. The sums are linear in the origin's powers, so moving them to another
 //! origin is a few multiply-adds ([`shifted`]).
 //!
-//! A path is done in three passes: its pieces listed (no table read), the fresh
-//! prefixes taken (first one read of each one's lines in a tight loop, so that their
-//! cache misses overlap), then each piece integrated.
+//! A path is done in one pass: each piece is integrated as it is found, nothing stored
+//! per piece. The tables are stored by 16-column strips ([`RowSums`]), so that an edge
+//! walking up a strip reads memory in order.
 //!
-//! Memory: φ (`f32`, 4 bytes per cell, row-major) and three `f64` per row and block (1.5
-//! bytes per cell). Work per edge: one step per piece (the cells it
-//! crosses) and a fresh prefix per row it enters (at most `BLOCK` / 2 cells and one
-//! cumulative sum), independent of the polygon's area.
+//! Memory: φ (`f32`, 4 bytes per cell, the last strip padded to 16 columns) and three
+//! `f64` per row and block (1.5 bytes per cell). Work per edge: one step per piece (the
+//! cells it crosses) and a fresh prefix per row it enters (at most `BLOCK` / 2 cells and
+//! one cumulative sum), independent of the polygon's area.
 
 use glam::DVec2;
 
@@ -48,9 +50,6 @@ use crate::geometry::Moments;
 
 /// Columns per block of the row sums.
 pub const BLOCK: u32 = 16;
-
-/// The 2-point Gauss–Legendre nodes on [−1, 1]: ±1/√3.
-const GAUSS: f64 = 0.577_350_269_189_625_8;
 
 /// The weights `∫_t^{t+1} s^m ds` of a cell starting `t` columns after the origin,
 /// m = 0, 1, 2.
@@ -72,17 +71,21 @@ const WEIGHTS: [[f64; 2]; 2 * BLOCK as usize] = {
 };
 
 /// φ per cell and its per-row cumulative block sums, for a static density (once per run).
+///
+/// Both are stored by [`BLOCK`]-column strips, the strip's rows one after another: a
+/// block of a row (16 `f32`, a cache line) is followed by the same block of the next row,
+/// and a block's sums by the next row's, so that an edge's walk up a strip reads memory
+/// in order (which the processor fetches ahead) instead of a line per row a row apart.
 #[derive(Debug, Clone, Default)]
 pub struct RowSums {
     width: u32,
     height: u32,
-    /// Blocks per row.
-    blocks_x: usize,
-    /// φ at each cell's centre, row-major.
+    /// φ at each cell's centre, cell `(c, r)` at [`RowSums::index`] (the last strip
+    /// padded with zeros to a whole block).
     phi: Vec<f32>,
-    /// Per row, at each block's end `b = k·BLOCK` (k = 1 to the number of blocks; at k = 0
-    /// it is zero): the row's prefix up to `b` about `b`, `Σ_{j<b} φ_j ∫_{j−b}^{j+1−b} s^m
-    /// ds`, m = 0, 1, 2.
+    /// Per block end `b = k·BLOCK` (k = 1 to the number of blocks; at k = 0 it is zero)
+    /// and row, at `(k − 1)·height + r`: the row's prefix up to `b` about `b`,
+    /// `Σ_{j<b} φ_j ∫_{j−b}^{j+1−b} s^m ds`, m = 0, 1, 2.
     cumulative: Vec<[f64; 3]>,
 }
 
@@ -116,25 +119,28 @@ impl RowSums {
     pub fn new(width: u32, height: u32, phi: Vec<f32>) -> RowSums {
         assert_eq!(phi.len(), width as usize * height as usize);
         let blocks_x = width.div_ceil(BLOCK) as usize;
-        let mut cumulative = Vec::with_capacity(blocks_x * height as usize);
-        for row in phi.chunks(width as usize) {
+        let (w, h, b) = (width as usize, height as usize, BLOCK as usize);
+        let mut strips = vec![0.0f32; blocks_x * h * b];
+        let mut cumulative = vec![[0.0f64; 3]; blocks_x * h];
+        for (r, row) in phi.chunks(w).enumerate() {
             // The prefix about the current block's start, moved on block by block.
             let mut s = [0.0f64; 3];
-            for block in row.chunks(BLOCK as usize) {
-                for (w, &f) in WEIGHTS[BLOCK as usize..].iter().zip(block) {
+            for (k, block) in row.chunks(b).enumerate() {
+                let at = (k * h + r) * b;
+                strips[at..at + block.len()].copy_from_slice(block);
+                for (w, &f) in WEIGHTS[b..].iter().zip(block) {
                     let f = f64::from(f);
                     s = [s[0] + f, s[1] + f * w[0], s[2] + f * w[1]];
                 }
                 let e = -f64::from(BLOCK);
                 s = [s[0], s[1] + e * s[0], s[2] + e * (2.0 * s[1] + e * s[0])];
-                cumulative.push(s);
+                cumulative[k * h + r] = s;
             }
         }
         RowSums {
             width,
             height,
-            blocks_x,
-            phi,
+            phi: strips,
             cumulative,
         }
     }
@@ -144,15 +150,21 @@ impl RowSums {
         4 * self.phi.len() + 24 * self.cumulative.len()
     }
 
+    /// Where cell `(c, r)`'s φ is stored.
+    fn index(&self, c: u32, r: u32) -> usize {
+        ((c / BLOCK) as usize * self.height as usize + r as usize) * BLOCK as usize
+            + (c % BLOCK) as usize
+    }
+
     /// φ of cell `(c, r)`.
     pub fn phi(&self, c: u32, r: u32) -> f32 {
-        self.phi[(r * self.width + c) as usize]
+        self.phi[self.index(c, r)]
     }
 
     /// The row `r`'s prefix up to block `k`'s start, about it.
     fn cumulative(&self, r: u32, k: u32) -> [f64; 3] {
         match k.checked_sub(1) {
-            Some(k) => self.cumulative[r as usize * self.blocks_x + k as usize],
+            Some(k) => self.cumulative[k as usize * self.height as usize + r as usize],
             None => [0.0; 3],
         }
     }
@@ -164,13 +176,13 @@ impl RowSums {
     fn prefix(&self, r: u32, c: u32, x: f64) -> [f64; 3] {
         let start = c / BLOCK * BLOCK;
         let back = c - start > BLOCK / 2;
-        let row = (r * self.width) as usize;
+        let block = self.index(start, r);
         let (k, b, cells, first, sign) = if back {
             let end = (start + BLOCK).min(self.width);
-            let cells = &self.phi[row + c as usize..row + end as usize];
+            let cells = &self.phi[block + (c - start) as usize..block + (end - start) as usize];
             (c / BLOCK + 1, start + BLOCK, cells, c - start, -1.0)
         } else {
-            let cells = &self.phi[row + start as usize..row + c as usize];
+            let cells = &self.phi[block..block + (c - start) as usize];
             (c / BLOCK, start, cells, BLOCK, 1.0)
         };
         let s = self.cumulative(r, k);
@@ -191,193 +203,211 @@ impl RowSums {
     /// The moments about `p` of `∬ φ̃` over the polygon `poly` (cell coordinates, within the
     /// grid; counter-clockwise gives positive mass, clockwise negative).
     pub fn moments(&self, poly: &[DVec2], p: DVec2) -> Moments {
-        self.moments_with(poly, p, &mut Scratch::default())
-    }
-
-    /// [`RowSums::moments`] with buffers reused from polygon to polygon.
-    pub fn moments_with(&self, poly: &[DVec2], p: DVec2, scratch: &mut Scratch) -> Moments {
         if poly.len() < 3 {
             return Moments::default();
         }
-        moments_of(&self.sums(poly, true, p, scratch))
+        moments_of(&self.sums(poly, true, p))
     }
 
     /// The [`Sums`] about `o` of the segments from each vertex of `path` to the next (and
     /// from the last to the first when `closed`): Green's theorem's boundary integrals,
     /// whose sum over a closed boundary gives its moments ([`moments_of`]). A segment
     /// walked the other way gives the negatives, the same bits.
-    pub fn sums(&self, path: &[DVec2], closed: bool, o: DVec2, scratch: &mut Scratch) -> Sums {
+    pub fn sums(&self, path: &[DVec2], closed: bool, o: DVec2) -> Sums {
         let n = path.len();
         let segments = if closed { n } else { n.saturating_sub(1) };
-        // 1. The pieces, with no table read.
-        let Scratch { pieces, fresh } = scratch;
-        pieces.clear();
+        let mut walk = Walk {
+            o,
+            last: None,
+            prefix: [0.0; 3],
+            acc: [0.0; 5],
+        };
         for k in 0..segments {
             let (a, b) = (path[k], path[(k + 1) % n]);
             // A horizontal edge adds nothing (dy = 0).
             if a.y < b.y {
-                self.pieces(a, b, 1.0, pieces);
+                self.walk(a, b, 1.0, &mut walk);
             } else if a.y > b.y {
-                self.pieces(b, a, -1.0, pieces);
+                self.walk(b, a, -1.0, &mut walk);
             }
         }
-        // 2. The fresh prefixes: first one read of each one's table lines in a tight loop
-        // (their cache misses overlap, where the prefixes' own loops would take them one
-        // after another), then the prefixes.
-        let mut touch = 0.0;
-        for piece in pieces.iter().filter(|p| !p.steps) {
-            let (r, c) = (piece.row, piece.col);
-            touch += self.phi(c, r) + self.cumulative(r, (c / BLOCK).max(1))[0] as f32;
-        }
-        std::hint::black_box(touch);
-        fresh.clear();
-        fresh.extend(
-            pieces
-                .iter()
-                .filter(|p| !p.steps)
-                .map(|p| self.prefix(p.row, p.col, o.x)),
-        );
-        // 3. Each piece's integrals, the prefix moved by one cell along a row.
-        let mut fresh = fresh.iter().copied();
-        let mut sums = [0.0; 3];
-        let mut acc: Sums = [0.0; 5];
-        for k in 0..pieces.len() {
-            let piece = &pieces[k];
-            let (r, c) = (piece.row, piece.col);
-            if piece.steps {
-                let before = pieces[k - 1].col;
-                let (j, sign) = if c > before { (before, 1.0) } else { (c, -1.0) };
-                if c != before {
-                    let f = sign * f64::from(self.phi(j, r));
-                    let w = cell_weights(f64::from(j) - o.x);
-                    for (s, w) in sums.iter_mut().zip(w) {
-                        *s += f * w;
-                    }
-                }
-            } else {
-                sums = fresh.next().unwrap_or_default();
-            }
-            let phi = f64::from(self.phi(c, r));
-            let uc = f64::from(c) - o.x;
-            let [p0, p1, p2] = sums;
-            for (yg, e) in piece.y.into_iter().zip(piece.e) {
-                let u = uc + e;
-                let g0 = p0 + phi * e;
-                let g1 = p1 + phi * e * (u + uc) * 0.5;
-                let g2 = p2 + phi * e * (u * u + u * uc + uc * uc) * (1.0 / 3.0);
-                let t = yg - o.y;
-                let wg0 = piece.weight * g0;
-                acc[0] += wg0;
-                acc[1] += piece.weight * g1;
-                acc[2] += piece.weight * g2;
-                acc[3] += wg0 * t;
-                acc[4] += wg0 * t * t;
-            }
-        }
-        acc
+        walk.acc
     }
 
-    /// The column of `x`, within the grid.
-    fn column(&self, x: f64) -> u32 {
-        // `as` truncates: ⌊x⌋ for x ≥ 0 (and a call-free conversion, unlike `floor`).
-        (x.max(0.0) as u32).min(self.width - 1)
-    }
-
-    /// The row of `y`, within the grid.
-    fn row(&self, y: f64) -> u32 {
-        (y.max(0.0) as u32).min(self.height - 1)
-    }
-
-    /// Appends the pieces of the segment from `lo` up to `hi` (`lo.y < hi.y`), walked in
-    /// the direction `sign` (−1: from `hi` down to `lo`), to `out`.
-    fn pieces(&self, lo: DVec2, hi: DVec2, sign: f64, out: &mut Vec<Piece>) {
+    /// Adds the integrals of the segment from `lo` up to `hi` (`lo.y < hi.y`), walked in
+    /// the direction `sign` (−1: from `hi` down to `lo`), piece by piece, to `walk`.
+    ///
+    /// The pieces are found in integer steps: the cell holding `lo` (the one the segment
+    /// leaves it into), then at each row or column line the segment crosses the next
+    /// cell, up or sideways; a segment a few ulps beyond the grid stays in its outer
+    /// cells. A line met through rounding a few ulps early or late only
+    /// moves a piece of that length to the neighbouring cell, where the integrand is the
+    /// same but for terms of that size (`G` is continuous across column lines).
+    fn walk(&self, lo: DVec2, hi: DVec2, sign: f64, walk: &mut Walk) {
         let (dx, dy) = (hi.x - lo.x, hi.y - lo.y);
         let x_per_y = dx / dy;
         let y_per_x = dy / dx;
         let x_at = |y: f64| lo.x + (y - lo.y) * x_per_y;
-        let step = if dx > 0.0 { 1.0 } else { -1.0 };
-        // ⌊·⌋ of values ≥ 0 by truncation (a few ulps below 0 give 0: the line above, which
-        // only adds a piece of zero length).
-        let floor = |v: f64| (v.max(0.0) as u64) as f64;
-        let mut next_row = floor(lo.y) + 1.0;
-        // The next column line the edge crosses, in its direction (none when vertical).
-        let mut next_col = if dx > 0.0 {
-            floor(lo.x) + 1.0
-        } else {
-            // ⌈x⌉ − 1.
-            let t = floor(lo.x);
-            if t < lo.x {
-                t
+        // The next row line up, none past the grid's last (a segment can end a few ulps
+        // beyond the grid).
+        let row_line = |row: u32| {
+            if row + 1 < self.height {
+                f64::from(row + 1)
             } else {
-                t - 1.0
+                f64::INFINITY
             }
         };
-        let crosses = |xc: f64| (dx > 0.0 && xc < hi.x) || (dx < 0.0 && xc > hi.x);
+        let mut row = cell_floor(lo.y).min(self.height - 1);
+        let mut y_row = row_line(row);
+        // The cell `lo` leaves into, and the next column line crossed (`step`: +1 right,
+        // −1 left, 0 for a vertical segment, which crosses none).
+        let lo_col = cell_floor(lo.x);
+        let (mut col, step) = if dx > 0.0 {
+            (lo_col, 1)
+        } else if dx < 0.0 {
+            // ⌈x⌉ − 1: the cell on the left of a column line.
+            let on_line = f64::from(lo_col) == lo.x;
+            (lo_col.saturating_sub(u32::from(on_line)), -1)
+        } else {
+            (lo_col, 0)
+        };
+        col = col.min(self.width - 1);
+        let mut line = if step > 0 { col + 1 } else { col };
+        let y_of_line = |line: u32| {
+            let x = f64::from(line);
+            // Only the lines between two columns (a segment can pass a few ulps beyond
+            // the grid's sides).
+            let inner = 0 < line && line < self.width;
+            let crosses = inner && ((dx > 0.0 && x < hi.x) || (dx < 0.0 && x > hi.x));
+            if crosses {
+                lo.y + (x - lo.x) * y_per_x
+            } else {
+                f64::INFINITY
+            }
+        };
+        let mut y_col = y_of_line(line);
         let mut y = lo.y;
         loop {
-            let y_row = next_row.min(hi.y);
-            let col = crosses(next_col);
-            let y_col = if col {
-                (lo.y + (next_col - lo.x) * y_per_x).min(hi.y)
-            } else {
-                hi.y
-            };
-            let y_next = y_row.min(y_col);
+            let y_next = min(min(y_row, y_col), hi.y);
             if y_next > y {
-                // The piece [y, y_next], placed by its midpoint.
-                let mid = 0.5 * (y + y_next);
-                let (row, col) = (self.row(mid), self.column(x_at(mid)));
                 let half = 0.5 * (y_next - y);
-                let g = half * GAUSS;
-                let y = [mid - g, mid + g];
-                // The prefix moves by one cell from the piece before (listed just before,
-                // of this edge or the last).
-                let steps = out
-                    .last()
-                    .is_some_and(|p| p.row == row && p.col.abs_diff(col) <= 1);
-                out.push(Piece {
-                    row,
-                    col,
-                    steps,
-                    weight: sign * half,
-                    y,
-                    e: y.map(|y| x_at(y) - f64::from(col)),
-                });
+                let mid = y + half;
+                self.piece(row, col, sign, half, mid, x_at(mid), x_per_y, walk);
             }
             if y_next >= hi.y {
                 break;
             }
             if y_row <= y_next {
-                next_row += 1.0;
+                row += 1;
+                y_row = row_line(row);
             }
-            if col && y_col <= y_next {
-                next_col += step;
+            if y_col <= y_next {
+                if step > 0 {
+                    col += 1;
+                    line += 1;
+                } else {
+                    col -= 1;
+                    line -= 1;
+                }
+                y_col = y_of_line(line);
             }
-            y = y.max(y_next);
+            if y_next > y {
+                y = y_next;
+            }
         }
+    }
+
+    /// Adds one piece's integrals to `walk`: the piece in cell `(col, row)` of half height
+    /// `half` about `y = mid`, where the segment is at `x` with slope `x_per_y`, walked
+    /// in the direction `sign`. The prefix moves by one cell from the piece before (same
+    /// row, at most one column off) or is taken afresh.
+    ///
+    /// The integrals are the 2-point Gauss–Legendre rule's (exact for these cubics),
+    /// summed in closed form about the midpoint: with the nodes at `mid ± g`, `g² =
+    /// half²/3`, and `e = x − col` moving by `±g·x_per_y`, the sums of `e`, `e²`, `e³`,
+    /// `e·t` and `e·t²` over the two nodes are polynomials in `e`, `t` at the midpoint.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn piece(
+        &self,
+        row: u32,
+        col: u32,
+        sign: f64,
+        half: f64,
+        mid: f64,
+        x: f64,
+        x_per_y: f64,
+        walk: &mut Walk,
+    ) {
+        let o = walk.o;
+        match walk.last {
+            Some((r, before)) if r == row && before.abs_diff(col) <= 1 => {
+                if col != before {
+                    let (j, sign) = if col > before {
+                        (before, 1.0)
+                    } else {
+                        (col, -1.0)
+                    };
+                    let f = sign * f64::from(self.phi(j, row));
+                    let w = cell_weights(f64::from(j) - o.x);
+                    for (s, w) in walk.prefix.iter_mut().zip(w) {
+                        *s += f * w;
+                    }
+                }
+            }
+            _ => walk.prefix = self.prefix(row, col, o.x),
+        }
+        walk.last = Some((row, col));
+        let phi = f64::from(self.phi(col, row));
+        let uc = f64::from(col) - o.x;
+        let [p0, p1, p2] = walk.prefix;
+        let e = x - f64::from(col);
+        let t = mid - o.y;
+        // g², (g·x_per_y)² and g²·x_per_y: the nodes' offsets' products.
+        let g2 = half * half * (1.0 / 3.0);
+        let d2 = g2 * x_per_y * x_per_y;
+        let dg = g2 * x_per_y;
+        let e2 = e * e + d2;
+        let i0 = p0 + phi * e;
+        let i1 = p1 + phi * (e * uc + 0.5 * e2);
+        let i2 = p2 + phi * (uc * (e * uc + e2) + e * (e * e + 3.0 * d2) * (1.0 / 3.0));
+        let j1 = i0 * t + phi * dg;
+        let j2 = i0 * (t * t + g2) + 2.0 * phi * dg * t;
+        // Twice the Gauss weight (`half`), signed: the piece's `dy` in the direction walked.
+        let w = sign * 2.0 * half;
+        let acc = &mut walk.acc;
+        acc[0] += w * i0;
+        acc[1] += w * i1;
+        acc[2] += w * i2;
+        acc[3] += w * j1;
+        acc[4] += w * j2;
     }
 }
 
-/// Buffers [`RowSums::moments_with`] reuses.
-#[derive(Debug, Default)]
-pub struct Scratch {
-    pieces: Vec<Piece>,
-    fresh: Vec<[f64; 3]>,
+/// ⌊v⌋ of a coordinate within the grid, by truncation (a few ulps below 0 give 0).
+fn cell_floor(v: f64) -> u32 {
+    if v > 0.0 {
+        v as u32
+    } else {
+        0
+    }
 }
 
-/// A piece of an edge within one cell: its row and column, whether it follows the one
-/// before, the Gauss weight (half its
-/// `dy`, signed by the direction of travel), the Gauss points' `y` and their `x − col`.
-#[derive(Debug, Clone, Copy)]
-struct Piece {
-    row: u32,
-    col: u32,
-    /// Whether the prefix steps from the piece before (same row, at most one column off)
-    /// instead of being taken afresh.
-    steps: bool,
-    weight: f64,
-    y: [f64; 2],
-    e: [f64; 2],
+/// The smaller of two numbers that are not NaN, in one comparison.
+fn min(a: f64, b: f64) -> f64 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+/// A path's walk in progress: the origin, the last piece's cell and prefix, and the sums.
+struct Walk {
+    o: DVec2,
+    last: Option<(u32, u32)>,
+    prefix: [f64; 3],
+    acc: Sums,
 }
 
 #[cfg(test)]
@@ -455,7 +485,7 @@ mod tests {
     }
 
     #[test]
-    fn lines_on_cell_sides_and_corners_are_placed_by_the_midpoint() {
+    fn lines_on_cell_sides_and_corners_give_the_cells_sums() {
         // Squares and triangles with vertices on lattice corners and edges along cell
         // sides, through corners, and a polygon with a vertex in a cell's interior.
         let mut rng = SplitMix64::new(8);
@@ -498,6 +528,46 @@ mod tests {
         ];
         let total: f64 = rows.phi.iter().map(|&f| f64::from(f)).sum();
         assert!((rows.moments(&grid, p).area - total).abs() <= 1e-12 * total);
+    }
+
+    #[test]
+    fn segments_a_few_ulps_beyond_the_grid_stay_in_its_outer_cells() {
+        // A clip to the grid can leave a vertex an ulp outside it: here an edge leaves
+        // the grid's left side going up and left (the walk once stepped past column 0
+        // there and never ended), and a polygon a few ulps larger than the grid.
+        let mut rng = SplitMix64::new(11);
+        let rows = random_rows(&mut rng, 21, 13);
+        let p = DVec2::new(4.2, 6.9);
+        let skew = [
+            DVec2::new(0.0, 2.3),
+            DVec2::new(9.0, 1.0),
+            DVec2::new(9.0, 8.0),
+            DVec2::new(-1.1102230246251565e-16, 2.3000000000000003),
+        ];
+        let want = brute(&rows, &skew, p);
+        assert!(close(&rows.moments(&skew, p), &want, 1e-12));
+        let e = 4.0 * f64::EPSILON;
+        let grid = [
+            DVec2::new(-e, -e),
+            DVec2::new(21.0 + 21.0 * e, -e),
+            DVec2::new(21.0 + 21.0 * e, 13.0 + 13.0 * e),
+            DVec2::new(-e, 13.0 + 13.0 * e),
+        ];
+        let total: f64 = rows.phi.iter().map(|&f| f64::from(f)).sum();
+        assert!((rows.moments(&grid, p).area - total).abs() <= 1e-12 * total);
+    }
+
+    #[test]
+    fn a_segment_walked_back_gives_the_negatives_bit_for_bit() {
+        let mut rng = SplitMix64::new(12);
+        let rows = random_rows(&mut rng, 40, 33);
+        for _ in 0..200 {
+            let mut point = || DVec2::new(rng.next_f64() * 40.0, rng.next_f64() * 33.0);
+            let (a, b, o) = (point(), point(), point());
+            let there = rows.sums(&[a, b], false, o);
+            let back = rows.sums(&[b, a], false, o);
+            assert_eq!(there.map(|x| -x), back, "{a} {b}");
+        }
     }
 
     #[test]

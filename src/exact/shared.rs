@@ -17,7 +17,7 @@
 //!    edge near it ([`Domain::holds`]), is kept for the edges, and so is every cell
 //!    clipped to the grid when the domain is the grid's rectangle ([`Domain::is_grid`]; the
 //!    edges along the grid's sides have no neighbour and are walked alone); any other
-//!    vehicle's sums are its clipped polygon's, walked alone (`RowSums::moments_with`).
+//!    vehicle's sums are its clipped polygon's, walked alone (`RowSums::moments`).
 //! 2. Per kept vehicle `v`, each edge labelled `u`: shared when `u`'s cell is kept too and
 //!    each cell has exactly one edge labelled with the other. `v` walks its own edges but
 //!    the shared ones of a lower-index neighbour, whose edge it takes as that neighbour
@@ -40,7 +40,7 @@ use crate::geometry::{signed_area, Moments};
 use crate::grid::LatticePoint;
 
 use super::clipped::{self, Domain};
-use super::green::{self, RowSums, Scratch, Sums};
+use super::green::{self, RowSums, Sums};
 use super::owned::Inside;
 use super::split::{Buckets, BOX_SIDE};
 
@@ -84,8 +84,8 @@ pub fn vehicle_moments(
         lattice,
         buckets,
         inside,
-        Scratch::default,
-        |scratch, c| {
+        || (),
+        |(), c| {
             if domain.is_grid() && c.clipped.len() >= 3 && signed_area(c.clipped) > 0.0 {
                 Found::Kept {
                     cell: c.clipped.to_vec(),
@@ -98,9 +98,9 @@ pub fn vehicle_moments(
                 }
             } else {
                 let o = c.o;
-                Found::Done(domain.integrate(c.clipped, c.halves, c.scratch, |poly| {
-                    rows.moments_with(poly, o, scratch)
-                }))
+                Found::Done(
+                    domain.integrate(c.clipped, c.halves, c.scratch, |poly| rows.moments(poly, o)),
+                )
             }
         },
     );
@@ -117,7 +117,7 @@ pub fn vehicle_moments(
     // 2. The edges each kept vehicle walks, and its closing segments.
     let walked: Vec<Walked> = (0..order.len())
         .into_par_iter()
-        .map_init(Scratch::default, |scratch, i| {
+        .map(|i| {
             let (cell, labels) = kept(i)?;
             let v = order[i];
             let o = super::split::cell_point(lattice[v as usize]);
@@ -150,7 +150,7 @@ pub fn vehicle_moments(
                     None => {
                         let (a, b) = (cell[k], cell[(k + 1) % n]);
                         edges.push(Edge::Own);
-                        sums.push(rows.sums(&[a, b], false, o, scratch));
+                        sums.push(rows.sums(&[a, b], false, o));
                         ends.push((a, b));
                     }
                 }
@@ -159,7 +159,7 @@ pub fn vehicle_moments(
             for k in 0..n {
                 let (end, start) = (ends[k].1, ends[(k + 1) % n].0);
                 if end != start {
-                    let s = rows.sums(&[end, start], false, o, scratch);
+                    let s = rows.sums(&[end, start], false, o);
                     for (c, s) in closing.iter_mut().zip(s) {
                         *c += s;
                     }
