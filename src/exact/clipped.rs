@@ -264,44 +264,50 @@ pub fn for_each_cell<S, T: Send>(
         .members()
         .par_iter()
         .map_init(
-            || {
-                let near = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-                (Vec::new(), (Vec::new(), Vec::new()), init(), near)
-            },
-            |(halves, scratch, buffers, (labels, near, bounds, rows)), &v| {
+            || (Worker::default(), init()),
+            |(worker, buffers), &v| {
+                let Worker {
+                    cell,
+                    halves,
+                    near,
+                    bounds,
+                    rows,
+                    clipped: (a, la),
+                    spare: (b, lb),
+                    scratch,
+                } = worker;
                 halves.clear();
                 near.clear();
-                let cell = split::voronoi_cell_seen(
-                    v,
-                    lattice,
-                    buckets,
-                    w,
-                    h,
-                    labels,
-                    |u, half, worst| {
-                        if worst > 0.0 {
-                            halves.push(*half);
-                        }
-                        if worst > -owned::NEAR * half.normal.length() {
-                            near.push(u);
-                        }
-                    },
-                );
+                split::voronoi_cell_seen(v, lattice, buckets, w, h, cell, |u, half, worst| {
+                    if worst > 0.0 {
+                        halves.push(*half);
+                    }
+                    if worst > -owned::NEAR * half.normal.length() {
+                        near.push(u);
+                    }
+                });
                 let cells = inside.map_or(0, |inside| {
-                    owned::bounds(v, lattice, &cell, near, bounds);
-                    owned::count(lattice[v as usize], &cell, bounds, inside, (w, h), rows)
+                    owned::bounds(v, lattice, &cell.poly, near, bounds);
+                    owned::count(
+                        lattice[v as usize],
+                        &cell.poly,
+                        bounds,
+                        inside,
+                        (w, h),
+                        rows,
+                    )
                 });
                 halves.extend(grid_halves(w, h));
                 // The Voronoi cell within the grid.
-                let (mut a, mut b) = (cell.clone(), Vec::new());
-                let (mut la, mut lb) = (labels.clone(), Vec::new());
+                a.clone_from(&cell.poly);
+                la.clone_from(&cell.labels);
                 // A cell within the grid is its own clip (every vertex kept, none added).
-                let (lo, hi) = bounding_box(&cell);
+                let (lo, hi) = bounding_box(&cell.poly);
                 if lo.x < 0.0 || lo.y < 0.0 || hi.x > f64::from(w) || hi.y > f64::from(h) {
                     for half in &grid_halves(w, h) {
-                        split::clip_labelled(&a, &la, half, split::BOX_SIDE, &mut b, &mut lb);
-                        std::mem::swap(&mut a, &mut b);
-                        std::mem::swap(&mut la, &mut lb);
+                        split::clip_labelled(a, la, half, split::BOX_SIDE, b, lb);
+                        std::mem::swap(a, b);
+                        std::mem::swap(la, lb);
                     }
                 }
                 let o = split::cell_point(lattice[v as usize]);
@@ -309,10 +315,10 @@ pub fn for_each_cell<S, T: Send>(
                     buffers,
                     VehicleCell {
                         v,
-                        cell: &cell,
-                        labels,
-                        clipped: &a,
-                        clipped_labels: &la,
+                        cell: &cell.poly,
+                        labels: &cell.labels,
+                        clipped: a,
+                        clipped_labels: la,
                         halves,
                         o,
                         scratch,
@@ -322,6 +328,25 @@ pub fn for_each_cell<S, T: Send>(
             },
         )
         .collect()
+}
+
+/// The buffers of one worker of [`for_each_cell`], reused from vehicle to vehicle.
+#[derive(Default)]
+struct Worker {
+    /// The Voronoi cell being built.
+    cell: split::CellBuffers,
+    /// The bisector half-planes that cut it, then the grid's sides.
+    halves: Vec<HalfPlane>,
+    /// The vehicles whose bisectors came near it, and their bounds (`owned.rs`).
+    near: Vec<u32>,
+    bounds: Vec<owned::Bound>,
+    /// Each row's span of owned centres (`owned::count`).
+    rows: Vec<(i64, i64)>,
+    /// The cell clipped to the grid, with its labels, and the clip's other pair.
+    clipped: (Vec<DVec2>, Vec<u32>),
+    spare: (Vec<DVec2>, Vec<u32>),
+    /// [`Domain::integrate`]'s.
+    scratch: (Vec<DVec2>, Vec<DVec2>),
 }
 
 #[cfg(test)]

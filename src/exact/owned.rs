@@ -324,20 +324,13 @@ mod tests {
         let mut polys = vec![Vec::new(); lattice.len()];
         for &v in buckets.members() {
             let mut near = Vec::new();
-            let mut labels = Vec::new();
-            let poly = split::voronoi_cell_seen(
-                v,
-                lattice,
-                &buckets,
-                w,
-                h,
-                &mut labels,
-                |u, half, worst| {
-                    if worst > -NEAR * half.normal.length() {
-                        near.push(u);
-                    }
-                },
-            );
+            let mut cell = split::CellBuffers::default();
+            split::voronoi_cell_seen(v, lattice, &buckets, w, h, &mut cell, |u, half, worst| {
+                if worst > -NEAR * half.normal.length() {
+                    near.push(u);
+                }
+            });
+            let poly = cell.poly;
             let mut b = Vec::new();
             bounds(v, lattice, &poly, &near, &mut b);
             counts[v as usize] = count(

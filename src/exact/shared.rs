@@ -35,6 +35,7 @@
 
 use glam::DVec2;
 use rayon::prelude::*;
+use smallvec::SmallVec;
 
 use crate::geometry::{signed_area, Moments};
 use crate::grid::LatticePoint;
@@ -44,10 +45,18 @@ use super::green::{self, RowSums, Sums};
 use super::owned::Inside;
 use super::split::{Buckets, BOX_SIDE};
 
+/// Vertices and edges of one cell held inline (a random vehicle's Voronoi cell has about
+/// six, clipped to the grid a few more), so that step 1 and 2 allocate nothing per
+/// vehicle but for the rare larger cell.
+const INLINE: usize = 12;
+
 /// A vehicle after step 1: its sums, or its cell kept for the shared edges.
 enum Found {
     Done(Moments),
-    Kept { cell: Vec<DVec2>, labels: Vec<u32> },
+    Kept {
+        cell: SmallVec<[DVec2; INLINE]>,
+        labels: SmallVec<[u32; INLINE]>,
+    },
 }
 
 /// How a kept cell's edge is walked.
@@ -62,7 +71,7 @@ enum Edge {
 
 /// A kept vehicle after step 2: how each of its edges is walked, the sums of those it
 /// walks itself (zero for the borrowed ones) and of its closing segments.
-type Walked = Option<(Vec<Edge>, Vec<Sums>, Sums)>;
+type Walked = Option<(SmallVec<[Edge; INLINE]>, SmallVec<[Sums; INLINE]>, Sums)>;
 
 /// Each vehicle's moments (cell units, about the vehicle) of `∬ φ̃ g` over its Voronoi cell
 /// clipped to `domain`, and with `inside` its count of owned centres (as
@@ -88,13 +97,13 @@ pub fn vehicle_moments(
         |(), c| {
             if domain.is_grid() && c.clipped.len() >= 3 && signed_area(c.clipped) > 0.0 {
                 Found::Kept {
-                    cell: c.clipped.to_vec(),
-                    labels: c.clipped_labels.to_vec(),
+                    cell: c.clipped.into(),
+                    labels: c.clipped_labels.into(),
                 }
             } else if domain.holds(c.cell) {
                 Found::Kept {
-                    cell: c.cell.to_vec(),
-                    labels: c.labels.to_vec(),
+                    cell: c.cell.into(),
+                    labels: c.labels.into(),
                 }
             } else {
                 let o = c.o;
@@ -123,9 +132,9 @@ pub fn vehicle_moments(
             let o = super::split::cell_point(lattice[v as usize]);
             let n = cell.len();
             let once = |u: u32| labels.iter().filter(|&&l| l == u).count() == 1;
-            let mut edges = Vec::with_capacity(n);
-            let mut sums = Vec::with_capacity(n);
-            let mut ends = Vec::with_capacity(n);
+            let mut edges = SmallVec::with_capacity(n);
+            let mut sums = SmallVec::with_capacity(n);
+            let mut ends: SmallVec<[(DVec2, DVec2); INLINE]> = SmallVec::with_capacity(n);
             for (k, &u) in labels.iter().enumerate() {
                 let borrowed = (u != BOX_SIDE && u < v && slot[u as usize] != u32::MAX)
                     .then(|| {

@@ -236,23 +236,38 @@ pub fn voronoi_cell_labelled(
     labels: &mut Vec<u32>,
     mut cut: impl FnMut(&HalfPlane),
 ) -> Vec<DVec2> {
+    let mut cell = CellBuffers::default();
     voronoi_cell_seen(
         v,
         lattice,
         buckets,
         width,
         height,
-        labels,
+        &mut cell,
         |_, half, worst| {
             if worst > 0.0 {
                 cut(half);
             }
         },
-    )
+    );
+    *labels = cell.labels;
+    cell.poly
 }
 
-/// [`voronoi_cell_labelled`], calling `seen(u, half, worst)` for every vehicle `u` whose
-/// bisector half-plane `half` was tested against the cell, with the largest
+/// A Voronoi cell ([`voronoi_cell_seen`]) and its edges' labels, with the buffers its
+/// clips alternate with: made once per worker and reused from vehicle to vehicle.
+#[derive(Debug, Default)]
+pub struct CellBuffers {
+    /// The cell, counter-clockwise.
+    pub poly: Vec<DVec2>,
+    /// `labels[k]`: the neighbour whose bisector bounds the edge from `poly[k]`.
+    pub labels: Vec<u32>,
+    next: Vec<DVec2>,
+    next_labels: Vec<u32>,
+}
+
+/// [`voronoi_cell_labelled`] into `cell`, calling `seen(u, half, worst)` for every vehicle
+/// `u` whose bisector half-plane `half` was tested against the cell, with the largest
 /// [`HalfPlane::side`] of the cell's vertices then (`> 0`: it cut the cell). A vehicle
 /// never tested lies farther than twice the cell's reach: its bisector misses the cell
 /// by more than [`PAD`] / 2.
@@ -262,21 +277,26 @@ pub fn voronoi_cell_seen(
     buckets: &Buckets,
     width: u32,
     height: u32,
-    labels: &mut Vec<u32>,
+    cell: &mut CellBuffers,
     mut seen: impl FnMut(u32, &HalfPlane, f64),
-) -> Vec<DVec2> {
+) {
     let p = cell_point(lattice[v as usize]);
     let (w, h) = (f64::from(width) + 1.0, f64::from(height) + 1.0);
-    let mut poly = vec![
+    let CellBuffers {
+        poly,
+        labels,
+        next,
+        next_labels,
+    } = cell;
+    poly.clear();
+    poly.extend([
         DVec2::new(-1.0, -1.0),
         DVec2::new(w, -1.0),
         DVec2::new(w, h),
         DVec2::new(-1.0, h),
-    ];
+    ]);
     labels.clear();
     labels.extend([BOX_SIDE; 4]);
-    let mut next = Vec::with_capacity(16);
-    let mut next_labels = Vec::with_capacity(16);
     let q = lattice[v as usize];
     let (bx, by) = buckets.cell(i64::from(q[0]), i64::from(q[1]));
     let side = buckets.side as f64 / SUBCELL as f64;
@@ -302,9 +322,9 @@ pub fn voronoi_cell_seen(
                     .fold(f64::NEG_INFINITY, |m, &c| m.max(half.side(c)));
                 // A half-plane with every vertex inside leaves the cell as it is.
                 if worst > 0.0 {
-                    clip_labelled(&poly, labels, &half, u, &mut next, &mut next_labels);
-                    std::mem::swap(&mut poly, &mut next);
-                    std::mem::swap(labels, &mut next_labels);
+                    clip_labelled(poly, labels, &half, u, next, next_labels);
+                    std::mem::swap(poly, next);
+                    std::mem::swap(labels, next_labels);
                 }
                 seen(u, &half, worst);
             }
@@ -313,7 +333,6 @@ pub fn voronoi_cell_seen(
             break;
         }
     }
-    poly
 }
 
 /// The label of a Voronoi cell's edge along the box around the grid (no neighbour).
