@@ -183,35 +183,23 @@ pub fn vehicle_moments(
     alive: &[bool],
     buckets: &Buckets,
 ) -> Vec<Moments> {
-    vehicle_integrals(
-        domain,
-        lattice,
-        alive,
-        buckets,
-        None,
-        || (),
-        |_, poly, o| Moments::of_polygon(poly, o),
-    )
-    .0
+    vehicle_integrals(domain, lattice, alive, buckets, None).0
 }
 
-/// [`vehicle_moments`] with each polygon's moments about the vehicle taken by `of`
-/// (a worker's buffers from `init`, the polygon, the vehicle's position in cell units):
-/// the vehicles in bucket order, so that neighbours (which share edges) follow each other.
-/// With `inside`, also each vehicle's count of the centres in the domain it owns, from the
-/// same Voronoi polygon (`owned.rs`; at least the true count, see there); empty without.
-pub fn vehicle_integrals<S>(
+/// [`vehicle_moments`], the vehicles taken in bucket order (so that neighbours, which
+/// share edges, follow each other). With `inside`, also each vehicle's count of the
+/// centres in the domain it owns, from the same Voronoi polygon (`owned.rs`; at least the
+/// true count, see there); empty without.
+pub fn vehicle_integrals(
     domain: &Domain,
     lattice: &[LatticePoint],
     alive: &[bool],
     buckets: &Buckets,
     inside: Option<&Inside>,
-    init: impl Fn() -> S + Sync + Send,
-    of: impl Fn(&mut S, &[DVec2], DVec2) -> Moments + Sync,
 ) -> (Vec<Moments>, Vec<u32>) {
-    let found = for_each_cell(domain, lattice, buckets, inside, init, |buffers, cell| {
+    let found = for_each_cell(domain, lattice, buckets, inside, |cell| {
         domain.integrate(cell.clipped, cell.halves, cell.scratch, |poly| {
-            of(buffers, poly, cell.o)
+            Moments::of_polygon(poly, cell.o)
         })
     });
     let mut moments = vec![Moments::default(); lattice.len()];
@@ -248,85 +236,77 @@ pub struct VehicleCell<'a> {
     pub scratch: &'a mut (Vec<DVec2>, Vec<DVec2>),
 }
 
-/// `f(buffers, cell)` for every vehicle in bucket order (a worker's buffers from `init`),
-/// with, when `inside` is given, its count of the centres in the domain it owns (`owned.rs`;
-/// 0 without).
-pub fn for_each_cell<S, T: Send>(
+/// `f(cell)` for every vehicle in bucket order, with, when `inside` is given, its count of
+/// the centres in the domain it owns (`owned.rs`; 0 without).
+pub fn for_each_cell<T: Send>(
     domain: &Domain,
     lattice: &[LatticePoint],
     buckets: &Buckets,
     inside: Option<&Inside>,
-    init: impl Fn() -> S + Sync + Send,
-    f: impl Fn(&mut S, VehicleCell) -> T + Sync,
+    f: impl Fn(VehicleCell) -> T + Sync,
 ) -> Vec<(T, u32)> {
     let (w, h) = (domain.width, domain.height);
     buckets
         .members()
         .par_iter()
-        .map_init(
-            || (Worker::default(), init()),
-            |(worker, buffers), &v| {
-                let Worker {
-                    cell,
-                    halves,
-                    near,
-                    bounds,
-                    rows,
-                    clipped: (a, la),
-                    spare: (b, lb),
-                    scratch,
-                } = worker;
-                halves.clear();
-                near.clear();
-                split::voronoi_cell_seen(v, lattice, buckets, w, h, cell, |u, half, worst| {
-                    if worst > 0.0 {
-                        halves.push(*half);
-                    }
-                    if worst > -owned::NEAR * half.normal.length() {
-                        near.push(u);
-                    }
-                });
-                let cells = inside.map_or(0, |inside| {
-                    owned::bounds(v, lattice, &cell.poly, near, bounds);
-                    owned::count(
-                        lattice[v as usize],
-                        &cell.poly,
-                        bounds,
-                        inside,
-                        (w, h),
-                        rows,
-                    )
-                });
-                halves.extend(grid_halves(w, h));
-                // The Voronoi cell within the grid.
-                a.clone_from(&cell.poly);
-                la.clone_from(&cell.labels);
-                // A cell within the grid is its own clip (every vertex kept, none added).
-                let (lo, hi) = bounding_box(&cell.poly);
-                if lo.x < 0.0 || lo.y < 0.0 || hi.x > f64::from(w) || hi.y > f64::from(h) {
-                    for half in &grid_halves(w, h) {
-                        split::clip_labelled(a, la, half, split::BOX_SIDE, b, lb);
-                        std::mem::swap(a, b);
-                        std::mem::swap(la, lb);
-                    }
+        .map_init(Worker::default, |worker, &v| {
+            let Worker {
+                cell,
+                halves,
+                near,
+                bounds,
+                rows,
+                clipped: (a, la),
+                spare: (b, lb),
+                scratch,
+            } = worker;
+            halves.clear();
+            near.clear();
+            split::voronoi_cell_seen(v, lattice, buckets, w, h, cell, |u, half, worst| {
+                if worst > 0.0 {
+                    halves.push(*half);
                 }
-                let o = split::cell_point(lattice[v as usize]);
-                let t = f(
-                    buffers,
-                    VehicleCell {
-                        v,
-                        cell: &cell.poly,
-                        labels: &cell.labels,
-                        clipped: a,
-                        clipped_labels: la,
-                        halves,
-                        o,
-                        scratch,
-                    },
-                );
-                (t, cells)
-            },
-        )
+                if worst > -owned::NEAR * half.normal.length() {
+                    near.push(u);
+                }
+            });
+            let cells = inside.map_or(0, |inside| {
+                owned::bounds(v, lattice, &cell.poly, near, bounds);
+                owned::count(
+                    lattice[v as usize],
+                    &cell.poly,
+                    bounds,
+                    inside,
+                    (w, h),
+                    rows,
+                )
+            });
+            halves.extend(grid_halves(w, h));
+            // The Voronoi cell within the grid.
+            a.clone_from(&cell.poly);
+            la.clone_from(&cell.labels);
+            // A cell within the grid is its own clip (every vertex kept, none added).
+            let (lo, hi) = bounding_box(&cell.poly);
+            if lo.x < 0.0 || lo.y < 0.0 || hi.x > f64::from(w) || hi.y > f64::from(h) {
+                for half in &grid_halves(w, h) {
+                    split::clip_labelled(a, la, half, split::BOX_SIDE, b, lb);
+                    std::mem::swap(a, b);
+                    std::mem::swap(la, lb);
+                }
+            }
+            let o = split::cell_point(lattice[v as usize]);
+            let t = f(VehicleCell {
+                v,
+                cell: &cell.poly,
+                labels: &cell.labels,
+                clipped: a,
+                clipped_labels: la,
+                halves,
+                o,
+                scratch,
+            });
+            (t, cells)
+        })
         .collect()
 }
 

@@ -259,26 +259,18 @@ impl RowSums {
         };
         let mut row = cell_floor(lo.y).min(self.height - 1);
         let mut y_row = row_line(row);
-        // The cell `lo` leaves into, and the next column line crossed (`step`: +1 right,
-        // −1 left, 0 for a vertical segment, which crosses none).
-        let lo_col = cell_floor(lo.x);
-        let (mut col, step) = if dx > 0.0 {
-            (lo_col, 1)
-        } else if dx < 0.0 {
-            // ⌈x⌉ − 1: the cell on the left of a column line.
-            let on_line = f64::from(lo_col) == lo.x;
-            (lo_col.saturating_sub(u32::from(on_line)), -1)
-        } else {
-            (lo_col, 0)
-        };
-        col = col.min(self.width - 1);
-        let mut line = if step > 0 { col + 1 } else { col };
+        // The cell holding `lo` and the next column line crossed, on its right or its left
+        // (a vertical segment crosses none). A segment leaving a column line to the left
+        // first crosses that line, at `lo`: a piece of length 0, skipped.
+        let right = dx > 0.0;
+        let mut col = cell_floor(lo.x).min(self.width - 1);
+        let mut line = if right { col + 1 } else { col };
         let y_of_line = |line: u32| {
             let x = f64::from(line);
             // Only the lines between two columns (a segment can pass a few ulps beyond
             // the grid's sides).
             let inner = 0 < line && line < self.width;
-            let crosses = inner && ((dx > 0.0 && x < hi.x) || (dx < 0.0 && x > hi.x));
+            let crosses = inner && if right { x < hi.x } else { x > hi.x };
             if crosses {
                 lo.y + (x - lo.x) * y_per_x
             } else {
@@ -302,7 +294,7 @@ impl RowSums {
                 y_row = row_line(row);
             }
             if y_col <= y_next {
-                if step > 0 {
+                if right {
                     col += 1;
                     line += 1;
                 } else {
@@ -555,6 +547,55 @@ mod tests {
         ];
         let total: f64 = rows.phi.iter().map(|&f| f64::from(f)).sum();
         assert!((rows.moments(&grid, p).area - total).abs() <= 1e-12 * total);
+    }
+
+    #[test]
+    fn on_whole_strips_the_grid_s_outer_sides_are_never_passed() {
+        // A width of whole 16-column strips leaves no padding past the last column: a
+        // walk past the grid's right side or top reads outside the table there. The grid's
+        // own square (its right side a vertical edge on x = width), a polygon reaching
+        // 1e-12 past the right side, one whose top edge, not horizontal, lies a few ulps
+        // above the grid in the last strip, and a rectangle with vertical edges between
+        // column lines.
+        let mut rng = SplitMix64::new(13);
+        let (w, h) = (32.0, 16.0);
+        let rows = random_rows(&mut rng, 32, 16);
+        let p = DVec2::new(9.5, 4.25);
+        let grid = [
+            DVec2::new(0.0, 0.0),
+            DVec2::new(w, 0.0),
+            DVec2::new(w, h),
+            DVec2::new(0.0, h),
+        ];
+        let total: f64 = rows.phi.iter().map(|&f| f64::from(f)).sum();
+        assert!((rows.moments(&grid, p).area - total).abs() <= 1e-12 * total);
+        let past = 1e-12;
+        let polys = [
+            vec![
+                DVec2::new(20.5, 2.0),
+                DVec2::new(w + past, 5.0),
+                DVec2::new(w + past, 9.0),
+                DVec2::new(21.0, 11.0),
+            ],
+            vec![
+                DVec2::new(20.0, h - 3.0),
+                DVec2::new(30.0, h - 3.0),
+                DVec2::new(30.0, h + 1e-13),
+                DVec2::new(20.0, h + 3e-13),
+            ],
+            // Vertical edges off the column lines.
+            vec![
+                DVec2::new(2.5, 1.5),
+                DVec2::new(27.25, 1.5),
+                DVec2::new(27.25, 14.5),
+                DVec2::new(2.5, 14.5),
+            ],
+        ];
+        for poly in polys {
+            let want = brute(&rows, &poly, p);
+            let got = rows.moments(&poly, p);
+            assert!(close(&got, &want, 1e-12), "{poly:?}: {got:?} vs {want:?}");
+        }
     }
 
     #[test]

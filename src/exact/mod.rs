@@ -412,15 +412,7 @@ impl Exact {
         let deltas = if whole {
             // Every vehicle's Voronoi cell clipped to the domain, from polygons.
             let (moments, cells) = match &self.rows {
-                None => clipped::vehicle_integrals(
-                    &self.domain,
-                    lattice,
-                    &alive,
-                    &buckets,
-                    inside,
-                    || (),
-                    |_, poly, o| Moments::of_polygon(poly, o),
-                ),
+                None => clipped::vehicle_integrals(&self.domain, lattice, &alive, &buckets, inside),
                 Some(rows) => {
                     let (moments, cells, borrowed) = shared::vehicle_moments(
                         &self.domain,

@@ -88,31 +88,24 @@ pub fn vehicle_moments(
 ) -> (Vec<Moments>, Vec<u32>, usize) {
     let order = buckets.members();
     // 1. The cells.
-    let found = clipped::for_each_cell(
-        domain,
-        lattice,
-        buckets,
-        inside,
-        || (),
-        |(), c| {
-            if domain.is_grid() && c.clipped.len() >= 3 && signed_area(c.clipped) > 0.0 {
-                Found::Kept {
-                    cell: c.clipped.into(),
-                    labels: c.clipped_labels.into(),
-                }
-            } else if domain.holds(c.cell) {
-                Found::Kept {
-                    cell: c.cell.into(),
-                    labels: c.labels.into(),
-                }
-            } else {
-                let o = c.o;
-                Found::Done(
-                    domain.integrate(c.clipped, c.halves, c.scratch, |poly| rows.moments(poly, o)),
-                )
+    let found = clipped::for_each_cell(domain, lattice, buckets, inside, |c| {
+        if domain.is_grid() && c.clipped.len() >= 3 && signed_area(c.clipped) > 0.0 {
+            Found::Kept {
+                cell: c.clipped.into(),
+                labels: c.clipped_labels.into(),
             }
-        },
-    );
+        } else if domain.holds(c.cell) {
+            Found::Kept {
+                cell: c.cell.into(),
+                labels: c.labels.into(),
+            }
+        } else {
+            let o = c.o;
+            Found::Done(
+                domain.integrate(c.clipped, c.halves, c.scratch, |poly| rows.moments(poly, o)),
+            )
+        }
+    });
     let mut slot = vec![u32::MAX; lattice.len()];
     for (i, (&v, (f, _))) in order.iter().zip(&found).enumerate() {
         if matches!(f, Found::Kept { .. }) {
