@@ -51,6 +51,8 @@ use super::split::{Buckets, BOX_SIDE};
 const INLINE: usize = 12;
 
 /// A vehicle after step 1: its sums, or its cell kept for the shared edges.
+// The kept cell is inline on purpose (no allocation per vehicle); most vehicles are kept.
+#[allow(clippy::large_enum_variant)]
 enum Found {
     Done(Moments),
     Kept {
