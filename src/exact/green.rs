@@ -25,10 +25,11 @@
 //! The pieces are found in integer steps from the cell the edge starts in: a line met a
 //! few ulps early or late by rounding moves only a piece of that length to the
 //! neighbouring cell, where `G`, continuous across column lines, differs by terms of that
-//! size. Consecutive pieces of one row move the prefix by one cell; a piece in another row (or farther along)
-//! takes it afresh: the row's cumulative sum at the start of `c`'s [`BLOCK`]-column block
-//! plus that block's cells before `c`, or the one at the next block's start less the
-//! cells from `c` on, whichever is nearer (at most `BLOCK / 2` cells of the φ table).
+//! size. Consecutive pieces of one row move the prefix by one cell; a piece in another
+//! row (or farther along) takes it afresh: the row's cumulative sum at the start of
+//! `c`'s [`BLOCK`]-column block plus that block's cells before `c`, or the one at the
+//! next block's start less the cells from `c` on, whichever is nearer (at most
+//! `BLOCK / 2` cells of the φ table).
 //! The cumulative sums are stored about their block's start and shifted to `o_x` once per
 //! prefix. The prefix's terms are of the row's size, not the polygon's: what the
 //! polygon's two sides in a row do not share cancels, which at 1024² costs about 1e-12 of
@@ -237,12 +238,12 @@ impl RowSums {
     /// Adds the integrals of the segment from `lo` up to `hi` (`lo.y < hi.y`), walked in
     /// the direction `sign` (−1: from `hi` down to `lo`), piece by piece, to `walk`.
     ///
-    /// The pieces are found in integer steps: the cell holding `lo` (the one the segment
-    /// leaves it into), then at each row or column line the segment crosses the next
-    /// cell, up or sideways; a segment a few ulps beyond the grid stays in its outer
-    /// cells. A line met through rounding a few ulps early or late only
-    /// moves a piece of that length to the neighbouring cell, where the integrand is the
-    /// same but for terms of that size (`G` is continuous across column lines).
+    /// The pieces are found in integer steps: the cell holding `lo`, then at each row or
+    /// column line the segment crosses the next cell, up or sideways; a segment a few
+    /// ulps beyond the grid stays in its outer cells. A line met through rounding a few
+    /// ulps early or late only moves a piece of that length to the neighbouring cell,
+    /// where the integrand is the same but for terms of that size (`G` is continuous
+    /// across column lines).
     fn walk(&self, lo: DVec2, hi: DVec2, sign: f64, walk: &mut Walk) {
         let (dx, dy) = (hi.x - lo.x, hi.y - lo.y);
         let x_per_y = dx / dy;
